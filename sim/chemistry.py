@@ -364,6 +364,11 @@ class Solution:
         return (self._water_g, self._temp_c, self._co2, comps)
 
     @property
+    def fingerprint(self) -> tuple:
+        """A hashable value that changes whenever the composition or temperature changes."""
+        return self._key()
+
+    @property
     def equilibrium(self) -> Equilibrium:
         """The full PHREEQC result (cached until the composition or temperature changes)."""
         if self._eq is None:
