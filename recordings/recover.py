@@ -1,0 +1,122 @@
+"""Rewrite every complete record of a damaged recording into a valid, indexed MCAP file."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.writer import CompressionType, Writer
+
+from .errors import RecordingError
+from .scan import ScanStats, scan_records
+from .topics import EVENT_TOPIC_PREFIX
+
+
+@dataclass
+class RecoveryReport:
+    """What :func:`recover` kept and what it had to drop."""
+
+    source: str
+    output: str
+    events: int = 0                  # envelope messages kept (one per event)
+    messages: int = 0
+    attachments: int = 0
+    metadata: int = 0
+    first_seq: int | None = None
+    last_seq: int | None = None
+    missing_seqs: list[int] = field(default_factory=list)   # gaps inside first..last
+    source_was_complete: bool = False   # the source had its footer (it was closed normally)
+    bytes_total: int = 0
+    bytes_dropped: int = 0           # the unreadable tail
+    chunks_skipped: list[str] = field(default_factory=list)
+    stopped_because: str = ""
+
+    def summary(self) -> str:
+        """One paragraph for the CLI."""
+        lines = [f"recovered {self.events} events ({self.messages} messages, "
+                 f"{self.attachments} attachments) from {self.source} into {self.output}"]
+        if self.first_seq is not None:
+            lines.append(f"seq {self.first_seq}..{self.last_seq}"
+                         + (f", {len(self.missing_seqs)} missing" if self.missing_seqs else
+                            ", no gaps"))
+        if self.source_was_complete:
+            lines.append("the source was closed normally; nothing was lost")
+        else:
+            lines.append(f"the source was cut short ({self.stopped_because}); "
+                         f"dropped its last {self.bytes_dropped} bytes")
+        for reason in self.chunks_skipped:
+            lines.append(f"skipped damaged {reason}")
+        return "\n".join(lines)
+
+
+def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> RecoveryReport:
+    """Copy every complete, CRC-valid record of ``path`` into a new indexed MCAP ``out_path``.
+
+    Schemas, channels, messages (in their original order), attachments and metadata are kept.
+    The output is written with normal-size chunks and a full summary, so any MCAP reader, Foxglove
+    and Rerun open it.
+    """
+    src, dst = Path(path), Path(out_path)
+    if src.resolve() == dst.resolve():
+        raise RecordingError("recover writes a new file; give an output path other than the input")
+    stats = ScanStats()
+    report = RecoveryReport(source=str(src), output=str(dst))
+    seqs: list[int] = []
+    tmp = dst.with_name(dst.name + ".partial")
+    with open(tmp, "wb") as out:
+        writer = Writer(out, compression=CompressionType.ZSTD, enable_crcs=True,
+                        enable_data_crcs=True)
+        writer.start(profile="", library="labevolver-recording/1 (recovered)")
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+        pending_channels: dict[int, Channel] = {}
+        envelope_channels: set[int] = set()   # source channel ids of /events/* topics
+        for record in scan_records(src, stats):
+            if isinstance(record, Schema):
+                if record.id not in schema_ids:
+                    schema_ids[record.id] = writer.register_schema(
+                        record.name, record.encoding, record.data)
+            elif isinstance(record, Channel):
+                pending_channels.setdefault(record.id, record)
+            elif isinstance(record, Message):
+                cid = channel_ids.get(record.channel_id)
+                if cid is None:
+                    channel = pending_channels.get(record.channel_id)
+                    if channel is None:
+                        continue   # its channel record was in a damaged chunk
+                    cid = writer.register_channel(channel.topic, channel.message_encoding,
+                                                  schema_ids.get(channel.schema_id, 0),
+                                                  dict(channel.metadata))
+                    channel_ids[record.channel_id] = cid
+                    if channel.topic.startswith(EVENT_TOPIC_PREFIX):
+                        envelope_channels.add(record.channel_id)
+                writer.add_message(cid, record.log_time, record.data, record.publish_time,
+                                   record.sequence)
+                report.messages += 1
+                if record.channel_id in envelope_channels:
+                    report.events += 1
+                    seqs.append(record.sequence)
+            elif isinstance(record, Attachment):
+                writer.add_attachment(record.create_time, record.log_time, record.name,
+                                      record.media_type, record.data)
+                report.attachments += 1
+            elif isinstance(record, Metadata):
+                writer.add_metadata(record.name, dict(record.metadata))
+                report.metadata += 1
+        writer.finish()
+        out.flush()
+        os.fsync(out.fileno())
+    os.replace(tmp, dst)
+    report.source_was_complete = stats.has_footer
+    report.bytes_total = stats.bytes_total
+    report.bytes_dropped = stats.bytes_total - stats.bytes_used
+    report.chunks_skipped = list(stats.chunks_bad)
+    report.stopped_because = stats.stopped_because
+    if seqs:
+        report.first_seq, report.last_seq = min(seqs), max(seqs)
+        present = set(seqs)
+        report.missing_seqs = [s for s in range(report.first_seq, report.last_seq + 1)
+                               if s not in present]
+    return report
