@@ -1,0 +1,433 @@
+"""Numeric models of the lab's instruments: balance, pH/EC meter, dispenser.
+
+The physics (MuJoCo) supplies the truth each step: the load on the balance pan in grams, the
+composition at the probe tip. These models turn truth into what the instrument displays: lag,
+noise, quantisation, stability flags, calibration error, carry-over and faults. All randomness
+comes from a ``numpy.random.Generator`` passed in, so a seeded run is reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.reagents import get_reagent, stock_density_g_ml
+
+#: Standard gravity, m/s2.
+G_M_S2 = 9.80665
+
+#: Nernst slope at 25 C, mV per pH unit.
+NERNST_MV_PER_PH = 59.16
+
+
+def _lowpass(y: float, x: float, dt_s: float, tau_s: float) -> float:
+    """One exact step of a first-order lag (stable for any dt)."""
+    if tau_s <= 0:
+        return x
+    return x + (y - x) * math.exp(-dt_s / tau_s)
+
+
+def t95_to_tau(t95_s: float) -> float:
+    """First-order time constant from a t95 response time: t95 = tau * ln(20), s."""
+    return t95_s / math.log(20.0)
+
+
+def stream_impact_g(flow_g_s: float, fall_height_m: float) -> float:
+    """Extra apparent load from a falling stream, g.
+
+    The momentum flux of a stream hitting the pan, ``mdot * sqrt(2 g h)``, expressed in grams of
+    force. It appears while the stream lands (at the start of a pour, before the liquid that has
+    already arrived accounts for it, and it vanishes at the end): a balance read mid-pour
+    over-reads by this much.
+    """
+    if flow_g_s <= 0 or fall_height_m <= 0:
+        return 0.0
+    return flow_g_s * math.sqrt(2.0 * G_M_S2 * fall_height_m) / G_M_S2
+
+
+# -- balance -----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class BalanceSpec:
+    """A precision balance with 0.01 g readability.
+
+    Attributes:
+        capacity_g: Maximum load; above it (plus 9 digits) the display shows overload.
+        readability_g: Display digit, g.
+        repeatability_g: Repeatability as a +/- band, g; the noise sd is half of it.
+        lag_tau_s: Time constant of the weighing filter in normal mode, s (per lab: profile).
+        dosing_tau_s: Time constant in dosing mode (faster, noisier response), s.
+        display_interval_s: How often the display updates, s.
+        stable_window_s: The reading must stay within one digit this long to be flagged stable, s.
+    """
+
+    capacity_g: float = 620.0
+    readability_g: float = 0.01
+    repeatability_g: float = 0.01
+    lag_tau_s: float = 0.35
+    dosing_tau_s: float = 0.08
+    display_interval_s: float = 0.1
+    stable_window_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class BalanceReading:
+    """What the balance shows.
+
+    Attributes:
+        value_g: Displayed net mass, g; ``None`` while overloaded.
+        stable: The stability indicator.
+        overloaded: Gross load beyond capacity.
+    """
+
+    value_g: float | None
+    stable: bool
+    overloaded: bool
+
+
+class Balance:
+    """An electronic balance fed the true pan load every physics step.
+
+    Args:
+        rng: Source of repeatability noise.
+        spec: Instrument constants.
+    """
+
+    FILTER_MODES = ("normal", "dosing")
+
+    def __init__(self, rng: np.random.Generator, spec: BalanceSpec | None = None) -> None:
+        self.spec = spec or BalanceSpec()
+        self._rng = rng
+        self._filtered_g = 0.0
+        self._tare_g = 0.0
+        self._mode = "normal"
+        self._since_display_s = math.inf
+        self._display_g = 0.0
+        n = max(1, round(self.spec.stable_window_s / self.spec.display_interval_s))
+        self._history: deque[float] = deque(maxlen=n + 1)
+        self._reading = BalanceReading(0.0, False, False)
+
+    @property
+    def filter_mode(self) -> str:
+        """``"normal"`` or ``"dosing"``."""
+        return self._mode
+
+    def set_filter_mode(self, mode: str) -> None:
+        """Select the weighing filter; dosing reacts faster while liquid is added."""
+        if mode not in self.FILTER_MODES:
+            raise ValueError(f"unknown filter mode {mode!r}; valid: {', '.join(self.FILTER_MODES)}")
+        self._mode = mode
+
+    def tare(self) -> None:
+        """Zero the display on the present (filtered) load."""
+        self._tare_g = self._filtered_g
+        self._history.clear()
+        self._display_g = self._quantise(self._filtered_g - self._tare_g)
+        self._reading = BalanceReading(self._display_g, False, self._reading.overloaded)
+
+    def _quantise(self, x: float) -> float:
+        d = self.spec.readability_g
+        return round(round(x / d) * d, 6)
+
+    def step(self, load_g: float, dt_s: float) -> BalanceReading:
+        """Advance by ``dt_s`` with ``load_g`` (gross, g, including stream impact) on the pan."""
+        tau = self.spec.lag_tau_s if self._mode == "normal" else self.spec.dosing_tau_s
+        self._filtered_g = _lowpass(self._filtered_g, load_g, dt_s, tau)
+        overloaded = self._filtered_g > self.spec.capacity_g + 9 * self.spec.readability_g
+        self._since_display_s += dt_s
+        if self._since_display_s >= self.spec.display_interval_s:
+            self._since_display_s = 0.0
+            noise_sd = self.spec.repeatability_g / 2.0
+            if self._mode == "dosing":
+                noise_sd *= 2.0  # less averaging, more noise: the price of a fast response
+            raw = self._filtered_g - self._tare_g + self._rng.normal(0.0, noise_sd)
+            self._display_g = self._quantise(raw)
+            self._history.append(self._display_g)
+        full = len(self._history) == self._history.maxlen
+        stable = (
+            not overloaded
+            and full
+            and max(self._history) - min(self._history) <= self.spec.readability_g + 1e-9
+        )
+        self._reading = BalanceReading(None if overloaded else self._display_g, stable, overloaded)
+        return self._reading
+
+    @property
+    def reading(self) -> BalanceReading:
+        """The latest reading."""
+        return self._reading
+
+
+# -- pH / EC meter -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class MeterSpec:
+    """A combined pH electrode and conductivity cell.
+
+    Attributes:
+        ph_t95_s: pH t95 in well-conducting solution (>= ``low_ec_threshold_us_cm``), s.
+        ph_t95_max_s: pH t95 limit in very dilute solutions, s.
+        low_ec_threshold_us_cm: Below this conductivity the pH response slows, uS/cm.
+        ec_t95_s: Conductivity t95, s.
+        ph_resolution: Display digit, pH.
+        ph_noise_sd: Electrode noise, pH (sd).
+        ec_rel_accuracy: +/- relative error band of the EC reading (noise sd is half), 1.
+        carryover_fraction: Share of the previous solution the probe reports right after moving
+            without a rinse (film in the junction and on the cell), 1.
+        carryover_tau_s: Time constant with which that film exchanges, s.
+        settle_window_s: The reading counts as settled when its drift over this window is below
+            one pH digit and 0.5 % EC, s.
+    """
+
+    ph_t95_s: float = 15.0
+    ph_t95_max_s: float = 30.0
+    low_ec_threshold_us_cm: float = 100.0
+    ec_t95_s: float = 2.0
+    ph_resolution: float = 0.01
+    ph_noise_sd: float = 0.003
+    ec_rel_accuracy: float = 0.005
+    carryover_fraction: float = 0.05
+    carryover_tau_s: float = 30.0
+    settle_window_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class MeterReading:
+    """What the meter displays.
+
+    Attributes:
+        ph: Displayed pH (``None`` with the probe out of liquid).
+        ec_us_cm: Displayed conductivity compensated to 25 C, uS/cm (0 in air).
+        settled: The meter's stability indicator.
+    """
+
+    ph: float | None
+    ec_us_cm: float
+    settled: bool
+
+
+def _ec_digit(ec_us_cm: float) -> float:
+    """Auto-ranging display digit of a conductivity meter, uS/cm."""
+    for limit, digit in ((20.0, 0.01), (200.0, 0.1), (2000.0, 1.0), (20000.0, 10.0)):
+        if ec_us_cm < limit:
+            return digit
+    return 100.0
+
+
+class WaterQualityMeter:
+    """pH + EC probe fed the true values at its tip every step.
+
+    Calibration error: the meter converts electrode mV to pH with a stored calibration; the
+    electrode's real slope is ``slope_fraction`` of the 59.16 mV/pH the meter assumes and its
+    zero point is off by ``offset_ph``. So it displays ``7 + slope_fraction * (pH - 7) +
+    offset_ph`` until :meth:`calibrate` is run. ``drift_ph_per_h`` (a fault) adds to the offset
+    over time.
+
+    Args:
+        rng: Noise source.
+        spec: Instrument constants.
+        slope_fraction: Electrode slope / Nernst slope (0.95 to 1.02 for a working electrode).
+        offset_ph: Zero-point error, pH.
+    """
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        spec: MeterSpec | None = None,
+        slope_fraction: float = 1.0,
+        offset_ph: float = 0.0,
+    ) -> None:
+        self.spec = spec or MeterSpec()
+        self._rng = rng
+        self.slope_fraction = slope_fraction
+        self.offset_ph = offset_ph
+        self.drift_ph_per_h = 0.0
+        self._ph = 7.0  # electrode state (before calibration error), pH
+        self._ec = 0.0  # cell state, uS/cm
+        self._vessel: str | None = None
+        self._carry_ph: float | None = None
+        self._carry_ec = 0.0
+        self._carry_w = 0.0
+        self._clean = True
+        self._immersed = False
+        self._window: deque[tuple[float, float, float]] = deque()
+        self._t = 0.0
+        self._reading = MeterReading(None, 0.0, False)
+
+    @property
+    def slope_mv_per_ph(self) -> float:
+        """Electrode slope, mV/pH."""
+        return self.slope_fraction * NERNST_MV_PER_PH
+
+    @property
+    def clean(self) -> bool:
+        """True after a rinse, until the probe has been in a solution."""
+        return self._clean
+
+    @property
+    def vessel(self) -> str | None:
+        """Id of the vessel the probe is in (``None`` in air)."""
+        return self._vessel if self._immersed else None
+
+    def rinse(self) -> None:
+        """Rinse the probe with water: removes carry-over."""
+        self._carry_w = 0.0
+        self._carry_ph = None
+        self._clean = True
+
+    def calibrate(self) -> None:
+        """Two-point calibration with exact buffers: slope and offset errors vanish."""
+        self.slope_fraction = 1.0
+        self.offset_ph = 0.0
+
+    def withdraw(self) -> None:
+        """Lift the probe out of the liquid (its film of the last solution stays on it)."""
+        self._immersed = False
+
+    def immerse(self, vessel_id: str) -> None:
+        """Put the probe into ``vessel_id``; without a rinse in between, the last solution's
+        film (``carryover_fraction``) contaminates what the probe reports at first."""
+        if self._vessel is not None and vessel_id != self._vessel and not self._clean:
+            self._carry_ph, self._carry_ec = self._ph, self._ec
+            self._carry_w = self.spec.carryover_fraction
+        self._vessel = vessel_id
+        self._immersed = True
+        self._clean = False
+        self._window.clear()
+
+    def _ph_tau_s(self, ec_us_cm: float) -> float:
+        s = self.spec
+        slow = (s.low_ec_threshold_us_cm / max(ec_us_cm, 1e-3)) ** 0.25
+        return t95_to_tau(min(s.ph_t95_max_s, s.ph_t95_s * max(1.0, slow)))
+
+    def step(self, dt_s: float, ph: float | None, ec_us_cm: float | None) -> MeterReading:
+        """Advance by ``dt_s`` with the true ``ph`` and ``ec_us_cm`` at the tip (``None`` in air)."""
+        self._t += dt_s
+        self.offset_ph += self.drift_ph_per_h * dt_s / 3600.0
+        if not self._immersed or ph is None or ec_us_cm is None:
+            self._ec = _lowpass(self._ec, 0.0, dt_s, t95_to_tau(self.spec.ec_t95_s))
+            self._window.clear()
+            self._reading = MeterReading(None, 0.0, False)
+            return self._reading
+        w = self._carry_w
+        target_ph = ph if self._carry_ph is None else (1 - w) * ph + w * self._carry_ph
+        target_ec = (1 - w) * ec_us_cm + w * self._carry_ec
+        self._carry_w = w * math.exp(-dt_s / self.spec.carryover_tau_s)
+        self._ph = _lowpass(self._ph, target_ph, dt_s, self._ph_tau_s(ec_us_cm))
+        self._ec = _lowpass(self._ec, target_ec, dt_s, t95_to_tau(self.spec.ec_t95_s))
+
+        shown_ph = 7.0 + self.slope_fraction * (self._ph - 7.0) + self.offset_ph
+        shown_ph += self._rng.normal(0.0, self.spec.ph_noise_sd)
+        res = self.spec.ph_resolution
+        shown_ph = round(round(shown_ph / res) * res, 4)
+        shown_ec = max(0.0, self._ec * (1 + self._rng.normal(0.0, self.spec.ec_rel_accuracy / 2)))
+        digit = _ec_digit(shown_ec)
+        shown_ec = round(round(shown_ec / digit) * digit, 4)
+
+        # The stability indicator looks at the noise-free signal's drift over a window, as a
+        # meter's averaging filter does; a noisy instantaneous digit would never settle.
+        self._window.append((self._t, self._ph, self._ec))
+        while self._window and self._t - self._window[0][0] > self.spec.settle_window_s:
+            self._window.popleft()
+        t0, ph0, ec0 = self._window[0]
+        settled = (
+            self._t - t0 >= self.spec.settle_window_s - 1e-9
+            and abs(self._ph - ph0) < res
+            and abs(self._ec - ec0) <= self.spec.ec_rel_accuracy * max(self._ec, 1.0)
+        )
+        self._reading = MeterReading(shown_ph, shown_ec, settled)
+        return self._reading
+
+    @property
+    def reading(self) -> MeterReading:
+        """The latest reading."""
+        return self._reading
+
+
+# -- dispenser ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Dispense:
+    """The result of one dispense.
+
+    Attributes:
+        reagent: Canonical reagent name.
+        requested_ml: Volume asked for, mL.
+        delivered_ml: Volume that came out, mL.
+        delivered_g: Its mass, g.
+        molar: True concentration of the stock, mol/L.
+        clogged: The dispenser was clogged (nothing came out).
+    """
+
+    reagent: str
+    requested_ml: float
+    delivered_ml: float
+    delivered_g: float
+    molar: float
+    clogged: bool
+
+
+class Dispenser:
+    """A bottle-top dispenser for one stock.
+
+    Args:
+        reagent: Reagent name (see :mod:`sim.reagents`).
+        molar: True concentration of the stock, mol/L (from the lab profile, not the label).
+        rng: Noise source.
+        rel_error_sd: Random relative volume error (sd), 1.
+        bias: Systematic relative volume error of this dispenser, 1.
+        max_ml: Largest single dispense, mL.
+    """
+
+    def __init__(
+        self,
+        reagent: str,
+        molar: float,
+        rng: np.random.Generator,
+        rel_error_sd: float = 0.01,
+        bias: float = 0.0,
+        max_ml: float = 25.0,
+    ) -> None:
+        self.reagent = get_reagent(reagent)
+        self.molar = molar
+        self.rel_error_sd = rel_error_sd
+        self.bias = bias
+        self.max_ml = max_ml
+        self._rng = rng
+        self.clogged = False
+
+    def clog(self) -> None:
+        """Fault: the nozzle is blocked; dispenses deliver nothing until :meth:`unclog`."""
+        self.clogged = True
+
+    def unclog(self) -> None:
+        """Clear the blockage."""
+        self.clogged = False
+
+    def density_g_ml(self, temp_c: float = 25.0) -> float:
+        """Density of the stock, g/mL."""
+        return stock_density_g_ml(self.reagent, self.molar, temp_c)
+
+    def dispense(self, *, ml: float | None = None, g: float | None = None) -> Dispense:
+        """Dispense a requested volume (``ml``) or mass (``g``) of stock.
+
+        Raises:
+            ValueError: neither or both amounts, a negative one, or more than ``max_ml``.
+        """
+        if (ml is None) == (g is None):
+            raise ValueError("dispense: give exactly one of ml= or g=")
+        rho = self.density_g_ml()
+        req_ml = ml if ml is not None else g / rho
+        if not (math.isfinite(req_ml) and 0 <= req_ml <= self.max_ml):
+            raise ValueError(f"dispense: amount must be 0 to {self.max_ml} mL, got {req_ml!r} mL")
+        if self.clogged:
+            return Dispense(self.reagent.name, req_ml, 0.0, 0.0, self.molar, True)
+        factor = max(0.0, 1.0 + self.bias + self._rng.normal(0.0, self.rel_error_sd))
+        out_ml = req_ml * factor
+        return Dispense(self.reagent.name, req_ml, out_ml, out_ml * rho, self.molar, False)
