@@ -1,0 +1,225 @@
+"""Validate a recording: structure, checksums, schemas, seq continuity, images; and Rerun's opinion.
+
+``check`` does not trust the writer: it re-reads the bytes with our own framing scanner, checks
+every chunk CRC and the data-section CRC, validates each message against the JSON schema stored
+*in the file*, decodes every JPEG with OpenCV, and (when the ``rerun`` CLI is installed, as it is
+with rerun-sdk) asks Rerun's independent Rust MCAP implementation (``rerun mcap check``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.records import Channel, Message, Schema
+
+from .scan import ScanStats, scan_records
+from .topics import EVENT_TOPIC_PREFIX, FOXGLOVE_SCHEMA_OF_TOPIC, RGB_TOPIC, DEPTH_TOPIC
+
+_MAX_REPORTED = 20   # per kind of problem; a broken file should not print a million lines
+
+
+@dataclass
+class CheckReport:
+    """Problems (the file is wrong) and notes (facts worth knowing) found by :func:`check`."""
+
+    path: str
+    problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    events: int = 0
+    frames_decoded: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def add(self, problem: str) -> None:
+        if len(self.problems) < _MAX_REPORTED * 5:
+            self.problems.append(problem)
+
+
+def check(path: str | os.PathLike[str], *, use_rerun: bool = True) -> CheckReport:
+    """Check ``path``; see the module docstring for what is checked."""
+    import cv2
+    import numpy as np
+
+    report = CheckReport(path=str(path))
+    stats = ScanStats()
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    parsed_schemas: dict[int, Any] = {}
+    seqs: list[int] = []
+    last_step = -1
+    for record in scan_records(path, stats):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+            try:
+                parsed_schemas[record.id] = json.loads(record.data)
+            except ValueError as exc:
+                report.add(f"schema {record.name!r} is not valid JSON: {exc}")
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+            schema = schemas.get(record.schema_id)
+            want = FOXGLOVE_SCHEMA_OF_TOPIC.get(record.topic)
+            if schema is None:
+                report.add(f"channel {record.topic} has no schema")
+            elif want and schema.name != want:
+                report.add(f"{record.topic} uses schema {schema.name!r}, Foxglove needs {want!r}")
+            if record.message_encoding != "json":
+                report.add(f"{record.topic}: message encoding {record.message_encoding!r}, "
+                           "expected 'json'")
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                report.add(f"message before its channel (channel id {record.channel_id})")
+                continue
+            try:
+                body = json.loads(record.data)
+            except ValueError as exc:
+                report.add(f"{channel.topic} seq {record.sequence}: not JSON ({exc})")
+                continue
+            schema = parsed_schemas.get(channel.schema_id)
+            if schema is not None:
+                for error in validate(body, schema)[:3]:
+                    report.add(f"{channel.topic} seq {record.sequence}: {error}")
+            if channel.topic.startswith(EVENT_TOPIC_PREFIX):
+                report.events += 1
+                seqs.append(int(body.get("seq", -1)))
+                step = int(body.get("step", 0))
+                if step < last_step:
+                    report.add(f"seq {body.get('seq')}: step went back from {last_step} to {step}")
+                last_step = max(last_step, step)
+                if int(record.sequence) != int(body.get("seq", -1)) & 0xFFFFFFFF:
+                    report.add(f"{channel.topic}: MCAP sequence {record.sequence} != event seq")
+            elif channel.topic == RGB_TOPIC and isinstance(body.get("data"), str):
+                image = _decode_jpeg(cv2, np, body["data"])
+                if image is None:
+                    report.add(f"{RGB_TOPIC} seq {record.sequence}: data is not a decodable JPEG")
+                else:
+                    report.frames_decoded += 1
+            elif channel.topic == DEPTH_TOPIC and isinstance(body.get("data"), str):
+                expected = body.get("step", 0) * body.get("height", 0)
+                got = _b64_len(body["data"])
+                if got != expected:
+                    report.add(f"{DEPTH_TOPIC} seq {record.sequence}: {got} bytes, "
+                               f"step*height = {expected}")
+    _check_structure(report, stats)
+    _check_seqs(report, seqs)
+    if use_rerun:
+        _check_with_rerun(report, Path(path))
+    return report
+
+
+def _check_structure(report: CheckReport, stats: ScanStats) -> None:
+    for reason in stats.chunks_bad:
+        report.add(f"damaged {reason}")
+    if not stats.has_footer:
+        report.add(f"file is not closed ({stats.stopped_because}); run "
+                   "`labconsole recordings recover FILE -o OUT` to make an indexed copy")
+    elif stats.bytes_used + 8 != stats.bytes_total:   # footer is followed by the 8-byte magic
+        report.add(f"{stats.bytes_total - stats.bytes_used - 8} unexpected bytes after the footer")
+    if stats.data_section_crc_ok is False:
+        report.add("data-section CRC does not match the bytes (the file was modified)")
+    elif stats.data_section_crc_ok is None and stats.has_footer:
+        report.notes.append("no data-section CRC recorded")
+    report.notes.append(f"{stats.chunks_ok} chunks CRC-checked")
+
+
+def _check_seqs(report: CheckReport, seqs: list[int]) -> None:
+    if not seqs:
+        report.add("no events in the recording")
+        return
+    if seqs[0] != 0:
+        report.notes.append(f"first event has seq {seqs[0]} (not 0)")
+    gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    for a, b in gaps[:_MAX_REPORTED]:
+        report.add(f"seq jumps from {a} to {b}" if b > a else f"seq goes back from {a} to {b}")
+
+
+def _check_with_rerun(report: CheckReport, path: Path) -> None:
+    exe = rerun_cli()
+    if exe is None:
+        report.notes.append("rerun CLI not found; skipped `rerun mcap check`")
+        return
+    proc = subprocess.run([exe, "mcap", "check", str(path)], capture_output=True, text=True,
+                          timeout=120, env=quiet_rerun_env())
+    if proc.returncode != 0:
+        tail = (proc.stdout + proc.stderr).strip().splitlines()[-5:]
+        report.add("`rerun mcap check` failed: " + " | ".join(tail))
+    else:
+        report.notes.append("`rerun mcap check` passed")
+
+
+def rerun_cli() -> str | None:
+    """The ``rerun`` executable that ships with rerun-sdk (next to this Python first)."""
+    beside = Path(sys.executable).with_name("rerun")
+    return str(beside) if beside.exists() else shutil.which("rerun")
+
+
+def quiet_rerun_env() -> dict[str, str]:
+    """Environment for rerun subprocesses: no analytics."""
+    return {**os.environ, "RERUN_ANALYTICS": "0"}
+
+
+def validate(value: Any, schema: dict[str, Any], where: str = "") -> list[str]:
+    """The subset of JSON Schema our schemas use: type, const, enum, required, properties,
+    additionalProperties, minimum, maximum. Returns error strings (empty: valid)."""
+    errors: list[str] = []
+    kinds = schema.get("type")
+    if kinds is not None:
+        kinds = [kinds] if isinstance(kinds, str) else kinds
+        if not any(_is_type(value, k) for k in kinds):
+            return [f"{where or '.'}: expected {'/'.join(kinds)}, got {type(value).__name__}"]
+    if "const" in schema and value != schema["const"]:
+        errors.append(f"{where or '.'}: must be {schema['const']!r}")
+    if "enum" in schema and value not in schema["enum"]:
+        errors.append(f"{where or '.'}: {value!r} not one of {schema['enum']}")
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if "minimum" in schema and value < schema["minimum"]:
+            errors.append(f"{where or '.'}: {value} < minimum {schema['minimum']}")
+        if "maximum" in schema and value > schema["maximum"]:
+            errors.append(f"{where or '.'}: {value} > maximum {schema['maximum']}")
+    if isinstance(value, dict):
+        for key in schema.get("required", []):
+            if key not in value:
+                errors.append(f"{where}.{key}: required")
+        props = schema.get("properties", {})
+        extra = schema.get("additionalProperties")
+        for key, sub in value.items():
+            if key in props:
+                errors += validate(sub, props[key], f"{where}.{key}")
+            elif isinstance(extra, dict):
+                errors += validate(sub, extra, f"{where}.{key}")
+            elif extra is False:
+                errors.append(f"{where}.{key}: not allowed")
+    return errors
+
+
+def _is_type(value: Any, kind: str) -> bool:
+    return {
+        "object": isinstance(value, dict), "array": isinstance(value, list),
+        "string": isinstance(value, str), "boolean": isinstance(value, bool),
+        "null": value is None,
+        "integer": isinstance(value, int) and not isinstance(value, bool),
+        "number": isinstance(value, (int, float)) and not isinstance(value, bool),
+    }.get(kind, True)
+
+
+def _decode_jpeg(cv2: Any, np: Any, b64: str) -> Any:
+    import base64
+
+    try:
+        raw = base64.b64decode(b64, validate=True)
+    except ValueError:
+        return None
+    return cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
+
+
+def _b64_len(b64: str) -> int:
+    return len(b64) * 3 // 4 - b64[-2:].count("=")
