@@ -228,3 +228,46 @@ def test_dispenser_rejects_out_of_range_amounts():
         d.dispense(ml=-1.0)
     with pytest.raises(ValueError):
         d.dispense()
+
+
+# -- fault injection (sim.faults) --------------------------------------------------------------
+
+from sim.faults import FaultConfig, FaultInjector, FaultKind  # noqa: E402
+
+
+def test_fault_injector_is_deterministic_given_seed():
+    cfg = FaultConfig(dropped_object_p=0.3, clogged_dispenser_p=0.2)
+    a, b = FaultInjector(cfg, 11), FaultInjector(cfg, 11)
+    fa = [a.check(FaultKind.DROPPED_OBJECT) for _ in range(100)]
+    fb = [b.check(FaultKind.DROPPED_OBJECT) for _ in range(100)]
+    assert fa == fb
+    assert 15 < sum(f is not None for f in fa) < 45
+
+
+def test_fault_kinds_have_independent_streams():
+    cfg = FaultConfig(dropped_object_p=0.3, clogged_dispenser_p=0.3)
+    a, b = FaultInjector(cfg, 12), FaultInjector(cfg, 12)
+    for _ in range(50):
+        b.check("dropped_object")
+    assert [a.check("clogged_dispenser") for _ in range(50)] == [
+        b.check("clogged_dispenser") for _ in range(50)
+    ]
+
+
+def test_no_faults_by_default():
+    inj = FaultInjector(None, 0)
+    assert all(inj.check(k) is None for k in FaultKind for _ in range(200))
+
+
+def test_trigger_forces_a_fault_at_the_nth_opportunity():
+    inj = FaultInjector(FaultConfig(triggers={"clogged_dispenser": (3,)}), 0)
+    fired = [inj.check("clogged_dispenser", context="dispense HCl") for _ in range(5)]
+    assert [f is not None for f in fired] == [False, False, True, False, False]
+    assert fired[2].forced and fired[2].to_dict()["context"] == "dispense HCl"
+
+
+def test_fault_config_rejects_bad_probability_and_unknown_trigger():
+    with pytest.raises(ValueError):
+        FaultConfig(missing_reading_p=1.5)
+    with pytest.raises(ValueError, match="valid"):
+        FaultConfig(triggers={"earthquake": (1,)})
