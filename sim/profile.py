@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from sim.chemistry import Solution
+from sim.instruments import BalanceSpec
+from sim.mixing import MixingParams
 from sim.reagents import get_reagent
 
 PROFILE_VERSION = 1
@@ -233,6 +235,16 @@ class LabProfile:
             raise KeyError(
                 f"no stock bottle of {name!r}; stocked: {', '.join(self.stocks)}"
             ) from None
+
+    def mixing_params(self) -> MixingParams:
+        """This lab's mixing time constants for :class:`~sim.mixing.MixingState`."""
+        return MixingParams(
+            stirred_tau_s=self.mixing_stirred_tau_s, unstirred_tau_s=self.mixing_unstirred_tau_s
+        )
+
+    def balance_spec(self, **overrides: float) -> BalanceSpec:
+        """A :class:`~sim.instruments.BalanceSpec` with this lab's balance lag."""
+        return BalanceSpec(**{"lag_tau_s": self.balance_lag_tau_s, **overrides})
 
     def on_trial(self, n: int) -> list[ProfileChange]:
         """Advance the lab to trial ``n`` and return the drift events that happened on the way.

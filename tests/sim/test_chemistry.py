@@ -186,3 +186,11 @@ def test_reagent_aliases_are_accepted():
     s.add("acetic acid", molar=0.1, ml=1.0)
     s.add("CH3COOH", molar=0.1, ml=1.0)
     assert s.totals["Acetate"] == pytest.approx(2e-4)
+
+
+@pytest.mark.parametrize(("microlitres", "ph"), [(0.32, 6.2), (0.83, 5.8)])
+def test_unbuffered_nacl_window_is_half_a_microlitre_of_0_1_m_hcl(microlitres, ph):
+    # Reference: in 50 mL of CO2-free 2 mM NaCl, pH 6.2 -> 5.8 takes 0.32 to 0.83 uL of 0.1 M HCl.
+    s = Solution(water_ml=50.0, solutes={"NaCl": 1e-4})
+    s.add("HCl", molar=0.1, ml=microlitres / 1000.0)
+    assert s.ph == pytest.approx(ph, abs=0.03)

@@ -99,3 +99,12 @@ def test_true_molar_accepts_aliases_and_names_missing_stock():
     assert p.true_molar("acetic acid") == p.stocks["acetic_acid"].true_molar
     with pytest.raises(KeyError, match="stocked"):
         p.true_molar("KHP")
+
+
+def test_profile_feeds_mixing_and_balance_parameters():
+    p = LabProfile.generate("lab", 8)
+    assert p.mixing_params().stirred_tau_s == p.mixing_stirred_tau_s
+    assert p.mixing_params().unstirred_tau_s == p.mixing_unstirred_tau_s
+    assert p.balance_spec().lag_tau_s == p.balance_lag_tau_s
+    assert 0.2 <= p.balance_lag_tau_s <= 0.8
+    assert 0.95 <= p.ph_slope_fraction <= 1.02
