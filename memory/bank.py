@@ -1,0 +1,817 @@
+"""The experience bank: one DuckDB file, one writer, every change an event.
+
+`ExperienceBank` owns the write connection. Analysis of a live bank goes through this object
+(`sql`) or through a read-only copy (`snapshot`), because DuckDB allows a single writer per file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Iterable, Iterator, Mapping, Sequence
+
+import duckdb
+import numpy as np
+import pyarrow as pa
+
+from . import forgetting, maintenance
+from .embedding import EMBEDDING_DIM, embed, embed_many
+from .index import RetrievalIndex
+from .records import KINDS, BankError, Experience, MemoryChange, Retrieved, UnknownExperience
+from .retrieval import WEIGHTS, ranking_sql, query_text
+from .schema import ensure_schema, first_row, schema_version
+
+#: Buffered step rows are flushed once this many are waiting (and at trial end, maintain, close).
+STEP_FLUSH_ROWS = 256
+
+_EXP_COLUMNS = (
+    "id kind task condition payload text goal_text trial_id step_first step_last score "
+    "reinforcements merges uses successes failures created_tick last_useful_tick"
+).split()
+
+
+def _now() -> datetime:
+    # DuckDB TIMESTAMP is zone-less; store UTC.
+    return datetime.now(timezone.utc).replace(tzinfo=None)
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, default=str)
+
+
+def _loads(value: Any) -> Any:
+    return json.loads(value) if isinstance(value, str) else value
+
+
+def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.DuckDBPyConnection:
+    """Connect to a bank file, turning DuckDB's lock and missing-file errors into advice."""
+    spath = str(path)
+    if read_only and spath != ":memory:" and not Path(spath).exists():
+        raise BankError(
+            f"no experience bank at {spath}: check the --memory path, or run a trial with that "
+            "path to create one"
+        )
+    try:
+        return duckdb.connect(spath, read_only=read_only)
+    except duckdb.IOException as exc:
+        if "lock" in str(exc).lower():
+            raise BankError(
+                f"{spath} is locked by another process that has it open for writing "
+                f"(DuckDB allows one writer). Query it through that process, open a snapshot "
+                f"(ExperienceBank.snapshot), or copy the file. DuckDB said: {exc}"
+            ) from exc
+        raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
+
+
+class ExperienceBank:
+    """Experience bank on DuckDB: trials, steps, experiences, their events and retrievals.
+
+    Args:
+        path: DuckDB file (created with its schema if missing), or ":memory:" for tests.
+        read_only: open without writing; the file must exist. Retrievals are not logged.
+        max_records: bound on live experiences, enforced at the end of each `maintain`
+            (None: unbounded, for benchmarks and imports).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str] = ":memory:",
+        *,
+        read_only: bool = False,
+        max_records: int | None = maintenance.DEFAULT_MAX_RECORDS,
+    ) -> None:
+        self.path = str(path)
+        self.read_only = read_only
+        self.max_records = max_records
+        self._con = open_connection(self.path, read_only)
+        if read_only:
+            version = schema_version(self._con)
+            if version is None:
+                self._con.close()
+                raise BankError(f"{self.path} is a DuckDB file but not an experience bank (no bank_meta table)")
+        else:
+            ensure_schema(self._con)
+        self._steps: list[dict[str, Any]] = []
+        self._index = RetrievalIndex()
+        self._load_counters()
+        self._load_index()
+
+    # ----------------------------------------------------------------- plumbing
+
+    def close(self) -> None:
+        """Flush buffered steps and close the connection (idempotent)."""
+        if self._con is None:
+            return
+        if not self.read_only:
+            self.flush()
+        self._con.close()
+        self._con = None  # type: ignore[assignment]
+
+    def __enter__(self) -> "ExperienceBank":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def connection(self) -> duckdb.DuckDBPyConnection:
+        """The bank's own DuckDB connection (the single writer); for queries, prefer `sql`."""
+        if self._con is None:
+            raise BankError("the experience bank is closed; open a new ExperienceBank")
+        return self._con
+
+    def _writable(self) -> None:
+        if self.read_only:
+            raise BankError(f"{self.path} was opened read_only; open ExperienceBank(path) to write")
+
+    def _load_counters(self) -> None:
+        con = self.connection
+        self._next_event = first_row(con.execute("SELECT coalesce(max(event_id), 0) + 1 FROM experience_events"))[0]
+        self._next_retrieval = first_row(con.execute("SELECT coalesce(max(retrieval_id), 0) + 1 FROM retrievals"))[0]
+
+    def _load_index(self) -> None:
+        table = self.connection.sql(
+            "SELECT id, task, kind, score, condition, embedding FROM experiences"
+        ).to_arrow_table()
+        self._index = RetrievalIndex()
+        if table.num_rows == 0:
+            return
+        emb = table.column("embedding").combine_chunks().flatten().to_numpy().reshape(-1, EMBEDDING_DIM)
+        self._index.upsert_many(
+            table.column("id").to_pylist(),
+            table.column("task").to_pylist(),
+            table.column("kind").to_pylist(),
+            table.column("score").to_pylist(),
+            [json.loads(c) for c in table.column("condition").to_pylist()],
+            emb.astype(np.float32),
+        )
+
+    @contextmanager
+    def _transaction(self) -> Iterator[None]:
+        """One DuckDB transaction; on error nothing is kept and the in-process index is reloaded."""
+        con = self.connection
+        con.execute("BEGIN")
+        try:
+            yield
+            con.execute("COMMIT")
+        except BaseException:
+            con.execute("ROLLBACK")
+            self._load_counters()
+            self._load_index()
+            raise
+
+    @property
+    def tick(self) -> int:
+        """Bank trial clock: how many trials have been maintained into this bank."""
+        row = first_row(self.connection.execute("SELECT value FROM bank_meta WHERE key = 'trial_clock'"))
+        return int(row[0]) if row else 0
+
+    # ----------------------------------------------------------------- trials and steps
+
+    def record_trial(
+        self,
+        trial_id: str,
+        task: str,
+        method: str,
+        policy: str,
+        seed: int,
+        lab_id: str,
+        goal: Mapping[str, Any],
+        started_lab_s: float = 0.0,
+        recording: str | None = None,
+    ) -> None:
+        """Insert the trials row at trial start (`recording`: the MCAP path, if any)."""
+        self._writable()
+        try:
+            self.connection.execute(
+                "INSERT INTO trials (trial_id, task, method, policy, seed, lab_id, goal, recording, "
+                "started_lab_s, started_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [trial_id, task, method, policy, seed, lab_id, _dumps(dict(goal)), recording, started_lab_s, _now()],
+            )
+        except duckdb.ConstraintException as exc:
+            raise BankError(f"trial {trial_id!r} is already recorded; trial ids must be unique") from exc
+
+    def finish_trial(
+        self, trial_id: str, success: bool, metrics: Mapping[str, Any], ended_lab_s: float | None = None
+    ) -> None:
+        """Complete the trials row at trial end (flushes buffered steps first)."""
+        self._writable()
+        self.flush()
+        updated = self.connection.execute(
+            "UPDATE trials SET success = ?, metrics = ?, ended_lab_s = ?, ended_at = ? WHERE trial_id = ? "
+            "RETURNING trial_id",
+            [bool(success), _dumps(dict(metrics)), ended_lab_s, _now(), trial_id],
+        ).fetchall()
+        if not updated:
+            raise BankError(f"trial {trial_id!r} was never recorded; call record_trial at trial start")
+
+    def record_step(
+        self,
+        trial_id: str,
+        step: int,
+        action: Mapping[str, Any],
+        verdict: Mapping[str, Any],
+        result: Mapping[str, Any],
+        t_lab: float | None = None,
+    ) -> None:
+        """Buffer one steps row; rows are written in batches (see `flush`).
+
+        The gate verdict is read leniently: a step counts as blocked when the verdict says
+        ``blocked: true``, ``ok/allowed/passed: false`` or ``verdict/status: "block(ed)"``;
+        layer and code come from the verdict or its ``exception`` / ``block`` member.
+        """
+        self._writable()
+        self._steps.append(
+            {
+                "trial_id": trial_id,
+                "step": int(step),
+                "action_type": _action_type(action),
+                "action": _dumps(dict(action)),
+                "verdict": _dumps(dict(verdict)),
+                "result": _dumps(dict(result)),
+                "blocked": _blocked(verdict),
+                "gate_layer": _verdict_field(verdict, "layer"),
+                "gate_code": _verdict_field(verdict, "code"),
+                "t_lab": t_lab,
+                "recorded_at": _now(),
+            }
+        )
+        if len(self._steps) >= STEP_FLUSH_ROWS:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write buffered steps rows as one Arrow batch."""
+        if not self._steps or self.read_only:
+            return
+        batch = pa.Table.from_pylist(self._steps)
+        self._steps = []
+        self.connection.register("_steps_batch", batch)
+        try:
+            self.connection.execute(
+                "INSERT INTO steps BY NAME SELECT * REPLACE (action::JSON AS action, verdict::JSON AS verdict, "
+                "result::JSON AS result) FROM _steps_batch"
+            )
+        finally:
+            self.connection.unregister("_steps_batch")
+
+    # ----------------------------------------------------------------- reading records
+
+    def get(self, exp_id: str) -> Experience:
+        """The live experience `exp_id`; raises UnknownExperience (with advice) if absent."""
+        found = self._fetch([exp_id])
+        if exp_id not in found:
+            raise UnknownExperience(
+                f"no live experience {exp_id!r}; it may have been forgotten: see its history "
+                f"(labconsole memory history {exp_id}) and roll back its DELETE event"
+            )
+        return found[exp_id]
+
+    def _fetch(self, ids: Sequence[str]) -> dict[str, Experience]:
+        if not ids:
+            return {}
+        rows = self.connection.execute(
+            f"SELECT {', '.join(_EXP_COLUMNS)} FROM experiences WHERE id IN (SELECT unnest(?))", [list(ids)]
+        ).fetchall()
+        return {r[0]: _row_to_experience(r) for r in rows}
+
+    def _by_task_kind(self, task: str, kind: str) -> list[Experience]:
+        rows = self.connection.execute(
+            f"SELECT {', '.join(_EXP_COLUMNS)} FROM experiences WHERE task = ? AND kind = ? ORDER BY id",
+            [task, kind],
+        ).fetchall()
+        return [_row_to_experience(r) for r in rows]
+
+    def history(self, exp_id: str) -> list[dict[str, Any]]:
+        """Every event of `exp_id`, oldest first (before/after decoded from JSON)."""
+        cur = self.connection.execute(
+            "SELECT event_id, experience_id, op, delta, score_after, reason, trial_id, step, tick, "
+            "before, after, undoes, created_at FROM experience_events WHERE experience_id = ? ORDER BY event_id",
+            [exp_id],
+        )
+        cols = [d[0] for d in cur.description]
+        out = []
+        for row in cur.fetchall():
+            rec = dict(zip(cols, row))
+            rec["before"] = _loads(rec["before"])
+            rec["after"] = _loads(rec["after"])
+            out.append(rec)
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        """Counts of what the bank holds (records by kind and task, events by op, ...)."""
+        self.flush()
+        con = self.connection
+        by_kind = dict(con.execute("SELECT kind, count(*) FROM experiences GROUP BY kind ORDER BY kind").fetchall())
+        by_task = dict(con.execute("SELECT task, count(*) FROM experiences GROUP BY task ORDER BY task").fetchall())
+        by_op = dict(con.execute("SELECT op, count(*) FROM experience_events GROUP BY op ORDER BY op").fetchall())
+        score = first_row(con.execute("SELECT avg(score), min(score), max(score) FROM experiences"))
+        count = lambda table: first_row(con.execute(f"SELECT count(*) FROM {table}"))[0]  # noqa: E731
+        return {
+            "path": self.path,
+            "schema_version": schema_version(con),
+            "trial_clock": self.tick,
+            "experiences": sum(by_kind.values()),
+            "by_kind": {k: by_kind.get(k, 0) for k in KINDS},
+            "by_task": by_task,
+            "events": count("experience_events"),
+            "events_by_op": by_op,
+            "trials": count("trials"),
+            "steps": count("steps"),
+            "retrievals": count("retrievals"),
+            "score_mean": score[0],
+            "score_min": score[1],
+            "score_max": score[2],
+            "max_records": self.max_records,
+        }
+
+    def sql(self, query: str, params: Sequence[Any] | None = None) -> tuple[list[str], list[tuple]]:
+        """Run a query on the bank's own connection: (column names, rows).
+
+        This is how a live process lets people analyse its bank without a second writer.
+        """
+        self.flush()
+        try:
+            cur = self.connection.execute(query, params or [])
+        except duckdb.Error as exc:
+            raise BankError(f"query failed: {exc}") from exc
+        if cur.description is None:
+            return [], []
+        return [d[0] for d in cur.description], cur.fetchall()
+
+    def snapshot(self, path: str | os.PathLike[str]) -> Path:
+        """Write a consistent copy of the bank to a new DuckDB file others may open freely.
+
+        Uses DuckDB's ``COPY FROM DATABASE`` inside this (the writer's) process, so it sees a
+        committed state. `path` must not exist yet.
+        """
+        target = Path(path)
+        if target.exists():
+            raise BankError(f"snapshot target {target} exists; choose a new file name")
+        self.flush()
+        con = self.connection
+        current = first_row(con.execute("SELECT current_database()"))[0]
+        con.execute(f"ATTACH '{_sql_str(str(target))}' AS lab_snapshot")
+        try:
+            con.execute(f'COPY FROM DATABASE "{current}" TO lab_snapshot')
+        finally:
+            con.execute("DETACH lab_snapshot")
+        return target
+
+    # ----------------------------------------------------------------- writing records
+
+    def _write(self, records: Sequence[Experience]) -> None:
+        """Upsert experiences (one Arrow batch)."""
+        if not records:
+            return
+        texts = [query_text(r.goal_text, r.text) for r in records]
+        emb = embed_many(texts)
+        now = _now()
+        cols: dict[str, Any] = {c: [getattr(r, c) for r in records] for c in _EXP_COLUMNS}
+        cols["condition"] = [_dumps(r.condition) for r in records]
+        cols["payload"] = [_dumps(r.payload) for r in records]
+        cols["created_at"] = [now] * len(records)
+        cols["updated_at"] = [now] * len(records)
+        batch = pa.table(cols)
+        batch = batch.append_column(
+            "embedding", pa.FixedSizeListArray.from_arrays(pa.array(emb.ravel(), pa.float32()), EMBEDDING_DIM)
+        )
+        con = self.connection
+        con.register("_exp_batch", batch)
+        try:
+            # Keep created_at of records that already exist (an UPDATE is not a new record).
+            con.execute(
+                "INSERT INTO experiences BY NAME SELECT * REPLACE ("
+                "condition::JSON AS condition, payload::JSON AS payload, "
+                "coalesce((SELECT e.created_at FROM experiences e WHERE e.id = b.id), b.created_at) AS created_at"
+                ") FROM _exp_batch b "
+                "ON CONFLICT (id) DO UPDATE SET kind = excluded.kind, task = excluded.task, "
+                "condition = excluded.condition, payload = excluded.payload, text = excluded.text, "
+                "goal_text = excluded.goal_text, trial_id = excluded.trial_id, step_first = excluded.step_first, "
+                "step_last = excluded.step_last, score = excluded.score, reinforcements = excluded.reinforcements, "
+                "merges = excluded.merges, uses = excluded.uses, successes = excluded.successes, "
+                "failures = excluded.failures, created_tick = excluded.created_tick, "
+                "last_useful_tick = excluded.last_useful_tick, updated_at = excluded.updated_at, "
+                "embedding = excluded.embedding"
+            )
+        finally:
+            con.unregister("_exp_batch")
+        self._pending_index.append(("upsert", records, emb))
+
+    def _delete(self, ids: Sequence[str]) -> None:
+        if ids:
+            self.connection.execute("DELETE FROM experiences WHERE id IN (SELECT unnest(?))", [list(ids)])
+            self._pending_index.append(("delete", list(ids), None))
+
+    def _log(self, events: list[dict[str, Any]]) -> list[MemoryChange]:
+        """Append event rows (one Arrow batch) and return them as MemoryChanges."""
+        if not events:
+            return []
+        now = _now()
+        tick = self._tick_in_tx
+        rows = []
+        for ev in events:
+            rows.append(
+                {
+                    "event_id": self._next_event,
+                    "experience_id": ev["experience_id"],
+                    "op": ev["op"],
+                    "delta": float(ev["delta"]),
+                    "score_after": ev.get("score_after"),
+                    "reason": ev["reason"],
+                    "trial_id": ev.get("trial_id"),
+                    "step": ev.get("step"),
+                    "tick": tick,
+                    "before": None if ev.get("before") is None else _dumps(ev["before"]),
+                    "after": None if ev.get("after") is None else _dumps(ev["after"]),
+                    "undoes": ev.get("undoes"),
+                    "created_at": now,
+                }
+            )
+            self._next_event += 1
+        schema = pa.schema(
+            [
+                ("event_id", pa.int64()), ("experience_id", pa.string()), ("op", pa.string()),
+                ("delta", pa.float64()), ("score_after", pa.float64()), ("reason", pa.string()),
+                ("trial_id", pa.string()), ("step", pa.int32()), ("tick", pa.int32()),
+                ("before", pa.string()), ("after", pa.string()), ("undoes", pa.int64()),
+                ("created_at", pa.timestamp("us")),
+            ]
+        )
+        batch = pa.Table.from_pylist(rows, schema=schema)
+        con = self.connection
+        con.register("_event_batch", batch)
+        try:
+            con.execute(
+                "INSERT INTO experience_events BY NAME SELECT * REPLACE (before::JSON AS before, after::JSON AS after) "
+                "FROM _event_batch"
+            )
+        finally:
+            con.unregister("_event_batch")
+        return [
+            MemoryChange(r["op"], r["experience_id"], r["delta"], r["reason"], r["event_id"], r["score_after"])
+            for r in rows
+        ]
+
+    @contextmanager
+    def _changing(self, advance_clock: bool = False) -> Iterator[None]:
+        """A write transaction whose index updates apply only after it committed."""
+        self._writable()
+        self.flush()
+        self._pending_index: list[tuple[str, Any, Any]] = []
+        with self._transaction():
+            tick = self.tick + (1 if advance_clock else 0)
+            if advance_clock:
+                self.connection.execute("UPDATE bank_meta SET value = ? WHERE key = 'trial_clock'", [str(tick)])
+            self._tick_in_tx = tick
+            yield
+        for what, items, emb in self._pending_index:
+            if what == "delete":
+                for exp_id in items:
+                    self._index.remove(exp_id)
+            elif what == "score":
+                self._index.set_score(items, emb)
+            else:
+                self._index.upsert_many(
+                    [r.id for r in items], [r.task for r in items], [r.kind for r in items],
+                    [r.score for r in items], [r.condition for r in items], emb,
+                )
+        self._pending_index = []
+
+    def add_many(self, records: Sequence[Experience], reason: str = "import") -> int:
+        """Insert records as they are (no maintenance), e.g. imports and benchmarks; one batch.
+
+        Each gets an ADD event. Returns how many were written.
+        """
+        with self._changing():
+            tick = self._tick_in_tx
+            for r in records:
+                r.created_tick = r.created_tick or tick
+                r.last_useful_tick = r.last_useful_tick or tick
+            self._write(records)
+            self._log(
+                [
+                    {"experience_id": r.id, "op": "ADD", "delta": r.score, "score_after": r.score,
+                     "reason": reason, "trial_id": r.trial_id, "after": r.to_dict()}
+                    for r in records
+                ]
+            )
+        return len(records)
+
+    # ----------------------------------------------------------------- maintenance
+
+    def maintain(
+        self, new: Sequence[Experience], used_ids: Sequence[str], success: bool, trial_id: str
+    ) -> list[MemoryChange]:
+        """Fold one finished trial into the bank, in one transaction; returns every change.
+
+        Order: advance the trial clock; reinforce (success) or weaken (failure) the records the
+        trial retrieved and used; merge each new experience (ADD/UPDATE/UPVOTE/DOWNVOTE, see
+        `maintenance`); decay every record not useful in this trial (`forgetting`); delete
+        records whose score fell below zero; delete the lowest-scored beyond `max_records`.
+        """
+        events: list[dict[str, Any]] = []
+        with self._changing(advance_clock=True):
+            tick = self._tick_in_tx
+            touched: dict[str, Experience] = {}
+            before: dict[str, dict[str, Any]] = {}
+
+            def remember(exp: Experience) -> Experience:
+                if exp.id not in before:
+                    before[exp.id] = exp.to_dict()
+                touched[exp.id] = exp
+                return exp
+
+            def vote(exp: Experience, op: str, delta: float, reason: str, useful: bool) -> None:
+                snap = exp.to_dict()
+                exp.score += delta
+                if useful:
+                    exp.reinforcements += 1
+                    exp.last_useful_tick = tick
+                events.append({"experience_id": exp.id, "op": op, "delta": delta, "score_after": exp.score,
+                               "reason": reason, "trial_id": trial_id, "before": snap, "after": exp.to_dict()})
+
+            used = self._fetch(list(dict.fromkeys(used_ids)))
+            for exp_id in dict.fromkeys(used_ids):
+                exp = used.get(exp_id)
+                if exp is None:
+                    continue  # forgotten since it was retrieved; nothing to reinforce
+                remember(exp)
+                exp.uses += 1
+                if success:
+                    exp.successes += 1
+                    vote(exp, "UPVOTE", maintenance.UPVOTE_DELTA, f"used in successful trial {trial_id}", True)
+                else:
+                    exp.failures += 1
+                    vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA, f"used in failed trial {trial_id}", False)
+
+            pools: dict[tuple[str, str], list[Experience]] = {}
+            for item in new:
+                item.trial_id = item.trial_id or trial_id
+                key = (item.task, item.kind)
+                if key not in pools:
+                    pools[key] = [touched.get(e.id, e) for e in self._by_task_kind(*key)]
+                pool = pools[key]
+                decision = maintenance.plan(item, pool)
+                by_id = {e.id: e for e in pool}
+                for old_id in decision.downvote:
+                    vote(remember(by_id[old_id]), "DOWNVOTE", maintenance.DOWNVOTE_DELTA,
+                         f"contradicted by trial {trial_id}", False)
+                if decision.add is not None:
+                    rec = decision.add
+                    rec.score = maintenance.INITIAL_SCORE
+                    rec.created_tick = rec.last_useful_tick = tick
+                    rec.trial_id = rec.trial_id or trial_id
+                    touched[rec.id] = rec
+                    pool.append(rec)
+                    events.append({"experience_id": rec.id, "op": "ADD", "delta": rec.score, "score_after": rec.score,
+                                   "reason": decision.reason, "trial_id": trial_id, "after": rec.to_dict()})
+                elif decision.upvote is not None:
+                    vote(remember(by_id[decision.upvote]), "UPVOTE", maintenance.UPVOTE_DELTA, decision.reason, True)
+                elif decision.update is not None:
+                    old_id, merged = decision.update
+                    remember(by_id[old_id])
+                    snap = by_id[old_id].to_dict()
+                    merged.score += maintenance.UPDATE_DELTA
+                    merged.reinforcements += 1
+                    merged.last_useful_tick = tick
+                    touched[old_id] = merged
+                    pool[pool.index(by_id[old_id])] = merged
+                    events.append({"experience_id": old_id, "op": "UPDATE", "delta": maintenance.UPDATE_DELTA,
+                                   "score_after": merged.score, "reason": decision.reason, "trial_id": trial_id,
+                                   "before": snap, "after": merged.to_dict()})
+            self._write(list(touched.values()))
+            changes = self._log(events)
+            changes += self._forget(tick, trial_id)
+            changes += self._delete_negative(trial_id)
+            changes += self._enforce_bound(trial_id)
+            self.connection.execute("UPDATE trials SET tick = ? WHERE trial_id = ?", [tick, trial_id])
+        return changes
+
+    def _forget(self, tick: int, trial_id: str) -> list[MemoryChange]:
+        """DECAY every record whose last useful use is before this trial."""
+        rows = self.connection.execute(
+            "SELECT id, score, reinforcements, last_useful_tick FROM experiences "
+            "WHERE last_useful_tick < ? ORDER BY id",
+            [tick],
+        ).fetchall()
+        if not rows:
+            return []
+        events, ids, scores = [], [], []
+        for exp_id, score, reinf, last in rows:
+            delta = -forgetting.decay(tick - last, reinf)
+            ids.append(exp_id)
+            scores.append(score + delta)
+            events.append({"experience_id": exp_id, "op": "DECAY", "delta": delta, "score_after": score + delta,
+                           "reason": f"not useful for {tick - last} trial(s), retention "
+                                     f"{forgetting.retention(tick - last, reinf):.3f}",
+                           "trial_id": trial_id})
+        batch = pa.table({"id": ids, "score": scores})
+        con = self.connection
+        con.register("_decay_batch", batch)
+        try:
+            con.execute("UPDATE experiences SET score = d.score FROM _decay_batch d WHERE experiences.id = d.id")
+        finally:
+            con.unregister("_decay_batch")
+        for exp_id, score in zip(ids, scores):
+            self._pending_index.append(("score", exp_id, score))
+        return self._log(events)
+
+    def _delete_where(self, where: str, params: list[Any], reason: str, trial_id: str | None) -> list[MemoryChange]:
+        rows = self.connection.execute(f"SELECT id FROM experiences WHERE {where}", params).fetchall()
+        ids = [r[0] for r in rows]
+        if not ids:
+            return []
+        records = self._fetch(ids)
+        self._delete(ids)
+        return self._log(
+            [{"experience_id": i, "op": "DELETE", "delta": -records[i].score, "score_after": None,
+              "reason": reason if "{score" not in reason else reason.format(score=records[i].score),
+              "trial_id": trial_id, "before": records[i].to_dict()} for i in ids]
+        )
+
+    def _delete_negative(self, trial_id: str | None) -> list[MemoryChange]:
+        return self._delete_where("score < 0 ORDER BY id", [], "score {score:.3f} fell below zero", trial_id)
+
+    def _enforce_bound(self, trial_id: str | None) -> list[MemoryChange]:
+        if self.max_records is None:
+            return []
+        return self._delete_where(
+            "id IN (SELECT id FROM experiences ORDER BY score DESC, last_useful_tick DESC, id OFFSET ?)",
+            [self.max_records], f"bank holds more than {self.max_records} records; lowest score dropped", trial_id,
+        )
+
+    def feedback(
+        self,
+        experience_ids: Sequence[str],
+        vote: int = -1,
+        reason: str = "human veto",
+        trial_id: str | None = None,
+        step: int | None = None,
+    ) -> list[MemoryChange]:
+        """Human feedback on records (a veto or edit of an action they informed): -1 weakens.
+
+        The score moves by ``vote * FEEDBACK_STEP``; a record pushed below zero is deleted.
+        """
+        delta = float(vote) * maintenance.FEEDBACK_STEP
+        with self._changing():
+            records = self._fetch(list(dict.fromkeys(experience_ids)))
+            missing = [i for i in experience_ids if i not in records]
+            if missing:
+                raise UnknownExperience(f"no live experience(s) {missing}; feedback was not recorded")
+            events = []
+            for exp in records.values():
+                snap = exp.to_dict()
+                exp.score += delta
+                events.append({"experience_id": exp.id, "op": "UPVOTE" if delta > 0 else "DOWNVOTE",
+                               "delta": delta, "score_after": exp.score, "reason": reason,
+                               "trial_id": trial_id, "step": step, "before": snap, "after": exp.to_dict()})
+            self._write(list(records.values()))
+            changes = self._log(events)
+            changes += self._delete_negative(trial_id)
+        return changes
+
+    def rollback(self, event_id: int) -> MemoryChange:
+        """Restore the record's state from just before event `event_id`; logs a ROLLBACK event.
+
+        Rolling back an ADD removes the record; rolling back a DELETE revives it; a DECAY gives
+        back the score it took. Later changes to the record are overwritten by the restored
+        state (they stay in the history, and can themselves be rolled back).
+        """
+        row = first_row(self.connection.execute(
+            "SELECT experience_id, op, delta, score_after, before FROM experience_events WHERE event_id = ?",
+            [event_id],
+        ))
+        if row is None:
+            raise UnknownExperience(f"no event {event_id}; list a record's events with `labconsole memory history ID`")
+        exp_id, op, delta, score_after, before = row
+        with self._changing():
+            current = self._fetch([exp_id]).get(exp_id)
+            if op == "DECAY":
+                if current is None:
+                    raise BankError(
+                        f"experience {exp_id} was deleted after event {event_id}; roll back its DELETE event first"
+                    )
+                target: Experience | None = Experience.from_dict(current.to_dict())
+                target.score = score_after - delta
+            else:
+                target = None if before is None else Experience.from_dict(_loads(before))
+            if target is None:
+                self._delete([exp_id])
+            else:
+                self._write([target])
+            new_score = target.score if target else 0.0
+            (change,) = self._log(
+                [{"experience_id": exp_id, "op": "ROLLBACK", "delta": new_score - (current.score if current else 0.0),
+                  "score_after": target.score if target else None, "reason": f"rollback of event {event_id} ({op})",
+                  "before": current.to_dict() if current else None, "after": target.to_dict() if target else None,
+                  "undoes": event_id}]
+            )
+        return change
+
+    # ----------------------------------------------------------------- retrieval
+
+    def retrieve(
+        self,
+        task: str,
+        goal_text: str,
+        features: Mapping[str, float | str],
+        k: int = 5,
+        kinds: Iterable[str] | None = None,
+        trial_id: str | None = None,
+        step: int | None = None,
+        log: bool = True,
+    ) -> list[Retrieved]:
+        """Top-`k` experiences per kind for `task`, by goal text, state features and score.
+
+        `features` describe the lab now (e.g. {"initial_ph": 6.8, "reagent": "HCl"}). Results
+        are grouped by kind (skill, strategy, safety), best first within a kind. Unless
+        read-only or `log=False`, a retrievals row records the query and what it returned.
+        """
+        t0 = time.perf_counter()
+        kinds = _check_kinds(kinds)
+        hits = self._index.search(task, embed(goal_text), features, k, kinds, WEIGHTS)
+        found = self._fetch([h.id for h in hits])
+        out = [
+            Retrieved(found[h.id], h.total, {"goal": h.goal, "state": h.state, "score": h.score})
+            for h in hits
+            if h.id in found
+        ]
+        if log and not self.read_only:
+            self._log_retrieval(task, goal_text, features, kinds, k, out, trial_id, step, time.perf_counter() - t0)
+        return out
+
+    def retrieve_sql(
+        self, task: str, goal_text: str, features: Mapping[str, float | str], k: int = 5,
+        kinds: Iterable[str] | None = None,
+    ) -> list[Retrieved]:
+        """Same ranking as `retrieve`, computed by one DuckDB query (slower; not logged)."""
+        kinds = _check_kinds(kinds)
+        sql, params = ranking_sql(embed(goal_text).tolist(), task, features, list(kinds), k)
+        rows = self.connection.execute(sql, params).fetchall()
+        order = {kind: i for i, kind in enumerate(kinds)}
+        rows.sort(key=lambda r: (order[r[1]], -r[2], r[0]))
+        found = self._fetch([r[0] for r in rows])
+        return [Retrieved(found[r[0]], r[2], {"goal": r[3], "state": r[4], "score": r[5]}) for r in rows]
+
+    def _log_retrieval(self, task, goal_text, features, kinds, k, out, trial_id, step, elapsed_s) -> None:
+        rid = self._next_retrieval
+        self._next_retrieval += 1
+        self.connection.execute(
+            "INSERT INTO retrievals VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            [rid, trial_id, step, task, goal_text, _dumps(dict(features)), list(kinds), k,
+             [r.experience.id for r in out], [r.score for r in out], elapsed_s * 1000.0, _now()],
+        )
+
+
+def _check_kinds(kinds: Iterable[str] | None) -> list[str]:
+    kinds = list(KINDS if kinds is None else kinds)
+    bad = [k for k in kinds if k not in KINDS]
+    if bad:
+        raise ValueError(f"unknown kind(s) {bad}; valid kinds are {list(KINDS)}")
+    return kinds
+
+
+def _row_to_experience(row: tuple) -> Experience:
+    data = dict(zip(_EXP_COLUMNS, row))
+    data["condition"] = _loads(data["condition"])
+    data["payload"] = _loads(data["payload"])
+    return Experience(**data)
+
+
+def _sql_str(value: str) -> str:
+    return value.replace("'", "''")
+
+
+def _action_type(action: Mapping[str, Any]) -> str | None:
+    for key in ("type", "kind", "name", "skill", "action"):
+        value = action.get(key)
+        if isinstance(value, str):
+            return value
+    return None
+
+
+def _blocked(verdict: Mapping[str, Any]) -> bool:
+    if verdict.get("blocked") is True:
+        return True
+    for key in ("ok", "allowed", "passed"):
+        if verdict.get(key) is False:
+            return True
+    for key in ("verdict", "status", "decision"):
+        value = verdict.get(key)
+        if isinstance(value, str) and value.lower() in ("block", "blocked", "deny", "denied"):
+            return True
+    return False
+
+
+def _verdict_field(verdict: Mapping[str, Any], name: str) -> str | None:
+    if verdict.get(name) is not None:
+        return str(verdict[name])
+    for nest in ("exception", "block", "error"):
+        inner = verdict.get(nest)
+        if isinstance(inner, Mapping) and inner.get(name) is not None:
+            return str(inner[name])
+    return None
