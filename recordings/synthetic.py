@@ -75,6 +75,7 @@ def synthetic_trial(steps: int = 12, seed: int = 0, trial_id: str = "synthetic-p
 
     yield ev("trial.start", {"goal": "pH 5.0 +- 0.2", "task": "ph", "method": "labevolver",
                              "policy": "scripted", "seed": seed, "lab_profile_id": "lab-synthetic"})
+    yield ev("log", {"level": "info", "message": f"trial {trial_id} started", "name": "trial"})
     yield ev("retrieval", {"query": {"goal": "pH 5.0", "ph0": ph}, "ids": ["exp-1", "exp-7"],
                            "scores": [0.82, 0.41], "texts": ["add ~8 g acid first", "re-measure"]})
     for step in range(1, steps + 1):
