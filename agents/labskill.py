@@ -1,0 +1,160 @@
+"""LabSkill: the action interface in three levels (atomic, tool, semantic).
+
+Every action on the wire is ``{"action": "<type>", "args": {...}}``. Each skill has a JSON
+schema for its arguments and a one-line description; the gate's interface layer validates
+against the schema, the LLM policy turns the schemas into tool definitions, and
+``labconsole skills --json`` prints them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Literal
+
+Level = Literal["atomic", "tool", "semantic"]
+
+_POSE = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3, "description": "x, y, z in the robot base frame, m"}
+_OBJECT = {"type": "string", "minLength": 1, "maxLength": 64}
+
+
+@dataclass(frozen=True)
+class SkillSpec:
+    name: str
+    level: Level
+    description: str
+    args_schema: dict[str, Any]
+    lab_time_hint_s: float  # typical lab time, for planning and the console
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "level": self.level,
+            "description": self.description,
+            "schema": self.args_schema,
+            "lab_time_hint_s": self.lab_time_hint_s,
+        }
+
+
+def _args(properties: dict[str, Any], required: list[str] | None = None) -> dict[str, Any]:
+    return {
+        "type": "object",
+        "properties": properties,
+        "required": required if required is not None else list(properties),
+        "additionalProperties": False,
+    }
+
+
+ATOMIC: tuple[SkillSpec, ...] = (
+    SkillSpec("move_to", "atomic", "Move the tool centre point above a named object.", _args({"target": _OBJECT, "at": _POSE}, ["target"]), 2.0),
+    SkillSpec("grasp", "atomic", "Close the gripper on an object at its observed grasp point.", _args({"object": _OBJECT, "at": _POSE}, ["object"]), 3.0),
+    SkillSpec("place", "atomic", "Put the held object down at a location ('home' returns it to its rack or holder).", _args({"location": _OBJECT, "at": _POSE}, ["location"]), 3.0),
+    SkillSpec("dispense", "atomic", "Dispense a reagent from its station's bottle-top dispenser into the held tube.", _args({"reagent": _OBJECT, "mass_g": {"type": "number", "exclusiveMinimum": 0, "maximum": 15}}), 4.0),
+    SkillSpec(
+        "pour",
+        "atomic",
+        "Pour from the held vessel into a target, closing the loop on the balance (PD on wrist tilt velocity).",
+        _args(
+            {
+                "target": _OBJECT,
+                "mass_g": {"type": "number", "exclusiveMinimum": 0, "maximum": 500},
+                "kp": {"type": "number", "minimum": 0, "maximum": 50},
+                "kd": {"type": "number", "minimum": 0, "maximum": 50},
+                "pre_stop_g": {"type": "number", "minimum": 0, "maximum": 50},
+            },
+            ["target", "mass_g"],
+        ),
+        10.0,
+    ),
+    SkillSpec("stir", "atomic", "Stir a vessel's contents with the held stirring rod.", _args({"target": _OBJECT, "duration_s": {"type": "number", "minimum": 1, "maximum": 600}}), 30.0),
+    SkillSpec(
+        "measure",
+        "atomic",
+        "Immerse the held water-quality probe in a vessel and read it once the electrode settles.",
+        _args({"target": _OBJECT, "quantities": {"type": "array", "items": {"enum": ["ph", "ec"]}, "minItems": 1, "uniqueItems": True}}),
+        25.0,
+    ),
+    SkillSpec("rinse", "atomic", "Rinse the held probe in the rinse cup (removes carry-over).", _args({}), 8.0),
+    SkillSpec("tare", "atomic", "Tare the balance.", _args({}), 2.0),
+    SkillSpec("observe", "atomic", "Take a fresh camera frame and instrument readings.", _args({}), 0.5),
+    SkillSpec("wait", "atomic", "Let lab time pass (settling, reaction).", _args({"duration_s": {"type": "number", "minimum": 0.1, "maximum": 600}}), 5.0),
+    SkillSpec("finish", "atomic", "End the trial with a report of what was achieved.", _args({"report": {"type": "string", "maxLength": 2000}}), 0.0),
+)
+
+TOOLS: tuple[SkillSpec, ...] = (
+    SkillSpec(
+        "dose_calculator",
+        "tool",
+        "Estimate the mass of a reagent that moves the sample to a target pH, from the agent's own chemistry model and its measurements.",
+        _args({"reagent": _OBJECT, "target_ph": {"type": "number", "minimum": 0, "maximum": 14}}),
+        0.0,
+    ),
+    SkillSpec("records", "tool", "Look up this trial's additions and readings so far.", _args({}), 0.0),
+    SkillSpec("note", "tool", "Write a note to the trial's record (kept with the experience).", _args({"text": {"type": "string", "maxLength": 1000}}), 0.0),
+)
+
+SEMANTIC: tuple[SkillSpec, ...] = (
+    SkillSpec(
+        "add_reagent",
+        "semantic",
+        "Fetch a reagent's tube, dispense the mass, pour it into the target and put the tube back.",
+        _args({"reagent": _OBJECT, "mass_g": {"type": "number", "exclusiveMinimum": 0, "maximum": 15}, "target": _OBJECT}),
+        22.0,
+    ),
+    SkillSpec(
+        "measure_solution",
+        "semantic",
+        "Stir the target, then measure it with the probe and rinse the probe.",
+        _args({"target": _OBJECT, "quantities": {"type": "array", "items": {"enum": ["ph", "ec"]}, "minItems": 1, "uniqueItems": True}}),
+        75.0,
+    ),
+)
+
+ALL_SKILLS: dict[str, SkillSpec] = {s.name: s for s in (*ATOMIC, *TOOLS, *SEMANTIC)}
+ATOMIC_NAMES = frozenset(s.name for s in ATOMIC)
+
+
+def action(name: str, **args: Any) -> dict[str, Any]:
+    """Build a wire action."""
+    return {"action": name, "args": args}
+
+
+def tube_for(reagent: str, inventory: dict[str, dict[str, Any]]) -> str | None:
+    """The tube that belongs to the station holding ``reagent`` (from the inventory sheet)."""
+    for item in inventory.values():
+        if item.get("kind") == "station" and item.get("reagent") == reagent:
+            return item.get("tube")
+    return None
+
+
+def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """Expand a semantic skill into the atomic actions it composes (atomic: itself).
+
+    Each atomic action of the expansion is gated and dispatched on its own, so a semantic
+    skill can never smuggle an unsafe step past the gate.
+    """
+    name, args = act.get("action"), act.get("args", {})
+    if name == "add_reagent":
+        tube = tube_for(args["reagent"], inventory)
+        if tube is None:
+            # Let the gate's interface layer name the problem: an unknown reagent.
+            return [action("dispense", reagent=args["reagent"], mass_g=args["mass_g"])]
+        return [
+            action("grasp", object=tube),
+            action("dispense", reagent=args["reagent"], mass_g=args["mass_g"]),
+            action("pour", target=args["target"], mass_g=args["mass_g"], kp=2.0, kd=0.2, pre_stop_g=0.0),
+            action("place", location="home"),
+        ]
+    if name == "measure_solution":
+        return [
+            action("grasp", object="rod"),
+            action("stir", target=args["target"], duration_s=20.0),
+            action("place", location="home"),
+            action("grasp", object="probe"),
+            action("measure", target=args["target"], quantities=list(args["quantities"])),
+            action("rinse"),
+            action("place", location="home"),
+        ]
+    return [act]
+
+
+ToolFn = Callable[[dict[str, Any]], dict[str, Any]]
