@@ -3,6 +3,12 @@
 Imports nothing else of ours; ``agents`` reaches it only through ``LabInterface``.
 """
 
-from sim.lab import Lab, LabCfg
+import os
+
+# Headless rendering: MuJoCo picks its OpenGL platform when it is first imported, so this must
+# come before anything imports mujoco. EGL works without a display (Mesa or NVIDIA).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from sim.lab import Lab, LabCfg  # noqa: E402
 
 __all__ = ["Lab", "LabCfg"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,8 +22,6 @@ from sim.chemistry import Solution
 from sim.instruments import Balance, BalanceSpec, Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
 from sim.profile import LabProfile
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 @dataclass(kw_only=True)
