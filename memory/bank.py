@@ -96,6 +96,7 @@ class ExperienceBank:
         else:
             ensure_schema(self._con)
         self._steps: list[dict[str, Any]] = []
+        self._retrievals: list[dict[str, Any]] = []
         self._index = RetrievalIndex()
         self._load_counters()
         self._load_index()
@@ -135,20 +136,15 @@ class ExperienceBank:
 
     def _load_index(self) -> None:
         table = self.connection.sql(
-            "SELECT id, task, kind, score, condition, embedding FROM experiences"
+            f"SELECT {', '.join(_EXP_COLUMNS)}, embedding FROM experiences"
         ).to_arrow_table()
         self._index = RetrievalIndex()
         if table.num_rows == 0:
             return
         emb = table.column("embedding").combine_chunks().flatten().to_numpy().reshape(-1, EMBEDDING_DIM)
-        self._index.upsert_many(
-            table.column("id").to_pylist(),
-            table.column("task").to_pylist(),
-            table.column("kind").to_pylist(),
-            table.column("score").to_pylist(),
-            [json.loads(c) for c in table.column("condition").to_pylist()],
-            emb.astype(np.float32),
-        )
+        columns = [table.column(c).to_pylist() for c in _EXP_COLUMNS]
+        records = [_row_to_experience(row) for row in zip(*columns)]
+        self._index.upsert_many(records, emb.astype(np.float32))
 
     @contextmanager
     def _transaction(self) -> Iterator[None]:
@@ -244,19 +240,27 @@ class ExperienceBank:
             self.flush()
 
     def flush(self) -> None:
-        """Write buffered steps rows as one Arrow batch."""
-        if not self._steps or self.read_only:
+        """Write buffered steps and retrievals rows, one Arrow batch per table.
+
+        Called at trial end, before maintain/feedback/rollback, before `sql`/`stats`, at close
+        and whenever `STEP_FLUSH_ROWS` rows wait. A kill -9 loses only rows not yet flushed.
+        """
+        if self.read_only or self._con is None:
             return
-        batch = pa.Table.from_pylist(self._steps)
-        self._steps = []
-        self.connection.register("_steps_batch", batch)
+        if self._steps:
+            batch, self._steps = pa.Table.from_pylist(self._steps), []
+            self._insert_batch("steps", batch, ("action", "verdict", "result"))
+        if self._retrievals:
+            batch, self._retrievals = pa.Table.from_pylist(self._retrievals), []
+            self._insert_batch("retrievals", batch, ("features",))
+
+    def _insert_batch(self, table: str, batch: pa.Table, json_columns: Sequence[str]) -> None:
+        replace = ", ".join(f"{c}::JSON AS {c}" for c in json_columns)
+        self.connection.register("_batch", batch)
         try:
-            self.connection.execute(
-                "INSERT INTO steps BY NAME SELECT * REPLACE (action::JSON AS action, verdict::JSON AS verdict, "
-                "result::JSON AS result) FROM _steps_batch"
-            )
+            self.connection.execute(f"INSERT INTO {table} BY NAME SELECT * REPLACE ({replace}) FROM _batch")
         finally:
-            self.connection.unregister("_steps_batch")
+            self.connection.unregister("_batch")
 
     # ----------------------------------------------------------------- reading records
 
@@ -363,8 +367,8 @@ class ExperienceBank:
 
     # ----------------------------------------------------------------- writing records
 
-    def _write(self, records: Sequence[Experience]) -> None:
-        """Upsert experiences (one Arrow batch)."""
+    def _write(self, records: Sequence[Experience], upsert: bool = True) -> None:
+        """Upsert experiences (one Arrow batch); `upsert=False` for ids known to be new (faster)."""
         if not records:
             return
         texts = [query_text(r.goal_text, r.text) for r in records]
@@ -382,20 +386,18 @@ class ExperienceBank:
         con = self.connection
         con.register("_exp_batch", batch)
         try:
-            # Keep created_at of records that already exist (an UPDATE is not a new record).
+            # created_at is left out of the conflict update: an UPDATE is not a new record.
             con.execute(
                 "INSERT INTO experiences BY NAME SELECT * REPLACE ("
-                "condition::JSON AS condition, payload::JSON AS payload, "
-                "coalesce((SELECT e.created_at FROM experiences e WHERE e.id = b.id), b.created_at) AS created_at"
-                ") FROM _exp_batch b "
-                "ON CONFLICT (id) DO UPDATE SET kind = excluded.kind, task = excluded.task, "
+                "condition::JSON AS condition, payload::JSON AS payload) FROM _exp_batch b "
+                + ("" if not upsert else "ON CONFLICT (id) DO UPDATE SET kind = excluded.kind, task = excluded.task, "
                 "condition = excluded.condition, payload = excluded.payload, text = excluded.text, "
                 "goal_text = excluded.goal_text, trial_id = excluded.trial_id, step_first = excluded.step_first, "
                 "step_last = excluded.step_last, score = excluded.score, reinforcements = excluded.reinforcements, "
                 "merges = excluded.merges, uses = excluded.uses, successes = excluded.successes, "
                 "failures = excluded.failures, created_tick = excluded.created_tick, "
                 "last_useful_tick = excluded.last_useful_tick, updated_at = excluded.updated_at, "
-                "embedding = excluded.embedding"
+                "embedding = excluded.embedding")
             )
         finally:
             con.unregister("_exp_batch")
@@ -475,10 +477,7 @@ class ExperienceBank:
             elif what == "score":
                 self._index.set_score(items, emb)
             else:
-                self._index.upsert_many(
-                    [r.id for r in items], [r.task for r in items], [r.kind for r in items],
-                    [r.score for r in items], [r.condition for r in items], emb,
-                )
+                self._index.upsert_many(items, emb)
         self._pending_index = []
 
     def add_many(self, records: Sequence[Experience], reason: str = "import") -> int:
@@ -491,7 +490,7 @@ class ExperienceBank:
             for r in records:
                 r.created_tick = r.created_tick or tick
                 r.last_useful_tick = r.last_useful_tick or tick
-            self._write(records)
+            self._write(records, upsert=False)
             self._log(
                 [
                     {"experience_id": r.id, "op": "ADD", "delta": r.score, "score_after": r.score,
@@ -734,12 +733,11 @@ class ExperienceBank:
         t0 = time.perf_counter()
         kinds = _check_kinds(kinds)
         hits = self._index.search(task, embed(goal_text), features, k, kinds, WEIGHTS)
-        found = self._fetch([h.id for h in hits])
-        out = [
-            Retrieved(found[h.id], h.total, {"goal": h.goal, "state": h.state, "score": h.score})
-            for h in hits
-            if h.id in found
-        ]
+        out = []
+        for h in hits:
+            exp = self._index.get(h.id)
+            if exp is not None:
+                out.append(Retrieved(exp, h.total, {"goal": h.goal, "state": h.state, "score": h.score}))
         if log and not self.read_only:
             self._log_retrieval(task, goal_text, features, kinds, k, out, trial_id, step, time.perf_counter() - t0)
         return out
@@ -758,13 +756,17 @@ class ExperienceBank:
         return [Retrieved(found[r[0]], r[2], {"goal": r[3], "state": r[4], "score": r[5]}) for r in rows]
 
     def _log_retrieval(self, task, goal_text, features, kinds, k, out, trial_id, step, elapsed_s) -> None:
+        # Buffered like steps: a single-row INSERT costs ~1.7 ms, more than the query itself.
         rid = self._next_retrieval
         self._next_retrieval += 1
-        self.connection.execute(
-            "INSERT INTO retrievals VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            [rid, trial_id, step, task, goal_text, _dumps(dict(features)), list(kinds), k,
-             [r.experience.id for r in out], [r.score for r in out], elapsed_s * 1000.0, _now()],
+        self._retrievals.append(
+            {"retrieval_id": rid, "trial_id": trial_id, "step": step, "task": task, "goal_text": goal_text,
+             "features": _dumps(dict(features)), "kinds": list(kinds), "k": k,
+             "experience_ids": [r.experience.id for r in out], "scores": [float(r.score) for r in out],
+             "latency_ms": elapsed_s * 1000.0, "created_at": _now()}
         )
+        if len(self._retrievals) >= STEP_FLUSH_ROWS:
+            self.flush()
 
 
 def _check_kinds(kinds: Iterable[str] | None) -> list[str]:

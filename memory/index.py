@@ -3,9 +3,16 @@
 Why not rank in SQL? Measured on the 2-core dev box with DuckDB 2.0.1 at 100k records,
 ``array_cosine_similarity`` plus the state kernel in one query took ~48 ms p50 even with a
 task prefilter (28 ms for the cosine alone), far from the 5 ms target. A numpy matrix per
-task scores the same formula in about a millisecond. The SQL form stays available
+task scores the same formula in a few milliseconds. The SQL form stays available
 (`retrieval.ranking_sql`, `ExperienceBank.retrieve_sql`) for analysis, and a test pins that
 both rank alike.
+
+Two more things keep a query in budget at 100k records. The index keeps the records
+themselves, so a hit costs no DuckDB round trip (~4 ms for 15 rows). And the text cosine (the
+memory-bound part: 40k x 256 floats for one task) is computed only where it can still matter:
+the cheap state + score part bounds every row's total from above (cosine <= 1), so after
+scoring the best rows by that part exactly, only rows whose bound beats the current k-th total
+are scored. The result is exactly the full scan's.
 
 Consistency: the bank is the only writer of its file. It loads the index from the table when
 it opens and, after every committed write, applies exactly the rows that changed. Nothing
@@ -21,10 +28,12 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from .embedding import EMBEDDING_DIM
-from .records import KINDS
+from .records import KINDS, Experience
 from .similarity import categorical, feature_scale, is_numeric
 
 _KIND_CODE = {k: i for i, k in enumerate(KINDS)}
+#: Kinds with fewer rows than this are simply scanned in full.
+_FULL_SCAN_BELOW = 2048
 
 
 @dataclass
@@ -46,6 +55,7 @@ class _TaskBlock:
     capacity: int = 64
     size: int = 0
     ids: list[str | None] = field(default_factory=list)
+    records: list[Experience | None] = field(default_factory=list)
     row_of: dict[str, int] = field(default_factory=dict)
     free: list[int] = field(default_factory=list)
 
@@ -82,6 +92,7 @@ class _TaskBlock:
             self._grow(self.size + fresh)
             rows.extend(range(self.size, self.size + fresh))
             self.ids.extend([None] * fresh)
+            self.records.extend([None] * fresh)
             self.size += fresh
         return np.asarray(rows, dtype=np.int64)
 
@@ -108,17 +119,22 @@ class RetrievalIndex:
     def _code(self, value: Any) -> int:
         return self._vocab.setdefault(categorical(value), len(self._vocab))
 
-    def upsert_many(
-        self,
-        ids: list[str],
-        tasks: list[str],
-        kinds: list[str],
-        scores: Iterable[float],
-        conditions: list[Mapping[str, Any]],
-        embeddings: np.ndarray,
-    ) -> None:
-        """Insert or replace rows (bulk: one allocation per task)."""
-        scores = list(scores)
+    def get(self, exp_id: str) -> Experience | None:
+        """A copy of the cached record, or None."""
+        task = self._task_of.get(exp_id)
+        if task is None:
+            return None
+        block = self._blocks[task]
+        rec = block.records[block.row_of[exp_id]]
+        return rec.copy() if rec is not None else None
+
+    def upsert_many(self, records: list[Experience], embeddings: np.ndarray) -> None:
+        """Insert or replace rows (bulk: one allocation per task); keeps copies of `records`."""
+        ids = [r.id for r in records]
+        tasks = [r.task for r in records]
+        kinds = [r.kind for r in records]
+        scores = [r.score for r in records]
+        conditions = [r.condition for r in records]
         for exp_id in ids:
             if exp_id in self._task_of:
                 self.remove(exp_id)
@@ -135,6 +151,7 @@ class RetrievalIndex:
             block.alive[rows] = True
             for row, i in zip(rows.tolist(), idx):
                 block.ids[row] = ids[i]
+                block.records[row] = records[i].copy()
                 block.row_of[ids[i]] = row
                 self._task_of[ids[i]] = task
                 for name, value in conditions[i].items():
@@ -151,6 +168,7 @@ class RetrievalIndex:
         block = self._blocks[task]
         row = block.row_of.pop(exp_id)
         block.ids[row] = None
+        block.records[row] = None
         block.alive[row] = False
         block.kind[row] = -1
         for col in block.num.values():
@@ -163,7 +181,11 @@ class RetrievalIndex:
         task = self._task_of.get(exp_id)
         if task is not None:
             block = self._blocks[task]
-            block.score[block.row_of[exp_id]] = score
+            row = block.row_of[exp_id]
+            block.score[row] = score
+            rec = block.records[row]
+            if rec is not None:
+                rec.score = score
 
     def search(
         self,
@@ -179,7 +201,6 @@ class RetrievalIndex:
         if block is None or block.size == 0:
             return []
         n = block.size
-        goal = np.maximum(block.emb[:n] @ query, 0.0)
         state = np.zeros(n, dtype=np.float64)
         for name, q in features.items():
             if is_numeric(q):
@@ -196,26 +217,44 @@ class RetrievalIndex:
                     continue
                 state += col[:n] == code
         state = state / len(features) if features else np.ones(n)
-        squashed = np.where(block.score[:n] > 0, block.score[:n] / (1.0 + np.abs(block.score[:n])), 0.0)
+        raw = block.score[:n]
+        squashed = np.where(raw > 0, raw / (1.0 + np.abs(raw)), 0.0)
         wg, ws, wr = weights
-        total = wg * goal + ws * state + wr * squashed
+        partial = ws * state + wr * squashed
         hits: list[Hit] = []
         for kind in kinds:
-            mask = block.alive[:n] & (block.kind[:n] == _KIND_CODE[kind])
-            rows = np.flatnonzero(mask)
+            rows = np.flatnonzero(block.alive[:n] & (block.kind[:n] == _KIND_CODE[kind]))
             if rows.size == 0:
                 continue
-            t = total[rows]
-            if rows.size > k:
-                part = np.argpartition(-t, k - 1)[:k]
-                rows, t = rows[part], t[part]
+            goal = self._bounded_goal(block, rows, partial[rows], query, k, wg)
+            total = wg * goal + partial[rows]
+            scored = np.flatnonzero(~np.isnan(goal))
+            if scored.size > k:
+                scored = scored[np.argpartition(-total[scored], k - 1)[:k]]
             # Ties broken by id so results are deterministic across runs.
-            order = sorted(range(rows.size), key=lambda j: (-t[j], block.ids[rows[j]]))
+            order = sorted(scored.tolist(), key=lambda j: (-total[j], block.ids[rows[j]]))
             for j in order:
                 r = int(rows[j])
-                hits.append(
-                    Hit(block.ids[r], kind, float(total[r]), float(goal[r]), float(state[r]), float(squashed[r]))
-                )
+                hits.append(Hit(block.ids[r], kind, float(total[j]), float(goal[j]), float(state[r]), float(squashed[r])))
         return hits
+
+    @staticmethod
+    def _bounded_goal(
+        block: _TaskBlock, rows: np.ndarray, partial: np.ndarray, query: np.ndarray, k: int, wg: float
+    ) -> np.ndarray:
+        """Goal cosine (clipped at 0) for every row that can reach the top `k`; NaN elsewhere."""
+        goal = np.full(rows.size, np.nan)
+        if rows.size <= max(4 * k, _FULL_SCAN_BELOW):
+            goal[:] = np.maximum(block.emb[rows] @ query, 0.0)
+            return goal
+        # Exact first pass on the rows with the best state + score part ...
+        first = np.argpartition(-partial, 4 * k)[: 4 * k]
+        goal[first] = np.maximum(block.emb[rows[first]] @ query, 0.0)
+        kth = np.partition(-(wg * goal[first] + partial[first]), k - 1)[k - 1] * -1.0
+        # ... then every row whose upper bound (cosine = 1) could still beat the k-th total.
+        rest = np.flatnonzero((partial + wg > kth) & np.isnan(goal))
+        if rest.size:
+            goal[rest] = np.maximum(block.emb[rows[rest]] @ query, 0.0)
+        return goal
 
 

@@ -80,14 +80,27 @@ class Experience:
             raise ValueError("Experience.task must be a non-empty task name such as 'ph'")
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable copy (used in event snapshots and `--json` output)."""
-        return asdict(self)
+        """JSON-serialisable copy (event snapshots, `--json` output).
+
+        condition and payload are copied one level deep: enough for the flat dicts records
+        carry, and far cheaper than `dataclasses.asdict` when 100k records are snapshotted.
+        """
+        out = {name: getattr(self, name) for name in _FIELDS}
+        out["condition"] = dict(self.condition)
+        out["payload"] = dict(self.payload)
+        return out
+
+    def copy(self) -> "Experience":
+        """An independent copy (nested payload values are shared, as in `to_dict`)."""
+        return Experience(**self.to_dict())
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Experience":
         """Inverse of `to_dict`; unknown keys are ignored so old snapshots still load."""
-        names = cls.__dataclass_fields__.keys()
-        return cls(**{k: v for k, v in data.items() if k in names})
+        return cls(**{k: v for k, v in data.items() if k in _FIELDS})
+
+
+_FIELDS: tuple[str, ...] = tuple(Experience.__dataclass_fields__)
 
 
 @dataclass(frozen=True)
