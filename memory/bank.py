@@ -56,7 +56,7 @@ def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.Duc
             "path to create one"
         )
     try:
-        return duckdb.connect(spath, read_only=read_only)
+        con = duckdb.connect(spath, read_only=read_only)
     except duckdb.IOException as exc:
         if "lock" in str(exc).lower():
             raise BankError(
@@ -65,6 +65,9 @@ def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.Duc
                 f"(ExperienceBank.snapshot), or copy the file. DuckDB said: {exc}"
             ) from exc
         raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
+    # DuckDB's progress bar writes to stdout, which belongs to the CLI's results.
+    con.execute("SET enable_progress_bar = false")
+    return con
 
 
 class ExperienceBank:
@@ -97,9 +100,9 @@ class ExperienceBank:
             ensure_schema(self._con)
         self._steps: list[dict[str, Any]] = []
         self._retrievals: list[dict[str, Any]] = []
-        self._index = RetrievalIndex()
+        # Built on first retrieval: `labconsole sql` and maintenance never need it.
+        self._index: RetrievalIndex | None = None
         self._load_counters()
-        self._load_index()
 
     # ----------------------------------------------------------------- plumbing
 
@@ -134,6 +137,12 @@ class ExperienceBank:
         self._next_event = first_row(con.execute("SELECT coalesce(max(event_id), 0) + 1 FROM experience_events"))[0]
         self._next_retrieval = first_row(con.execute("SELECT coalesce(max(retrieval_id), 0) + 1 FROM retrievals"))[0]
 
+    def _ensure_index(self) -> RetrievalIndex:
+        if self._index is None:
+            self._load_index()
+        assert self._index is not None
+        return self._index
+
     def _load_index(self) -> None:
         table = self.connection.sql(
             f"SELECT {', '.join(_EXP_COLUMNS)}, embedding FROM experiences"
@@ -157,7 +166,7 @@ class ExperienceBank:
         except BaseException:
             con.execute("ROLLBACK")
             self._load_counters()
-            self._load_index()
+            self._index = None  # rebuilt from the table on next use
             raise
 
     @property
@@ -470,7 +479,8 @@ class ExperienceBank:
                 self.connection.execute("UPDATE bank_meta SET value = ? WHERE key = 'trial_clock'", [str(tick)])
             self._tick_in_tx = tick
             yield
-        for what, items, emb in self._pending_index:
+        pending, self._pending_index = self._pending_index, []
+        for what, items, emb in pending if self._index is not None else []:
             if what == "delete":
                 for exp_id in items:
                     self._index.remove(exp_id)
@@ -478,7 +488,6 @@ class ExperienceBank:
                 self._index.set_score(items, emb)
             else:
                 self._index.upsert_many(items, emb)
-        self._pending_index = []
 
     def add_many(self, records: Sequence[Experience], reason: str = "import") -> int:
         """Insert records as they are (no maintenance), e.g. imports and benchmarks; one batch.
@@ -732,10 +741,11 @@ class ExperienceBank:
         """
         t0 = time.perf_counter()
         kinds = _check_kinds(kinds)
-        hits = self._index.search(task, embed(goal_text), features, k, kinds, WEIGHTS)
+        index = self._ensure_index()
+        hits = index.search(task, embed(goal_text), features, k, kinds, WEIGHTS)
         out = []
         for h in hits:
-            exp = self._index.get(h.id)
+            exp = index.get(h.id)
             if exp is not None:
                 out.append(Retrieved(exp, h.total, {"goal": h.goal, "state": h.state, "score": h.score}))
         if log and not self.read_only:
