@@ -3,8 +3,8 @@
 Pure decisions over records; `bank.ExperienceBank.maintain` applies them in one transaction.
 
 For each new experience, the existing records of the same kind and task whose condition
-matches (no differing string feature such as reagent or lab_id, state similarity >=
-`MATCH_STATE`) are compared by payload (`similarity.payload_agreement`):
+matches (no differing string feature such as reagent or lab_id, and every shared numeric
+feature within the kernel similarity `MATCH_STATE`: for initial pH, about 0.33 pH apart) are compared by payload (`similarity.payload_agreement`):
 
 - ``same``        -> UPVOTE the best match (nothing new to store);
 - ``similar``     -> UPDATE the best match: numeric payload and condition values become running
@@ -25,7 +25,7 @@ import numpy as np
 from .embedding import embed
 from .records import Experience
 from .retrieval import query_text
-from .similarity import categorical_conflict, is_numeric, payload_agreement, state_similarity
+from .similarity import categorical_conflict, is_numeric, payload_agreement, weakest_feature_similarity
 
 #: Score of a newly added record.
 INITIAL_SCORE = 1.0
@@ -37,7 +37,8 @@ UPDATE_DELTA = 0.5
 DOWNVOTE_DELTA = -0.5
 #: Score change per unit of human vote (`feedback(vote=-1)` -> -0.5).
 FEEDBACK_STEP = 0.5
-#: State similarity at or above which two conditions describe the same situation.
+#: Per-feature kernel similarity every shared feature must reach for two conditions to describe
+#: the same situation (exp(-z^2/2) >= 0.8 means within 0.67 kernel scales).
 MATCH_STATE = 0.8
 #: Text cosine at or above which two payload-less records say the same thing.
 SAME_TEXT = 0.9
@@ -64,7 +65,7 @@ def matches(new: Experience, candidates: list[Experience]) -> list[tuple[float, 
             continue
         if categorical_conflict(new.condition, old.condition):
             continue
-        sim = state_similarity(new.condition, old.condition)
+        sim = weakest_feature_similarity(new.condition, old.condition)
         if sim >= MATCH_STATE:
             out.append((sim, old))
     out.sort(key=lambda pair: (-pair[0], pair[1].id))

@@ -75,6 +75,16 @@ def state_similarity(query: Mapping[str, Any], condition: Mapping[str, Any]) -> 
     return total / len(query)
 
 
+def weakest_feature_similarity(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
+    """Smallest per-feature similarity over the features both conditions carry (1.0 if none).
+
+    Maintenance merges records only when *every* shared feature agrees: a mean would let four
+    matching features hide an initial pH three units away.
+    """
+    shared = [k for k in a.keys() & b.keys() if a[k] is not None and b[k] is not None]
+    return min((feature_similarity(k, a[k], b[k]) for k in shared), default=1.0)
+
+
 def categorical_conflict(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
     """True if a string feature both conditions carry differs (other reagent, other lab)."""
     for key, va in a.items():

@@ -1,0 +1,51 @@
+"""Ebbinghaus-style forgetting, counted in maintained trials."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from memory import ExperienceBank, UnknownExperience
+from memory import forgetting
+
+from memory_testkit import ph_skill
+
+
+def test_retention_is_exp_of_trials_over_strength() -> None:
+    assert forgetting.retention(0, 0) == 1.0
+    assert forgetting.retention(3, 0) == pytest.approx(math.exp(-1))  # S = 3 trials
+    assert forgetting.retention(6, 1) == pytest.approx(math.exp(-1))  # S = 6 after one reinforcement
+
+
+def test_fresh_record_score_follows_the_pinned_curve() -> None:
+    expected = {0: 1.0, 1: 0.9291, 2: 0.8075, 3: 0.6495, 4: 0.4654, 5: 0.2626, 6: 0.0464, 7: -0.1793}
+    for trials, score in expected.items():
+        assert forgetting.score_after_unused(1.0, trials, 0) == pytest.approx(score, abs=1e-4)
+
+
+def test_reinforcement_slows_forgetting() -> None:
+    assert forgetting.decay(3, 2) < forgetting.decay(3, 0)
+
+
+def test_unused_record_decays_each_trial_and_is_deleted_below_zero(bank: ExperienceBank) -> None:
+    exp = ph_skill()
+    bank.maintain([exp], [], True, "t0")
+    for n in range(1, 7):
+        changes = bank.maintain([], [], True, f"t{n}")
+        assert [c.op for c in changes] == ["DECAY"]
+        assert bank.get(exp.id).score == pytest.approx(forgetting.score_after_unused(1.0, n, 0))
+    changes = bank.maintain([], [], True, "t7")
+    assert [c.op for c in changes] == ["DECAY", "DELETE"]
+    with pytest.raises(UnknownExperience):
+        bank.get(exp.id)
+
+
+def test_useful_use_resets_the_forgetting_clock(bank: ExperienceBank) -> None:
+    exp = ph_skill()
+    bank.maintain([exp], [], True, "t0")
+    bank.maintain([], [], True, "t1")
+    bank.maintain([], [exp.id], True, "t2")  # reinforced: S = 6, gap back to 0
+    score_after_use = bank.get(exp.id).score
+    bank.maintain([], [], True, "t3")
+    assert bank.get(exp.id).score == pytest.approx(score_after_use - forgetting.decay(1, 1))
