@@ -261,6 +261,10 @@ class Lab:
         fb.update(extra)
         return fb
 
+    def scene_mjcf(self) -> str:
+        """The compiled scene as MJCF text (recordings attach it)."""
+        return self._spec.to_xml()
+
     def close(self) -> None:
         for r in (self._renderer, self._depth_renderer):
             if r is not None:

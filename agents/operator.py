@@ -1,0 +1,47 @@
+"""The Operator's contract: context in, proposal out. Policies implement ``Policy``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from agents.goals import Goal
+from agents.labskill import SkillSpec
+from agents.state import LabState
+
+
+@dataclass
+class OperatorContext:
+    """c_t = (g, s_t, I_LS) plus retrieved experience, the last checkpoint and gate exception."""
+
+    goal: Goal
+    state: LabState
+    inventory: dict[str, dict[str, Any]]
+    skills: list[SkillSpec]
+    experience: list[dict[str, Any]] = field(default_factory=list)
+    checkpoint: dict[str, Any] | None = None
+    last_exception: dict[str, Any] | None = None
+    history: list[dict[str, Any]] = field(default_factory=list)  # raw (action, result) pairs
+    step: int = 0
+    structured_state: bool = True
+
+
+@dataclass
+class Proposal:
+    """u_t (intent) and a_t (action), with the policy's raw output for the console."""
+
+    intent: str
+    action: dict[str, Any]
+    raw: str = ""
+    used_experience: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"intent": self.intent, "action": self.action, "raw": self.raw, "used_experience": list(self.used_experience)}
+
+
+class Policy(Protocol):
+    name: str
+
+    def reset(self, goal: Goal, method: Any) -> None: ...
+
+    def propose(self, ctx: OperatorContext) -> Proposal: ...

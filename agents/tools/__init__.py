@@ -1,0 +1,1 @@
+"""Digital tools of LabSkill's second level: the dose calculator, trial records and notes."""

@@ -1,0 +1,53 @@
+"""``labconsole``: the command line. Without a sub-command it opens the console on a pH trial."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from typing import Sequence
+
+import labconsole.commands as commands_pkg
+from labconsole import __version__
+
+DESCRIPTION = """LabEvolver lab console: a safety-gated lab agent that learns from its own execution,
+running against an embedded MuJoCo + PHREEQC lab. Run without a command to open the console on
+a pH 5.0 trial; `labconsole run --headless --json` runs one trial without the UI."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="labconsole", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"labconsole {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    # Every module in labconsole/commands registers its own sub-command: adding a command never
+    # edits this file.
+    for info in sorted(pkgutil.iter_modules(commands_pkg.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{commands_pkg.__name__}.{info.name}")
+        register = getattr(module, "register", None)
+        if register is not None:
+            register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv:
+        argv = ["run"]  # the main job: the console on the embedded lab
+    args = parser.parse_args(argv)
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

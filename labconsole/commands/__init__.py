@@ -1,0 +1,1 @@
+"""CLI plug-ins: each module exposes ``register(subparsers)`` (docs/contracts.md)."""
