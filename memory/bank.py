@@ -6,11 +6,9 @@
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from contextlib import contextmanager
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
@@ -24,51 +22,21 @@ from .index import RetrievalIndex
 from .records import KINDS, BankError, Experience, MemoryChange, Retrieved, UnknownExperience
 from .retrieval import WEIGHTS, ranking_sql, query_text
 from .schema import ensure_schema, first_row, schema_version
+from .storage import (
+    EXP_COLUMNS,
+    action_type,
+    blocked,
+    dumps,
+    loads,
+    now,
+    open_connection,
+    row_to_experience,
+    sql_str,
+    verdict_field,
+)
 
 #: Buffered step rows are flushed once this many are waiting (and at trial end, maintain, close).
 STEP_FLUSH_ROWS = 256
-
-_EXP_COLUMNS = (
-    "id kind task condition payload text goal_text trial_id step_first step_last score "
-    "reinforcements merges uses successes failures created_tick last_useful_tick"
-).split()
-
-
-def _now() -> datetime:
-    # DuckDB TIMESTAMP is zone-less; store UTC.
-    return datetime.now(timezone.utc).replace(tzinfo=None)
-
-
-def _dumps(value: Any) -> str:
-    return json.dumps(value, sort_keys=True, default=str)
-
-
-def _loads(value: Any) -> Any:
-    return json.loads(value) if isinstance(value, str) else value
-
-
-def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.DuckDBPyConnection:
-    """Connect to a bank file, turning DuckDB's lock and missing-file errors into advice."""
-    spath = str(path)
-    if read_only and spath != ":memory:" and not Path(spath).exists():
-        raise BankError(
-            f"no experience bank at {spath}: check the --memory path, or run a trial with that "
-            "path to create one"
-        )
-    try:
-        con = duckdb.connect(spath, read_only=read_only)
-    except duckdb.IOException as exc:
-        if "lock" in str(exc).lower():
-            raise BankError(
-                f"{spath} is locked by another process that has it open for writing "
-                f"(DuckDB allows one writer). Query it through that process, open a snapshot "
-                f"(ExperienceBank.snapshot), or copy the file. DuckDB said: {exc}"
-            ) from exc
-        raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
-    # DuckDB's progress bar writes to stdout, which belongs to the CLI's results.
-    con.execute("SET enable_progress_bar = false")
-    return con
-
 
 class ExperienceBank:
     """Experience bank on DuckDB: trials, steps, experiences, their events and retrievals.
@@ -145,14 +113,14 @@ class ExperienceBank:
 
     def _load_index(self) -> None:
         table = self.connection.sql(
-            f"SELECT {', '.join(_EXP_COLUMNS)}, embedding FROM experiences"
+            f"SELECT {', '.join(EXP_COLUMNS)}, embedding FROM experiences"
         ).to_arrow_table()
         self._index = RetrievalIndex()
         if table.num_rows == 0:
             return
         emb = table.column("embedding").combine_chunks().flatten().to_numpy().reshape(-1, EMBEDDING_DIM)
-        columns = [table.column(c).to_pylist() for c in _EXP_COLUMNS]
-        records = [_row_to_experience(row) for row in zip(*columns)]
+        columns = [table.column(c).to_pylist() for c in EXP_COLUMNS]
+        records = [row_to_experience(row) for row in zip(*columns)]
         self._index.upsert_many(records, emb.astype(np.float32))
 
     @contextmanager
@@ -195,7 +163,7 @@ class ExperienceBank:
             self.connection.execute(
                 "INSERT INTO trials (trial_id, task, method, policy, seed, lab_id, goal, recording, "
                 "started_lab_s, started_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [trial_id, task, method, policy, seed, lab_id, _dumps(dict(goal)), recording, started_lab_s, _now()],
+                [trial_id, task, method, policy, seed, lab_id, dumps(dict(goal)), recording, started_lab_s, now()],
             )
         except duckdb.ConstraintException as exc:
             raise BankError(f"trial {trial_id!r} is already recorded; trial ids must be unique") from exc
@@ -209,7 +177,7 @@ class ExperienceBank:
         updated = self.connection.execute(
             "UPDATE trials SET success = ?, metrics = ?, ended_lab_s = ?, ended_at = ? WHERE trial_id = ? "
             "RETURNING trial_id",
-            [bool(success), _dumps(dict(metrics)), ended_lab_s, _now(), trial_id],
+            [bool(success), dumps(dict(metrics)), ended_lab_s, now(), trial_id],
         ).fetchall()
         if not updated:
             raise BankError(f"trial {trial_id!r} was never recorded; call record_trial at trial start")
@@ -234,15 +202,15 @@ class ExperienceBank:
             {
                 "trial_id": trial_id,
                 "step": int(step),
-                "action_type": _action_type(action),
-                "action": _dumps(dict(action)),
-                "verdict": _dumps(dict(verdict)),
-                "result": _dumps(dict(result)),
-                "blocked": _blocked(verdict),
-                "gate_layer": _verdict_field(verdict, "layer"),
-                "gate_code": _verdict_field(verdict, "code"),
+                "action_type": action_type(action),
+                "action": dumps(dict(action)),
+                "verdict": dumps(dict(verdict)),
+                "result": dumps(dict(result)),
+                "blocked": blocked(verdict),
+                "gate_layer": verdict_field(verdict, "layer"),
+                "gate_code": verdict_field(verdict, "code"),
                 "t_lab": t_lab,
-                "recorded_at": _now(),
+                "recorded_at": now(),
             }
         )
         if len(self._steps) >= STEP_FLUSH_ROWS:
@@ -287,16 +255,16 @@ class ExperienceBank:
         if not ids:
             return {}
         rows = self.connection.execute(
-            f"SELECT {', '.join(_EXP_COLUMNS)} FROM experiences WHERE id IN (SELECT unnest(?))", [list(ids)]
+            f"SELECT {', '.join(EXP_COLUMNS)} FROM experiences WHERE id IN (SELECT unnest(?))", [list(ids)]
         ).fetchall()
-        return {r[0]: _row_to_experience(r) for r in rows}
+        return {r[0]: row_to_experience(r) for r in rows}
 
     def _by_task_kind(self, task: str, kind: str) -> list[Experience]:
         rows = self.connection.execute(
-            f"SELECT {', '.join(_EXP_COLUMNS)} FROM experiences WHERE task = ? AND kind = ? ORDER BY id",
+            f"SELECT {', '.join(EXP_COLUMNS)} FROM experiences WHERE task = ? AND kind = ? ORDER BY id",
             [task, kind],
         ).fetchall()
-        return [_row_to_experience(r) for r in rows]
+        return [row_to_experience(r) for r in rows]
 
     def history(self, exp_id: str) -> list[dict[str, Any]]:
         """Every event of `exp_id`, oldest first (before/after decoded from JSON)."""
@@ -309,8 +277,8 @@ class ExperienceBank:
         out = []
         for row in cur.fetchall():
             rec = dict(zip(cols, row))
-            rec["before"] = _loads(rec["before"])
-            rec["after"] = _loads(rec["after"])
+            rec["before"] = loads(rec["before"])
+            rec["after"] = loads(rec["after"])
             out.append(rec)
         return out
 
@@ -367,7 +335,7 @@ class ExperienceBank:
         self.flush()
         con = self.connection
         current = first_row(con.execute("SELECT current_database()"))[0]
-        con.execute(f"ATTACH '{_sql_str(str(target))}' AS lab_snapshot")
+        con.execute(f"ATTACH '{sql_str(str(target))}' AS lab_snapshot")
         try:
             con.execute(f'COPY FROM DATABASE "{current}" TO lab_snapshot')
         finally:
@@ -382,12 +350,12 @@ class ExperienceBank:
             return
         texts = [query_text(r.goal_text, r.text) for r in records]
         emb = embed_many(texts)
-        now = _now()
-        cols: dict[str, Any] = {c: [getattr(r, c) for r in records] for c in _EXP_COLUMNS}
-        cols["condition"] = [_dumps(r.condition) for r in records]
-        cols["payload"] = [_dumps(r.payload) for r in records]
-        cols["created_at"] = [now] * len(records)
-        cols["updated_at"] = [now] * len(records)
+        stamp = now()
+        cols: dict[str, Any] = {c: [getattr(r, c) for r in records] for c in EXP_COLUMNS}
+        cols["condition"] = [dumps(r.condition) for r in records]
+        cols["payload"] = [dumps(r.payload) for r in records]
+        cols["created_at"] = [stamp] * len(records)
+        cols["updated_at"] = [stamp] * len(records)
         batch = pa.table(cols)
         batch = batch.append_column(
             "embedding", pa.FixedSizeListArray.from_arrays(pa.array(emb.ravel(), pa.float32()), EMBEDDING_DIM)
@@ -421,7 +389,7 @@ class ExperienceBank:
         """Append event rows (one Arrow batch) and return them as MemoryChanges."""
         if not events:
             return []
-        now = _now()
+        stamp = now()
         tick = self._tick_in_tx
         rows = []
         for ev in events:
@@ -436,10 +404,10 @@ class ExperienceBank:
                     "trial_id": ev.get("trial_id"),
                     "step": ev.get("step"),
                     "tick": tick,
-                    "before": None if ev.get("before") is None else _dumps(ev["before"]),
-                    "after": None if ev.get("after") is None else _dumps(ev["after"]),
+                    "before": None if ev.get("before") is None else dumps(ev["before"]),
+                    "after": None if ev.get("after") is None else dumps(ev["after"]),
                     "undoes": ev.get("undoes"),
-                    "created_at": now,
+                    "created_at": stamp,
                 }
             )
             self._next_event += 1
@@ -706,7 +674,7 @@ class ExperienceBank:
                 target: Experience | None = Experience.from_dict(current.to_dict())
                 target.score = score_after - delta
             else:
-                target = None if before is None else Experience.from_dict(_loads(before))
+                target = None if before is None else Experience.from_dict(loads(before))
             if target is None:
                 self._delete([exp_id])
             else:
@@ -771,9 +739,9 @@ class ExperienceBank:
         self._next_retrieval += 1
         self._retrievals.append(
             {"retrieval_id": rid, "trial_id": trial_id, "step": step, "task": task, "goal_text": goal_text,
-             "features": _dumps(dict(features)), "kinds": list(kinds), "k": k,
+             "features": dumps(dict(features)), "kinds": list(kinds), "k": k,
              "experience_ids": [r.experience.id for r in out], "scores": [float(r.score) for r in out],
-             "latency_ms": elapsed_s * 1000.0, "created_at": _now()}
+             "latency_ms": elapsed_s * 1000.0, "created_at": now()}
         )
         if len(self._retrievals) >= STEP_FLUSH_ROWS:
             self.flush()
@@ -785,45 +753,3 @@ def _check_kinds(kinds: Iterable[str] | None) -> list[str]:
     if bad:
         raise ValueError(f"unknown kind(s) {bad}; valid kinds are {list(KINDS)}")
     return kinds
-
-
-def _row_to_experience(row: tuple) -> Experience:
-    data = dict(zip(_EXP_COLUMNS, row))
-    data["condition"] = _loads(data["condition"])
-    data["payload"] = _loads(data["payload"])
-    return Experience(**data)
-
-
-def _sql_str(value: str) -> str:
-    return value.replace("'", "''")
-
-
-def _action_type(action: Mapping[str, Any]) -> str | None:
-    for key in ("type", "kind", "name", "skill", "action"):
-        value = action.get(key)
-        if isinstance(value, str):
-            return value
-    return None
-
-
-def _blocked(verdict: Mapping[str, Any]) -> bool:
-    if verdict.get("blocked") is True:
-        return True
-    for key in ("ok", "allowed", "passed"):
-        if verdict.get(key) is False:
-            return True
-    for key in ("verdict", "status", "decision"):
-        value = verdict.get(key)
-        if isinstance(value, str) and value.lower() in ("block", "blocked", "deny", "denied"):
-            return True
-    return False
-
-
-def _verdict_field(verdict: Mapping[str, Any], name: str) -> str | None:
-    if verdict.get(name) is not None:
-        return str(verdict[name])
-    for nest in ("exception", "block", "error"):
-        inner = verdict.get(nest)
-        if isinstance(inner, Mapping) and inner.get(name) is not None:
-            return str(inner[name])
-    return None

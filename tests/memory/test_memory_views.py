@@ -63,3 +63,15 @@ def test_provenance_points_at_the_recording_stretch(history) -> None:
     bank, exp_id = history
     _, rows = bank.sql("SELECT recording, step, action_type, blocked FROM experience_provenance WHERE id = ?", [exp_id])
     assert rows == [("t1.mcap", 1, "pour", True), ("t1.mcap", 2, "pour", False)]
+
+
+def test_every_example_query_in_the_docs_runs(history) -> None:
+    import re
+    from pathlib import Path
+
+    bank, _ = history
+    doc = (Path(__file__).parents[2] / "docs" / "memory.md").read_text(encoding="utf-8")
+    queries = re.findall(r"```sql\n(.*?)```", doc, re.S)
+    assert len(queries) >= 6
+    for query in queries:
+        bank.sql(query)  # raises BankError with DuckDB's message if a doc example rotted
