@@ -102,6 +102,10 @@ def measure(n: int, queries: int, sql_queries: int, k: int, seed: int, workdir: 
         bank.add_many(records, reason="benchmark fill")
         fill_s = time.perf_counter() - t0
         qs = [_query(rng) for _ in range(queries)]
+        # The first query loads the in-process index from the table (as a reopened bank would).
+        t0 = time.perf_counter()
+        bank.retrieve(*qs[0], k=k, log=False)
+        first_query_s = time.perf_counter() - t0
         bank.connection.execute("SET enable_progress_bar = false")
         for task, goal, feats in qs[:10]:  # warm caches (embedding n-grams, DuckDB plans)
             bank.retrieve(task, goal, feats, k=k, log=False)
@@ -117,10 +121,10 @@ def measure(n: int, queries: int, sql_queries: int, k: int, seed: int, workdir: 
             t = time.perf_counter()
             bank.retrieve_sql(task, goal, feats, k=k)
             sql.append(time.perf_counter() - t)
-        t = time.perf_counter()
         out: dict[str, Any] = {
             "records": n,
             "fill_s": round(fill_s, 3),
+            "first_query_s": round(first_query_s, 3),
             "k_per_kind": k,
             "retrieve": _percentiles(logged),
             "retrieve_unlogged": _percentiles(unlogged),
