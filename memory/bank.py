@@ -6,7 +6,9 @@
 
 from __future__ import annotations
 
+import functools
 import os
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -38,6 +40,21 @@ from .storage import (
 #: Buffered step rows are flushed once this many are waiting (and at trial end, maintain, close).
 STEP_FLUSH_ROWS = 256
 
+def _serialised(method: Any) -> Any:
+    """Run a public method under the bank's lock.
+
+    The console calls the bank from a trial worker thread and from the UI (``sql``, ``stats``);
+    a DuckDB connection must not be used by two threads at once.
+    """
+
+    @functools.wraps(method)
+    def locked(self: "ExperienceBank", *args: Any, **kwargs: Any) -> Any:
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return locked
+
+
 class ExperienceBank:
     """Experience bank on DuckDB: trials, steps, experiences, their events and retrievals.
 
@@ -58,6 +75,7 @@ class ExperienceBank:
         self.path = str(path)
         self.read_only = read_only
         self.max_records = max_records
+        self._lock = threading.RLock()
         self._con = open_connection(self.path, read_only)
         if read_only:
             version = schema_version(self._con)
@@ -74,6 +92,7 @@ class ExperienceBank:
 
     # ----------------------------------------------------------------- plumbing
 
+    @_serialised
     def close(self) -> None:
         """Flush buffered steps and close the connection (idempotent)."""
         if self._con is None:
@@ -145,6 +164,7 @@ class ExperienceBank:
 
     # ----------------------------------------------------------------- trials and steps
 
+    @_serialised
     def record_trial(
         self,
         trial_id: str,
@@ -168,6 +188,7 @@ class ExperienceBank:
         except duckdb.ConstraintException as exc:
             raise BankError(f"trial {trial_id!r} is already recorded; trial ids must be unique") from exc
 
+    @_serialised
     def finish_trial(
         self, trial_id: str, success: bool, metrics: Mapping[str, Any], ended_lab_s: float | None = None
     ) -> None:
@@ -182,6 +203,7 @@ class ExperienceBank:
         if not updated:
             raise BankError(f"trial {trial_id!r} was never recorded; call record_trial at trial start")
 
+    @_serialised
     def record_step(
         self,
         trial_id: str,
@@ -216,6 +238,7 @@ class ExperienceBank:
         if len(self._steps) >= STEP_FLUSH_ROWS:
             self.flush()
 
+    @_serialised
     def flush(self) -> None:
         """Write buffered steps and retrievals rows, one Arrow batch per table.
 
@@ -241,6 +264,7 @@ class ExperienceBank:
 
     # ----------------------------------------------------------------- reading records
 
+    @_serialised
     def get(self, exp_id: str) -> Experience:
         """The live experience `exp_id`; raises UnknownExperience (with advice) if absent."""
         found = self._fetch([exp_id])
@@ -266,6 +290,7 @@ class ExperienceBank:
         ).fetchall()
         return [row_to_experience(r) for r in rows]
 
+    @_serialised
     def history(self, exp_id: str) -> list[dict[str, Any]]:
         """Every event of `exp_id`, oldest first (before/after decoded from JSON)."""
         cur = self.connection.execute(
@@ -282,6 +307,7 @@ class ExperienceBank:
             out.append(rec)
         return out
 
+    @_serialised
     def stats(self) -> dict[str, Any]:
         """Counts of what the bank holds (records by kind and task, events by op, ...)."""
         self.flush()
@@ -309,6 +335,7 @@ class ExperienceBank:
             "max_records": self.max_records,
         }
 
+    @_serialised
     def sql(self, query: str, params: Sequence[Any] | None = None) -> tuple[list[str], list[tuple]]:
         """Run a query on the bank's own connection: (column names, rows).
 
@@ -323,6 +350,7 @@ class ExperienceBank:
             return [], []
         return [d[0] for d in cur.description], cur.fetchall()
 
+    @_serialised
     def snapshot(self, path: str | os.PathLike[str]) -> Path:
         """Write a consistent copy of the bank to a new DuckDB file others may open freely.
 
@@ -457,6 +485,7 @@ class ExperienceBank:
             else:
                 self._index.upsert_many(items, emb)
 
+    @_serialised
     def add_many(self, records: Sequence[Experience], reason: str = "import") -> int:
         """Insert records as they are (no maintenance), e.g. imports and benchmarks; one batch.
 
@@ -479,6 +508,7 @@ class ExperienceBank:
 
     # ----------------------------------------------------------------- maintenance
 
+    @_serialised
     def maintain(
         self, new: Sequence[Experience], used_ids: Sequence[str], success: bool, trial_id: str
     ) -> list[MemoryChange]:
@@ -620,6 +650,7 @@ class ExperienceBank:
             [self.max_records], f"bank holds more than {self.max_records} records; lowest score dropped", trial_id,
         )
 
+    @_serialised
     def feedback(
         self,
         experience_ids: Sequence[str],
@@ -650,6 +681,7 @@ class ExperienceBank:
             changes += self._delete_negative(trial_id)
         return changes
 
+    @_serialised
     def rollback(self, event_id: int) -> MemoryChange:
         """Restore the record's state from just before event `event_id`; logs a ROLLBACK event.
 
@@ -690,6 +722,7 @@ class ExperienceBank:
 
     # ----------------------------------------------------------------- retrieval
 
+    @_serialised
     def retrieve(
         self,
         task: str,
@@ -720,6 +753,7 @@ class ExperienceBank:
             self._log_retrieval(task, goal_text, features, kinds, k, out, trial_id, step, time.perf_counter() - t0)
         return out
 
+    @_serialised
     def retrieve_sql(
         self, task: str, goal_text: str, features: Mapping[str, float | str], k: int = 5,
         kinds: Iterable[str] | None = None,
