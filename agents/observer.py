@@ -101,8 +101,9 @@ class Observer:
             before, after = old.O.balance_g, fb.get("balance_g")
             delivered = float(after - before) if before is not None and after is not None else float(args["mass_g"])
             target.liquid_mass_g = (target.liquid_mass_g or 0.0) + delivered
-            # What stays behind (film) the agent cannot weigh; it assumes the tube is drained.
-            src.liquid_mass_g = max(0.0, (src.liquid_mass_g or 0.0) - float(args["mass_g"]))
+            # The balance says what arrived; what did not is still in the source (or spilled:
+            # the agent cannot tell, so it assumes the source kept it).
+            src.liquid_mass_g = max(0.0, (src.liquid_mass_g or 0.0) - max(delivered, 0.0))
             target.stirred_since_addition = False
             new.additions.append({"reagent": src.reagent, "mass_g": round(delivered, 3), "requested_g": float(args["mass_g"]), "t_lab": new.t_lab})
         elif name == "stir":

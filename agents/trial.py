@@ -285,7 +285,9 @@ class TrialRunner:
         result = self.lab.execute(act)
         readings = self.lab.read_sensors()
         new_state = observer.update(state, act, result.ok, result.feedback, result.fault, readings)
-        if result.ok and name == "observe":
+        # Re-observe after anything was put down: an off-centre grasp moves an object a few mm
+        # every time it is placed, and only the camera can tell where it ended up.
+        if result.ok and name in ("observe", "place"):
             frame = self.lab.capture_rgbd()
             observer.refresh(new_state, frame)
             self._camera(frame)
