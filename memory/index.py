@@ -201,6 +201,7 @@ class RetrievalIndex:
         if block is None or block.size == 0:
             return []
         n = block.size
+        features = {name: q for name, q in features.items() if q is not None}
         state = np.zeros(n, dtype=np.float64)
         for name, q in features.items():
             if is_numeric(q):

@@ -52,6 +52,8 @@ def ranking_sql(
     terms: list[str] = []
     params: list[Any] = []
     for name, q in features.items():
+        if q is None:
+            continue  # as in the index: an unknown reading says nothing
         path = _json_path(name)
         if is_numeric(q):
             scale = feature_scale(name, float(q))

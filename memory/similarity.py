@@ -69,6 +69,7 @@ def state_similarity(query: Mapping[str, Any], condition: Mapping[str, Any]) -> 
     Averaging over the query (not the union) means a record is not penalised for carrying
     extra detail the caller did not ask about. An empty query is neutral (1.0).
     """
+    query = {k: v for k, v in query.items() if v is not None}  # an unknown reading says nothing
     if not query:
         return 1.0
     total = sum(feature_similarity(k, v, condition.get(k)) for k, v in query.items())
@@ -89,7 +90,7 @@ def categorical_conflict(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
     """True if a string feature both conditions carry differs (other reagent, other lab)."""
     for key, va in a.items():
         vb = b.get(key)
-        if vb is None or is_numeric(va) or is_numeric(vb):
+        if va is None or vb is None or is_numeric(va) or is_numeric(vb):
             continue
         if categorical(va) != categorical(vb):
             return True
@@ -105,10 +106,12 @@ PAYLOAD_CONTRADICT_RTOL = 0.25
 def payload_agreement(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
     """Compare two payloads over the keys they share.
 
+    Nested dicts and lists compare leaf by leaf (``total_g.HCl``, ``gains.0``).
     Returns ``"same"`` (every shared value equal within 2 %), ``"similar"`` (numeric values
     within 25 %, strings equal), ``"contradicts"`` (a shared value differs beyond that) or
     ``"unrelated"`` (no shared scalar keys).
     """
+    a, b = flatten(a), flatten(b)
     shared = [k for k in a.keys() & b.keys() if _scalar(a[k]) and _scalar(b[k])]
     if not shared:
         return "unrelated"
@@ -125,6 +128,20 @@ def payload_agreement(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
     if worst <= PAYLOAD_CONTRADICT_RTOL:
         return "similar"
     return "contradicts"
+
+
+def flatten(value: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Leaves of nested dicts/lists keyed by dotted path: {"total_g": {"HCl": 1.2}} -> {"total_g.HCl": 1.2}."""
+    out: dict[str, Any] = {}
+    for key, item in value.items():
+        path = f"{prefix}{key}"
+        if isinstance(item, Mapping):
+            out.update(flatten(item, path + "."))
+        elif isinstance(item, (list, tuple)):
+            out.update(flatten({str(i): v for i, v in enumerate(item)}, path + "."))
+        else:
+            out[path] = item
+    return out
 
 
 def _scalar(value: Any) -> bool:

@@ -139,3 +139,13 @@ def test_trial_ids_must_be_unique(bank: ExperienceBank) -> None:
     bank.record_trial("t1", "ph", "labevolver", "scripted", 1, "lab-1", {"target_ph": 5.0})
     with pytest.raises(BankError, match="already recorded"):
         bank.record_trial("t1", "ph", "labevolver", "scripted", 1, "lab-1", {"target_ph": 5.0})
+
+
+def test_nested_payload_values_are_compared_leaf_by_leaf(bank: ExperienceBank) -> None:
+    first = ph_skill(kind="strategy")
+    first.payload = {"total_g": {"HCl": 1.2}, "additions": 3}
+    bank.maintain([first], [], True, "t1")
+    differs = ph_skill(kind="strategy")
+    differs.payload = {"total_g": {"HCl": 1.9}, "additions": 3}
+    changes = bank.maintain([differs], [], True, "t2")
+    assert [c.op for c in changes][:2] == ["DOWNVOTE", "ADD"]

@@ -99,3 +99,12 @@ def test_embedding_is_unit_length_and_identical_across_processes() -> None:
 def test_unknown_kind_lists_the_valid_ones(bank: ExperienceBank) -> None:
     with pytest.raises(ValueError, match="skill"):
         bank.retrieve("ph", GOAL, {}, kinds=["skils"])
+
+
+def test_unknown_feature_values_are_ignored_not_matched(bank: ExperienceBank) -> None:
+    exp = ph_skill()
+    bank.add_many([exp])
+    (hit,) = bank.retrieve("ph", GOAL, {"initial_ph": 6.8, "initial_ec_us_cm": None}, kinds=["skill"])
+    assert hit.parts["state"] == pytest.approx(1.0)
+    (same,) = bank.retrieve_sql("ph", GOAL, {"initial_ph": 6.8, "initial_ec_us_cm": None}, kinds=["skill"])
+    assert same.score == pytest.approx(hit.score, abs=1e-5)
