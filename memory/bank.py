@@ -63,6 +63,9 @@ class ExperienceBank:
         read_only: open without writing; the file must exist. Retrievals are not logged.
         max_records: bound on live experiences, enforced at the end of each `maintain`
             (None: unbounded, for benchmarks and imports).
+        forgetting: decay records not useful in a trial (default). Off only to measure what
+            forgetting buys (`labconsole bench memory_growth`); downvoted records below zero
+            are still deleted.
     """
 
     def __init__(
@@ -71,10 +74,12 @@ class ExperienceBank:
         *,
         read_only: bool = False,
         max_records: int | None = maintenance.DEFAULT_MAX_RECORDS,
+        forgetting: bool = True,
     ) -> None:
         self.path = str(path)
         self.read_only = read_only
         self.max_records = max_records
+        self.forgetting = forgetting
         self._lock = threading.RLock()
         self._con = open_connection(self.path, read_only)
         if read_only:
@@ -541,15 +546,23 @@ class ExperienceBank:
                                "reason": reason, "trial_id": trial_id, "before": snap, "after": exp.to_dict()})
 
             used = self._fetch(list(dict.fromkeys(used_ids)))
+            # A record the trial used and whose own measurements contradict it (a reagent
+            # strength that was right for the old bottle) did not help, even if the agent
+            # recovered and the trial succeeded: it is weakened, not reinforced.
+            contradicted = self._contradicted(new) if success and used else set()
             for exp_id in dict.fromkeys(used_ids):
                 exp = used.get(exp_id)
                 if exp is None:
                     continue  # forgotten since it was retrieved; nothing to reinforce
                 remember(exp)
                 exp.uses += 1
-                if success:
+                if success and exp_id not in contradicted:
                     exp.successes += 1
                     vote(exp, "UPVOTE", maintenance.UPVOTE_DELTA, f"used in successful trial {trial_id}", True)
+                elif success:
+                    exp.failures += 1
+                    vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA,
+                         f"used in trial {trial_id}, whose own measurements contradict it", False)
                 else:
                     exp.failures += 1
                     vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA, f"used in failed trial {trial_id}", False)
@@ -591,11 +604,23 @@ class ExperienceBank:
                                    "before": snap, "after": merged.to_dict()})
             self._write(list(touched.values()))
             changes = self._log(events)
-            changes += self._forget(tick, trial_id)
+            if self.forgetting:
+                changes += self._forget(tick, trial_id)
             changes += self._delete_negative(trial_id)
             changes += self._enforce_bound(trial_id)
             self.connection.execute("UPDATE trials SET tick = ? WHERE trial_id = ?", [tick, trial_id])
         return changes
+
+    def _contradicted(self, new: Sequence[Experience]) -> set[str]:
+        """Ids of live records that some of `new` contradicts (a dry run of `maintenance.plan`)."""
+        out: set[str] = set()
+        pools: dict[tuple[str, str], list[Experience]] = {}
+        for item in new:
+            key = (item.task, item.kind)
+            if key not in pools:
+                pools[key] = self._by_task_kind(*key)
+            out.update(maintenance.plan(item, pools[key]).downvote)
+        return out
 
     def _forget(self, tick: int, trial_id: str) -> list[MemoryChange]:
         """DECAY every record whose last useful use is before this trial."""

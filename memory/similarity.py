@@ -103,15 +103,39 @@ PAYLOAD_SAME_RTOL = 0.02
 PAYLOAD_CONTRADICT_RTOL = 0.25
 
 
+#: Payload key an extractor may set to its own contradiction tolerance (relative), when it
+#: knows how precise its estimate is: an effective reagent strength fitted to +-3 % should not
+#: merge with one 20 % off (a new bottle). The smaller of the two payloads' values applies.
+PAYLOAD_RTOL_KEY = "_rtol"
+
+
+def contradiction_rtol(a: Mapping[str, Any], b: Mapping[str, Any]) -> float:
+    """Relative difference beyond which `a` and `b` contradict (``_rtol`` or the default)."""
+    declared = [float(p[PAYLOAD_RTOL_KEY]) for p in (a, b) if is_numeric(p.get(PAYLOAD_RTOL_KEY))]
+    return min(declared) if declared else PAYLOAD_CONTRADICT_RTOL
+
+
+def compared(payload: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of a payload that says what the experience *is*.
+
+    Top-level keys starting with ``_`` are informational (the error a dose reached, how many
+    doses it took, a tolerance): stored, merged and shown, but never compared, so two trials
+    that found the same reagent strength agree even though their residual errors differ.
+    """
+    return {k: v for k, v in payload.items() if not str(k).startswith("_")}
+
+
 def payload_agreement(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
     """Compare two payloads over the keys they share.
 
-    Nested dicts and lists compare leaf by leaf (``total_g.HCl``, ``gains.0``).
+    Nested dicts and lists compare leaf by leaf (``total_g.HCl``, ``gains.0``); top-level keys
+    starting with ``_`` are left out (see `compared`).
     Returns ``"same"`` (every shared value equal within 2 %), ``"similar"`` (numeric values
-    within 25 %, strings equal), ``"contradicts"`` (a shared value differs beyond that) or
-    ``"unrelated"`` (no shared scalar keys).
+    within 25 %, or the payloads' ``_rtol``; strings equal), ``"contradicts"`` (a shared value
+    differs beyond that) or ``"unrelated"`` (no shared scalar keys).
     """
-    a, b = flatten(a), flatten(b)
+    rtol = contradiction_rtol(a, b)
+    a, b = flatten(compared(a)), flatten(compared(b))
     shared = [k for k in a.keys() & b.keys() if _scalar(a[k]) and _scalar(b[k])]
     if not shared:
         return "unrelated"
@@ -123,9 +147,9 @@ def payload_agreement(a: Mapping[str, Any], b: Mapping[str, Any]) -> str:
             worst = max(worst, abs(float(va) - float(vb)) / denom)
         elif categorical(va) != categorical(vb):
             return "contradicts"
-    if worst <= PAYLOAD_SAME_RTOL:
+    if worst <= min(PAYLOAD_SAME_RTOL, rtol):
         return "same"
-    if worst <= PAYLOAD_CONTRADICT_RTOL:
+    if worst <= rtol:
         return "similar"
     return "contradicts"
 
