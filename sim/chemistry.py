@@ -299,6 +299,19 @@ class Solution:
         s._mass_g, s._eq = self._mass_g, self._eq
         return s
 
+    def scaled(self, factor: float) -> "Solution":
+        """The same composition, ``factor`` times the amount (what is left after pouring some off).
+
+        Molalities, pH and EC are unchanged; water, solutes and mass scale by ``factor``.
+        """
+        f = _positive(factor, "factor")
+        s = self.copy()
+        s._water_g *= f
+        s._mass_g *= f
+        s._totals = {k: v * f for k, v in self._totals.items()}
+        s._eq = None
+        return s
+
     def blend(self, other: "Solution", weight: float) -> "Solution":
         """A solution whose molalities are ``(1 - weight) * self + weight * other``.
 

@@ -122,6 +122,10 @@ class Balance:
             raise ValueError(f"unknown filter mode {mode!r}; valid: {', '.join(self.FILTER_MODES)}")
         self._mode = mode
 
+    def settle(self, load_g: float) -> None:
+        """Start from a steady ``load_g`` on the pan (a balance that has been on for a while)."""
+        self._filtered_g = float(load_g)
+
     def tare(self) -> None:
         """Zero the display on the present (filtered) load."""
         self._tare_g = self._filtered_g

@@ -1,7 +1,8 @@
 """``Lab``: the in-process MuJoCo lab that the agent drives through its LabInterface.
 
 The Lab owns the physics (``MjModel``/``MjData``), the liquids in each vessel (PHREEQC
-``Solution``), the instruments and the hidden lab profile. The agent gets camera frames, sensor
+``Solution`` for the aqueous sample, plain masses for stocks and pourable liquids), the
+instruments, the fault injector and the hidden lab profile. The agent gets camera frames, sensor
 readings and action results, exactly what a real bench would give; ``truth()`` exists for tests
 and benchmarks only and is not part of the agent's protocol.
 """
@@ -10,18 +11,27 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
 
+from sim import labware as lw
 from sim import scene as sc
 from sim.actions import ActionError, LabActions
-from sim.chemistry import Solution
+from sim.faults import FaultConfig, FaultInjector, FaultKind
 from sim.instruments import Balance, BalanceSpec, Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
-from sim.profile import LabProfile
+from sim.pouring import Liquid
+from sim.profile import LabProfile, ProfileChange
+from sim.chemistry import Solution
+from sim.robot import FINGERS, JOINTS, ArmKinematics, tool_rotation
+
+SCENARIOS = ("ph", "phec", "pour")
+LOAD_MEAN_S = 0.5  # window of the load-cell mean used while physics is skipped, s
+POUR_LIQUIDS = ("water", "sucrose_50", "olive_oil")
 
 
 @dataclass(kw_only=True)
@@ -30,21 +40,27 @@ class LabCfg:
 
     Attributes:
         lab_id: Identity of the bench; the hidden profile is a function of it (and its seed).
-        profile_seed: Seed of the hidden profile (persistent across trials of this lab id).
-        scene: What is on the bench.
-        sample_water_ml: Water in the sample beaker at reset, mL.
+        profile_seed: Seed of the hidden profile (used only when no stored profile exists).
+        profile_dir: Where the profile of ``lab_id`` persists across runs (``None``: in memory).
+        scene: What is on the bench (the pH / EC bench by default).
         camera: Render RGB-D frames (off: capture_rgbd raises).
         control_dt_s: Period at which instruments and controllers update, s.
-        tube_stock_ml: Reagent left in each station bottle at reset, mL.
+        stock_ml: Stock in each station's bottle at reset, mL.
+        faults: Fault probabilities and forced triggers (default: none).
+        pour_liquid: Liquid in the source beaker of the ``pour`` scenario.
+        pour_source_g: How much of it, g.
     """
 
     lab_id: str = "lab-1"
     profile_seed: int = 0
+    profile_dir: str | Path | None = None
     scene: sc.SceneCfg = field(default_factory=sc.SceneCfg)
-    sample_water_ml: float = 50.0
     camera: bool = True
     control_dt_s: float = 0.02
     stock_ml: float = 500.0
+    faults: FaultConfig | None = None
+    pour_liquid: str = "water"
+    pour_source_g: float = 120.0
 
 
 @dataclass
@@ -79,90 +95,179 @@ class ActionResult:
 
 @dataclass
 class Vessel:
-    """A container and what is in it. Tubes hold one stock; beakers hold a Solution."""
+    """A container and what is in it.
 
-    cfg: sc.VesselCfg
-    solution: Solution | None = None  # beakers
-    stock_reagent: str | None = None  # tubes
+    Beakers in the pH scenarios hold a PHREEQC ``Solution``; tubes hold one stock
+    (``stock_reagent`` at ``stock_molar``); the pour scenario's vessels hold a ``bulk`` liquid
+    (water, sucrose_50, olive_oil) that has flow properties but no chemistry.
+    """
+
+    cfg: lw.VesselCfg
+    solution: Solution | None = None
+    stock_reagent: str | None = None
     stock_molar: float | None = None
     stock_g: float = 0.0
+    bulk_liquid: str | None = None
+    bulk_g: float = 0.0
     mixing: MixingState = field(default_factory=MixingState)
 
     @property
     def liquid_g(self) -> float:
         if self.solution is not None:
             return self.solution.mass_g
-        return self.stock_g
+        return self.stock_g + self.bulk_g
+
+
+def scene_for(base: sc.SceneCfg, scenario: str) -> sc.SceneCfg:
+    """The bench of a scenario: pH/EC use ``base``; ``pour`` puts an empty 100 mL beaker on the
+    balance and a 250 mL source beaker beside it."""
+    if scenario != "pour":
+        return base
+    return replace(
+        base,
+        beakers=[lw.beaker_100ml("beaker", base.balance_pos), lw.beaker_250ml("source_beaker", (-0.17, -0.06))],
+    )
+
+
+def _parse_scenario(scenario: str, cfg: LabCfg) -> tuple[str, str]:
+    name, _, liquid = scenario.partition(":")
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; valid: {', '.join(SCENARIOS)} (pour may name a liquid: 'pour:olive_oil')")
+    liquid = liquid or cfg.pour_liquid
+    if name == "pour" and liquid not in POUR_LIQUIDS:
+        raise ValueError(f"unknown pour liquid {liquid!r}; valid: {', '.join(POUR_LIQUIDS)}")
+    return name, liquid
 
 
 class Lab:
-    """A simulated bench. Satisfies ``agents.lab_interface.LabInterface`` structurally."""
+    """A simulated bench. Satisfies ``agents.lab_interface.LabInterface`` structurally.
 
-    def __init__(self, cfg: LabCfg | None = None, *, seed: int = 0):
+    Args:
+        cfg: How the lab is built.
+        seed: Seed of the first trial (noise, faults); ``reset`` may give another.
+        scenario: Scenario of the first trial.
+    """
+
+    def __init__(self, cfg: LabCfg | None = None, *, seed: int = 0, scenario: str = "ph"):
         self.cfg = cfg or LabCfg()
-        self.model, self._spec = sc.compile_scene(self.cfg.scene)
-        self.data = mujoco.MjData(self.model)
-        self.profile = LabProfile.generate(self.cfg.lab_id, self.cfg.profile_seed)
+        if self.cfg.profile_dir is not None:
+            self.profile = LabProfile.load_or_create(self.cfg.profile_dir, self.cfg.lab_id, self.cfg.profile_seed)
+        else:
+            self.profile = LabProfile.generate(self.cfg.lab_id, self.cfg.profile_seed)
+        self._models: dict[str, tuple[mujoco.MjModel, sc.SceneCfg, mujoco.MjSpec]] = {}
+        self._scene_key: str | None = None
         self._renderer: mujoco.Renderer | None = None
-        self._depth_renderer: mujoco.Renderer | None = None
-        self._substeps = max(1, round(self.cfg.control_dt_s / self.model.opt.timestep))
-        self._ids()
+        self.kin = ArmKinematics(self.cfg.scene.arm)
         self.actions = LabActions(self)
-        self.reset(seed)
+        self.reset(seed, scenario)
 
     # ------------------------------------------------------------------ set-up
 
-    def _ids(self) -> None:
+    def _load_scene(self, scenario: str) -> None:
+        key = "pour" if scenario == "pour" else "bench"
+        if key == self._scene_key:
+            return
+        if key not in self._models:
+            scene = scene_for(self.cfg.scene, scenario)
+            model, spec = sc.compile_scene(scene)
+            self._models[key] = (model, scene, spec)
+        self.model, self.scene, self._spec = self._models[key]
+        self.data = mujoco.MjData(self.model)
+        self._scene_key = key
+        self.close()
+        self._substeps = max(1, round(self.cfg.control_dt_s / self.model.opt.timestep))
         m = self.model
         self._bid = {m.body(i).name: i for i in range(m.nbody)}
         self._eq = {m.equality(i).name.removeprefix("hold_"): i for i in range(m.neq)}
         self._act = {m.actuator(i).name: i for i in range(m.nu)}
+        self._arm_act = np.array([self._act[j] for j in JOINTS])
+        self._finger_act = np.array([self._act[f] for f in FINGERS])
+        self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in JOINTS])
+        self._finger_qadr = np.array([m.joint(f"{f}_joint").qposadr[0] for f in FINGERS])
         self._tcp = m.site(sc.TCP_SITE).id
         self._balance_adr = m.sensor(sc.BALANCE_SENSOR).adr[0]
         self._pan_mass_g = float(m.body_subtreemass[m.body(sc.PAN_BODY).id]) * 1000.0
         self._base_mass = {name: float(m.body_mass[i]) for name, i in self._bid.items()}
         self._base_inertia = {name: m.body_inertia[i].copy() for name, i in self._bid.items()}
-        self._home: dict[str, np.ndarray] = {}
+        arm_root = m.body("panda/link0").id
+        arm_bodies = {i for i in range(m.nbody) if self._is_under(i, arm_root)}
+        self._arm_geom = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies and m.geom_contype[g]])
+        self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
+        self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in self.scene.vessels}
+
+    def _is_under(self, body: int, root: int) -> bool:
+        while body != 0:
+            if body == root:
+                return True
+            body = int(self.model.body_parentid[body])
+        return False
 
     def reset(self, seed: int | None = None, scenario: str = "ph") -> None:
-        """Put the bench back in its starting state for ``scenario`` (``ph``, ``phec``, ``pour``)."""
+        """Put the bench back in its starting state for ``scenario``.
+
+        Scenarios: ``ph`` and ``phec`` (the sample beaker on the balance, reagent stations),
+        ``pour`` (an empty 100 mL beaker on the balance and a 250 mL ``source_beaker`` of
+        ``LabCfg.pour_liquid``; ``"pour:olive_oil"`` picks the liquid).
+        """
         if seed is not None:
             self.seed = int(seed)
+        elif not hasattr(self, "seed"):
+            self.seed = 0
+        name, liquid = _parse_scenario(scenario, self.cfg)
+        self._load_scene(name)
         self.rng = np.random.default_rng(self.seed)
-        self.scenario = scenario
+        self.scenario = name
+        self.pour_liquid = liquid if name == "pour" else None
+        self.faults = FaultInjector(self.cfg.faults, self.seed)
+        self.fault_log: list[dict[str, Any]] = []
         mujoco.mj_resetData(self.model, self.data)
         self.data.eq_active[:] = 0
         self.t_lab = 0.0
         self.holding: str | None = None
-        self.balance = Balance(self.rng, BalanceSpec(lag_tau_s=self.profile.balance_lag_tau_s))
+        self.spilled_g = 0.0  # liquid that missed its target or fell with a dropped vessel
+        self._pan_spill_g = 0.0  # the part of it lying on the balance pan
+        self.balance = Balance(self.rng, self.profile.balance_spec())
         self.meter = WaterQualityMeter(self.rng, slope_fraction=self.profile.ph_slope_fraction, offset_ph=self.profile.ph_offset)
+        if self.faults.check(FaultKind.METER_DRIFT, "trial start"):
+            self.meter.drift_ph_per_h = self.faults.config.meter_drift_ph_per_h
+            self.fault_log.append({"kind": FaultKind.METER_DRIFT.value, "t_lab": 0.0})
         self.stirring = False
-        self._stream_g_s = 0.0
-        self.stock_left_ml = {st.reagent: self.cfg.stock_ml for st in self.cfg.scene.stations}
+        self._stream_impact_g = 0.0
+        self._load_mean_g: float | None = None
+        self._last_read: SensorReadings | None = None
+        self._last_measure: dict[str, Any] | None = None
+        self.stock_left_ml = {st.reagent: self.cfg.stock_ml for st in self.scene.stations}
         self.dispensers = {
             st.reagent: Dispenser(st.reagent, self.profile.true_molar(st.reagent), self.rng, bias=self.profile.dispenser_bias)
-            for st in self.cfg.scene.stations
+            for st in self.scene.stations
             if st.reagent != "water"
         }
         self.vessels: dict[str, Vessel] = {}
-        for v in self.cfg.scene.beakers:
-            self.vessels[v.name] = Vessel(cfg=v, solution=self._sample(scenario), mixing=self._mixing())
-        for v in self.cfg.scene.tubes:
-            reagent = next(st.reagent for st in self.cfg.scene.stations if v.name == f"tube_{st.name.removeprefix('station_')}")
-            molar = self.dispensers[reagent].molar if reagent in self.dispensers else None
-            self.vessels[v.name] = Vessel(cfg=v, stock_reagent=reagent, stock_molar=molar)
+        for v in self.scene.beakers:
+            vessel = Vessel(cfg=v, mixing=self._mixing())
+            if name == "pour":
+                if v.name != "beaker":
+                    vessel.bulk_liquid, vessel.bulk_g = liquid, self.cfg.pour_source_g
+                else:
+                    vessel.bulk_liquid = liquid
+            else:
+                vessel.solution = self.profile.sample.make_solution()
+            self.vessels[v.name] = vessel
+        for st in self.scene.stations:
+            molar = self.dispensers[st.reagent].molar if st.reagent in self.dispensers else None
+            self.vessels[st.tube] = Vessel(cfg=next(t for t in self.scene.tubes or [] if t.name == st.tube), stock_reagent=st.reagent, stock_molar=molar)
         self._sync_masses()
+        self.data.qpos[self._arm_qadr] = self.scene.arm.home_q
+        self.data.qpos[self._finger_qadr] = 0.04
         mujoco.mj_forward(self.model, self.data)
-        self._home = {name: self.data.xpos[self._bid[name]].copy() for name in self._graspables()}
-        self._hold_arm_at_current()
+        self._home = {name: self.data.xpos[self._bid[name]].copy() for name in self._eq}
+        self.hold_arm()
         # Let everything come to rest on the table and the balance settle before t = 0.
-        self._advance(4.0, physics=True)
+        self._advance(1.5, physics=True)
+        self.balance.settle(self._load_on_pan_g())
+        self._advance(1.0, physics=True)
         self.t_lab = 0.0
         self.balance.tare()
-
-    def _sample(self, scenario: str) -> Solution:
-        """The sample at reset: the lab's hidden background buffer in water."""
-        return self.profile.sample.make_solution()
 
     def _mixing(self) -> MixingState:
         return MixingState(MixingParams(stirred_tau_s=self.profile.mixing_stirred_tau_s, unstirred_tau_s=self.profile.mixing_unstirred_tau_s))
@@ -172,8 +277,17 @@ class Lab:
         """Names the hidden profile in force (lab, seed, drift so far) without revealing it."""
         return f"{self.profile.lab_id}:{self.profile.seed}:t{self.profile.trial}"
 
-    def _graspables(self) -> list[str]:
-        return list(self._eq)
+    def start_trial(self, n: int) -> list[ProfileChange]:
+        """Advance the hidden profile to trial ``n`` (drift events: a new bottle every N trials).
+
+        Call before ``reset`` of trial ``n``; the new bottles take effect at that reset. With a
+        ``profile_dir`` the advanced profile is saved, so the next run continues from it.
+        Returns what changed (for the simulator's own log; the agent never sees it).
+        """
+        changes = self.profile.on_trial(n)
+        if self.cfg.profile_dir is not None:
+            self.profile.save(self.cfg.profile_dir)
+        return changes
 
     # ------------------------------------------------------------------ LabInterface
 
@@ -187,52 +301,70 @@ class Lab:
     def inventory(self) -> list[dict[str, Any]]:
         """The inventory sheet: what a technician wrote down (labels, capacities), not truth."""
         items: list[dict[str, Any]] = []
-        for v in self.cfg.scene.beakers:
-            items.append({"id": v.name, "kind": "beaker", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "location": "balance"})
-        for st in self.cfg.scene.stations:
-            tube = f"tube_{st.name.removeprefix('station_')}"
-            items.append({"id": st.name, "kind": "station", "reagent": st.reagent, "label_molar": st.label_molar, "stock_ml": self.stock_left_ml[st.reagent], "tube": tube})
-        for v in self.cfg.scene.tubes:
-            reagent = self.vessels[v.name].stock_reagent
-            items.append({"id": v.name, "kind": "tube", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "reagent": reagent, "location": "rack"})
-        for t in self.cfg.scene.tools:
+        for v in self.scene.beakers:
+            loc = "balance" if v.pos == self.scene.balance_pos else "bench"
+            item = {"id": v.name, "kind": "beaker", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "location": loc}
+            if self.scenario == "pour" and v.name != "beaker":
+                item["liquid"] = self.pour_liquid
+            items.append(item)
+        for st in self.scene.stations:
+            items.append({"id": st.name, "kind": "station", "reagent": st.reagent, "label_molar": st.label_molar, "stock_ml": self.stock_left_ml[st.reagent], "tube": st.tube})
+        for v in self.scene.tubes or []:
+            items.append({"id": v.name, "kind": "tube", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "reagent": self.vessels[v.name].stock_reagent, "location": "rack"})
+        for t in self.scene.tools:
             items.append({"id": t.name, "kind": t.name, "location": "holder", "height_m": t.height_m})
         items.append({"id": "rinse_cup", "kind": "rinse_cup"})
         return items
 
     def robot_limits(self) -> dict[str, Any]:
+        """What the arm's datasheet and the bench's instruments promise.
+
+        ``reach_min``/``reach_max``: an outer box around the bench's work area (every labware
+        item lies inside it); not every point of it is reachable. ``reach_envelope`` is the
+        tighter rule for a tool-down tcp at ``p``: the wrist centre ``p + (0, 0, wrist_offset_m)``
+        lies within ``r_max`` of the shoulder and ``p`` at least ``r_min_horizontal`` from the
+        base's vertical axis (true for >99 % of such points); ``Lab.reachable(p)`` is exact.
+        """
         return {
-            "reach_min": list(self.cfg.scene.reach_min),
-            "reach_max": list(self.cfg.scene.reach_max),
+            "reach_min": [-0.46, -0.16, 0.0],
+            "reach_max": [0.46, 0.34, 0.42],
+            "reach_envelope": {"shoulder": self.kin.base.round(4).tolist(), "wrist_offset_m": 0.21, "r_max": 0.72, "r_min_horizontal": 0.30},
             "balance_capacity_g": self.balance.spec.capacity_g,
             "probe_min_immersion_m": 0.012,
-            "max_tilt_rad": 2.3,
+            "max_tilt_rad": 2.0,
+            "joint_speed_rad_s": [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61],
         }
+
+    def reachable(self, point: list[float] | np.ndarray, tilt: float = 0.0) -> bool:
+        """Whether the arm can put its tcp at ``point`` (m, world frame) pointing down."""
+        return self.kin.reachable(np.asarray(point, dtype=float), tilt)
 
     def read_sensors(self) -> SensorReadings:
         b = self.balance.reading
         m = self.meter.reading
-        return SensorReadings(
-            balance_g=b.value_g,
-            balance_stable=b.stable,
-            ph=m.ph,
-            ec_us_cm=m.ec_us_cm if m.ph is not None else None,
-            t_lab=self.t_lab,
-        )
+        r = SensorReadings(balance_g=b.value_g, balance_stable=b.stable, ph=m.ph, ec_us_cm=m.ec_us_cm if m.ph is not None else None, t_lab=self.t_lab)
+        if self.faults.check(FaultKind.MISSING_READING, "read_sensors"):
+            r = SensorReadings(balance_g=None, balance_stable=False, ph=None, ec_us_cm=None, t_lab=self.t_lab)
+        elif self._last_read is not None and self.faults.check(FaultKind.STUCK_READING, "read_sensors"):
+            r = replace(self._last_read, t_lab=self.t_lab)
+        self._last_read = r
+        return r
 
     def capture_rgbd(self) -> RGBDFrame:
+        """One 640x480 RGB frame and its depth (m along the optical axis), D435-like intrinsics."""
         if not self.cfg.camera:
             raise RuntimeError("this lab was built with camera=False; build it with LabCfg(camera=True)")
         w, h = sc.CAMERA_WIDTH, sc.CAMERA_HEIGHT
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, h, w)
-            self._depth_renderer = mujoco.Renderer(self.model, h, w)
-            self._depth_renderer.enable_depth_rendering()
         cam = sc.CAMERA
-        self._renderer.update_scene(self.data, cam)
-        rgb = self._renderer.render().copy()
-        self._depth_renderer.update_scene(self.data, cam)
-        depth = self._depth_renderer.render().astype(np.float32)
+        r = self._renderer
+        # One renderer, one scene update, two passes: the depth pass reuses the same geometry.
+        r.update_scene(self.data, cam)
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        depth = r.render().astype(np.float32)
+        r.disable_depth_rendering()
         cam_id = self.model.camera(cam).id
         f = (h / 2) / math.tan(math.radians(self.model.cam_fovy[cam_id]) / 2)
         pose = np.eye(4)
@@ -243,33 +375,43 @@ class Lab:
     def execute(self, action: dict[str, Any]) -> ActionResult:
         """Run one atomic action. Never raises for a bad action: it returns a fault."""
         t0 = self.t_lab
+        warnings0 = self._warnings()
         try:
             feedback = self.actions.run(action)
-            return ActionResult(True, None, "ok", self._feedback(feedback), self.t_lab - t0)
+            result = ActionResult(True, None, "ok", self._feedback(feedback), self.t_lab - t0)
         except ActionError as exc:
-            return ActionResult(False, exc.code, str(exc), self._feedback({}), self.t_lab - t0)
+            result = ActionResult(False, exc.code, str(exc), self._feedback(exc.feedback), self.t_lab - t0)
+        if self._warnings() != warnings0:
+            # A physics blow-up is a simulator bug, not lab behaviour: say so instead of hiding it.
+            names = [mujoco.mjtWarning(i).name for i, w in enumerate(self.data.warning) if w.number]
+            return ActionResult(False, "sim.unstable", f"MuJoCo reported {', '.join(names)} during {action.get('action')!r}; this is a simulator fault, please report it", result.feedback, result.lab_time_s)
+        return result
+
+    def _warnings(self) -> tuple[int, ...]:
+        return tuple(int(w.number) for w in self.data.warning)
 
     def _feedback(self, extra: dict[str, Any]) -> dict[str, Any]:
-        r = self.read_sensors()
+        b = self.balance.reading
         fb = {
             "gripper": "closed" if self.holding else "open",
             "holding": self.holding,
             "tool_pose": self.tool_pose(),
-            "balance_g": r.balance_g,
-            "balance_stable": r.balance_stable,
+            "joint_pos": [round(float(q), 4) for q in self.data.qpos[self._arm_qadr]],
+            "balance_g": b.value_g,
+            "balance_stable": b.stable,
         }
         fb.update(extra)
         return fb
 
     def scene_mjcf(self) -> str:
-        """The compiled scene as MJCF text (recordings attach it)."""
+        """The MJCF XML of the bench in use (meshes referenced by file), for recordings."""
         return self._spec.to_xml()
 
     def close(self) -> None:
-        for r in (self._renderer, self._depth_renderer):
-            if r is not None:
-                r.close()
-        self._renderer = self._depth_renderer = None
+        """Free the renderer (the Lab stays usable; the next frame makes a new one)."""
+        if self._renderer is not None:
+            self._renderer.close()
+        self._renderer = None
 
     # ------------------------------------------------------------------ simulation core
 
@@ -280,20 +422,35 @@ class Lab:
         mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tcp])
         return [round(float(v), 5) for v in (*pos, *quat)]
 
-    def _hold_arm_at_current(self) -> None:
-        for name in ("arm_x", "arm_y", "arm_z", "wrist_tilt"):
-            j = self.model.joint(name)
-            self.data.ctrl[self._act[name]] = self.data.qpos[j.qposadr[0]]
+    def arm_q(self) -> np.ndarray:
+        """Measured joint angles, rad."""
+        return self.data.qpos[self._arm_qadr].copy()
 
-    def set_arm_targets(self, x: float, y: float, z_tcp: float, tilt: float | None = None) -> None:
-        """Position set-points of the gantry for a tcp at (x, y, z_tcp)."""
-        top = 0.62
-        tool_len = 0.12
-        self.data.ctrl[self._act["arm_x"]] = x
-        self.data.ctrl[self._act["arm_y"]] = y
-        self.data.ctrl[self._act["arm_z"]] = z_tcp - top + tool_len
-        if tilt is not None:
-            self.data.ctrl[self._act["wrist_tilt"]] = tilt
+    def hold_arm(self, q: np.ndarray | None = None) -> None:
+        """Servo the arm to ``q`` (default: where it is now)."""
+        self.data.ctrl[self._arm_act] = self.arm_q() if q is None else q
+
+    def set_fingers(self, opening_m: float) -> None:
+        """Finger set-point: each finger this far from the centre, m (0 to 0.04)."""
+        self.data.ctrl[self._finger_act] = float(np.clip(opening_m, 0.0, 0.04))
+
+    def arm_contacts(self) -> list[tuple[str, str]]:
+        """Pairs (arm body, other body) in contact now, excluding what the gripper holds."""
+        n = self.data.ncon
+        if n == 0:
+            return []
+        geoms = self.data.contact.geom[:n]
+        hit = np.isin(geoms, self._arm_geom)
+        rows = np.nonzero(hit.any(axis=1))[0]
+        out = []
+        for i in rows:
+            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
+            a, b = (g1, g2) if hit[i, 0] else (g2, g1)
+            other = self._geom_owner[b]
+            if other == self.holding:
+                continue
+            out.append((self._geom_owner[a], other))
+        return out
 
     def _sync_masses(self) -> None:
         """Vessel masses follow their contents, so the balance feels every gram.
@@ -311,16 +468,44 @@ class Lab:
             # Floor the inertia: a thin tube's axial inertia (~1e-7 kg m^2) welded to the wrist
             # makes the constraint stiff enough to blow up at a 2 ms step.
             self.model.body_inertia[bid] = np.maximum(self._base_inertia[name] * (total_kg / self._base_mass[name]), 2e-5)
+            self._show_fill(v)
+
+    def lighten_for_carry(self, obj: str) -> None:
+        """Give an object about to be welded to the hand a carry mass of at most 70 g.
+
+        Nothing on the bench measures what the arm carries (no wrist force sensor), but a heavy
+        body on a weld at a 4 ms step makes the constraint blow up (a 180 g beaker did). The
+        true mass returns in ``_sync_masses`` when the object is put down.
+        """
+        bid = self._bid[obj]
+        kg = min(float(self.model.body_mass[bid]), 0.07)
+        scale = kg / float(self.model.body_mass[bid])
+        self.model.body_mass[bid] = kg
+        self.model.body_inertia[bid] = np.maximum(self.model.body_inertia[bid] * scale, 2e-5)
+
+    def _show_fill(self, v: Vessel) -> None:
+        """Resize the visual liquid column to the fill level."""
+        gid = self._liquid_geom[v.cfg.name]
+        rho = self.liquid_of(v).density_g_ml
+        level = min(v.liquid_g / rho * 1e-6 / (math.pi * v.cfg.radius_m**2), v.cfg.height_m)
+        half = max(level / 2, 0.0005)
+        self.model.geom_size[gid, 1] = half
+        self.model.geom_pos[gid, 2] = -v.cfg.height_m / 2 + half + 0.0005
+        self.model.geom_rgba[gid, 3] = 0.85 if level > 0.001 else 0.0
+
+    def liquid_of(self, v: Vessel) -> Liquid:
+        """Flow properties of what ``v`` holds (this lab's, from the hidden profile)."""
+        name = v.bulk_liquid or "water"
+        flow = self.profile.liquids[name]
+        density = flow.density_g_ml
+        if v.stock_reagent is not None and v.stock_reagent in self.dispensers:
+            density = self.dispensers[v.stock_reagent].density_g_ml()
+        return Liquid(name=name, density_g_ml=density, viscosity_mpa_s=flow.viscosity_mpa_s, surface_tension_mn_m=flow.surface_tension_mn_m)
 
     def _load_on_pan_g(self) -> float:
-        """Gross load the load cell feels: contact forces plus the impact of a falling stream."""
+        """Gross load the load cell feels: contact forces, a falling stream's impact, spill."""
         fz = float(self.data.sensordata[self._balance_adr + 2])
-        return fz / 9.81 * 1000.0 - self._pan_mass_g + self._stream_impact_g()
-
-    def _stream_impact_g(self) -> float:
-        from sim.instruments import stream_impact_g
-
-        return stream_impact_g(self._stream_g_s, 0.08) if self._stream_g_s > 0 else 0.0
+        return fz / 9.81 * 1000.0 - self._pan_mass_g + self._stream_impact_g + self._pan_spill_g
 
     def _advance(self, duration_s: float, *, physics: bool = True, on_tick: Any = None) -> None:
         """Let ``duration_s`` of lab time pass in control ticks.
@@ -336,14 +521,23 @@ class Lab:
                 break
             if physics:
                 mujoco.mj_step(self.model, self.data, nstep=self._substeps)
-            self._instrument_tick(dt)
+            self._instrument_tick(dt, stepped=physics)
 
-    def _instrument_tick(self, dt: float) -> None:
+    def _instrument_tick(self, dt: float, *, stepped: bool = True) -> None:
         self.t_lab += dt
+        # The load cell's contact force jitters by a few 0.01 g from step to step (a flat
+        # cylinder on a flat pan). Keep a 0.5 s running mean of the samples: while physics is
+        # skipped, the frozen state stands for that mean, not for the last, random, sample.
+        if stepped:
+            load = self._load_on_pan_g()
+            a = min(1.0, dt / LOAD_MEAN_S)
+            self._load_mean_g = load if self._load_mean_g is None else self._load_mean_g + a * (load - self._load_mean_g)
+        else:
+            load = self._load_mean_g if self._load_mean_g is not None else self._load_on_pan_g()
         for v in self.vessels.values():
             if v.solution is not None:
                 v.mixing.advance(dt, stirring=self.stirring and self.actions.stir_target == v.cfg.name)
-        self.balance.step(self._load_on_pan_g(), dt)
+        self.balance.step(load, dt)
         vessel = self.meter.vessel
         if vessel is not None:
             v = self.vessels[vessel]
@@ -356,15 +550,19 @@ class Lab:
 
     def truth(self) -> dict[str, Any]:
         """Simulator ground truth. For tests and benchmarks: the agent never sees this."""
-        out: dict[str, Any] = {"t_lab": self.t_lab, "holding": self.holding, "vessels": {}}
+        out: dict[str, Any] = {"t_lab": self.t_lab, "holding": self.holding, "vessels": {}, "spilled_g": self.spilled_g, "pan_spill_g": self._pan_spill_g}
         for name, v in self.vessels.items():
             entry: dict[str, Any] = {"liquid_g": v.liquid_g, "pos": self.data.xpos[self._bid[name]].tolist()}
             if v.solution is not None:
                 entry.update(ph=v.solution.ph, ec_us_cm=v.solution.ec_us_cm, homogeneity=v.mixing.homogeneity)
+            if v.bulk_liquid is not None:
+                entry["liquid"] = v.bulk_liquid
             out["vessels"][name] = entry
-        for t in self.cfg.scene.tools:
+        for t in self.scene.tools:
             out.setdefault("tools", {})[t.name] = self.data.xpos[self._bid[t.name]].tolist()
         out["profile_id"] = self.profile_id
+        out["faults"] = [f.to_dict() for f in self.faults.history]
+        out["meter_drift_ph_per_h"] = self.meter.drift_ph_per_h
         return out
 
     def clone(self) -> "Lab":
@@ -372,9 +570,18 @@ class Lab:
         other = copy.copy(self)
         other.model = copy.deepcopy(self.model)
         other.data = copy.deepcopy(self.data)
-        other._renderer = other._depth_renderer = None
-        for attr in ("rng", "balance", "meter", "vessels", "dispensers", "stock_left_ml"):
+        other._models = {self._scene_key: (other.model, self.scene, self._spec)}
+        other._renderer = None
+        for attr in ("rng", "balance", "meter", "vessels", "dispensers", "stock_left_ml", "faults", "fault_log", "profile"):
             setattr(other, attr, copy.deepcopy(getattr(self, attr)))
+        # The instruments must draw from the clone's generator, not the original's.
+        other.balance._rng = other.meter._rng = other.rng
+        for d in other.dispensers.values():
+            d._rng = other.rng
+        other.kin = ArmKinematics(self.cfg.scene.arm)
         other.actions = LabActions(other)
         other.actions.stir_target = self.actions.stir_target
         return other
+
+
+__all__ = ["Lab", "LabCfg", "RGBDFrame", "SensorReadings", "ActionResult", "Vessel", "SCENARIOS", "POUR_LIQUIDS", "tool_rotation"]

@@ -40,6 +40,10 @@ class Reagent:
     density_slope_g_ml_per_molar: float = 0.0
     aliases: tuple[str, ...] = ()
 
+    def __deepcopy__(self, memo: dict) -> "Reagent":
+        # Immutable (frozen, read-only components): copies of a lab may share it.
+        return self
+
     @property
     def is_water(self) -> bool:
         """True for pure water (no solutes)."""

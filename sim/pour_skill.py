@@ -1,0 +1,225 @@
+"""The pour skill: a PD controller on wrist tilt velocity, closed on the balance reading.
+
+The arm holds the source so that it turns about its own lip, which stays ``POUR_CLEARANCE_M``
+above the target's opening (a joint-space tilt table from IK, one entry per 0.05 rad). Each
+control tick reads the balance, updates the tilt command, sends the joint set-points, and feeds
+the source's *measured* pose from MuJoCo to the outflow model (``sim.pouring``): the stream lands
+in the target, or spills when its landing point misses the opening.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from sim import scene as sc
+from sim.actions import POUR_CLEARANCE_M, POUR_DRAIN_S, POUR_TIMEOUT_S, SAFE_Z, TILT_SPEED_RAD_S, ActionError, tilt_speed_limit
+from sim.pouring import DRIP_MIN_TILT_RAD, PourModel, critical_tilt_rad
+from sim.robot import Unreachable, tilt_rotation, tool_rotation
+
+if TYPE_CHECKING:
+    from sim.actions import LabActions
+
+DEBUG = False
+TILT_STEP_RAD = 0.05
+MAX_TILT_RAD = 2.0  # 115 deg: empties any of our vessels; beyond it the hand dips too low
+#: Horizontal throw of the stream as a share of sqrt(2 g h) x fall time (part of the stream
+#: clings to the outer wall and leaves with less than the weir velocity).
+THROW_FACTOR = 0.5
+DRY_FLOW_G_S = 0.02
+RATE_FILTER_S = 0.15  # time constant of the balance-rate estimate behind the D term, s
+
+
+class PourSkill:
+    """One pour; :meth:`run` returns the action's feedback or raises ``ActionError``."""
+
+    def __init__(self, acts: "LabActions", held: str, target: str, mass_g: float, kp: float, kd: float, pre_stop_g: float) -> None:
+        self.acts, self.lab = acts, acts.lab
+        self.held, self.target = held, target
+        self.mass_g, self.kp, self.kd, self.pre_stop_g = float(mass_g), float(kp), float(kd), float(pre_stop_g)
+        self.src = self.lab.vessels[held]
+        self.dst = self.lab.vessels[target]
+
+    # -- geometry ------------------------------------------------------------------------------
+
+    def _source_axis(self) -> tuple[np.ndarray, np.ndarray]:
+        """Top centre (m) and axis (unit, up) of the source, from MuJoCo."""
+        d = self.lab.data
+        bid = self.lab._bid[self.held]
+        axis = d.xmat[bid].reshape(3, 3)[:, 2].copy()
+        return d.xpos[bid] + axis * self.src.cfg.height_m / 2, axis
+
+    def _lip(self) -> tuple[np.ndarray, float, np.ndarray]:
+        """Lowest rim point (m), tilt from upright (rad) and the stream's horizontal heading.
+
+        The stream leaves along the way the opening faces (the axis), whichever rim point is
+        lowest (past 90 degrees that is the far side of the rim).
+        """
+        top, axis = self._source_axis()
+        tilt = math.acos(float(np.clip(axis[2], -1.0, 1.0)))
+        down = np.array([0.0, 0.0, -1.0]) + axis * axis[2]  # -z projected onto the rim plane
+        n = float(np.linalg.norm(down))
+        lowest = down / n if n > 1e-9 else np.zeros(3)
+        heading = np.array([axis[0], axis[1], 0.0])
+        hn = float(np.linalg.norm(heading))
+        return top + self.src.cfg.radius_m * lowest, tilt, heading / hn if hn > 1e-9 else np.zeros(3)
+
+    def _target_geometry(self) -> tuple[np.ndarray, float, float]:
+        """Target axis xy, rim height and liquid surface height, m."""
+        d = self.lab.data
+        c = d.xpos[self.lab._bid[self.target]]
+        cfg = self.dst.cfg
+        bottom = c[2] - cfg.height_m / 2
+        rho = self.lab.liquid_of(self.dst).density_g_ml
+        level = self.dst.liquid_g / rho * 1e-6 / (math.pi * cfg.radius_m**2)
+        return c[:2].copy(), bottom + cfg.height_m, bottom + min(level, cfg.height_m)
+
+    def _tilt_table(self, pivot: np.ndarray, offset: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles that turn the source about its lip, every TILT_STEP_RAD up to the reach."""
+        lab = self.lab
+        thetas, qs = [], []
+        q = lab.arm_q()
+        for k in range(int(MAX_TILT_RAD / TILT_STEP_RAD) + 1):
+            th = k * TILT_STEP_RAD
+            try:
+                q = lab.kin.solve(pivot - tilt_rotation(th) @ offset, tool_rotation(th, yaw), q)
+            except Unreachable:
+                break
+            if qs and np.max(np.abs(q - qs[-1])) > 0.6:
+                break  # IK jumped to another branch: the arm cannot tilt further continuously
+            thetas.append(th)
+            qs.append(q.copy())
+        return np.array(thetas), np.array(qs)
+
+    # -- the skill ------------------------------------------------------------------------------
+
+    def run(self) -> dict[str, Any]:
+        lab, acts = self.lab, self.acts
+        if self.src.liquid_g <= 1e-6:
+            raise ActionError("pour.empty", f"{self.held} is empty")
+        centre, rim_z, _ = self._target_geometry()
+        r_t = self.dst.cfg.radius_m
+        # Where the lip should be: over the opening, a little on the far side from where the
+        # stream is thrown (the source leans toward -x), so the throw still lands inside.
+        pivot = np.array([centre[0] + 0.4 * r_t, centre[1], rim_z + POUR_CLEARANCE_M])
+        top, _ = self._source_axis()
+        tcp = acts._tcp()
+        offset = (top - tcp) + np.array([-self.src.cfg.radius_m, 0.0, 0.0])
+        start_tcp = pivot - offset
+        acts._transit(start_tcp[:2], start_tcp[2])
+        yaw = acts._yaw()
+        thetas, table = self._tilt_table(pivot, offset, yaw)
+        if len(thetas) < 2:
+            raise ActionError("motion.unreachable", "the arm cannot tilt the source over this target; move the target closer to the arm")
+        theta_reach = float(thetas[-1])
+
+        model = PourModel(height_m=self.src.cfg.height_m, radius_m=self.src.cfg.radius_m, liquid=lab.liquid_of(self.src), contents_g=self.src.liquid_g)
+        lab.balance.set_filter_mode("dosing")
+        b0 = lab.balance.reading.value_g or 0.0
+        st: dict[str, Any] = dict(theta=0.0, t=0.0, rate=0.0, prev=0.0, phase="pour", stop=None, onset=None, dry_s=0.0, hold_s=0.0, tilt_max=0.0, hit=None)
+        source_before = model.ledger.source_g + model.ledger.film_g
+
+        def q_at(theta: float) -> tuple[np.ndarray, np.ndarray]:
+            i = min(int(theta / TILT_STEP_RAD), len(thetas) - 2)
+            f = (theta - thetas[i]) / TILT_STEP_RAD
+            dq = (table[i + 1] - table[i]) / TILT_STEP_RAD
+            return table[i] + f * (table[i + 1] - table[i]), dq
+
+        def tick(dt: float) -> bool:
+            nonlocal source_before
+            st["t"] += dt
+            contacts = lab.arm_contacts()
+            if contacts:
+                st["hit"] = contacts[0]
+                return False
+            reading = lab.balance.reading.value_g
+            reading = st["prev"] if reading is None else reading - b0
+            st["rate"] += (((reading - st["prev"]) / dt) - st["rate"]) * min(1.0, dt / RATE_FILTER_S)
+            st["prev"] = reading
+            if st["onset"] is None and reading > 0.05:
+                st["onset"] = st["theta"]
+            q_now, dq = q_at(st["theta"])
+            w_lim = tilt_speed_limit(dq)
+            if st["phase"] == "pour":
+                err = self.mass_g - self.pre_stop_g - reading
+                if err <= 0:
+                    st["stop"] = "target"
+                elif model.ledger.source_g <= 1e-4:
+                    st["stop"] = "empty"
+                elif st["theta"] >= theta_reach - 1e-6 and st["dry_s"] > 2.0:
+                    st["stop"] = "tilt_limit" if theta_reach < MAX_TILT_RAD - 1e-6 else "dry"
+                elif st["t"] > POUR_TIMEOUT_S:
+                    st["stop"] = "timeout"
+                if st["stop"] is None:
+                    omega = float(np.clip(self.kp * err - self.kd * st["rate"], -w_lim, w_lim))
+                    st["theta"] = float(np.clip(st["theta"] + omega * dt, 0.0, theta_reach))
+                else:
+                    st["phase"] = "back"
+                    onset = st["onset"] if st["onset"] is not None else critical_tilt_rad(model.ledger.source_g / model.liquid.density_g_ml * 1e-6, model.height_m, model.radius_m)
+                    st["hold"] = max(DRIP_MIN_TILT_RAD + 0.1, min(onset - 0.15, st["theta"]))
+            elif st["phase"] == "back":
+                st["theta"] = max(st["hold"], st["theta"] - w_lim * dt)
+                if st["theta"] <= st["hold"] + 1e-9:
+                    st["hold_s"] += dt
+                    if st["hold_s"] >= POUR_DRAIN_S:
+                        st["phase"] = "upright"
+            else:
+                st["theta"] = max(0.0, st["theta"] - w_lim * dt)
+            st["tilt_max"] = max(st["tilt_max"], st["theta"])
+            lab.hold_arm(q_at(st["theta"])[0])
+
+            # Liquid: the measured pose drives the outflow model.
+            lip, tilt, lean = self._lip()
+            centre_now, rim_now, surface_z = self._target_geometry()
+            v0 = model.stream_speed_m_s(tilt) * THROW_FACTOR
+            fall_to_rim = max(lip[2] - rim_now, 0.0)
+            t_rim = math.sqrt(2 * fall_to_rim / 9.81)
+            land = lip[:2] + lean[:2] * v0 * t_rim
+            into = float(np.linalg.norm(land - centre_now)) < r_t - 0.002
+            on_pan = not into and float(np.linalg.norm(land - np.array(lab.scene.balance_pos))) < sc.PAN_RADIUS_M
+            fall = lip[2] - (surface_z if into else sc.BALANCE_TOP_Z if on_pan else 0.0)
+            poured0, spilled0 = model.ledger.poured_g, model.ledger.spilled_g
+            model.step(dt, tilt, fall, into)
+            source_now = model.ledger.source_g + model.ledger.film_g
+            out = source_before - source_now
+            if out > 0:
+                acts._remove(self.src, out)
+            source_before = source_now
+            landed = model.ledger.poured_g - poured0
+            if landed > 0:
+                acts._deliver(self.dst, landed, self.src)
+            spilled = model.ledger.spilled_g - spilled0
+            if spilled > 0:
+                lab.spilled_g += spilled
+                if on_pan:  # a puddle on the pan: the balance weighs it, the beaker does not hold it
+                    lab._pan_spill_g += spilled
+            lab._stream_impact_g = model.impact_g
+            if spilled > 0 and DEBUG:
+                print("spill", round(spilled, 4), "tilt", round(tilt, 2), "lip", np.round(lip, 3), "land", np.round(land, 3), "centre", np.round(centre_now, 3))
+            # "Dry": what still creeps over the lip is below a drop every few seconds.
+            st["dry_s"] = st["dry_s"] + dt if model.flow_g_s < DRY_FLOW_G_S else 0.0
+            lab._sync_masses()
+            return not (st["phase"] == "upright" and st["theta"] <= 0.0 and not model.in_flight)
+
+        lab._advance(POUR_TIMEOUT_S + 30.0, on_tick=tick)
+        lab._stream_impact_g = 0.0
+        lab.balance.set_filter_mode("normal")
+        if st["hit"] is not None:
+            lab.hold_arm()
+            arm_part, other = st["hit"]
+            raise ActionError("motion.collision", f"the arm ({arm_part.removeprefix('panda/')}) hit {other} while pouring; the pour was stopped", {"collision": [arm_part, other]})
+        # What is left of the lip film ran back into the source when it turned upright.
+        lab._advance(0.5)
+        acts._move_linear(np.array([start_tcp[0], start_tcp[1], SAFE_Z]))
+        return {
+            "poured_target_g": self.mass_g,
+            "stopped": st["stop"],
+            "tilt_max_rad": round(st["tilt_max"], 3),
+            "tilt_reach_rad": round(theta_reach, 3),
+            "pour_s": round(st["t"], 2),
+        }
+
+
+__all__ = ["PourSkill", "TILT_SPEED_RAD_S"]

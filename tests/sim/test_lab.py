@@ -1,0 +1,193 @@
+"""The Lab through its public interface: determinism, instruments, pouring, faults, profile."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sim import Lab, LabCfg
+from sim.faults import FaultConfig
+
+
+def _grasp(lab: Lab, obj: str):
+    return lab.execute({"action": "grasp", "args": {"object": obj, "at": lab.data.site(f"{obj}_grasp").xpos.tolist()}})
+
+
+def _script(lab: Lab) -> list:
+    """A short pH procedure; returns everything the agent would see."""
+    seen = []
+    for act in (
+        ("grasp", "tube_acid"),
+        {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 1.5}},
+        {"action": "pour", "args": {"target": "beaker", "mass_g": 1.5}},
+        {"action": "place", "args": {"location": "home"}},
+        ("grasp", "probe"),
+        {"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "ec"]}},
+    ):
+        r = _grasp(lab, act[1]) if isinstance(act, tuple) else lab.execute(act)
+        assert r.ok, (act, r.fault, r.message)
+        s = lab.read_sensors()
+        seen.append((r.feedback, round(r.lab_time_s, 6), s.balance_g, s.ph, s.ec_us_cm))
+    return seen
+
+
+@pytest.fixture(scope="module")
+def scripted():
+    lab = Lab(LabCfg(camera=False), seed=11)
+    return lab, _script(lab)
+
+
+def test_same_seed_and_actions_give_the_same_readings(scripted):
+    _, first = scripted
+    assert _script(Lab(LabCfg(camera=False), seed=11)) == first
+
+
+def test_another_seed_gives_other_noise(scripted):
+    _, first = scripted
+    assert _script(Lab(LabCfg(camera=False), seed=12)) != first
+
+
+def test_electrode_settles_within_its_response_time_to_the_calibrated_truth():
+    lab = Lab(LabCfg(camera=False), seed=3)
+    assert _grasp(lab, "probe").ok
+    r = lab.execute({"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "ec"]}})
+    assert r.ok and r.feedback["settled"]
+    assert 5.0 <= r.feedback["waited_s"] <= 60.0
+    truth = lab.truth()["vessels"]["beaker"]
+    p = lab.profile
+    shown = 7.0 + p.ph_slope_fraction * (truth["ph"] - 7.0) + p.ph_offset
+    assert r.feedback["ph"] == pytest.approx(shown, abs=0.03)
+    assert r.feedback["ec_us_cm"] == pytest.approx(truth["ec_us_cm"], rel=0.02)
+
+
+def test_balance_reads_the_poured_mass_within_0_02_g_after_settling(scripted):
+    lab, _ = scripted
+    lab.execute({"action": "wait", "args": {"duration_s": 5.0}})
+    added = lab.truth()["vessels"]["beaker"]["liquid_g"] - lab.profile.sample.make_solution().mass_g
+    assert added > 1.0
+    assert lab.read_sensors().balance_g == pytest.approx(added, abs=0.02)
+
+
+@pytest.mark.parametrize("liquid", ["water", "olive_oil", "sucrose_50"])
+def test_pour_scenario_conserves_mass_and_the_balance_agrees(liquid):
+    lab = Lab(LabCfg(camera=False), scenario=f"pour:{liquid}")
+    assert _grasp(lab, "source_beaker").ok
+    before = lab.truth()["vessels"]["source_beaker"]["liquid_g"]
+    r = lab.execute({"action": "pour", "args": {"target": "beaker", "mass_g": 20.0, "kp": 0.02, "kd": 0.05, "pre_stop_g": 0.0}})
+    assert r.ok, r.message
+    lab.execute({"action": "wait", "args": {"duration_s": 5.0}})
+    t = lab.truth()
+    poured, left = t["vessels"]["beaker"]["liquid_g"], t["vessels"]["source_beaker"]["liquid_g"]
+    assert poured + left + t["spilled_g"] == pytest.approx(before, abs=1e-9)
+    assert poured == pytest.approx(20.0, abs=0.5)
+    assert lab.read_sensors().balance_g == pytest.approx(poured + t["pan_spill_g"], abs=0.02)
+
+
+def test_aggressive_gains_overshoot_and_spill():
+    lab = Lab(LabCfg(camera=False), scenario="pour:water")
+    assert _grasp(lab, "source_beaker").ok
+    r = lab.execute({"action": "pour", "args": {"target": "beaker", "mass_g": 20.0, "kp": 2.0, "kd": 0.2}})
+    assert r.ok
+    t = lab.truth()
+    assert t["vessels"]["beaker"]["liquid_g"] > 25.0 or t["spilled_g"] > 1.0
+
+
+def test_unreachable_target_is_refused_before_the_arm_moves():
+    lab = Lab(LabCfg(camera=False))
+    pose = lab.tool_pose()
+    assert not lab.reachable([0.0, -0.45, 0.05])
+    r = lab.execute({"action": "move_to", "args": {"target": "beaker", "at": [0.0, -0.45, 0.05]}})
+    assert (r.ok, r.fault) == (False, "motion.unreachable")
+    assert r.feedback["tool_pose"] == pose
+
+
+def test_driving_the_hand_into_a_dispenser_is_reported_as_a_collision():
+    lab = Lab(LabCfg(camera=False))
+    assert _grasp(lab, "tube_water").ok
+    r = lab.execute({"action": "place", "args": {"location": "bench", "at": [-0.08, 0.22, 0.05]}})
+    assert (r.ok, r.fault) == (False, "motion.collision")
+    assert "station_base" in r.message
+
+
+def test_grasp_beyond_15_mm_of_the_object_misses():
+    lab = Lab(LabCfg(camera=False))
+    at = (lab.data.site("rod_grasp").xpos + np.array([0.02, 0.0, 0.0])).tolist()
+    r = lab.execute({"action": "grasp", "args": {"object": "rod", "at": at}})
+    assert (r.ok, r.fault) == (False, "grasp.missed")
+
+
+def test_unknown_scenario_names_the_valid_ones():
+    with pytest.raises(ValueError, match="ph, phec, pour"):
+        Lab(LabCfg(camera=False), scenario="titration")
+
+
+# -- faults --------------------------------------------------------------------------------------
+
+
+def test_dropped_object_is_a_dispatch_fault_and_the_gripper_is_empty():
+    lab = Lab(LabCfg(camera=False, faults=FaultConfig(triggers={"dropped_object": (1,)})))
+    assert _grasp(lab, "tube_water").ok
+    r = lab.execute({"action": "move_to", "args": {"target": "beaker"}})
+    assert (r.ok, r.fault, r.feedback["holding"]) == (False, "object.dropped", None)
+    assert lab.truth()["vessels"]["tube_water"]["pos"][2] < 0.2  # it fell
+
+
+def test_clogged_dispenser_delivers_nothing_and_the_retry_works():
+    lab = Lab(LabCfg(camera=False, faults=FaultConfig(triggers={"clogged_dispenser": (1,)})))
+    assert _grasp(lab, "tube_acid").ok
+    r = lab.execute({"action": "dispense", "args": {"reagent": "HCl", "mass_g": 2.0}})
+    assert (r.ok, r.fault) == (False, "dispenser.clogged")
+    assert lab.truth()["vessels"]["tube_acid"]["liquid_g"] == 0.0
+    assert lab.execute({"action": "dispense", "args": {"reagent": "HCl", "mass_g": 2.0}}).ok
+
+
+def test_missing_reading_is_a_dispatch_fault_of_measure():
+    lab = Lab(LabCfg(camera=False, faults=FaultConfig(missing_reading_p=1.0)))
+    assert _grasp(lab, "probe").ok
+    r = lab.execute({"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}})
+    assert (r.ok, r.fault) == (False, "meter.no_reading")
+    assert lab.read_sensors().balance_g is None
+
+
+def test_stuck_reading_repeats_the_previous_value_although_the_sample_changed():
+    # The first chance to stick is the second measurement (there is nothing to stick to before).
+    lab = Lab(LabCfg(camera=False, faults=FaultConfig(triggers={"stuck_reading": (1,)})))
+    assert _grasp(lab, "probe").ok
+    first = lab.execute({"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}).feedback["ph"]
+    lab.vessels["beaker"].solution.add("HCl", molar=0.1, ml=5.0)  # the truth moves; the display does not
+    second = lab.execute({"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}).feedback["ph"]
+    assert second == first
+    assert lab.truth()["vessels"]["beaker"]["ph"] < first - 1.0
+
+
+def test_meter_drift_moves_the_reading_of_an_unchanged_sample():
+    lab = Lab(LabCfg(camera=False, faults=FaultConfig(meter_drift_p=1.0, meter_drift_ph_per_h=2.0)))
+    assert _grasp(lab, "probe").ok
+    first = lab.execute({"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}).feedback["ph"]
+    lab.execute({"action": "wait", "args": {"duration_s": 1800.0}})
+    second = lab.execute({"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}).feedback["ph"]
+    assert second - first == pytest.approx(1.0, abs=0.1)
+
+
+# -- hidden profile ------------------------------------------------------------------------------
+
+
+def test_profile_persists_per_lab_id_and_drifts_with_trials(tmp_path):
+    lab = Lab(LabCfg(camera=False, lab_id="bench-7", profile_seed=5, profile_dir=tmp_path))
+    stocks = {k: b.true_molar for k, b in lab.profile.stocks.items()}
+    changes = lab.start_trial(10)
+    assert len(changes) == 1 and lab.profile_id == "bench-7:5:t10"
+    again = Lab(LabCfg(camera=False, lab_id="bench-7", profile_seed=999, profile_dir=tmp_path))
+    assert again.profile_id == "bench-7:5:t10"
+    changed = changes[0].field.split(".")[1]
+    assert again.profile.stocks[changed].true_molar == changes[0].new != stocks[changed]
+    again.reset(seed=1)
+    assert again.dispensers[changed].molar == changes[0].new if changed in again.dispensers else True
+
+
+def test_clone_is_independent():
+    lab = Lab(LabCfg(camera=False))
+    twin = lab.clone()
+    assert _grasp(twin, "probe").ok
+    assert lab.holding is None and twin.holding == "probe"
+    assert math.isclose(lab.clock(), 0.0)
