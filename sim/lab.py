@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -116,6 +117,22 @@ class Vessel:
         if self.solution is not None:
             return self.solution.mass_g
         return self.stock_g + self.bulk_g
+
+
+def _offscreen_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """A renderer that works headless even if mujoco was imported before ``sim`` set MUJOCO_GL.
+
+    MuJoCo picks its GL platform once, when it is imported; a program that imported mujoco
+    first on a machine without a display would get GLFW and fail. Switch to EGL then.
+    """
+    from mujoco.rendering.classic import gl_context
+
+    ctx = gl_context.GLContext
+    if ctx is not None and ctx.__module__.endswith("glfw") and not os.environ.get("DISPLAY"):
+        from mujoco.egl import GLContext
+
+        gl_context.GLContext = GLContext
+    return mujoco.Renderer(model, height, width)
 
 
 def scene_for(base: sc.SceneCfg, scenario: str) -> sc.SceneCfg:
@@ -356,7 +373,7 @@ class Lab:
             raise RuntimeError("this lab was built with camera=False; build it with LabCfg(camera=True)")
         w, h = sc.CAMERA_WIDTH, sc.CAMERA_HEIGHT
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, h, w)
+            self._renderer = _offscreen_renderer(self.model, h, w)
         cam = sc.CAMERA
         r = self._renderer
         # One renderer, one scene update, two passes: the depth pass reuses the same geometry.

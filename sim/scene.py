@@ -87,6 +87,9 @@ class SceneCfg:
     camera_pos: tuple[float, float, float] = (0.0, -0.75, 0.62)
     camera_target: tuple[float, float, float] = (0.0, 0.06, 0.02)
     arm: ArmCfg = field(default_factory=ArmCfg)
+    # Shadows cost ~25 ms a frame in software GL (llvmpipe on 2 cores), more than the rest of
+    # the RGB pass; off by default to keep a 640x480 RGB-D frame under 40 ms.
+    shadows: bool = False
     shadow_size: int = 1024
 
     def __post_init__(self) -> None:
@@ -121,13 +124,15 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.global_.offwidth = CAMERA_WIDTH
     spec.visual.global_.offheight = CAMERA_HEIGHT
-    # One shadow map for one light; 1024 px is enough at 640x480 and halves the shadow pass.
     spec.visual.quality.shadowsize = cfg.shadow_size
+    # No multisampling: 4x MSAA nearly doubles the software rasteriser's time for edges that a
+    # 640x480 depth camera does not resolve anyway.
+    spec.visual.quality.offsamples = 0
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
     spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
     world = spec.worldbody
 
-    world.add_light(name="ceiling", pos=[0, 0, 1.8], dir=[0, 0, -1], diffuse=[0.75, 0.75, 0.75], castshadow=True)
+    world.add_light(name="ceiling", pos=[0, 0, 1.8], dir=[0, 0, -1], diffuse=[0.75, 0.75, 0.75], castshadow=cfg.shadows)
     world.add_light(name="fill", pos=[0.6, -0.8, 1.2], dir=[-0.4, 0.6, -0.7], diffuse=[0.35, 0.35, 0.35], castshadow=False)
     # Lab floor, a back wall, and a bench whose top is z = 0 (deep enough for the arm's base).
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0, -0.75], size=[3, 3, 0.1], rgba=[0.35, 0.36, 0.38, 1], **lw.SURFACE)
