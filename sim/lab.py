@@ -208,7 +208,7 @@ class Lab:
         self._base_inertia = {name: m.body_inertia[i].copy() for name, i in self._bid.items()}
         arm_root = m.body("panda/link0").id
         arm_bodies = {i for i in range(m.nbody) if self._is_under(i, arm_root)}
-        self._arm_geom = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies and m.geom_contype[g]])
+        self._is_arm_geom = np.array([m.geom_bodyid[g] in arm_bodies and bool(m.geom_contype[g]) for g in range(m.ngeom)])
         self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
         self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in self.scene.vessels}
 
@@ -457,8 +457,8 @@ class Lab:
         if n == 0:
             return []
         geoms = self.data.contact.geom[:n]
-        hit = np.isin(geoms, self._arm_geom)
-        rows = np.nonzero(hit.any(axis=1))[0]
+        hit = self._is_arm_geom[geoms]
+        rows = np.nonzero(hit[:, 0] | hit[:, 1])[0]
         out = []
         for i in rows:
             g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])

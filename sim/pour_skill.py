@@ -22,7 +22,6 @@ from sim.robot import Unreachable, tilt_rotation, tool_rotation
 if TYPE_CHECKING:
     from sim.actions import LabActions
 
-DEBUG = False
 TILT_STEP_RAD = 0.05
 MAX_TILT_RAD = 2.0  # 115 deg: empties any of our vessels; beyond it the hand dips too low
 #: Horizontal throw of the stream as a share of sqrt(2 g h) x fall time (part of the stream
@@ -196,8 +195,6 @@ class PourSkill:
                 if on_pan:  # a puddle on the pan: the balance weighs it, the beaker does not hold it
                     lab._pan_spill_g += spilled
             lab._stream_impact_g = model.impact_g
-            if spilled > 0 and DEBUG:
-                print("spill", round(spilled, 4), "tilt", round(tilt, 2), "lip", np.round(lip, 3), "land", np.round(land, 3), "centre", np.round(centre_now, 3))
             # "Dry": what still creeps over the lip is below a drop every few seconds.
             st["dry_s"] = st["dry_s"] + dt if model.flow_g_s < DRY_FLOW_G_S else 0.0
             lab._sync_masses()

@@ -257,8 +257,8 @@ class PourModel:
         vol = self.ledger.source_g / self.liquid.density_g_ml * 1e-6
         excess = vol - retained_volume_m3(tilt_rad, self.height_m, self.radius_m)
         if excess <= 0:
-            # Below the lip: report the (negative) drop of the surface for diagnostics.
-            return -max(0.0, critical_tilt_rad(vol, self.height_m, self.radius_m) - tilt_rad) * self.radius_m
+            # Below the lip: a negative head, scaled like one (the exact drop is not needed).
+            return excess / (math.pi * self.radius_m**2)
         return excess / surface_area_m2(tilt_rad, self.height_m, self.radius_m)
 
     def outflow_g_s(self, tilt_rad: float) -> float:

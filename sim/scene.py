@@ -138,6 +138,8 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0, -0.75], size=[3, 3, 0.1], rgba=[0.35, 0.36, 0.38, 1], **lw.SURFACE)
     world.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0.95, 0.5], size=[2.0, 0.02, 1.3], rgba=[0.80, 0.82, 0.84, 1], **lw.VISUAL)
     world.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0.17, -0.02], size=[0.65, 0.52, 0.02], rgba=[0.92, 0.92, 0.90, 1], **lw.VISUAL)
+    for i, (lx, ly) in enumerate(((-0.6, -0.3), (0.6, -0.3), (-0.6, 0.64), (0.6, 0.64))):
+        world.add_geom(name=f"table_leg_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[lx, ly, -0.39], size=[0.025, 0.025, 0.36], rgba=[0.45, 0.47, 0.5, 1], **lw.VISUAL)
     # The table top collides as a plane: cylinder-plane contact is analytic, cylinder-box is not
     # (a quarter of the step time with ten pieces of labware standing on it).
     world.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0, 0.17, 0], size=[0.65, 0.52, 0.01], rgba=[0.92, 0.92, 0.90, 0], group=3, **lw.SURFACE)

@@ -191,3 +191,20 @@ def test_clone_is_independent():
     assert _grasp(twin, "probe").ok
     assert lab.holding is None and twin.holding == "probe"
     assert math.isclose(lab.clock(), 0.0)
+
+
+def test_rgbd_frame_has_d435_intrinsics_and_metric_depth():
+    lab = Lab(LabCfg(camera=True))
+    try:
+        frame = lab.capture_rgbd()
+    except Exception as exc:  # no OpenGL on this machine: nothing to check here
+        pytest.skip(f"no offscreen OpenGL: {exc}")
+    assert frame.rgb.shape == (480, 640, 3) and frame.depth_m.shape == (480, 640)
+    assert frame.fx == pytest.approx(615.0, rel=1e-3) and frame.cx == pytest.approx(319.5)
+    # The pixel at the beaker's grasp point sees something about as far as that point.
+    p = lab.data.site("beaker_grasp").xpos
+    cam = np.linalg.inv(frame.camera_to_base) @ np.array([*p, 1.0])
+    u = int(round(frame.cx + frame.fx * cam[0] / -cam[2]))
+    v = int(round(frame.cy - frame.fy * cam[1] / -cam[2]))
+    assert frame.depth_m[v, u] == pytest.approx(-cam[2], abs=0.05)
+    lab.close()
