@@ -44,6 +44,7 @@ class LabCfg:
         profile_seed: Seed of the hidden profile (used only when no stored profile exists).
         profile_dir: Where the profile of ``lab_id`` persists across runs (``None``: in memory).
         scene: What is on the bench (the pH / EC bench by default).
+        sample_water_ml: Override the hidden profile's sample volume, mL (``None``: the profile's).
         camera: Render RGB-D frames (off: capture_rgbd raises).
         control_dt_s: Period at which instruments and controllers update, s.
         stock_ml: Stock in each station's bottle at reset, mL.
@@ -56,6 +57,7 @@ class LabCfg:
     profile_seed: int = 0
     profile_dir: str | Path | None = None
     scene: sc.SceneCfg = field(default_factory=sc.SceneCfg)
+    sample_water_ml: float | None = None
     camera: bool = True
     control_dt_s: float = 0.02
     stock_ml: float = 500.0
@@ -268,7 +270,10 @@ class Lab:
                 else:
                     vessel.bulk_liquid = liquid
             else:
-                vessel.solution = self.profile.sample.make_solution()
+                sample = self.profile.sample
+                if self.cfg.sample_water_ml is not None:
+                    sample = replace(sample, water_ml=self.cfg.sample_water_ml)
+                vessel.solution = sample.make_solution()
             self.vessels[v.name] = vessel
         for st in self.scene.stations:
             molar = self.dispensers[st.reagent].molar if st.reagent in self.dispensers else None
