@@ -327,24 +327,31 @@ class LabActions:
 
     def _remove(self, src: "Vessel", g: float) -> None:
         if src.solution is not None:
-            left = src.solution.mass_g - g
-            src.solution = src.solution.scaled(max(left, 0.0) / src.solution.mass_g) if left > 1e-12 else src.solution.scaled(1e-12)
+            # What is left has the same composition, less of it.
+            src.solution = src.solution.scaled(max(src.solution.mass_g - g, 0.0) / src.solution.mass_g)
         elif src.bulk_liquid is not None and src.stock_reagent is None:
             src.bulk_g = max(0.0, src.bulk_g - g)
         else:
             src.stock_g = max(0.0, src.stock_g - g)
 
-    def _deliver(self, dst: "Vessel", g: float, src: "Vessel") -> None:
-        """Add ``g`` of what ``src`` holds to ``dst``."""
+    def _deliver(self, dst: "Vessel", g: float, src: "Vessel", template: Any = None) -> None:
+        """Add ``g`` of what ``src`` holds to ``dst``.
+
+        ``template`` is the source's solution at the start of the pour (its composition, which
+        pouring does not change), for sources that hold a chemistry sample.
+        """
         if dst.solution is not None:
             before = dst.solution.copy()
-            if src.solution is not None or src.stock_reagent in (None, "water"):
+            if template is not None:
+                dst.solution.add_solution(template.scaled(g / template.mass_g))
+            elif src.stock_reagent in (None, "water"):
                 dst.solution.add("water", g=g)
             else:
                 dst.solution.add(src.stock_reagent, molar=src.stock_molar, g=g)
             dst.mixing.add(before)
         else:
-            dst.bulk_liquid = dst.bulk_liquid or src.bulk_liquid
+            # A target without chemistry (the pour scenario) just gains the liquid.
+            dst.bulk_liquid = dst.bulk_liquid or src.bulk_liquid or "water"
             dst.bulk_g += g
 
     # ------------------------------------------------------------------ tools and instruments

@@ -299,6 +299,21 @@ class Solution:
         s._mass_g, s._eq = self._mass_g, self._eq
         return s
 
+    def add_solution(self, other: "Solution") -> float:
+        """Pour ``other`` (a portion of another solution) into this one; returns its mass, g.
+
+        Water, solutes and mass add; the temperature becomes the mass-weighted mean.
+        """
+        total = self._mass_g + other._mass_g
+        if total > 0:
+            self._temp_c = (self._temp_c * self._mass_g + other._temp_c * other._mass_g) / total
+        self._water_g += other._water_g
+        self._mass_g = total
+        for k, v in other._totals.items():
+            self._totals[k] = self._totals.get(k, 0.0) + v
+        self._eq = None
+        return other._mass_g
+
     def scaled(self, factor: float) -> "Solution":
         """The same composition, ``factor`` times the amount (what is left after pouring some off).
 

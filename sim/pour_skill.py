@@ -119,6 +119,7 @@ class PourSkill:
         b0 = lab.balance.reading.value_g or 0.0
         st: dict[str, Any] = dict(theta=0.0, t=0.0, rate=0.0, prev=0.0, phase="pour", stop=None, onset=None, dry_s=0.0, hold_s=0.0, tilt_max=0.0, hit=None)
         source_before = model.ledger.source_g + model.ledger.film_g
+        template = self.src.solution.copy() if self.src.solution is not None else None
 
         def q_at(theta: float) -> tuple[np.ndarray, np.ndarray]:
             i = min(int(theta / TILT_STEP_RAD), len(thetas) - 2)
@@ -188,7 +189,7 @@ class PourSkill:
             source_before = source_now
             landed = model.ledger.poured_g - poured0
             if landed > 0:
-                acts._deliver(self.dst, landed, self.src)
+                acts._deliver(self.dst, landed, self.src, template)
             spilled = model.ledger.spilled_g - spilled0
             if spilled > 0:
                 lab.spilled_g += spilled

@@ -208,3 +208,20 @@ def test_rgbd_frame_has_d435_intrinsics_and_metric_depth():
     v = int(round(frame.cy - frame.fy * cam[1] / -cam[2]))
     assert frame.depth_m[v, u] == pytest.approx(-cam[2], abs=0.05)
     lab.close()
+
+
+def test_pouring_a_sample_into_another_beaker_carries_its_solutes():
+    from sim import labware as lw
+    from sim import scene as sc
+
+    scene = sc.SceneCfg(beakers=[lw.beaker_250ml("beaker", (0.0, 0.0)), lw.beaker_250ml("beaker_2", (-0.17, -0.06))])
+    lab = Lab(LabCfg(camera=False, scene=scene))
+    src = lab.vessels["beaker_2"].solution
+    src.add("HCl", molar=0.1, ml=5.0)
+    before_ph, k_total = src.ph, src.totals["K"] + lab.vessels["beaker"].solution.totals["K"]
+    assert _grasp(lab, "beaker_2").ok
+    assert lab.execute({"action": "pour", "args": {"target": "beaker", "mass_g": 20.0, "kp": 0.02, "kd": 0.05}}).ok
+    left, got = lab.vessels["beaker_2"].solution, lab.vessels["beaker"].solution
+    assert left.ph == pytest.approx(before_ph, abs=1e-6)  # same composition, less of it
+    assert left.totals["K"] + got.totals["K"] == pytest.approx(k_total, rel=1e-9)
+    assert got.totals["Cl"] > 0  # the acid came along

@@ -1,0 +1,46 @@
+"""The Panda's kinematics: IK accuracy, joint and speed limits of planned motions."""
+
+import numpy as np
+import pytest
+
+from sim.robot import JOINT_SPEED_RAD_S, READY_Q, ArmCfg, ArmKinematics, Unreachable, tool_rotation
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return ArmKinematics(ArmCfg())
+
+
+@pytest.mark.parametrize("point", [[0.0, 0.0, 0.13], [-0.32, 0.12, 0.09], [0.22, -0.12, 0.17], [0.3, 0.1, 0.35]])
+def test_ik_puts_the_tcp_where_asked_tool_down(kin, point):
+    p = np.array(point)
+    rot = tool_rotation(0.0, kin.natural_yaw(p))
+    q = kin.solve(p, rot, READY_Q)
+    pos, r = kin.fk(q)
+    assert np.linalg.norm(pos - p) < 5e-4
+    assert np.degrees(np.arccos(np.clip((np.trace(r.T @ rot) - 1) / 2, -1, 1))) < 0.5
+    assert np.all(q >= kin.lower - 1e-9) and np.all(q <= kin.upper + 1e-9)
+
+
+def test_unreachable_pose_raises_with_the_distance_short(kin):
+    with pytest.raises(Unreachable, match="mm short"):
+        kin.solve(np.array([0.0, -0.6, 0.05]), tool_rotation(), READY_Q)
+
+
+def test_planned_line_respects_joint_speed_limits_and_ends_at_rest(kin):
+    start = kin.solve(np.array([-0.3, 0.1, 0.3]), tool_rotation(0.0, kin.natural_yaw(np.array([-0.3, 0.1, 0.3]))), READY_Q)
+    goal = np.array([0.25, -0.05, 0.3])
+    traj = kin.line(start, goal, tool_rotation(0.0, kin.natural_yaw(goal)))
+    dt = 0.002
+    ts = np.arange(0.0, traj.duration_s + dt, dt)
+    qs = np.array([traj.at(t) for t in ts])
+    speed = np.abs(np.diff(qs, axis=0)) / dt
+    assert np.all(speed.max(axis=0) <= JOINT_SPEED_RAD_S * 1.001)
+    assert np.all(speed[:3] < 0.05) and np.all(speed[-3:] < 0.05)
+    assert np.linalg.norm(kin.fk(qs[-1])[0] - goal) < 1e-3
+    # The tcp follows the straight line to within a few mm between the IK waypoints.
+    p0 = kin.fk(qs[0])[0]
+    for q in qs[:: len(qs) // 10]:
+        p = kin.fk(q)[0]
+        along = np.dot(p - p0, goal - p0) / np.dot(goal - p0, goal - p0)
+        assert np.linalg.norm(p - (p0 + along * (goal - p0))) < 0.005
