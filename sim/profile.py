@@ -27,11 +27,14 @@ from sim.reagents import get_reagent
 PROFILE_VERSION = 1
 
 #: Stock bottles on the shelf and their label concentrations, mol/L.
+#: The titrants are dilute on purpose: a 15 mL tube keeps a ~0.07 g wetting film and will not
+#: pour less than ~0.2 g at all, so a dose must be grams, not drops (the paper's platform doses
+#: grams of acid too). At 0.01 mol/L, pH 7 -> 5 in a 1 mM phosphate sample is ~5 g.
 STOCK_LABELS: dict[str, float] = {
-    "HCl": 0.1,
-    "NaOH": 0.1,
+    "HCl": 0.01,
+    "NaOH": 0.01,
     "acetic_acid": 0.1,
-    "KCl": 1.0,
+    "KCl": 0.05,
     "NaCl": 1.0,
     "KH2PO4": 0.1,
     "Na2HPO4": 0.1,

@@ -16,6 +16,7 @@ import numpy as np
 
 from sim import labware as lw
 from sim.labware import BALANCE_TOP_Z, StationCfg, ToolCfg, VesselCfg
+from sim.profile import STOCK_LABELS
 from sim.robot import GRIPPER_BODY, TCP_SITE, ArmCfg, attach_arm
 
 __all__ = ["SceneCfg", "build_spec", "compile_scene", "GRIPPER_BODY", "TCP_SITE", "BALANCE_TOP_Z"]
@@ -36,19 +37,19 @@ def default_stations() -> list[StationCfg]:
     """The pH / EC bench: water, HCl, NaOH and KCl."""
     return [
         StationCfg(name="station_water", reagent="water", label_molar=None, pos=(-0.32, 0.22), rgba=(0.35, 0.55, 0.95, 1)),
-        StationCfg(name="station_acid", reagent="HCl", label_molar=0.1, pos=(-0.20, 0.22), rgba=(0.90, 0.20, 0.15, 1)),
-        StationCfg(name="station_base", reagent="NaOH", label_molar=0.1, pos=(-0.08, 0.22), rgba=(0.60, 0.20, 0.80, 1)),
-        StationCfg(name="station_salt", reagent="KCl", label_molar=1.0, pos=(0.04, 0.22), rgba=(0.95, 0.80, 0.10, 1)),
+        StationCfg(name="station_acid", reagent="HCl", label_molar=STOCK_LABELS["HCl"], pos=(-0.20, 0.22), rgba=(0.90, 0.20, 0.15, 1)),
+        StationCfg(name="station_base", reagent="NaOH", label_molar=STOCK_LABELS["NaOH"], pos=(-0.08, 0.22), rgba=(0.60, 0.20, 0.80, 1)),
+        StationCfg(name="station_salt", reagent="KCl", label_molar=STOCK_LABELS["KCl"], pos=(0.04, 0.22), rgba=(0.95, 0.80, 0.10, 1)),
     ]
 
 
 def extra_stations() -> list[StationCfg]:
     """More of the shelf: acetic acid, the two phosphates and NaCl, right of the pH bench."""
     return [
-        StationCfg(name="station_acetic", reagent="acetic_acid", label_molar=0.1, pos=(0.16, 0.22), rgba=(0.95, 0.55, 0.15, 1)),
-        StationCfg(name="station_kh2po4", reagent="KH2PO4", label_molar=0.1, pos=(0.28, 0.22), rgba=(0.20, 0.70, 0.35, 1)),
-        StationCfg(name="station_na2hpo4", reagent="Na2HPO4", label_molar=0.1, pos=(0.40, 0.22), rgba=(0.15, 0.60, 0.60, 1)),
-        StationCfg(name="station_nacl", reagent="NaCl", label_molar=1.0, pos=(-0.44, 0.22), rgba=(0.85, 0.85, 0.85, 1)),
+        StationCfg(name="station_acetic", reagent="acetic_acid", label_molar=STOCK_LABELS["acetic_acid"], pos=(0.16, 0.22), rgba=(0.95, 0.55, 0.15, 1)),
+        StationCfg(name="station_kh2po4", reagent="KH2PO4", label_molar=STOCK_LABELS["KH2PO4"], pos=(0.28, 0.22), rgba=(0.20, 0.70, 0.35, 1)),
+        StationCfg(name="station_na2hpo4", reagent="Na2HPO4", label_molar=STOCK_LABELS["Na2HPO4"], pos=(0.40, 0.22), rgba=(0.15, 0.60, 0.60, 1)),
+        StationCfg(name="station_nacl", reagent="NaCl", label_molar=STOCK_LABELS["NaCl"], pos=(-0.44, 0.22), rgba=(0.85, 0.85, 0.85, 1)),
     ]
 
 
