@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -19,20 +18,18 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sim import labware as lw
 from sim import scene as sc
 from sim.actions import ActionError, LabActions
 from sim.faults import FaultConfig, FaultInjector, FaultKind
-from sim.instruments import Balance, BalanceSpec, Dispenser, WaterQualityMeter
+from sim.instruments import Balance, Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
 from sim.pouring import Liquid
 from sim.profile import LabProfile, ProfileChange
-from sim.chemistry import Solution
 from sim.robot import FINGERS, JOINTS, ArmKinematics, tool_rotation
+from sim.camera import RGBDFrame, capture, offscreen_renderer
+from sim.scenarios import POUR_LIQUIDS, SCENARIOS, Vessel, parse_scenario, scene_for
 
-SCENARIOS = ("ph", "phec", "pour")
 LOAD_MEAN_S = 0.5  # window of the load-cell mean used while physics is skipped, s
-POUR_LIQUIDS = ("water", "sucrose_50", "olive_oil")
 
 
 @dataclass(kw_only=True)
@@ -67,18 +64,6 @@ class LabCfg:
 
 
 @dataclass
-class RGBDFrame:
-    rgb: np.ndarray
-    depth_m: np.ndarray
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    camera_to_base: np.ndarray
-    t_lab: float
-
-
-@dataclass
 class SensorReadings:
     balance_g: float | None
     balance_stable: bool
@@ -94,68 +79,6 @@ class ActionResult:
     message: str
     feedback: dict[str, Any]
     lab_time_s: float
-
-
-@dataclass
-class Vessel:
-    """A container and what is in it.
-
-    Beakers in the pH scenarios hold a PHREEQC ``Solution``; tubes hold one stock
-    (``stock_reagent`` at ``stock_molar``); the pour scenario's vessels hold a ``bulk`` liquid
-    (water, sucrose_50, olive_oil) that has flow properties but no chemistry.
-    """
-
-    cfg: lw.VesselCfg
-    solution: Solution | None = None
-    stock_reagent: str | None = None
-    stock_molar: float | None = None
-    stock_g: float = 0.0
-    bulk_liquid: str | None = None
-    bulk_g: float = 0.0
-    mixing: MixingState = field(default_factory=MixingState)
-
-    @property
-    def liquid_g(self) -> float:
-        if self.solution is not None:
-            return self.solution.mass_g
-        return self.stock_g + self.bulk_g
-
-
-def _offscreen_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
-    """A renderer that works headless even if mujoco was imported before ``sim`` set MUJOCO_GL.
-
-    MuJoCo picks its GL platform once, when it is imported; a program that imported mujoco
-    first on a machine without a display would get GLFW and fail. Switch to EGL then.
-    """
-    from mujoco.rendering.classic import gl_context
-
-    ctx = gl_context.GLContext
-    if ctx is not None and ctx.__module__.endswith("glfw") and not os.environ.get("DISPLAY"):
-        from mujoco.egl import GLContext
-
-        gl_context.GLContext = GLContext
-    return mujoco.Renderer(model, height, width)
-
-
-def scene_for(base: sc.SceneCfg, scenario: str) -> sc.SceneCfg:
-    """The bench of a scenario: pH/EC use ``base``; ``pour`` puts an empty 100 mL beaker on the
-    balance and a 250 mL source beaker beside it."""
-    if scenario != "pour":
-        return base
-    return replace(
-        base,
-        beakers=[lw.beaker_100ml("beaker", base.balance_pos), lw.beaker_250ml("source_beaker", (-0.17, -0.06))],
-    )
-
-
-def _parse_scenario(scenario: str, cfg: LabCfg) -> tuple[str, str]:
-    name, _, liquid = scenario.partition(":")
-    if name not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r}; valid: {', '.join(SCENARIOS)} (pour may name a liquid: 'pour:olive_oil')")
-    liquid = liquid or cfg.pour_liquid
-    if name == "pour" and liquid not in POUR_LIQUIDS:
-        raise ValueError(f"unknown pour liquid {liquid!r}; valid: {', '.join(POUR_LIQUIDS)}")
-    return name, liquid
 
 
 class Lab:
@@ -232,7 +155,7 @@ class Lab:
             self.seed = int(seed)
         elif not hasattr(self, "seed"):
             self.seed = 0
-        name, liquid = _parse_scenario(scenario, self.cfg)
+        name, liquid = parse_scenario(scenario, self.cfg.pour_liquid)
         self._load_scene(name)
         self.rng = np.random.default_rng(self.seed)
         self.scenario = name
@@ -376,23 +299,9 @@ class Lab:
         """One 640x480 RGB frame and its depth (m along the optical axis), D435-like intrinsics."""
         if not self.cfg.camera:
             raise RuntimeError("this lab was built with camera=False; build it with LabCfg(camera=True)")
-        w, h = sc.CAMERA_WIDTH, sc.CAMERA_HEIGHT
         if self._renderer is None:
-            self._renderer = _offscreen_renderer(self.model, h, w)
-        cam = sc.CAMERA
-        r = self._renderer
-        # One renderer, one scene update, two passes: the depth pass reuses the same geometry.
-        r.update_scene(self.data, cam)
-        rgb = r.render().copy()
-        r.enable_depth_rendering()
-        depth = r.render().astype(np.float32)
-        r.disable_depth_rendering()
-        cam_id = self.model.camera(cam).id
-        f = (h / 2) / math.tan(math.radians(self.model.cam_fovy[cam_id]) / 2)
-        pose = np.eye(4)
-        pose[:3, :3] = self.data.cam_xmat[cam_id].reshape(3, 3)
-        pose[:3, 3] = self.data.cam_xpos[cam_id]
-        return RGBDFrame(rgb=rgb, depth_m=depth, fx=f, fy=f, cx=(w - 1) / 2, cy=(h - 1) / 2, camera_to_base=pose, t_lab=self.t_lab)
+            self._renderer = offscreen_renderer(self.model, sc.CAMERA_HEIGHT, sc.CAMERA_WIDTH)
+        return capture(self._renderer, self.model, self.data, self.t_lab)
 
     def execute(self, action: dict[str, Any]) -> ActionResult:
         """Run one atomic action. Never raises for a bad action: it returns a fault."""

@@ -1,0 +1,64 @@
+"""What is on the bench in each scenario, and what each vessel holds.
+
+``ph`` / ``phec``: the sample beaker on the balance and the reagent stations; ``pour``: an empty
+100 mL beaker on the balance and a 250 mL source beaker of water, 50 % sucrose or olive oil.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from sim import labware as lw
+from sim import scene as sc
+from sim.chemistry import Solution
+from sim.mixing import MixingState
+
+SCENARIOS = ("ph", "phec", "pour")
+POUR_LIQUIDS = ("water", "sucrose_50", "olive_oil")
+
+
+@dataclass
+class Vessel:
+    """A container and what is in it.
+
+    Beakers in the pH scenarios hold a PHREEQC ``Solution``; tubes hold one stock
+    (``stock_reagent`` at ``stock_molar``); the pour scenario's vessels hold a ``bulk`` liquid
+    (water, sucrose_50, olive_oil) that has flow properties but no chemistry.
+    """
+
+    cfg: lw.VesselCfg
+    solution: Solution | None = None
+    stock_reagent: str | None = None
+    stock_molar: float | None = None
+    stock_g: float = 0.0
+    bulk_liquid: str | None = None
+    bulk_g: float = 0.0
+    mixing: MixingState = field(default_factory=MixingState)
+
+    @property
+    def liquid_g(self) -> float:
+        if self.solution is not None:
+            return self.solution.mass_g
+        return self.stock_g + self.bulk_g
+
+
+def scene_for(base: sc.SceneCfg, scenario: str) -> sc.SceneCfg:
+    """The bench of a scenario: pH/EC use ``base``; ``pour`` puts an empty 100 mL beaker on the
+    balance and a 250 mL source beaker beside it."""
+    if scenario != "pour":
+        return base
+    return replace(
+        base,
+        beakers=[lw.beaker_100ml("beaker", base.balance_pos), lw.beaker_250ml("source_beaker", (-0.17, -0.06))],
+    )
+
+
+def parse_scenario(scenario: str, default_liquid: str) -> tuple[str, str]:
+    """``"pour:olive_oil"`` -> ``("pour", "olive_oil")``; raises ``ValueError`` naming the valid ones."""
+    name, _, liquid = scenario.partition(":")
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; valid: {', '.join(SCENARIOS)} (pour may name a liquid: 'pour:olive_oil')")
+    liquid = liquid or default_liquid
+    if name == "pour" and liquid not in POUR_LIQUIDS:
+        raise ValueError(f"unknown pour liquid {liquid!r}; valid: {', '.join(POUR_LIQUIDS)}")
+    return name, liquid
