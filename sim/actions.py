@@ -30,6 +30,7 @@ TILT_SPEED_RAD_S = 1.2
 GRASP_TOLERANCE_M = 0.015
 TRACKING_TOLERANCE_M = 0.01
 SAFE_Z = 0.30  # transit height of the tcp, m
+HAND_ALONG_X_YAW = -math.pi / 2  # tool yaw at which the gripper's long side lies along world x
 # Lip above the target's rim while pouring, m: high enough that the hand, which swings below the
 # grasp point past 90 degrees of tilt, clears the balance.
 POUR_CLEARANCE_M = 0.05
@@ -122,12 +123,15 @@ class LabActions:
         if err > TRACKING_TOLERANCE_M:
             raise ActionError("motion.tracking", f"arm stopped {err * 1000:.0f} mm from its target (collision or overload)")
 
-    def _transit(self, xy: np.ndarray, z: float, *, check_reach: bool = True) -> None:
-        """Lift to the transit height, travel, descend. Reach is checked before the arm moves."""
+    def _transit(self, xy: np.ndarray, z: float, *, yaw: float | None = None, check_reach: bool = True) -> None:
+        """Lift to the transit height, travel, descend. Reach is checked before the arm moves.
+
+        ``yaw`` turns the hand about the vertical (default: the base's azimuth of the goal).
+        """
         lab = self.lab
         goal = np.array([xy[0], xy[1], z], dtype=float)
-        yaw = lab.kin.natural_yaw(goal)
-        if check_reach and not lab.kin.reachable(goal):
+        yaw = lab.kin.natural_yaw(goal) if yaw is None else yaw
+        if check_reach and not lab.kin.reachable(goal, yaw=yaw):
             raise ActionError("motion.unreachable", f"target {np.round(goal, 3).tolist()} m is out of the arm's reach; see robot_limits()['reach_envelope']")
         here = self._tcp()
         if here[2] < SAFE_Z - 0.01:
@@ -265,9 +269,10 @@ class LabActions:
         tube = lab.vessels[held]
         if tube.liquid_g > 1e-9 and tube.stock_reagent not in (None, reagent):
             raise ActionError("dispense.wrong_tube", f"{held} holds {tube.stock_reagent}; dispensing {reagent} into it would contaminate both")
-        # Bring the tube's mouth just under the nozzle.
+        # Bring the tube's mouth just under the nozzle, the hand's long side along the row of
+        # stations (turned toward the bottle it would hit it).
         mouth_offset = tube.cfg.height_m / 2 + (lab.data.xpos[lab._bid[held]][2] - self._tcp()[2])
-        self._transit(nozzle[:2], nozzle[2] - 0.01 - mouth_offset)
+        self._transit(nozzle[:2], nozzle[2] - 0.01 - mouth_offset, yaw=HAND_ALONG_X_YAW)
         if reagent == "water":
             rho = 0.997
             delivered_g = max(0.0, mass_g * (1 + lab.rng.normal(0, 0.01)))

@@ -193,11 +193,13 @@ class ArmKinematics:
         assert last_err is not None
         raise Unreachable(f"tcp pose at {np.round(pos, 3).tolist()} m is out of reach ({np.linalg.norm(last_err[:3]) * 1000:.0f} mm short)")
 
-    def reachable(self, point: np.ndarray, tilt: float = 0.0) -> bool:
-        """Whether a tool-down tcp (tilted by ``tilt``) can reach ``point`` (m)."""
+    def reachable(self, point: np.ndarray, tilt: float = 0.0, yaw: float | None = None) -> bool:
+        """Whether a tool-down tcp (tilted by ``tilt``, turned by ``yaw``, default the natural
+        yaw) can reach ``point`` (m)."""
         point = np.asarray(point, dtype=float)
+        yaw = self.natural_yaw(point) if yaw is None else yaw
         try:
-            self.solve(point, tool_rotation(tilt, self.natural_yaw(point)), READY_Q)
+            self.solve(point, tool_rotation(tilt, yaw), READY_Q)
         except Unreachable:
             return False
         return True

@@ -97,6 +97,12 @@ class SceneCfg:
         if self.tubes is None:
             self.tubes = tubes_for(self.stations)
 
+    @classmethod
+    def full_shelf(cls, **kwargs) -> "SceneCfg":
+        """The bench with all eight reagents: water, HCl, NaOH, KCl, acetic acid, KH2PO4,
+        Na2HPO4 and NaCl."""
+        return cls(stations=[*default_stations(), *extra_stations()], **kwargs)
+
     @property
     def vessels(self) -> list[VesselCfg]:
         return [*self.beakers, *(self.tubes or [])]

@@ -225,3 +225,17 @@ def test_pouring_a_sample_into_another_beaker_carries_its_solutes():
     assert left.ph == pytest.approx(before_ph, abs=1e-6)  # same composition, less of it
     assert left.totals["K"] + got.totals["K"] == pytest.approx(k_total, rel=1e-9)
     assert got.totals["Cl"] > 0  # the acid came along
+
+
+@pytest.mark.parametrize("tube,reagent", [("tube_nacl", "NaCl"), ("tube_acetic", "acetic_acid"), ("tube_na2hpo4", "Na2HPO4")])
+def test_full_shelf_reagents_can_be_dispensed_and_poured(tube, reagent):
+    from sim.scene import SceneCfg
+
+    lab = Lab(LabCfg(camera=False, scene=SceneCfg.full_shelf()))
+    before = lab.vessels["beaker"].solution.totals
+    for act in (None, {"action": "dispense", "args": {"reagent": reagent, "mass_g": 2.0}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 2.0}}, {"action": "place", "args": {"location": "home"}}):
+        r = _grasp(lab, tube) if act is None else lab.execute(act)
+        assert r.ok, (act, r.fault, r.message)
+    after = lab.vessels["beaker"].solution.totals
+    element = {"NaCl": "Cl", "acetic_acid": "Acetate", "Na2HPO4": "P"}[reagent]
+    assert after.get(element, 0.0) > before.get(element, 0.0)
