@@ -81,23 +81,36 @@ class PlannerPolicy:
         return None
 
     def _apply_experience(self, ctx: OperatorContext) -> None:
-        """Take the effective strength of each reagent from retrieved skill experience."""
-        if self.experience_applied or not ctx.experience:
-            return
-        self.experience_applied = True
-        for reagent in list(self.model.k):
-            num = den = 0.0
-            ids = []
-            for exp in ctx.experience:
-                payload = exp.get("payload", {})
-                if exp.get("kind") == "skill" and payload.get("reagent") == reagent and "k" in payload:
-                    w = max(float(exp.get("score", 0.0)), 0.0) * max(int(payload.get("n", 1)), 1)
-                    num += w * float(payload["k"])
-                    den += w
-                    ids.append(exp["id"])
-            if den > 0:
-                self.model.k[reagent] = num / den
-                self.used.extend(ids)
+        """Use the retrieved experience before each dose (labevolver only).
+
+        - First dose of the trial: the effective strength ``k`` of each reagent from this lab's
+          skill records (stale ones superseded, conflicts resolved towards the smaller dose),
+          refined for the reagent about to be dosed by dose–response pairs from a similar
+          starting state (strategy records: state-paired).
+        - After the first remembered-strength dose: check the reading against what the
+          strength predicted; a miss means the experience is stale (a new bottle), which the
+          planner says in a note while its own refit takes over.
+        - Every dose: pre-empt gate blocks that safety records describe.
+
+        A record is reported as used only once the dose it informs is proposed.
+        """
+        if not self.experience_applied:
+            self.experience_applied = True
+            self._xp = _ExperienceUse()
+            if ctx.experience:
+                self._seed_strengths(ctx)
+        else:
+            self._check_remembered_dose(ctx)
+        reagent = self._next_reagent(ctx)
+        self.used.extend(self._xp.pending.pop(reagent, []))
+        # Before the reagent's strength is known, crediting a record would also switch off the
+        # first-dose hedge (``_model_dose``): safety rules used then are credited at a later dose.
+        known = reagent in self._xp.seeded or any(a["reagent"] == reagent for a in ctx.state.additions)
+        if known and self._xp.late:
+            self.used.extend(self._xp.late)
+            self._xp.late.clear()
+        if ctx.experience:
+            self._preempt_known_blocks(ctx, reagent, known)
 
     def _proposal(self, intent: str, act: dict[str, Any], ctx: OperatorContext, why: dict[str, Any]) -> Proposal:
         act = self._ground(act, ctx)
@@ -239,6 +252,162 @@ class PlannerPolicy:
     def _pour(self, ctx: OperatorContext) -> Proposal:
         return self._proposal("pour is not planned yet", action("finish", report="pour task: not supported by this planner version"), ctx, {})
 
+    # ------------------------------------------------------------------ experience (outer loop)
+
+    def _next_reagent(self, ctx: OperatorContext) -> str:
+        """The reagent ``_model_dose`` is about to dose (same rule)."""
+        goal = self.goal
+        reading = self._latest_reading(ctx) or (ctx.state.readings[-1] if ctx.state.readings else {})
+        ph, ec = reading.get("ph"), reading.get("ec_us_cm")
+        if goal.task == "phec" and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75 and "KCl" in self._label_molar(ctx):
+            return "KCl"
+        return "HCl" if ph is not None and ph > goal.target_ph else "NaOH"
+
+    def _probe_model(self) -> SampleModel:
+        """A copy of the sample model to fit on without touching the planner's own."""
+        m = self.model
+        return SampleModel(water_g=m.water_g, phosphate_mol=m.phosphate_mol, basic_fraction=m.basic_fraction, fitted=m.fitted, k=dict(m.k))
+
+    def _seed_strengths(self, ctx: OperatorContext) -> None:
+        labels = self._label_molar(ctx)
+        first = ctx.state.readings[0]
+        if not self.model.fitted:
+            self.model.fit_buffer(float(first["ph"]), float(first.get("ec_us_cm") or 100.0))
+        records = [e for e in ctx.experience if e.get("kind") in ("skill", "strategy")]
+        # Retrieval ranks this lab's records first (lab_id is a state feature); a record from
+        # another lab may still fill the top K, and its bottles are not ours.
+        lab = next((e.get("condition", {}).get("lab_id") for e in records), None)
+        records = [e for e in records if e.get("condition", {}).get("lab_id") == lab]
+        first_reagent = self._next_reagent(ctx)
+        for reagent in list(self.model.k):
+            skills = [e for e in records if e["kind"] == "skill" and e.get("payload", {}).get("reagent") == reagent and "k" in e["payload"]]
+            k, ids, why = _resolve_strength(skills)
+            if reagent == first_reagent and reagent in ("HCl", "NaOH"):
+                k, ids, why = self._pair_dose_response(ctx, reagent, [e for e in records if e["kind"] == "strategy"], labels, k, ids, why)
+            if k is None:
+                continue
+            self._xp.seeded[reagent] = {"k": k, "ids": ids, "why": why}
+            self._xp.pending[reagent] = ids
+            self.model.k[reagent] = k
+            if reagent == first_reagent:
+                self.model.k[reagent] = self._compensate_pour_loss(reagent, k, skills, labels)
+
+    def _pair_dose_response(self, ctx: OperatorContext, reagent: str, strategies: list[dict[str, Any]], labels: dict[str, float],
+                            k_skill: float | None, ids: list[str], why: str) -> tuple[float | None, list[str], str]:
+        """Refine ``k`` with dose–response pairs from a similar starting state.
+
+        A pair says "from pH0 (EC0), ``dose_g`` reached the target". Under this trial's own
+        buffer fit, the strength that makes the remembered dose reach the remembered target
+        carries what the lab-wide strength misses for this kind of sample. Only pairs whose
+        start and target are close count (weight falls off within ~0.15 pH), and only pairs
+        consistent with the skill strength (a pair from before a new bottle is ignored).
+        """
+        goal, first = self.goal, ctx.state.readings[0]
+        ph0, ec0 = float(first["ph"]), first.get("ec_us_cm")
+        num = den = 0.0
+        pair_ids = []
+        for e in strategies:
+            p, c = e.get("payload", {}), e.get("condition", {})
+            if p.get("reagent") != reagent or not p.get("dose_g") or c.get("initial_ph") is None or c.get("target_ph") is None:
+                continue
+            w = math.exp(-0.5 * ((float(c["initial_ph"]) - ph0) / 0.15) ** 2) * math.exp(-0.5 * ((float(c["target_ph"]) - goal.target_ph) / 0.1) ** 2)
+            if ec0 is not None and c.get("initial_ec_us_cm") is not None:
+                w *= math.exp(-0.5 * ((float(c["initial_ec_us_cm"]) - float(ec0)) / 30.0) ** 2)
+            if w < 0.5:
+                continue
+            probe = self._probe_model()
+            k_pair = probe.fit_strength(reagent, {reagent: float(p["dose_g"])}, float(c["target_ph"]), labels)
+            if not 0.25 < k_pair < 4.5:
+                continue
+            if k_skill is not None and abs(k_pair - k_skill) / k_skill > PAIR_CONSISTENT_RTOL:
+                continue
+            w *= max(float(e.get("score", 0.0)), 0.1)
+            num += w * k_pair
+            den += w
+            pair_ids.append(e["id"])
+        if den == 0:
+            return k_skill, ids, why
+        k_pairs = num / den
+        if k_skill is None:
+            return k_pairs, pair_ids, f"{len(pair_ids)} dose-response pair(s) from a similar start"
+        # The lab-wide strength counts as one pair of full weight.
+        k = (k_skill + den * k_pairs) / (1.0 + den)
+        return k, ids + pair_ids, why + f"; refined by {len(pair_ids)} dose-response pair(s) from a similar start"
+
+    def _compensate_pour_loss(self, reagent: str, k: float, skills: list[dict[str, Any]], labels: dict[str, float]) -> float:
+        """The strength to dose the first addition with, so that what *arrives* is right.
+
+        Skill records say how much a pour of this reagent fell short of its request
+        (``_pour_loss_g``: what stays wetting the tube). The planner requests what its model
+        says must arrive, so the first request is scaled up by that loss, through ``k``
+        (``_model_dose`` computes the grams; later doses are refitted on delivered masses).
+        """
+        losses = [(max(float(e.get("score", 0.0)), 0.05), float(e["payload"]["_pour_loss_g"])) for e in skills if isinstance(e["payload"].get("_pour_loss_g"), (int, float))]
+        if not losses:
+            return k
+        loss = sum(w * v for w, v in losses) / sum(w for w, _ in losses)
+        probe = self._probe_model()
+        probe.k[reagent] = k
+        needed = probe.dose_for(reagent, self.goal.target_ph, {}, labels)
+        if loss <= 0 or needed <= 0:
+            return k
+        self._xp.seeded[reagent]["pour_loss_g"] = round(loss, 4)
+        return k * needed / (needed + loss)
+
+    def _check_remembered_dose(self, ctx: OperatorContext) -> None:
+        """After the first dose made with a remembered strength: did it land where it should?"""
+        xp = self._xp
+        adds = ctx.state.additions
+        if xp.checked or not adds:
+            return
+        reagent = adds[0]["reagent"]
+        reading = self._latest_reading(ctx)
+        if reagent not in xp.seeded or reading is None or len(adds) != 1:
+            xp.checked = reading is not None
+            return
+        xp.checked = True
+        labels = self._label_molar(ctx)
+        doses = self._doses(ctx)
+        probe = self._probe_model()
+        probe.k[reagent] = xp.seeded[reagent]["k"]  # the remembered strength, without the pour-loss allowance
+        predicted = probe.predict_ph(doses, labels)
+        observed = float(reading["ph"])
+        if abs(observed - predicted) <= max(STALE_MISS_PH, self.goal.ph_tolerance / 2):
+            return
+        k_seed = xp.seeded[reagent]["k"]
+        k_obs = self._probe_model().fit_strength(reagent, doses, observed, labels)
+        if abs(k_obs - k_seed) / k_seed <= STALE_K_RTOL:
+            return
+        xp.stale = {"reagent": reagent, "k_remembered": round(k_seed, 4), "k_measured": round(k_obs, 4), "ids": list(xp.seeded[reagent]["ids"])}
+        text = (f"First dose missed: {reagent} predicted pH {predicted:.2f}, measured {observed:.2f}. The remembered strength "
+                f"k = {k_seed:.3f} looks stale (this dose says {k_obs:.3f}; a new bottle?); refitting from measurements. "
+                f"Experience: {', '.join(xp.stale['ids'])}")
+        self.queue.append(("note: the remembered reagent strength looks stale", action("note", text=text[:1000])))
+
+    def _preempt_known_blocks(self, ctx: OperatorContext, reagent: str, known: bool) -> None:
+        """Apply safety rules the gate taught earlier trials, before the dose that would trip them."""
+        from agents.labskill import tube_for
+
+        state = ctx.state
+        upcoming = [o for o in (tube_for(reagent, ctx.inventory), "rod", "probe") if o]
+        done: set[str] = set()
+        for e in ctx.experience:
+            rule = e.get("payload", {}).get("rule") if e.get("kind") == "safety" else None
+            if not isinstance(rule, dict):
+                continue
+            check = rule.get("check")
+            if check == "located" and "observe" not in done:
+                lost = [o for o in upcoming if state.obj(o) is not None and (state.obj(o).pose is None or state.obj(o).confidence < 0.5)]
+                if lost:
+                    self.queue.append((f"observe first: {', '.join(lost)} not located (a known block)", action("observe")))
+                    done.add("observe")
+                    (self.used if known else self._xp.late).append(e["id"])
+            elif check == "gripper_empty" and "place" not in done and state.A.holding is not None:
+                self.queue.append((f"put {state.A.holding} back first (a known block)", action("place", location="home")))
+                done.add("place")
+                (self.used if known else self._xp.late).append(e["id"])
+
+
 
 def _raw_titration_points(history: list[dict[str, Any]]) -> list[tuple[float, float]]:
     """(cumulative signed grams: acid negative, measured pH) from raw action/feedback pairs."""
@@ -269,3 +438,83 @@ def _latest_raw_reading(history: list[dict[str, Any]]) -> dict[str, Any] | None:
         if name == "measure" and h["feedback"].get("ph") is not None:
             return {"ph": h["feedback"]["ph"], "ec_us_cm": h["feedback"].get("ec_us_cm")}
     return None
+
+
+# ---------------------------------------------------------------------- experience helpers
+# (Imported here rather than at the top: this part of the module belongs to the outer loop.)
+import math  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+
+#: A first dose with a remembered strength that misses its prediction by more than this (pH),
+#: with a refitted strength this far off (relative), means the memory is stale.
+STALE_MISS_PH = 0.1
+STALE_K_RTOL = 0.06
+#: A dose–response pair whose implied strength is further than this from the lab-wide one is
+#: from another bottle: it is not used.
+PAIR_CONSISTENT_RTOL = 0.15
+#: Default relative tolerance of two strengths (skill records carry their own ``_rtol``).
+K_AGREE_RTOL = 0.08
+
+
+@dataclass
+class _ExperienceUse:
+    """What the planner took from experience in this trial."""
+
+    seeded: dict[str, dict[str, Any]] = field(default_factory=dict)
+    pending: dict[str, list[str]] = field(default_factory=dict)  # reagent -> ids to credit at its dose
+    late: list[str] = field(default_factory=list)
+    checked: bool = False
+    stale: dict[str, Any] | None = None
+
+
+def _resolve_strength(records: list[dict[str, Any]]) -> tuple[float | None, list[str], str]:
+    """One strength from this lab's skill records of a reagent.
+
+    1. A record that replaced a strength (``_replaces_k``: its trial's first dose trusted that
+       value and missed) supersedes the records that still say it: they are from the old bottle.
+    2. The rest are grouped by agreement (their ``_rtol``); one group -> score-weighted mean.
+    3. Groups that still disagree cannot all be true, and nothing says which is newer: take the
+       strongest (the smallest dose, an undershoot one more addition fixes), and report them all
+       as used so this trial's measurements confirm one and contradict the others.
+    """
+    if not records:
+        return None, [], ""
+
+    def rtol(e: dict[str, Any]) -> float:
+        v = e["payload"].get("_rtol")
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else K_AGREE_RTOL
+
+    live = list(records)
+    superseded = []
+    for a in records:
+        old_k = a["payload"].get("_replaces_k")
+        if not isinstance(old_k, (int, float)):
+            continue
+        for b in records:
+            kb = float(b["payload"]["k"])
+            if b is not a and abs(kb - float(old_k)) <= rtol(b) * kb and abs(kb - float(a["payload"]["k"])) > rtol(a) * kb and b in live:
+                live.remove(b)
+                superseded.append(b)
+    groups: list[list[dict[str, Any]]] = []
+    for e in sorted(live, key=lambda e: -float(e.get("score", 0.0))):
+        k = float(e["payload"]["k"])
+        for g in groups:
+            k0 = float(g[0]["payload"]["k"])
+            if abs(k - k0) <= min(rtol(e), rtol(g[0])) * k0:
+                g.append(e)
+                break
+        else:
+            groups.append([e])
+
+    def mean(g: list[dict[str, Any]]) -> float:
+        w = [max(float(e.get("score", 0.0)), 0.05) for e in g]
+        return sum(wi * float(e["payload"]["k"]) for wi, e in zip(w, g)) / sum(w)
+
+    ids = [e["id"] for e in live] + [e["id"] for e in superseded]
+    why = f"k from {len(live)} skill record(s)"
+    if superseded:
+        why += f"; {len(superseded)} superseded after a new bottle"
+    if len(groups) == 1:
+        return mean(groups[0]), ids, why
+    best = max(groups, key=mean)
+    return mean(best), ids, why + f"; {len(groups)} disagreeing groups: the strongest (smallest dose) taken"

@@ -1,0 +1,195 @@
+"""``labconsole evolve``: N trials of one lab with the outer evolution loop, and its learning curve.
+
+    labconsole evolve --task ph --trials 50 --seed 1 --memory runs/lab1.duckdb --json
+    labconsole evolve --trials 100 --lab chemistry --new-bottle-every 25 --plot curve.png
+
+Progress goes to stderr (a rich progress bar); the curve (one row per trial: success, additions,
+gate intercepts, lab time, memory size) goes to stdout as a table, or as JSON with ``--json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+from typing import Any
+
+from labconsole.commands.run import add_trial_arguments
+
+COLUMNS = (("trial", "{:>5}"), ("target_ph", "{:>6.2f}"), ("initial_ph", "{:>6.2f}"), ("success", "{!s:>5}"), ("additions", "{:>4}"),
+           ("pours", "{:>5}"), ("gate_intercepts", "{:>4}"), ("lab_time_s", "{:>7.0f}"), ("first_dose_error_ph", "{:>+6.2f}"), ("used", "{:>4}"),
+           ("memory_size", "{:>4}"), ("memory_changes", "{:>4}"))
+HEADERS = ("trial", "target", "pH0", "ok", "adds", "pours", "gate", "lab_s", "dose1", "used", "mem", "chg")
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "evolve",
+        help="run N trials of one lab with the outer evolution loop; print the learning curve",
+        description="Run N trials of one lab (goals and starting samples drawn per trial from --seed, optional new "
+                    "bottles), each followed by experience extraction and bank maintenance, and print the per-trial "
+                    "learning curve: success, additions, gate intercepts, lab time, memory size.",
+    )
+    add_trial_arguments(p)
+    p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
+    p.add_argument("--lab", choices=["mujoco", "chemistry"], default="mujoco",
+                   help="mujoco: the MuJoCo bench (default; ~10-30 s a trial); chemistry: the chemistry-only bench "
+                        "(same hidden profile and chemistry, no robot physics, ~1 s a trial)")
+    p.add_argument("--new-bottle-every", type=int, default=0, metavar="K", help="drift: a new reagent bottle every K trials (default 0: never)")
+    p.add_argument("--targets", default=None, metavar="PH,PH,...", help="target pH values drawn per trial (default 4.5,5,5.5,8.5; --target fixes one)")
+    p.add_argument("--fixed-sample", action="store_true", help="hand out the lab's own sample every trial (default: its buffer ratio varies per trial)")
+    p.add_argument("--no-forgetting", action="store_true", help="switch the bank's decay off (to see what forgetting buys)")
+    p.add_argument("--strategist", choices=["deterministic", "llm"], default="deterministic", help="experience extractor (llm: texts by the --llm-* endpoint)")
+    p.add_argument("--record", metavar="DIR", default=None, help="MCAP recording of each trial into DIR")
+    p.add_argument("--stream", metavar="FILE", default=None, help="append each trial's extracted experience as JSON lines (for bench memory_growth --replay)")
+    p.add_argument("--window", type=int, default=20, help="trials in the first/last summary windows (default 20)")
+    p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve: PNG via matplotlib if installed, else a plotext text/HTML plot")
+    p.add_argument("--json", action="store_true", help="print the curve and summary as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=handle)
+
+
+def config_from_args(args: argparse.Namespace) -> Any:
+    from labconsole.evolution import DEFAULT_TARGETS, EvolveConfig
+
+    llm = {}
+    if args.policy == "llm" or args.strategist == "llm":
+        llm = {"base_url": args.llm_base_url, "model": args.llm_model, "api_key": os.environ.get(args.llm_api_key_env, ""), "timeout_s": args.llm_timeout}
+    targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
+    return EvolveConfig(task=args.task, trials=args.trials, seed=args.seed, method=args.method, policy=args.policy, lab=args.lab,
+                        lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory, new_bottle_every=args.new_bottle_every,
+                        target=args.target, targets=targets, tolerance=args.tolerance, target_ec=args.target_ec,
+                        vary_sample=not args.fixed_sample, max_steps=args.max_steps, forgetting=not args.no_forgetting,
+                        record=args.record, strategist=args.strategist, llm=llm, stream=args.stream)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from labconsole.evolution import run_evolution
+
+    if args.trials < 1:
+        print("labconsole evolve: --trials must be at least 1", file=sys.stderr)
+        return 2
+    if args.task == "pour":
+        print("labconsole evolve: the planner does not pour yet; use --task ph or phec", file=sys.stderr)
+        return 2
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:
+        print(f"labconsole evolve: {exc}", file=sys.stderr)
+        return 2
+    if cfg.memory is None and cfg.method == "labevolver":
+        print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
+    with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
+        run = run_evolution(cfg, on_trial=bar.update)
+    out = run.to_dict(window=args.window)
+    if args.plot:
+        out["plot"] = plot_curve(run, args.plot)
+    if args.json:
+        print(json.dumps(out, indent=2, default=str))
+    else:
+        print(format_curve(out))
+    return 0
+
+
+class ProgressBar:
+    """A rich progress bar on stderr, one step per trial, with the running figures."""
+
+    def __init__(self, total: int, disabled: bool = False):
+        self.total, self.disabled = total, disabled
+        self._ok = 0
+        self._n = 0
+
+    def __enter__(self) -> "ProgressBar":
+        if not self.disabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            self._progress = Progress(TextColumn("evolve"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
+                                      TextColumn("{task.fields[info]}"), console=Console(stderr=True), transient=False)
+            self._progress.__enter__()
+            self._task = self._progress.add_task("trials", total=self.total, info="")
+        return self
+
+    def update(self, row: Any) -> None:
+        self._n += 1
+        self._ok += int(row.success)
+        if self.disabled:
+            return
+        info = f"ok {self._ok}/{self._n}  last: {row.additions} adds, {row.lab_time_s:.0f} s lab, mem {row.memory_size}"
+        self._progress.update(self._task, advance=1, info=info)
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.disabled:
+            self._progress.__exit__(*exc)
+
+
+def format_curve(out: dict[str, Any]) -> str:
+    lines = [f"lab: {out['lab']}   method: {out['config']['method']}   trials: {len(out['curve'])}   seed: {out['config']['seed']}"]
+    lines.append("  ".join(h.rjust(max(len(h), 4)) for h in HEADERS))
+    for row in out["curve"]:
+        cells = []
+        for (key, fmt), head in zip(COLUMNS, HEADERS):
+            value = row.get(key)
+            cells.append("-".rjust(max(len(head), 4)) if value is None else fmt.format(value).rjust(max(len(head), 4)))
+        line = "  ".join(cells)
+        if row.get("drift"):
+            line += "   drift: " + "; ".join(row["drift"])
+        if row.get("stale_noted"):
+            line += "   (noted stale experience)"
+        lines.append(line)
+    s = out["summary"]
+    lines.append("")
+    for name in ("first", "last"):
+        m = s[name]
+        err = m.get("first_dose_abs_error_ph")
+        lines.append(f"{name} {m['trials']:>3}: success {m['success_rate']:.2f}  additions {m['additions']:.2f}  pours {m['pours']:.2f}  gate {m['gate_intercepts']:.2f}  "
+                     f"lab time {m['lab_time_s']:.0f} s  |first dose error| {'-' if err is None else f'{err:.2f}'} pH  memory {m['memory_size']}")
+    lines.append(f"wall time {out['wall_s']:.0f} s ({s['wall_s_per_trial']:.1f} s a trial); extracted {s['extracted_total']} records, bank holds {s['memory_size']}")
+    if "plot" in out:
+        lines.append(f"plot: {out['plot']}")
+    return "\n".join(lines)
+
+
+def plot_curve(run: Any, path: str) -> str:
+    """Additions, lab time and memory size per trial. PNG with matplotlib, else plotext text/HTML."""
+    xs = [r.trial for r in run.rows]
+    adds = [r.additions for r in run.rows]
+    mem = [r.memory_size for r in run.rows]
+    lab_min = [r.lab_time_s / 60.0 for r in run.rows]
+    title = f"{run.config.method} on {run.lab_name}, seed {run.config.seed}"
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as mpl
+    except ImportError:
+        mpl = None
+    if mpl is not None:
+        fig, ax = mpl.subplots(3, 1, sharex=True, figsize=(7, 6))
+        for a, ys, label in zip(ax, (adds, lab_min, mem), ("additions", "lab time (min)", "memory size")):
+            a.plot(xs, ys, marker=".")
+            a.set_ylabel(label)
+        ax[0].set_title(title)
+        ax[-1].set_xlabel("trial")
+        fig.tight_layout()
+        fig.savefig(path)
+        return f"{path} (matplotlib)"
+    import plotext as plt
+
+    plt.clear_figure()
+    plt.subplots(3, 1)
+    for i, (ys, label) in enumerate(((adds, "additions"), (lab_min, "lab time (min)"), (mem, "memory size")), start=1):
+        plt.subplot(i, 1)
+        plt.plot(xs, ys, marker="braille")
+        plt.ylabel(label)
+        if i == 1:
+            plt.title(title)
+    plt.xlabel("trial")
+    plt.plotsize(100, 45)
+    plt.build()  # save_fig writes the last built figure
+    with contextlib.redirect_stdout(sys.stderr):  # plotext announces the file on stdout
+        plt.save_fig(path, keep_colors=path.endswith(".html"))
+    kind = "HTML" if path.endswith(".html") else "text"
+    return f"{path} (plotext {kind}: matplotlib is not installed)"
