@@ -173,7 +173,10 @@ class PourSkill:
             # Liquid: the measured pose drives the outflow model.
             lip, tilt, lean = self._lip()
             centre_now, rim_now, surface_z = self._target_geometry()
-            v0 = model.stream_speed_m_s(tilt) * THROW_FACTOR
+            # Past 90 degrees the "head" is the whole column; the jet leaving the mouth is still
+            # only as fast as a head of about the mouth's radius (air has to get in: it glugs).
+            head = min(max(model.head_m(tilt), 0.0), self.src.cfg.radius_m)
+            v0 = math.sqrt(2 * 9.81 * head) * THROW_FACTOR
             fall_to_rim = max(lip[2] - rim_now, 0.0)
             t_rim = math.sqrt(2 * fall_to_rim / 9.81)
             land = lip[:2] + lean[:2] * v0 * t_rim
