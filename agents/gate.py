@@ -147,7 +147,7 @@ def _schema(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
 _OBJECT_FIELDS = ("target", "object")
 
 
-@rule("interface", "intf.unknown_object", "Named objects and reagents exist on the inventory sheet.")
+@rule("interface", "intf.unknown_object", "Named objects and locations exist on the inventory sheet.")
 def _unknown_object(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     args = act.get("args", {})
     for key in _OBJECT_FIELDS:
@@ -155,6 +155,12 @@ def _unknown_object(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None
             return block("interface", "intf.unknown_object", f"args.{key}", f"no object {args[key]!r} in this lab", f"use one of: {', '.join(sorted(ctx.inventory))}")
     if "location" in args and args["location"] != "home" and args["location"] not in ctx.inventory:
         return block("interface", "intf.unknown_object", "args.location", f"no location {args['location']!r}", "use 'home' or an object id")
+    return None
+
+
+@rule("interface", "intf.unknown_reagent", "A named reagent is stocked at one of the lab's stations.")
+def _unknown_reagent(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    args = act.get("args", {})
     if "reagent" in args:
         reagents = sorted({i["reagent"] for i in ctx.inventory.values() if i.get("kind") == "station"})
         if args["reagent"] not in reagents:
@@ -181,18 +187,22 @@ def _hands_full(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     return None
 
 
-@rule("procedural", "proc.wrong_tool", "Each skill needs the right thing in the gripper.")
+@rule("procedural", "proc.nothing_held", "Skills that work with a held object (dispense, pour, stir, measure, rinse, place) have one.")
+def _nothing_held(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    name = act["action"]
+    if name in _NEEDS_HELD_KIND and ctx.state.A.holding is None:
+        return block("procedural", "proc.nothing_held", "action", f"{name} needs something in the gripper", "grasp the right object first")
+    return None
+
+
+@rule("procedural", "proc.wrong_tool", "Each skill needs the right kind of thing in the gripper (a tube to dispense, the rod to stir, the probe to measure).")
 def _wrong_tool(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     name = act["action"]
-    if name not in _NEEDS_HELD_KIND:
-        return None
+    allowed = _NEEDS_HELD_KIND.get(name)
     held, kind = _held(ctx)
-    if held is None:
-        return block("procedural", "proc.nothing_held", "action", f"{name} needs something in the gripper", "grasp the right object first")
-    allowed = _NEEDS_HELD_KIND[name]
-    if allowed is not None and kind not in allowed:
-        return block("procedural", "proc.wrong_tool", "action", f"{name} needs a {' or '.join(allowed)}, the gripper holds {held} ({kind})", f"place {held}, then grasp a {allowed[0]}")
-    return None
+    if allowed is None or held is None or kind in allowed:
+        return None
+    return block("procedural", "proc.wrong_tool", "action", f"{name} needs a {' or '.join(allowed)}, the gripper holds {held} ({kind})", f"place {held}, then grasp a {allowed[0]}")
 
 
 @rule("procedural", "proc.wrong_station", "Dispense a reagent only into the tube that belongs to its station (no cross-contamination).")
@@ -237,28 +247,48 @@ def _probe_dirty(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     return None
 
 
-@rule("procedural", "proc.stir_with_probe", "Never stir with the probe or put the rod in the balance pan.")
-def _stir_target(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
-    if act["action"] in ("stir", "measure", "pour") and ctx.inventory.get(act["args"].get("target", ""), {}).get("kind") not in ("beaker",):
-        return block("procedural", "proc.bad_target", "args.target", f"{act['action']} goes into a beaker, not {act['args'].get('target')}", "target the beaker")
+@rule("procedural", "proc.bad_target", "Stir, measure and pour go into a beaker, never into a tube, a station or a tool, nor from a vessel into itself.")
+def _bad_target(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    name, args = act["action"], act.get("args", {})
+    if name not in ("stir", "measure", "pour"):
+        return None
+    target = args.get("target", "")
+    if ctx.inventory.get(target, {}).get("kind") != "beaker":
+        beakers = sorted(k for k, v in ctx.inventory.items() if v.get("kind") == "beaker")
+        return block("procedural", "proc.bad_target", "args.target", f"{name} goes into a beaker, not {target}", f"target {' or '.join(beakers) or 'a beaker'}")
+    if name == "pour" and target == ctx.state.A.holding:
+        return block("procedural", "proc.bad_target", "args.target", f"cannot pour {target} into itself", "pour into another beaker")
+    return None
+
+
+@rule("procedural", "proc.tool_in_hand_to_finish", "Finish with an empty gripper: nothing is left hanging over the bench.")
+def _finish_empty_handed(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    if act["action"] == "finish" and ctx.state.A.holding is not None:
+        return block("procedural", "proc.tool_in_hand_to_finish", "action", f"still holding {ctx.state.A.holding}", "place it (place {location: 'home'}) before finishing")
     return None
 
 
 # --------------------------------------------------------------------------- physical
 
 
-def _located(obj_id: str, ctx: GateContext) -> GateVerdict | None:
+def _located(obj_id: str, field: str, ctx: GateContext) -> GateVerdict | None:
     obj = ctx.state.obj(obj_id)
-    if obj is None or obj.pose is None or obj.confidence < 0.5:
+    if obj is None or obj.pose is None or obj.confidence < MIN_CONFIDENCE:
         conf = 0.0 if obj is None else obj.confidence
-        return block("physical", "phys.unlocated", "args.object", f"{obj_id} is not located in the agent's state (confidence {conf:.2f})", "observe {} to refresh the state from the camera")
+        return block("physical", "phys.unlocated", field, f"{obj_id} is not located in the agent's state (confidence {conf:.2f}, needs {MIN_CONFIDENCE})", "observe {} to refresh the state from the camera")
     return None
 
 
-@rule("physical", "phys.unlocated", "Grasp only objects the Observer has located with confidence >= 0.5.")
+MIN_CONFIDENCE = 0.5
+
+
+@rule("physical", "phys.unlocated", "Grasp objects, and stir, measure or pour into vessels, that the Observer has located with confidence >= 0.5.")
 def _unlocated(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
-    if act["action"] == "grasp":
-        return _located(act["args"]["object"], ctx)
+    name, args = act["action"], act.get("args", {})
+    if name == "grasp":
+        return _located(args["object"], "args.object", ctx)
+    if name in ("stir", "measure", "pour", "move_to") and args.get("target") in ctx.state.E and ctx.inventory.get(args["target"], {}).get("kind") != "station":
+        return _located(args["target"], "args.target", ctx)
     return None
 
 
@@ -315,16 +345,20 @@ def _pour_more(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     return None
 
 
-@rule("physical", "phys.reagent_left", "Enough reagent is left in the bottle.")
+@rule("physical", "phys.reagent_left", "Enough reagent is left in the station's bottle for the dispense.")
 def _reagent_left(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     if act["action"] != "dispense":
         return None
+    reagent = act["args"]["reagent"]
     for item in ctx.inventory.values():
-        if item.get("kind") == "station" and item.get("reagent") == act["args"]["reagent"]:
+        if item.get("kind") == "station" and item.get("reagent") == reagent:
             left = item.get("stock_ml")
-            used = sum(a["mass_g"] for a in ctx.state.additions if a.get("reagent") == act["args"]["reagent"])
-            if left is not None and act["args"]["mass_g"] > left - used:
-                return block("physical", "phys.reagent_left", "args.mass_g", f"only ~{left - used:.1f} mL of {act['args']['reagent']} left", "refill the bottle or use less")
+            if left is None:
+                return None
+            # The sheet's stock at the start of the trial, less what this trial dispensed.
+            left = float(left) - ctx.state.dispensed_g.get(reagent, 0.0)
+            if act["args"]["mass_g"] > left:
+                return block("physical", "phys.reagent_left", "args.mass_g", f"only ~{max(left, 0.0):.1f} mL of {reagent} left", "refill the bottle or use less")
     return None
 
 

@@ -9,7 +9,7 @@ against the schema, the LLM policy turns the schemas into tool definitions, and
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 Level = Literal["atomic", "tool", "semantic"]
 
@@ -84,11 +84,18 @@ TOOLS: tuple[SkillSpec, ...] = (
     SkillSpec(
         "dose_calculator",
         "tool",
-        "Estimate the mass of a reagent that moves the sample to a target pH, from the agent's own chemistry model and its measurements.",
-        _args({"reagent": _OBJECT, "target_ph": {"type": "number", "minimum": 0, "maximum": 14}}),
+        "Grams of a reagent that take the sample to a target pH (acid, base) or EC (salt), from the agent's own chemistry model fitted to this trial's readings.",
+        _args(
+            {
+                "reagent": _OBJECT,
+                "target_ph": {"type": "number", "minimum": 0, "maximum": 14},
+                "target_ec_us_cm": {"type": "number", "minimum": 0, "maximum": 200000},
+            },
+            ["reagent"],
+        ),
         0.0,
     ),
-    SkillSpec("records", "tool", "Look up this trial's additions and readings so far.", _args({}), 0.0),
+    SkillSpec("records", "tool", "Look up this trial's additions, pours, readings and notes so far.", _args({}), 0.0),
     SkillSpec("note", "tool", "Write a note to the trial's record (kept with the experience).", _args({"text": {"type": "string", "maxLength": 1000}}), 0.0),
 )
 
@@ -126,27 +133,42 @@ def tube_for(reagent: str, inventory: dict[str, dict[str, Any]]) -> str | None:
     return None
 
 
-def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]], state: Any = None) -> list[dict[str, Any]]:
     """Expand a semantic skill into the atomic actions it composes (atomic: itself).
 
     Each atomic action of the expansion is gated and dispatched on its own, so a semantic
-    skill can never smuggle an unsafe step past the gate.
+    skill can never smuggle an unsafe step past the gate. With the agent's ``state`` the
+    expansion fits what is already so: a tube already in the hand is not grasped again, and
+    liquid left in the tube from a pour that did not arrive is used before dispensing more.
     """
     name, args = act.get("action"), act.get("args", {})
+    held = getattr(getattr(state, "A", None), "holding", None)
     if name == "add_reagent":
         tube = tube_for(args["reagent"], inventory)
         if tube is None:
             # Let the gate's interface layer name the problem: an unknown reagent.
             return [action("dispense", reagent=args["reagent"], mass_g=args["mass_g"])]
-        return [
-            action("grasp", object=tube),
-            action("dispense", reagent=args["reagent"], mass_g=args["mass_g"]),
+        steps: list[dict[str, Any]] = []
+        if held is not None and held != tube:
+            steps.append(action("place", location="home"))
+        if held != tube:
+            steps.append(action("grasp", object=tube))
+        residual = 0.0
+        if state is not None and tube in state.E:
+            residual = float(state.E[tube].liquid_mass_g or 0.0)
+        top_up = round(float(args["mass_g"]) - residual, 4)
+        if top_up > 0.005:
+            steps.append(action("dispense", reagent=args["reagent"], mass_g=top_up))
+        steps += [
             action("pour", target=args["target"], mass_g=args["mass_g"], kp=2.0, kd=0.2, pre_stop_g=0.0),
             action("place", location="home"),
         ]
+        return steps
     if name == "measure_solution":
-        return [
-            action("grasp", object="rod"),
+        steps = [action("place", location="home")] if held is not None and held not in ("rod",) else []
+        if held != "rod":
+            steps.append(action("grasp", object="rod"))
+        return steps + [
             action("stir", target=args["target"], duration_s=20.0),
             action("place", location="home"),
             action("grasp", object="probe"),
@@ -157,4 +179,12 @@ def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]]) -> list[di
     return [act]
 
 
-ToolFn = Callable[[dict[str, Any]], dict[str, Any]]
+def tool_definitions(names: list[str] | None = None) -> list[dict[str, Any]]:
+    """OpenAI-style function tools, one per skill (``names`` restricts and orders them)."""
+    specs = [ALL_SKILLS[n] for n in names] if names is not None else list(ALL_SKILLS.values())
+    return [{"type": "function", "function": {"name": s.name, "description": s.description, "parameters": s.args_schema}} for s in specs]
+
+
+def catalogue_listing() -> list[dict[str, Any]]:
+    """Every skill with its level and schema (``labconsole skills --json``)."""
+    return [s.to_dict() for s in ALL_SKILLS.values()]

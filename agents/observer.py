@@ -1,8 +1,11 @@
 """Observer: builds s_0 from the RGB-D camera and updates s_t from action feedback.
 
-``s_{t+1} = U(s_t, a_t, y_{t+1})`` is transactional: the update works on a copy, and a faulted
-action changes nothing but the record of the fault (a half-applied state would have the agent
-believe a pour happened that did not).
+``s_{t+1} = U(s_t, a_t, y_{t+1})`` is transactional: the update works on a copy and either
+returns a complete new state or, when the action faulted (or the feedback cannot be applied),
+the old state with nothing changed but what the hardware itself reports (the gripper, the tool
+pose, the instrument readings, and what the balance measured arriving from a pour stopped
+half-way) and the record of the fault. A half-applied state would have the agent believe a pour
+happened that did not.
 """
 
 from __future__ import annotations
@@ -11,17 +14,35 @@ from typing import Any
 
 import numpy as np
 
-from agents.catalogue import DEFAULT_CATALOGUE
+from agents.catalogue import catalogue_for
 from agents.lab_interface import RGBDFrame, SensorReadings
 from agents.perception import Appearance, detect
 from agents.state import LabObject, LabState
 
+# Below this a pour "delivered nothing": the balance's noise and readability, g.
+ARRIVAL_THRESHOLD_G = 0.02
+# An object the camera did not see again keeps its last pose at a lower confidence.
+STALE_FACTOR = 0.7
+
 
 class Observer:
-    def __init__(self, inventory: list[dict[str, Any]], catalogue: dict[str, Appearance] | None = None, sample_ml: float = 50.0):
+    """Keeps the agent's lab state from what its camera, gripper and instruments report.
+
+    Args:
+        inventory: The lab's inventory sheet (ids, kinds, capacities, labels; no poses).
+        catalogue: What each object looks like (default: the bench's colour-coded labware,
+            sized from the inventory sheet: ``agents.catalogue.catalogue_for``).
+        sample_ml: The sample the protocol hands out in the beaker, mL (its mass, ~1 g/mL).
+        fiducials: Also decode ArUco tags on labware (``agents.fiducials``).
+    """
+
+    def __init__(self, inventory: list[dict[str, Any]], catalogue: dict[str, Appearance] | None = None, sample_ml: float = 50.0, fiducials: bool = False):
         self.inventory = {item["id"]: item for item in inventory}
-        self.catalogue = catalogue or DEFAULT_CATALOGUE
+        self.catalogue = catalogue or catalogue_for(inventory)
         self.sample_ml = sample_ml
+        self.fiducials = fiducials
+        # Where each object stood when first seen: its rack slot or holder ("home").
+        self.home_pose: dict[str, list[float]] = {}
 
     # ------------------------------------------------------------------ s_0 from the camera
 
@@ -37,24 +58,44 @@ class Observer:
                 location=item.get("location"),
                 liquid_mass_g=0.0 if item["kind"] == "tube" else None,
             )
-        beaker = state.E.get("beaker")
-        if beaker is not None:
-            # The protocol hands out a sample of known volume; its mass is the agent's estimate.
-            beaker.liquid_mass_g = self.sample_ml
+        for obj_id, obj in state.E.items():
+            if obj.kind != "beaker":
+                continue
+            item = self.inventory[obj_id]
+            if "liquid" in item:
+                # A source vessel of a liquid: the sheet may say how much it holds.
+                obj.liquid_mass_g = item.get("liquid_g")
+            elif item.get("location") == "balance":
+                # The protocol hands out a sample of known volume; its mass is the agent's estimate.
+                obj.liquid_mass_g = self.sample_ml
+            else:
+                obj.liquid_mass_g = 0.0
         self.refresh(state, frame)
+        self.home_pose = {k: list(o.pose) for k, o in state.E.items() if o.pose is not None}
         if tool_pose is not None:
             state.A.tool_pose = list(tool_pose)
         self._readings(state, readings)
         return state
 
     def refresh(self, state: LabState, frame: RGBDFrame) -> list[str]:
-        """Re-detect labware in ``frame`` and update poses in place; returns the ids found."""
-        catalogue = {k: v for k, v in self.catalogue.items() if k in state.E and k != state.A.holding}
-        found = detect(frame.rgb, frame.depth_m, frame.fx, frame.fy, frame.cx, frame.cy, frame.camera_to_base, catalogue)
+        """Re-detect labware in ``frame`` and update poses in place; returns the ids found.
+
+        What the camera did not find this time keeps its last pose at a lower confidence
+        (``STALE_FACTOR``): the arm may hide it for a frame, but a belief not confirmed
+        should not stay certain. The held object is not looked for: it moves with the hand.
+        """
+        wanted = {k: v for k, v in self.catalogue.items() if k in state.E and k != state.A.holding}
+        found = detect(frame.rgb, frame.depth_m, frame.fx, frame.fy, frame.cx, frame.cy, frame.camera_to_base, wanted, fiducials=self.fiducials)
+        seen = set()
         for det in found:
             obj = state.E[det.id]
             obj.pose = [*np.round(det.grasp_point, 4).tolist(), 1.0, 0.0, 0.0, 0.0]
             obj.confidence = round(det.confidence, 3)
+            seen.add(det.id)
+        for obj_id in wanted:
+            obj = state.E[obj_id]
+            if obj_id not in seen and obj.pose is not None:
+                obj.confidence = round(obj.confidence * STALE_FACTOR, 3)
         state.O.frame_t_lab = frame.t_lab
         return [d.id for d in found]
 
@@ -69,18 +110,46 @@ class Observer:
     # ------------------------------------------------------------------ U(s_t, a_t, y_{t+1})
 
     def update(self, state: LabState, act: dict[str, Any], ok: bool, feedback: dict[str, Any], fault: str | None, readings: SensorReadings) -> LabState:
+        """The state after ``act`` with result ``ok``/``fault`` and ``feedback``; ``state`` is
+        never modified. On a fault only hardware-reported facts change (see module doc)."""
         new = state.copy()
-        new.O.last_feedback = {k: v for k, v in feedback.items() if k != "tool_pose"}
+        new.O.last_feedback = {k: v for k, v in feedback.items() if k not in ("tool_pose", "joint_pos")}
         new.O.last_fault = fault
-        if "tool_pose" in feedback:
-            new.A.tool_pose = list(feedback["tool_pose"])
-        if ok:
-            self._apply(new, state, act, feedback)
-        # Gripper state is reported even after a fault: trust the hardware over the plan.
-        new.A.holding = feedback.get("holding", new.A.holding)
-        new.A.gripper = feedback.get("gripper", new.A.gripper)
+        try:
+            if ok:
+                self._apply(new, state, act, feedback)
+            elif isinstance(act, dict) and act.get("action") == "pour":
+                # A pour stopped half-way may still have delivered: the balance measured it.
+                self._apply_pour(new, state, act.get("args", {}), feedback, measured_only=True)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            # Feedback the agent cannot make sense of: keep the old belief, say why.
+            new = state.copy()
+            new.O.last_feedback = {k: v for k, v in feedback.items() if k not in ("tool_pose", "joint_pos")}
+            new.O.last_fault = f"observer.unapplied: {type(exc).__name__}: {exc}"
+        self._hardware(new, state, feedback)
         self._readings(new, readings)
         return new
+
+    def _hardware(self, new: LabState, old: LabState, fb: dict[str, Any]) -> None:
+        """What the arm reports about itself holds whatever happened to the action."""
+        if "tool_pose" in fb:
+            new.A.tool_pose = list(fb["tool_pose"])
+        if "gripper" in fb:
+            new.A.gripper = fb["gripper"]
+        if "holding" in fb:
+            new.A.holding = fb["holding"]
+        held_before = old.A.holding
+        if held_before is not None and new.A.holding is None and held_before in new.E and new.E[held_before].location == "gripper":
+            # It left the hand without a place: dropped. Where it lies only the camera can say.
+            obj = new.E[held_before]
+            obj.location, obj.confidence = None, 0.0
+            if obj.kind in ("tube", "beaker") and obj.liquid_mass_g:
+                obj.liquid_mass_g = 0.0  # an open vessel that falls loses what it held
+            new.A.interacting_with = None
+        if new.A.holding is not None and new.A.holding in new.E:
+            held = new.E[new.A.holding]
+            held.location = "gripper"
+            held.pose = [round(v, 4) for v in new.A.tool_pose[:3]] + [1.0, 0.0, 0.0, 0.0]
 
     def _apply(self, new: LabState, old: LabState, act: dict[str, Any], fb: dict[str, Any]) -> None:
         name, args = act["action"], act.get("args", {})
@@ -90,22 +159,20 @@ class Observer:
         elif name == "place":
             held = old.A.holding
             if held is not None:
-                new.E[held].location = self.inventory[held].get("location") if args["location"] == "home" else args["location"]
+                obj = new.E[held]
+                obj.location = self.inventory[held].get("location") if args["location"] == "home" else args["location"]
+                # Back home: where it first stood; the next camera frame confirms or corrects it.
+                if args["location"] == "home" and held in self.home_pose:
+                    obj.pose = list(self.home_pose[held])
             new.A.interacting_with = None
         elif name == "dispense":
             tube = new.E[old.A.holding]
             tube.liquid_mass_g = (tube.liquid_mass_g or 0.0) + float(args["mass_g"])
+            new.dispensed_g[args["reagent"]] = round(new.dispensed_g.get(args["reagent"], 0.0) + float(args["mass_g"]), 4)
+            if fb.get("overflow"):
+                tube.liquid_mass_g = min(tube.liquid_mass_g, tube.capacity_ml or tube.liquid_mass_g)
         elif name == "pour":
-            target = new.E[args["target"]]
-            src = new.E[old.A.holding]
-            before, after = old.O.balance_g, fb.get("balance_g")
-            delivered = float(after - before) if before is not None and after is not None else float(args["mass_g"])
-            target.liquid_mass_g = (target.liquid_mass_g or 0.0) + delivered
-            # The balance says what arrived; what did not is still in the source (or spilled:
-            # the agent cannot tell, so it assumes the source kept it).
-            src.liquid_mass_g = max(0.0, (src.liquid_mass_g or 0.0) - max(delivered, 0.0))
-            target.stirred_since_addition = False
-            new.additions.append({"reagent": src.reagent, "mass_g": round(delivered, 3), "requested_g": float(args["mass_g"]), "t_lab": new.t_lab})
+            self._apply_pour(new, old, args, fb)
         elif name == "stir":
             new.E[args["target"]].stirred_since_addition = True
         elif name == "measure":
@@ -115,8 +182,43 @@ class Observer:
             target.last_ec_us_cm = fb.get("ec_us_cm", target.last_ec_us_cm)
             if probe is not None:
                 probe.clean, probe.last_in = False, args["target"]
-            new.readings.append({"target": args["target"], "ph": fb.get("ph"), "ec_us_cm": fb.get("ec_us_cm"), "settled": fb.get("settled"), "t_lab": new.t_lab, "after_additions": len(new.additions)})
+            new.readings.append({"target": args["target"], "ph": fb.get("ph"), "ec_us_cm": fb.get("ec_us_cm"), "settled": fb.get("settled"), "t_lab": fb.get("t_lab", new.t_lab), "after_additions": len(new.additions)})
         elif name == "rinse":
             probe = new.E.get("probe")
             if probe is not None:
                 probe.clean = True
+
+    def _apply_pour(self, new: LabState, old: LabState, args: dict[str, Any], fb: dict[str, Any], measured_only: bool = False) -> None:
+        """The balance says what arrived; what did not is still in the source.
+
+        A pour into a vessel on the balance is judged by the balance alone (before -> after),
+        not by what was asked: a pour that delivered nothing is no addition, and the next plan
+        must see the sample unchanged and the tube still full. ``measured_only``: the pour
+        faulted, so only a measured arrival counts (never the requested mass).
+        """
+        if old.A.holding not in new.E or args.get("target") not in new.E:
+            return
+        target = new.E[args["target"]]
+        src = new.E[old.A.holding]
+        on_balance = self.inventory.get(args["target"], {}).get("location") == "balance"
+        before, after = old.O.balance_g, fb.get("balance_g")
+        if fb.get("delivered_g") is not None:
+            delivered = float(fb["delivered_g"])
+        elif on_balance and before is not None and after is not None:
+            delivered = float(after) - float(before)
+        elif measured_only:
+            return
+        else:
+            delivered = float(args["mass_g"])  # nothing measures it: the agent's own estimate
+        delivered = max(delivered, 0.0)
+        new.pours.append({"source": src.id, "target": target.id, "requested_g": float(args["mass_g"]), "delivered_g": round(delivered, 4), "faulted": measured_only, "t_lab": new.t_lab})
+        if delivered < ARRIVAL_THRESHOLD_G:
+            return
+        target.liquid_mass_g = (target.liquid_mass_g or 0.0) + delivered
+        # What left the source but did not arrive spilled or clings to the glass; the agent
+        # cannot tell, so it assumes the source kept it.
+        src.liquid_mass_g = max(0.0, (src.liquid_mass_g or 0.0) - delivered)
+        if target.kind == "beaker":
+            target.stirred_since_addition = False
+        reagent = src.reagent if src.kind == "tube" else (self.inventory.get(src.id, {}).get("liquid") or src.id)
+        new.additions.append({"reagent": reagent, "mass_g": round(delivered, 3), "requested_g": float(args["mass_g"]), "t_lab": new.t_lab})

@@ -65,9 +65,12 @@ class LabState:
     E: dict[str, LabObject] = field(default_factory=dict)
     O: Observations = field(default_factory=Observations)
     t_lab: float = 0.0
-    # Progress the agent keeps about its own work (additions made, readings taken).
+    # Progress the agent keeps about its own work: additions that arrived (by the balance),
+    # every pour tried (requested vs delivered), readings taken.
     additions: list[dict[str, Any]] = field(default_factory=list)
     readings: list[dict[str, Any]] = field(default_factory=list)
+    pours: list[dict[str, Any]] = field(default_factory=list)
+    dispensed_g: dict[str, float] = field(default_factory=dict)  # per reagent, from its bottle
 
     def copy(self) -> "LabState":
         return copy.deepcopy(self)
@@ -83,6 +86,8 @@ class LabState:
             "t_lab": self.t_lab,
             "additions": list(self.additions),
             "readings": list(self.readings),
+            "pours": list(self.pours),
+            "dispensed_g": dict(self.dispensed_g),
         }
 
     def features(self) -> dict[str, float | str]:
@@ -98,3 +103,29 @@ class LabState:
             if last.get("ph") is not None:
                 feats["current_ph"] = float(last["ph"])
         return feats
+
+
+def state_fingerprint(state: LabState) -> str:
+    """A short hash of what the safety gate reasons on (gripper, objects, progress, balance).
+
+    Two states with the same fingerprint get the same verdict for any action; noise below what
+    the gate can tell apart (sub-mm pose jitter, 0.1 g of balance noise) does not change it.
+    """
+    import hashlib
+    import json
+
+    def r(v: Any, nd: int) -> Any:
+        return None if v is None else round(float(v), nd)
+
+    objs = {
+        k: [None if o.pose is None else [r(x, 3) for x in o.pose[:3]], r(o.confidence, 2), r(o.liquid_mass_g, 2), o.stirred_since_addition, o.clean, o.last_in, o.location]
+        for k, o in sorted(state.E.items())
+    }
+    key = {
+        "A": [state.A.holding, state.A.gripper],
+        "E": objs,
+        "n": [len(state.additions), len(state.readings), len(state.pours)],
+        "dispensed": {k: r(v, 3) for k, v in sorted(state.dispensed_g.items())},
+        "balance": r(state.O.balance_g, 1),
+    }
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]

@@ -24,8 +24,9 @@ from agents.labskill import ALL_SKILLS, ATOMIC_NAMES, TOOLS
 from agents.methods import Method
 from agents.observer import Observer
 from agents.operator import OperatorContext, Policy
-from agents.state import LabState
+from agents.state import LabState, state_fingerprint
 from agents.supervisor import Supervisor
+from agents.tools.toolbox import ToolBox, ToolError
 
 
 @dataclass(kw_only=True)
@@ -39,6 +40,8 @@ class TrialConfig:
     retrieve_k: int = 5
     camera_events: bool = True
     trial_id: str | None = None
+    fiducials: bool = False  # the Observer also decodes ArUco tags on labware
+    supervisor_every: int = 6  # Supervisor checkpoint period, dispatched steps
 
 
 @dataclass
@@ -137,7 +140,8 @@ class TrialRunner:
         if self._bank_for_records() is not None:
             self._bank_for_records().record_trial(self.trial_id, goal.task, cfg.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict())
 
-        observer = Observer(inventory_list, sample_ml=goal.sample_ml)
+        observer = Observer(inventory_list, sample_ml=goal.sample_ml, fiducials=cfg.fiducials)
+        self.toolbox = ToolBox(inventory, sample_ml=goal.sample_ml)
         frame = self.lab.capture_rgbd()
         self._camera(frame)
         readings = self.lab.read_sensors()
@@ -149,7 +153,7 @@ class TrialRunner:
         experience = self._retrieve(state, 0)
         used_ids: set[str] = set()
         self.policy.reset(goal, cfg.method)
-        supervisor = Supervisor(goal) if cfg.method.supervisor else None
+        supervisor = Supervisor(goal, every_steps=cfg.supervisor_every) if cfg.method.supervisor else None
         checkpoint: dict[str, Any] | None = None
         last_exception: dict[str, Any] | None = None
         history: list[dict[str, Any]] = []
@@ -202,16 +206,28 @@ class TrialRunner:
                 continue
             if action_hash(act) != decision.action_hash:
                 raise RuntimeError("dispatch refused: the action differs from the approved one")
+            # The state may have moved on while a person decided (the console refreshed it from
+            # the camera): what was approved is gated again against the state it will meet.
+            current = self.state if self.state is not None else state
+            if state_fingerprint(current) != state_fingerprint(state):
+                state = current
+                verdict = self._gate(act, state, inventory, limits)
+                if not verdict.allowed:
+                    blocks.append({**verdict.to_dict(), "action": act.get("action"), "step": step})
+                    last_exception = {"source": "gate", **verdict.to_dict()}
+                    self._record_step(step, act, verdict.to_dict(), {"dispatched": False, "regated": True})
+                    continue
 
             state, ok, fb = self._dispatch(act, state, observer)
-            history.append({"action": act, "ok": ok, "feedback": fb})
+            history.append({"step": step, "action": act, "ok": ok, "feedback": fb})
             last_exception = None if ok else {"source": "dispatch", "layer": "dispatch", "code": fb.get("fault"), "message": fb.get("message"), "remedy": "replan from the fault"}
             if act.get("action") == "finish" and ok:
                 report = act["args"].get("report", "")
                 finished = True
                 break
-            if supervisor is not None and supervisor.due(act.get("action", "")):
-                checkpoint = supervisor.checkpoint(state, step, len(blocks))
+            if supervisor is not None and supervisor.due(act.get("action", ""), ok):
+                faults = [str(h["feedback"].get("fault")) for h in history if not h["ok"] and h["feedback"].get("fault")]
+                checkpoint = supervisor.checkpoint(state, step, len(blocks), block_codes=[str(b.get("code")) for b in blocks], faults=faults)
                 self._emit("checkpoint", checkpoint)
                 if self.bank is not None:
                     experience = self._retrieve(state, step)
@@ -221,9 +237,12 @@ class TrialRunner:
                     self.control.pause_at_checkpoint.clear()
 
         final = self._final(state)
+        if goal.task == "pour" and final.get("balance_g") is not None:
+            # The receiving beaker stands on the balance, tared empty at the start.
+            final["mass_g"] = final["balance_g"]
         success = finished and goal.reached(final)
         changes_n = 0
-        trajectory = {"trial_id": self.trial_id, "state": state.to_dict(), "blocks": blocks, "vetoes": vetoes, "success": success, "steps": step, "labels": {i["reagent"]: i["label_molar"] for i in inventory_list if i.get("kind") == "station" and i.get("label_molar")}}
+        trajectory = {"trial_id": self.trial_id, "state": state.to_dict(), "blocks": blocks, "vetoes": vetoes, "success": success, "steps": step, "actions": history, "notes": list(self.toolbox.notes), "labels": {i["reagent"]: i["label_molar"] for i in inventory_list if i.get("kind") == "station" and i.get("label_molar")}}
         if self.bank is not None:
             new = strategist.extract(trajectory, goal, cfg.lab_id)
             changes = self.bank.maintain(new, sorted(used_ids), success, self.trial_id)
@@ -274,10 +293,18 @@ class TrialRunner:
     def _dispatch(self, act: dict[str, Any], state: LabState, observer: Observer) -> tuple[LabState, bool, dict[str, Any]]:
         name = act["action"]
         if name in {t.name for t in TOOLS}:
-            # Digital tools run on the agent's side; they change no lab state.
-            fb = {"tool": name, "note": "digital tools are answered by the policy"}
-            self._emit("dispatch", {"action": act, "ok": True, "fault": None, "feedback": fb, "lab_time_s": 0.0})
-            return state, True, fb
+            # Digital tools are answered on the agent's side: no lab time, no lab state.
+            try:
+                fb = {"tool": name, **self.toolbox.call(name, act.get("args", {}), state)}
+                ok, fault, message = True, None, "ok"
+            except ToolError as exc:
+                fb = {"tool": name}
+                ok, fault, message = False, exc.code, str(exc)
+            self._emit("dispatch", {"action": act, "ok": ok, "fault": fault, "message": message, "feedback": fb, "lab_time_s": 0.0})
+            self._record_step(self.stream.step, act, {"allowed": True}, {"ok": ok, "fault": fault, "feedback": fb})
+            if not ok:
+                fb = {**fb, "fault": fault, "message": message}
+            return state, ok, fb
         if name not in ATOMIC_NAMES:
             fb = {"fault": "dispatch.not_atomic", "message": f"{name} is a semantic skill: expand it into atomic actions"}
             self._emit("dispatch", {"action": act, "ok": False, **fb, "feedback": {}, "lab_time_s": 0.0})
@@ -292,6 +319,9 @@ class TrialRunner:
             observer.refresh(new_state, frame)
             self._camera(frame)
         fb = dict(result.feedback)
+        if name == "pour" and len(new_state.pours) > len(state.pours):
+            # What arrived, by the balance (the Observer's account), for the policy and the Strategist.
+            fb["delivered_g"] = new_state.pours[-1]["delivered_g"]
         if not result.ok:
             fb.update(fault=result.fault, message=result.message)
         self._emit("dispatch", {"action": act, "ok": result.ok, "fault": result.fault, "message": result.message, "feedback": result.feedback, "lab_time_s": round(result.lab_time_s, 3)})

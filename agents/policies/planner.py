@@ -22,6 +22,18 @@ from agents.operator import OperatorContext, Proposal
 from agents.tools.dose import SampleModel
 
 MAX_ADDITIONS = 8
+# Pours that delivered nothing (by the balance) in a row before the planner stops trying.
+MAX_LOST_POURS = 3
+MAX_POURS = 4
+MEASURE_AFTER = "measure after the addition"
+POUR_SETTLE_S = 3.0
+# Default pour gains per liquid: kp rad/s per g, kd rad/s per g/s, early stop as a share of
+# the mass (viscous liquids keep flowing off the lip after the wrist turns back).
+POUR_GAINS: dict[str, dict[str, float]] = {
+    "water": {"kp": 1.0, "kd": 0.2, "pre_stop_frac": 0.04},
+    "sucrose_50": {"kp": 0.8, "kd": 0.2, "pre_stop_frac": 0.08},
+    "olive_oil": {"kp": 0.8, "kd": 0.2, "pre_stop_frac": 0.08},
+}
 MIN_DOSE_G = 0.01
 MAX_DOSE_G = 10.0
 # Without experience the bottle's true strength is unknown (labels are off by up to ~20 %):
@@ -65,7 +77,9 @@ class PlannerPolicy:
         return act
 
     def _enqueue(self, intent: str, skill: dict[str, Any], ctx: OperatorContext) -> None:
-        for i, atomic in enumerate(expand(skill, ctx.inventory)):
+        # ReAct keeps no structured state: its expansions are the plain templates.
+        state = ctx.state if self.method is None or self.method.structured_state else None
+        for i, atomic in enumerate(expand(skill, ctx.inventory, state)):
             self.queue.append((f"{intent} ({i + 1}: {atomic['action']})", atomic))
 
     def _doses(self, ctx: OperatorContext) -> dict[str, float]:
@@ -124,6 +138,7 @@ class PlannerPolicy:
         exc = ctx.last_exception
         if exc is not None:
             self._on_exception(exc, ctx)
+        self._skip_measuring_nothing(ctx)
         if self.queue:
             intent, act = self.queue.popleft()
             return self._proposal(intent, act, ctx, {"plan": "continue"})
@@ -133,20 +148,39 @@ class PlannerPolicy:
             return self._titrate(ctx)
         return self._pour(ctx)
 
+    def _skip_measuring_nothing(self, ctx: OperatorContext) -> None:
+        """A pour that delivered nothing (by the balance) changed nothing worth measuring."""
+        last = ctx.history[-1] if ctx.history else None
+        if last is None or not last.get("ok") or last["action"].get("action") != "pour":
+            return
+        if float(last["feedback"].get("delivered_g", 1.0)) >= 0.02:
+            return
+        self.queue = deque((i, a) for i, a in self.queue if not i.startswith(MEASURE_AFTER))
+
     def _on_exception(self, exc: dict[str, Any], ctx: OperatorContext) -> None:
+        """Replan from a gate block, a veto or a lab fault: clear the plan, recover, go on.
+
+        Recovery first puts down whatever the hand holds after a fault (a stopped pour leaves
+        the tube in the hand), refreshes the state from the camera where a pose is in doubt,
+        and gives up (empty-handed) when the same exception keeps coming back.
+        """
         code = exc.get("code") or "unknown"
         self.blocks[code] = self.blocks.get(code, 0) + 1
         if not self.method.replans:
             return  # Act keeps its plan: a blocked step is dropped, the rest goes on
         self.queue.clear()
+        held = ctx.state.A.holding if self.method.structured_state else _raw_holding(ctx.history)
         if self.blocks[code] > 3:
+            if held is not None:
+                self.queue.append((f"put {held} back before stopping", action("place", location="home")))
             self.queue.append(("give up: the same exception keeps coming back", action("finish", report=f"stopped: repeated {code}")))
             return
-        held = ctx.state.A.holding
-        if code in ("phys.unlocated", "grasp.missed"):
+        if code in ("phys.unlocated", "grasp.missed", "object.dropped"):
             self.queue.append(("refresh the state from the camera", action("observe")))
-        if held is not None and code in ("proc.hands_full", "proc.wrong_tool", "proc.wrong_station"):
+        if held is not None and (code in ("proc.hands_full", "proc.wrong_tool", "proc.wrong_station", "proc.tool_in_hand_to_finish") or exc.get("source") == "dispatch"):
             self.queue.append((f"put {held} back first", action("place", location="home")))
+        if code == "proc.tool_in_hand_to_finish":
+            self.queue.append(("report", action("finish", report=f"stopped after {len(ctx.state.additions)} additions")))
         if code == "proc.unstirred":
             self._enqueue("stir before measuring", {"action": "measure_solution", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}, ctx)
         if code == "proc.probe_dirty":
@@ -164,9 +198,16 @@ class PlannerPolicy:
         ph, ec = float(reading["ph"]), reading.get("ec_us_cm")
         ph_ok = abs(ph - goal.target_ph) <= goal.ph_tolerance * 0.75
         ec_ok = goal.task != "phec" or (ec is not None and abs(ec - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm * 0.75)
+        # EC only goes up with what the shelf offers (salt, acid, base): past it, stop honestly.
+        ec_past = goal.task == "phec" and ec is not None and ec > goal.target_ec_us_cm + goal.ec_tolerance_us_cm
         n_add = len(ctx.state.additions) if self.method.structured_state else sum(1 for h in ctx.history if h.get("ok") and h["action"].get("action") == "pour")
-        if (ph_ok and ec_ok) or n_add >= MAX_ADDITIONS:
+        lost = _pours_that_did_not_arrive(ctx.state.pours) if self.method.structured_state else 0
+        if (ph_ok and ec_ok) or n_add >= MAX_ADDITIONS or (ph_ok and ec_past) or lost >= MAX_LOST_POURS:
             report = f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {n_add} additions"
+            if ph_ok and ec_past and not ec_ok:
+                report += f"; EC is above its target and no reagent on the shelf lowers it"
+            if lost >= MAX_LOST_POURS:
+                report += f"; stopped: the last {lost} pours delivered nothing (by the balance)"
             return self._proposal("report the result", action("finish", report=report), ctx, {"ph": ph, "ec": ec, "done": ph_ok and ec_ok})
         if self.method.structured_state:
             reagent, grams, why = self._model_dose(ctx, ph, ec)
@@ -174,7 +215,7 @@ class PlannerPolicy:
             reagent, grams, why = self._react_dose(ctx, ph)
         grams = round(min(max(grams, MIN_DOSE_G), MAX_DOSE_G), 3)
         self._enqueue(f"add {grams:.3f} g {reagent}", {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": grams, "target": "beaker"}}, ctx)
-        self._enqueue("measure after the addition", {"action": "measure_solution", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}, ctx)
+        self._enqueue(MEASURE_AFTER, {"action": "measure_solution", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}, ctx)
         intent, act = self.queue.popleft()
         return self._proposal(intent, act, ctx, why)
 
@@ -230,6 +271,16 @@ class PlannerPolicy:
         self.planned_once = True
         goal, labels = self.goal, self._label_molar(ctx)
         skills: list[tuple[str, dict[str, Any]]] = [("measure the sample", {"action": "measure_solution", "args": {"target": "beaker", "quantities": ["ph", "ec"]}})]
+        if goal.task == "pour":
+            src, dst = _pour_vessels(ctx.inventory)
+            if src is not None and dst is not None:
+                gains, _ = self._pour_gains(ctx, goal.target_mass_g or 0.0, first=True)
+                skills = [
+                    ("take the source", action("grasp", object=src)),
+                    (f"pour {goal.target_mass_g} g", action("pour", target=dst, mass_g=goal.target_mass_g, **gains)),
+                    ("put the source back", action("place", location="home")),
+                    ("let the balance settle", action("wait", duration_s=POUR_SETTLE_S)),
+                ]
         if goal.task in ("ph", "phec"):
             # Prior: a typical sample (1 mM phosphate, pH 7); no reading informs the plan.
             self.model.fit_buffer(7.0, 150.0)
@@ -250,7 +301,72 @@ class PlannerPolicy:
     # ------------------------------------------------------------------ pour
 
     def _pour(self, ctx: OperatorContext) -> Proposal:
-        return self._proposal("pour is not planned yet", action("finish", report="pour task: not supported by this planner version"), ctx, {})
+        """Pour a target mass of a liquid into the beaker on the balance.
+
+        Grasp the source vessel, pour with the PD gains (``kp``, ``kd``) and an early stop
+        (``pre_stop_g``: what is still in flight and on the lip when the wrist turns back),
+        put the source down, let the balance settle, read it. Under the target: pour the rest
+        (a top-up); within the tolerance, or over it (nothing takes liquid back): report.
+        """
+        goal = self.goal
+        target = goal.target_mass_g or 0.0
+        src, dst = _pour_vessels(ctx.inventory)
+        if src is None or dst is None:
+            return self._proposal("no source or no receiving beaker", action("finish", report="pour task: the inventory has no source vessel and no beaker on the balance"), ctx, {})
+        got = _balance(ctx) if self.method.structured_state else _raw_balance(ctx.history)
+        pours = [h for h in ctx.history if h.get("ok") and h["action"].get("action") == "pour"]
+        if got is None:
+            self.queue.append(("read the balance", action("observe")))
+            intent, act = self.queue.popleft()
+            return self._proposal(intent, act, ctx, {"why": "no balance reading"})
+        remaining = target - got
+        if abs(remaining) <= goal.mass_tolerance_g * 0.75 or remaining < 0 or len(pours) >= MAX_POURS:
+            report = f"{got:.2f} g of {goal.liquid or 'liquid'} in {dst} after {len(pours)} pours (target {target:.2f} g)"
+            return self._proposal("report the result", action("finish", report=report), ctx, {"balance_g": got, "pours": len(pours)})
+        gains, why = self._pour_gains(ctx, remaining, first=not pours)
+        held = ctx.state.A.holding if self.method.structured_state else _raw_holding(ctx.history)
+        if held is not None and held != src:
+            self.queue.append((f"put {held} back first", action("place", location="home")))
+        if held != src:
+            self.queue.append((f"take the {goal.liquid or 'liquid'} source", action("grasp", object=src)))
+        self.queue.append((f"pour {remaining:.2f} g into {dst}", action("pour", target=dst, mass_g=round(remaining, 3), **gains)))
+        self.queue.append(("put the source back", action("place", location="home")))
+        self.queue.append(("let the balance settle", action("wait", duration_s=POUR_SETTLE_S)))
+        intent, act = self.queue.popleft()
+        return self._proposal(intent, act, ctx, {"balance_g": got, "remaining_g": remaining, **why})
+
+    def _pour_gains(self, ctx: OperatorContext, remaining_g: float, first: bool) -> tuple[dict[str, float], dict[str, Any]]:
+        """PD gains and early stop for the next pour.
+
+        Default: gentle gains and an early stop of a few per cent of the mass (a top-up costs
+        10 s of lab time; an overshoot cannot be undone). With experience (labevolver), the
+        gains of the best remembered pour of this liquid, its early stop moved by the error it
+        ended with. A top-up is small: slower, no early stop beyond a film.
+        """
+        liquid = self.goal.liquid or "water"
+        base = dict(POUR_GAINS.get(liquid, POUR_GAINS["water"]))
+        gains = {"kp": base["kp"], "kd": base["kd"], "pre_stop_g": round(min(base["pre_stop_frac"] * remaining_g, remaining_g / 2), 3)}
+        why: dict[str, Any] = {"gains": "default for " + liquid}
+        if self.method.experience and first:
+            best = None
+            for exp in ctx.experience:
+                pay, cond = exp.get("payload", {}), exp.get("condition", {})
+                if exp.get("kind") != "skill" or not isinstance(pay.get("gains"), dict) or cond.get("liquid") not in (None, liquid):
+                    continue
+                err = float(pay.get("_error_g", 0.0))
+                if best is None or abs(err) < abs(best[1]):
+                    best = (exp, err)
+            if best is not None:
+                exp, err = best
+                g = exp["payload"]["gains"]
+                gains = {"kp": float(g.get("kp", gains["kp"])), "kd": float(g.get("kd", gains["kd"])), "pre_stop_g": round(max(0.0, float(g.get("pre_stop_g", 0.0)) + err), 3)}
+                why = {"gains": f"from experience {exp['id']} (ended {err:+.2f} g)"}
+                self.used.append(exp["id"])
+        if not first:
+            gains["kp"], gains["pre_stop_g"] = round(gains["kp"] * 0.5, 3), round(min(gains["pre_stop_g"], 0.1 * remaining_g), 3)
+        gains = {k: round(min(max(v, 0.0), 50.0), 3) for k, v in gains.items()}
+        gains["pre_stop_g"] = min(gains["pre_stop_g"], round(remaining_g * 0.9, 3))
+        return gains, why
 
     # ------------------------------------------------------------------ experience (outer loop)
 
@@ -407,6 +523,44 @@ class PlannerPolicy:
                 done.add("place")
                 (self.used if known else self._xp.late).append(e["id"])
 
+
+
+def _pour_vessels(inventory: dict[str, dict[str, Any]]) -> tuple[str | None, str | None]:
+    """(source vessel, receiving beaker) of a pour: the one holding a liquid, the one on the balance."""
+    src = next((k for k, v in inventory.items() if v.get("kind") == "beaker" and v.get("liquid")), None)
+    dst = next((k for k, v in inventory.items() if v.get("kind") == "beaker" and v.get("location") == "balance" and k != src), None)
+    return src, dst
+
+
+def _balance(ctx: OperatorContext) -> float | None:
+    return ctx.state.O.balance_g
+
+
+def _raw_balance(history: list[dict[str, Any]]) -> float | None:
+    """The last balance reading in the raw feedback (ReAct keeps no state)."""
+    for h in reversed(history):
+        if h.get("feedback", {}).get("balance_g") is not None:
+            return float(h["feedback"]["balance_g"])
+    return 0.0 if not history else None
+
+
+def _raw_holding(history: list[dict[str, Any]]) -> str | None:
+    """What the gripper reported holding after the last dispatched action."""
+    for h in reversed(history):
+        fb = h.get("feedback", {})
+        if "holding" in fb:
+            return fb["holding"]
+    return None
+
+
+def _pours_that_did_not_arrive(pours: list[dict[str, Any]]) -> int:
+    """How many of the last pours in a row delivered nothing (by the balance)."""
+    n = 0
+    for p in reversed(pours):
+        if p.get("delivered_g", 0.0) >= 0.02:
+            break
+        n += 1
+    return n
 
 
 def _raw_titration_points(history: list[dict[str, Any]]) -> list[tuple[float, float]]:

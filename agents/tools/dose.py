@@ -167,3 +167,46 @@ class SampleModel:
         k = _bisect(err, 0.2, 5.0, iters=30) if (e_lo > 0) != (e_hi > 0) else (0.2 if abs(e_lo) < abs(e_hi) else 5.0)
         self.k = {**other, reagent: k}
         return k
+
+
+def fit_to_measurements(additions: list[dict], readings: list[dict], label_molar: dict[str, float], water_g: float = 50.0) -> tuple[SampleModel, dict[str, float], str]:
+    """The sample model refitted from scratch to a trial's own record.
+
+    The buffer from the first reading (pH and EC); then, for every later reading taken after
+    new additions, the strength factor of the reagent added last (its pH move for an acid or a
+    base, its EC move for a salt). Returns the model, the cumulative doses so far (g per
+    reagent) and a one-line account of what the fit rests on.
+    """
+    model = SampleModel(water_g=water_g)
+    readings = [r for r in readings if r.get("ph") is not None]
+    if not readings:
+        model.fit_buffer(7.0, 150.0)
+        return model, {}, "no reading yet: a typical sample (pH 7.0, 150 uS/cm) is assumed"
+    first = readings[0]
+    model.fit_buffer(float(first["ph"]), float(first.get("ec_us_cm") or 100.0))
+    fitted: list[str] = []
+    seen = int(first.get("after_additions") or 0)
+    for r in readings[1:]:
+        n = int(r.get("after_additions") or 0)
+        if n <= seen or n > len(additions):
+            continue
+        seen = n
+        doses: dict[str, float] = {}
+        for a in additions[:n]:
+            doses[a["reagent"]] = doses.get(a["reagent"], 0.0) + float(a["mass_g"])
+        last = additions[n - 1]["reagent"]
+        if last in ("HCl", "NaOH"):
+            model.fit_strength(last, doses, float(r["ph"]), label_molar)
+            fitted.append(last)
+        elif last == "KCl" and r.get("ec_us_cm") is not None:
+            model.fit_ec_strength(last, doses, float(r["ec_us_cm"]), label_molar)
+            fitted.append(last)
+    doses = {}
+    for a in additions:
+        doses[a["reagent"]] = doses.get(a["reagent"], 0.0) + float(a["mass_g"])
+    basis = f"buffer from the first reading (pH {float(first['ph']):.2f})"
+    if fitted:
+        basis += "; strength of " + ", ".join(sorted(set(fitted))) + " from later readings"
+    else:
+        basis += "; reagents at their label strength"
+    return model, doses, basis

@@ -38,3 +38,13 @@ def state() -> LabState:
     s.E["tube_acid"].liquid_mass_g = 0.0
     s.O.balance_g = 0.0
     return s
+
+
+@pytest.fixture(scope="session")
+def sim_lab():
+    """One simulated bench for the tests that render scenes (tests may import sim; agents may not)."""
+    from sim import Lab, LabCfg
+
+    lab = Lab(LabCfg())
+    yield lab
+    lab.close()

@@ -3,98 +3,140 @@
 from __future__ import annotations
 
 import math
+from typing import Any, Callable
 
 import pytest
 
-from agents.gate import GateContext, check, rules_table
+from agents.gate import LAYERS, GateContext, check, rules_table
+from agents.state import LabState
 from tests.agents.conftest import LIMITS
 
 
-def _gate(act, state, inventory):
+def _gate(act: Any, state: LabState, inventory: dict) -> Any:
     return check(act, GateContext(state, inventory, LIMITS))
 
 
-def _hold(state, obj, grams=None):
-    state.A.holding = obj
-    state.A.gripper = "closed"
-    if grams is not None:
-        state.E[obj].liquid_mass_g = grams
-    return state
+def _hold(obj: str, grams: float | None = None) -> Callable[[LabState], None]:
+    def setup(s: LabState) -> None:
+        s.A.holding, s.A.gripper = obj, "closed"
+        s.E[obj].location = "gripper"
+        if grams is not None:
+            s.E[obj].liquid_mass_g = grams
+
+    return setup
 
 
-def test_gate_allows_a_well_formed_located_grasp(state, inventory):
-    v = _gate({"action": "grasp", "args": {"object": "tube_acid", "at": [-0.2, 0.12, 0.09]}}, state, inventory)
-    assert v.allowed, v
+def _all(*fns: Callable[[LabState], None]) -> Callable[[LabState], None]:
+    def setup(s: LabState) -> None:
+        for fn in fns:
+            fn(s)
+
+    return setup
+
+
+def _set(path: str, value: Any) -> Callable[[LabState], None]:
+    obj, attr = path.split(".")
+
+    def setup(s: LabState) -> None:
+        setattr(s.E[obj], attr, value)
+
+    return setup
+
+
+def _nothing(s: LabState) -> None:
+    pass
+
+
+MEASURE = {"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}
+
+# code -> (setup, an action it blocks, the near action it allows, the field it names)
+CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
+    "intf.malformed": (_nothing, {"action": "wait", "args": {"duration_s": 5}, "why": "x"}, {"action": "wait", "args": {"duration_s": 5}}, "why"),
+    "intf.unknown_action": (_nothing, {"action": "teleport", "args": {}}, {"action": "observe", "args": {}}, "action"),
+    "intf.non_finite": (_nothing, {"action": "wait", "args": {"duration_s": math.inf}}, {"action": "wait", "args": {"duration_s": 600}}, "args.duration_s"),
+    "intf.schema": (_nothing, {"action": "wait", "args": {"duration_s": "5"}}, {"action": "wait", "args": {"duration_s": 5}}, "args.duration_s"),
+    "intf.unknown_object": (_nothing, {"action": "grasp", "args": {"object": "flask"}}, {"action": "grasp", "args": {"object": "rod"}}, "args.object"),
+    "intf.unknown_reagent": (_hold("tube_acid"), {"action": "dispense", "args": {"reagent": "H2SO4", "mass_g": 1.0}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 1.0}}, "args.reagent"),
+    "proc.hands_full": (_hold("tube_acid"), {"action": "grasp", "args": {"object": "probe"}}, {"action": "place", "args": {"location": "home"}}, "args.object"),
+    "proc.nothing_held": (_nothing, {"action": "stir", "args": {"target": "beaker", "duration_s": 20}}, {"action": "grasp", "args": {"object": "rod"}}, "action"),
+    "proc.wrong_tool": (_hold("probe"), {"action": "stir", "args": {"target": "beaker", "duration_s": 20}}, MEASURE, "action"),
+    "proc.wrong_station": (_hold("tube_acid"), {"action": "dispense", "args": {"reagent": "NaOH", "mass_g": 1.0}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 1.0}}, "args.reagent"),
+    "proc.pour_empty": (_hold("tube_acid", 0.0), {"action": "pour", "args": {"target": "beaker", "mass_g": 0.5}}, {"action": "place", "args": {"location": "home"}}, "action"),
+    "proc.unstirred": (_all(_hold("probe"), _set("beaker.stirred_since_addition", False)), MEASURE, {"action": "rinse", "args": {}}, "args.target"),
+    "proc.probe_dirty": (_all(_hold("probe"), _set("probe.clean", False), _set("probe.last_in", "rinse_cup")), MEASURE, {"action": "rinse", "args": {}}, "action"),
+    "proc.bad_target": (_hold("rod"), {"action": "stir", "args": {"target": "tube_base", "duration_s": 20}}, {"action": "stir", "args": {"target": "beaker", "duration_s": 20}}, "args.target"),
+    "proc.tool_in_hand_to_finish": (_hold("probe"), {"action": "finish", "args": {"report": "done"}}, {"action": "place", "args": {"location": "home"}}, "action"),
+    "phys.unlocated": (_set("rod.confidence", 0.49), {"action": "grasp", "args": {"object": "rod"}}, {"action": "grasp", "args": {"object": "probe"}}, "args.object"),
+    "phys.reach": (_nothing, {"action": "grasp", "args": {"object": "tube_acid", "at": [0.46, 0.12, 0.09]}}, {"action": "grasp", "args": {"object": "tube_acid", "at": [0.44, 0.12, 0.09]}}, "args.at"),
+    "phys.overflow": (_hold("tube_acid", 0.0), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.6}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.4}}, "args.mass_g"),
+    "phys.pour_more_than_held": (_hold("tube_acid", 1.0), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.1}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}}, "args.mass_g"),
+    "phys.reagent_left": (_all(_hold("tube_acid"), lambda s: s.dispensed_g.update(HCl=495.0)), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 5.5}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 4.5}}, "args.mass_g"),
+    "phys.balance_capacity": (_all(_hold("tube_acid", 10.0), lambda s: setattr(s.O, "balance_g", 611.0)), {"action": "pour", "args": {"target": "beaker", "mass_g": 10.0}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 8.0}}, "args.mass_g"),
+    "phys.immersion": (_all(_hold("probe"), _set("beaker.liquid_mass_g", 38.0)), MEASURE, {"action": "rinse", "args": {}}, "args.target"),
+}
+
+
+def test_every_rule_has_a_blocking_and_an_allowed_case():
+    assert {r["code"] for r in rules_table()} == set(CASES)
+
+
+@pytest.mark.parametrize("code", sorted(CASES))
+def test_rule_blocks_its_case_and_allows_the_near_one(code, state, inventory):
+    setup, blocked, allowed, field = CASES[code]
+    setup(state)
+    v = _gate(blocked, state, inventory)
+    spec = next(r for r in rules_table() if r["code"] == code)
+    assert (v.allowed, v.code, v.layer, v.field) == (False, code, spec["layer"], field), v
+    assert v.message and v.remedy, "a block says what was wrong and what to do instead"
+    near = _gate(allowed, state, inventory)
+    assert near.allowed, near
+
+
+def test_the_probe_in_its_own_solution_measures_again_without_a_rinse(state, inventory):
+    _all(_hold("probe"), _set("probe.clean", False), _set("probe.last_in", "beaker"))(state)
+    assert _gate(MEASURE, state, inventory).allowed
+
+
+def test_immersion_allows_the_sample_just_deep_enough(state, inventory):
+    _hold("probe")(state)
+    radius = inventory["beaker"]["radius_m"]
+    state.E["beaker"].liquid_mass_g = math.pi * radius**2 * LIMITS["probe_min_immersion_m"] * 1e6 + 0.5
+    assert _gate(MEASURE, state, inventory).allowed
 
 
 @pytest.mark.parametrize(
-    ("act", "code", "field"),
+    "raw",
     [
-        ("grasp tube_acid", "intf.malformed", None),
-        ({"action": "teleport", "args": {}}, "intf.unknown_action", "action"),
-        ({"action": "stir", "args": {"target": "beaker", "duration_s": "20"}}, "intf.schema", "args.duration_s"),
-        ({"action": "stir", "args": {"target": "beaker", "duration_s": 20, "speed": 3}}, "intf.schema", "args"),
-        ({"action": "stir", "args": {"target": "beaker", "duration_s": math.nan}}, "intf.non_finite", "args.duration_s"),
-        ({"action": "grasp", "args": {"object": "flask"}}, "intf.unknown_object", "args.object"),
-        ({"action": "dispense", "args": {"reagent": "H2SO4", "mass_g": 1.0}}, "intf.unknown_reagent", "args.reagent"),
+        "grasp tube_acid",
+        None,
+        [],
+        {"args": {}},
+        {"action": 3, "args": {}},
+        {"action": "wait", "args": []},
+        {"action": "wait", "args": {"duration_s": True}},
+        {"action": "wait", "args": {"duration_s": 1e308 * 10}},
+        {"action": "wait", "args": {"duration_s": 10**400}},
+        {"action": "stir", "args": {"target": "beaker", "duration_s": math.nan}},
+        {"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "ph"]}},
+        {"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "temperature"]}},
+        {"action": "grasp", "args": {"object": ""}},
+        {"action": "finish", "args": {"report": "x" * 5000}},
     ],
 )
-def test_interface_layer_blocks_malformed_calls(state, inventory, act, code, field):
-    v = _gate(act, state, inventory)
-    assert not v.allowed and v.layer == "interface" and v.code == code and v.field == field, v
-    assert v.remedy
+def test_malformed_input_is_blocked_at_the_interface_and_never_raises(raw, state, inventory):
+    v = _gate(raw, state, inventory)
+    assert not v.allowed and v.layer == "interface", v
 
 
-def test_grasping_the_probe_while_holding_a_tube_is_blocked(state, inventory):
-    v = _gate({"action": "grasp", "args": {"object": "probe"}}, _hold(state, "tube_acid"), inventory)
-    assert (v.layer, v.code) == ("procedural", "proc.hands_full")
+def test_layers_are_checked_in_order_interface_first(state, inventory):
+    # Unknown object and an empty gripper: the interface layer speaks first.
+    v = _gate({"action": "stir", "args": {"target": "flask", "duration_s": 20}}, state, inventory)
+    assert v.layer == "interface"
+    assert [r["layer"] for r in rules_table()] == sorted((r["layer"] for r in rules_table()), key=LAYERS.index)
 
 
-def test_measuring_an_unstirred_solution_is_blocked_and_allowed_after_stirring(state, inventory):
-    _hold(state, "probe")
-    state.E["beaker"].stirred_since_addition = False
-    act = {"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}
-    assert _gate(act, state, inventory).code == "proc.unstirred"
-    state.E["beaker"].stirred_since_addition = True
-    assert _gate(act, state, inventory).allowed
-
-
-def test_pouring_from_an_empty_tube_is_blocked(state, inventory):
-    act = {"action": "pour", "args": {"target": "beaker", "mass_g": 0.5}}
-    assert _gate(act, _hold(state, "tube_acid", 0.0), inventory).code == "proc.pour_empty"
-    assert _gate(act, _hold(state, "tube_acid", 0.5), inventory).allowed
-
-
-def test_dispensing_into_another_reagents_tube_is_blocked(state, inventory):
-    v = _gate({"action": "dispense", "args": {"reagent": "NaOH", "mass_g": 1.0}}, _hold(state, "tube_acid"), inventory)
-    assert v.code == "proc.wrong_station"
-
-
-def test_overflowing_the_tube_is_blocked_just_above_ninety_percent(state, inventory):
-    _hold(state, "tube_acid", 0.0)
-    assert _gate({"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.6}}, state, inventory).code == "phys.overflow"
-    assert _gate({"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.4}}, state, inventory).allowed
-
-
-def test_target_out_of_reach_is_blocked(state, inventory):
-    v = _gate({"action": "grasp", "args": {"object": "tube_acid", "at": [0.9, 0.12, 0.09]}}, state, inventory)
-    assert (v.layer, v.code, v.field) == ("physical", "phys.reach", "args.at")
-
-
-def test_grasping_an_object_the_observer_has_not_located_is_blocked(state, inventory):
-    state.E["rod"].confidence = 0.3
-    assert _gate({"action": "grasp", "args": {"object": "rod"}}, state, inventory).code == "phys.unlocated"
-
-
-def test_measuring_with_too_little_liquid_for_the_probe_is_blocked(state, inventory):
-    _hold(state, "probe")
-    act = {"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}
-    state.E["beaker"].liquid_mass_g = 30.0  # ~0.9 cm deep in a 6.5 cm beaker
-    assert _gate(act, state, inventory).code == "phys.immersion"
-    state.E["beaker"].liquid_mass_g = 50.0  # ~1.5 cm
-    assert _gate(act, state, inventory).allowed
-
-
-def test_every_rule_is_listed_with_its_layer():
-    layers = {r["layer"] for r in rules_table()}
-    assert layers == {"interface", "procedural", "physical"}
+def test_grasping_a_vessel_whose_target_is_unlocated_is_blocked_for_pour(state, inventory):
+    _hold("tube_acid", 1.0)(state)
+    state.E["beaker"].confidence = 0.2
+    v = _gate({"action": "pour", "args": {"target": "beaker", "mass_g": 0.5}}, state, inventory)
+    assert (v.code, v.field) == ("phys.unlocated", "args.target")
