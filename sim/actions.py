@@ -141,6 +141,20 @@ class LabActions:
         if abs(z - SAFE_Z) > 1e-4:
             self._move_linear(goal, yaw=yaw)
 
+    def _park(self) -> None:
+        """Joint-space move to the parked pose, folded back over the base: out of the camera's
+        view of the labware, so the next frame sees the bench unobstructed."""
+        from sim.robot import JointTrajectory
+
+        lab = self.lab
+        home = np.asarray(lab.scene.arm.home_q, dtype=float)
+        q = lab.arm_q()
+        if np.max(np.abs(home - q)) < 1e-3:
+            return
+        waypoints = np.array([q, home])
+        traj = JointTrajectory(waypoints, 1.5 * float(np.max(np.abs(home - q) / (JOINT_SPEED_RAD_S * SPEED_MARGIN))))
+        self._follow(traj)
+
     def _maybe_drop(self) -> None:
         """Fault: the carried object slips out of the gripper while the arm travels."""
         lab = self.lab
@@ -252,6 +266,8 @@ class LabActions:
         lab._sync_masses()
         lab._advance(0.5)
         self._move_linear(np.array([goal[0], goal[1], SAFE_Z]))
+        # Retreat out of the camera's view: the agent looks at the bench after a place.
+        self._park()
         return {"placed": held, "location": location}
 
     def _station_for(self, reagent: str) -> str:
@@ -437,6 +453,9 @@ class LabActions:
         return {"tared": True}
 
     def do_observe(self) -> dict[str, Any]:
+        """Let the camera see the bench: with empty hands the arm parks out of view first."""
+        if self.lab.holding is None:
+            self._park()
         self.lab._advance(0.5, physics=False)
         return {}
 

@@ -28,6 +28,12 @@ MAX_TILT_RAD = 2.0  # 115 deg: empties any of our vessels; beyond it the hand di
 #: clings to the outer wall and leaves with less than the weir velocity).
 THROW_FACTOR = 0.5
 DRY_FLOW_G_S = 0.02
+LIP_DRIES_S = 300.0  # a wetted glass lip stays wet this long, s
+TAP_MIN_G = 0.005  # below this a tap is not worth it, g
+TAP_ACCEL_G = 4.0
+TAP_AMPLITUDE_RAD = 0.08
+TAP_HZ = 5.0
+TAP_S = 0.6
 RATE_FILTER_S = 0.15  # time constant of the balance-rate estimate behind the D term, s
 
 
@@ -114,10 +120,12 @@ class PourSkill:
             raise ActionError("motion.unreachable", "the arm cannot tilt the source over this target; move the target closer to the arm")
         theta_reach = float(thetas[-1])
 
-        model = PourModel(height_m=self.src.cfg.height_m, radius_m=self.src.cfg.radius_m, liquid=lab.liquid_of(self.src), contents_g=self.src.liquid_g)
+        # A lip that poured in the last few minutes is still wet: flow restarts more easily.
+        wet = self.src.lip_wet_t is not None and lab.t_lab - self.src.lip_wet_t < LIP_DRIES_S
+        model = PourModel(height_m=self.src.cfg.height_m, radius_m=self.src.cfg.radius_m, liquid=lab.liquid_of(self.src), contents_g=self.src.liquid_g, wet_lip=wet)
         lab.balance.set_filter_mode("dosing")
         b0 = lab.balance.reading.value_g or 0.0
-        st: dict[str, Any] = dict(theta=0.0, t=0.0, rate=0.0, prev=0.0, phase="pour", stop=None, onset=None, dry_s=0.0, hold_s=0.0, tilt_max=0.0, hit=None)
+        st: dict[str, Any] = dict(theta=0.0, t=0.0, rate=0.0, prev=0.0, phase="pour", stop=None, onset=None, dry_s=0.0, hold_s=0.0, tilt_max=0.0, hit=None, tapped=False, tap_s=0.0)
         source_before = model.ledger.source_g + model.ledger.film_g
         template = self.src.solution.copy() if self.src.solution is not None else None
 
@@ -149,16 +157,30 @@ class PourSkill:
                 elif model.ledger.source_g <= 1e-4:
                     st["stop"] = "empty"
                 elif st["theta"] >= theta_reach - 1e-6 and st["dry_s"] > 2.0:
-                    st["stop"] = "tilt_limit" if theta_reach < MAX_TILT_RAD - 1e-6 else "dry"
+                    if not st["tapped"] and model.ledger.source_g > TAP_MIN_G:
+                        # The last drops hang in the mouth: tap the wrist, as a technician
+                        # taps a tube, then look again.
+                        st["phase"], st["tap_s"], st["tapped"] = "tap", 0.0, True
+                        model.accel_g = TAP_ACCEL_G
+                    else:
+                        st["stop"] = "tilt_limit" if theta_reach < MAX_TILT_RAD - 1e-6 else "dry"
                 elif st["t"] > POUR_TIMEOUT_S:
                     st["stop"] = "timeout"
-                if st["stop"] is None:
+                if st["phase"] == "tap":
+                    pass
+                elif st["stop"] is None:
                     omega = float(np.clip(self.kp * err - self.kd * st["rate"], -w_lim, w_lim))
                     st["theta"] = float(np.clip(st["theta"] + omega * dt, 0.0, theta_reach))
                 else:
                     st["phase"] = "back"
                     onset = st["onset"] if st["onset"] is not None else critical_tilt_rad(model.ledger.source_g / model.liquid.density_g_ml * 1e-6, model.height_m, model.radius_m)
                     st["hold"] = max(DRIP_MIN_TILT_RAD + 0.1, min(onset - 0.15, st["theta"]))
+            elif st["phase"] == "tap":
+                st["tap_s"] += dt
+                st["theta"] = theta_reach - TAP_AMPLITUDE_RAD * (1.0 - math.cos(2 * math.pi * TAP_HZ * st["tap_s"])) / 2
+                if st["tap_s"] >= TAP_S:
+                    model.accel_g = 1.0
+                    st["phase"], st["theta"], st["dry_s"] = "pour", theta_reach, 0.0
             elif st["phase"] == "back":
                 st["theta"] = max(st["hold"], st["theta"] - w_lim * dt)
                 if st["theta"] <= st["hold"] + 1e-9:
@@ -205,6 +227,8 @@ class PourSkill:
             return not (st["phase"] == "upright" and st["theta"] <= 0.0 and not model.in_flight)
 
         lab._advance(POUR_TIMEOUT_S + 30.0, on_tick=tick)
+        if model.wet_lip:
+            self.src.lip_wet_t = lab.t_lab
         lab._stream_impact_g = 0.0
         lab.balance.set_filter_mode("normal")
         if st["hit"] is not None:

@@ -239,6 +239,9 @@ class PourModel:
     contents_g: float = 0.0
     params: PourParams = field(default_factory=PourParams)
     wet_lip: bool = False
+    #: Effective gravity in g while the wrist taps the vessel: a meniscus that holds a drop
+    #: against 1 g lets it go at a few g (capillary length ~ 1 / sqrt(g)).
+    accel_g: float = 1.0
 
     def __post_init__(self) -> None:
         self.ledger = PourLedger(source_g=self.contents_g)
@@ -264,7 +267,8 @@ class PourModel:
     def outflow_g_s(self, tilt_rad: float) -> float:
         """Mass flow over the lip at this tilt with the present contents, g/s (no side effects)."""
         head = self.head_m(tilt_rad)
-        threshold = (self.params.wet_lip_fraction if self.wet_lip else self.params.dry_lip_fraction) * self.liquid.capillary_length_m
+        frac = self.params.wet_lip_fraction if self.wet_lip else self.params.dry_lip_fraction
+        threshold = frac * self.liquid.capillary_length_m / math.sqrt(max(self.accel_g, 1.0))
         if head <= threshold or tilt_rad >= math.pi:
             return 0.0
         # The meniscus pinned at the lip holds back the threshold head; what stands above flows.
@@ -293,6 +297,16 @@ class PourModel:
         h = dt_s / substeps
         released = 0.0
         flowing = False
+        if self.accel_g > 1.0 and tilt_rad < math.pi:
+            # A tap: what stands above the (now lower) meniscus threshold pinches off as drops
+            # at once instead of creeping over the lip.
+            frac = self.params.wet_lip_fraction if self.wet_lip else self.params.dry_lip_fraction
+            thr = frac * self.liquid.capillary_length_m / math.sqrt(self.accel_g)
+            excess_head = self.head_m(tilt_rad) - thr
+            if excess_head > 0:
+                drop_g = min(excess_head * surface_area_m2(tilt_rad, self.height_m, self.radius_m) * 1e6 * self.liquid.density_g_ml, self.ledger.source_g)
+                self.ledger.source_g -= drop_g
+                released += drop_g
         for _ in range(substeps):
             flow = self.outflow_g_s(tilt_rad)
             if flow > 0:

@@ -34,6 +34,7 @@ class Vessel:
     bulk_liquid: str | None = None
     bulk_g: float = 0.0
     mixing: MixingState = field(default_factory=MixingState)
+    lip_wet_t: float | None = None  # lab time at which liquid last ran over its lip, s
 
     @property
     def liquid_g(self) -> float:
