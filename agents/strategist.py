@@ -19,8 +19,9 @@ compares them (``memory.similarity.compared``), so two trials that found the sam
 even though their residual errors differ. ``_rtol`` tells the bank how precise the estimate is.
 
 The deterministic extractor is the default. ``LLMStrategist`` rewrites the texts through an
-OpenAI-compatible chat endpoint and falls back to the deterministic texts on any error; payloads
-always come from the deterministic fit, because the planner computes with them.
+OpenAI-compatible chat endpoint (the LLM policy's ``ChatClient``) and falls back to the
+deterministic texts on any error; payloads always come from the deterministic fit, because the
+planner computes with them.
 """
 
 from __future__ import annotations
@@ -49,6 +50,8 @@ DOSE_CLAMP_G = (0.01, 10.0)
 #: Below this much delivered reagent, or this much pH movement, a dose carries no information.
 MIN_INFORMATIVE_G = 0.02
 MIN_INFORMATIVE_PH = 0.08
+#: A counter-reagent (base after an acid overshoot) is remembered only if it moved the pH this far.
+MIN_COUNTER_MOVE_PH = 1.0
 
 #: Gate codes -> the precondition a planner can check before the action (and the remedy).
 PRECONDITIONS: dict[str, dict[str, str]] = {
@@ -190,7 +193,12 @@ class Strategist:
         base = {"task": goal.task, "lab_id": lab_id, "liquid": "sample"}
         out: list[Experience] = []
         first_dose = self._first_dose(t, goal)
+        main = "HCl" if goal.target_ph is not None and ph0 > goal.target_ph else "NaOH"
         for reagent in sorted(r for r, ok in t.informative.items() if ok):
+            if reagent in ACID_BASE and reagent != main and self._moved(t, reagent) < MIN_COUNTER_MOVE_PH:
+                # A small back-titration: its strength is fitted on top of the main reagent's
+                # (confounded with it) from a short move. Not worth remembering.
+                continue
             k = t.model.k[reagent]
             label = labels.get(reagent, 0.1)
             moved = self._moved(t, reagent)
@@ -427,11 +435,24 @@ class LLMStrategist(Strategist):
 
 
 def chat_completion(base_url: str, model: str, api_key: str, messages: list[dict[str, str]], timeout_s: float) -> str:
-    """One chat-completions request; returns the reply text.
+    """One chat-completions request through the LLM policy's client; returns the reply text.
 
-    A minimal httpx client (the LLM policy's own client can replace it once it exists, with the
-    same arguments).
+    (``agents.policies.llm_client.ChatClient``: retries, error codes. Where that module is not
+    installed, a bare httpx request does the same.)
     """
+    try:
+        from agents.policies.llm_client import ChatClient
+    except ImportError:
+        ChatClient = None  # noqa: N806
+    if ChatClient is not None:
+        client = ChatClient(base_url=base_url, model=model, api_key=api_key, timeout_s=timeout_s)
+        try:
+            reply = client.chat(messages, max_tokens=1024, response_format={"type": "json_object"})
+        finally:
+            client.close()
+        if not reply.content:
+            raise ValueError("the model's reply has no text")
+        return reply.content
     import httpx
 
     headers = {"Authorization": f"Bearer {api_key}"} if api_key else {}

@@ -628,8 +628,9 @@ def _resolve_strength(records: list[dict[str, Any]]) -> tuple[float | None, list
        value and missed) supersedes the records that still say it: they are from the old bottle.
     2. The rest are grouped by agreement (their ``_rtol``); one group -> score-weighted mean.
     3. Groups that still disagree cannot all be true, and nothing says which is newer: take the
-       strongest (the smallest dose, an undershoot one more addition fixes), and report them all
-       as used so this trial's measurements confirm one and contradict the others.
+       one with the most evidence (score over relative precision), and report them all as used,
+       so this trial's measurements confirm one and contradict the others (the bank weakens a
+       used record its trial contradicts).
     """
     if not records:
         return None, [], ""
@@ -670,5 +671,5 @@ def _resolve_strength(records: list[dict[str, Any]]) -> tuple[float | None, list
         why += f"; {len(superseded)} superseded after a new bottle"
     if len(groups) == 1:
         return mean(groups[0]), ids, why
-    best = max(groups, key=mean)
-    return mean(best), ids, why + f"; {len(groups)} disagreeing groups: the strongest (smallest dose) taken"
+    best = max(groups, key=lambda g: sum(max(float(e.get("score", 0.0)), 0.05) / rtol(e) for e in g))
+    return mean(best), ids, why + f"; {len(groups)} disagreeing groups: the best supported taken"

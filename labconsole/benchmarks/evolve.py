@@ -1,0 +1,79 @@
+"""LabEvolver against Inner-only (and ReAct) on the same lab, goals, samples and seeds.
+
+Each method runs the same ``--trials`` pH trials in a fresh copy of the same hidden lab (the
+trial plan is a function of ``--seed`` and the trial number only); LabEvolver keeps its own
+experience bank across them. The figures are the means over the last ``--window`` trials (the
+paper's protocol: additions 5.67 -> 2.33, completion time -48 % against ReAct), beside the first
+window's, so the learning shows.
+
+``--lab mujoco`` (default) is the MuJoCo bench, ~10-30 s of wall time per trial on a laptop
+core; ``--lab chemistry`` is the chemistry-only bench (no robot physics, ~1-2 s a trial), and
+its figures say so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+NAME = "evolve"
+HELP = "LabEvolver vs Inner-only (and ReAct) over N pH trials of one lab: additions and lab time of the last 20"
+
+PAPER = {"additions": {"react_or_inner": 5.67, "labevolver": 2.33}, "lab_time_change_vs_react": -0.48}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--trials", type=int, default=100, help="trials per method (default 100)")
+    parser.add_argument("--seed", type=int, default=1, help="run seed: goals, samples and trial seeds (default 1)")
+    parser.add_argument("--lab", choices=["mujoco", "chemistry"], default="mujoco", help="mujoco (default) or chemistry (no robot physics, fast)")
+    parser.add_argument("--methods", default="labevolver,inner", help="comma-separated methods (default labevolver,inner; add react)")
+    parser.add_argument("--window", type=int, default=20, help="trials in the first/last windows (default 20)")
+    parser.add_argument("--new-bottle-every", type=int, default=0, metavar="K", help="drift: a new bottle every K trials (default 0)")
+    parser.add_argument("--lab-id", default="lab-1", help="lab id (its hidden profile)")
+    parser.add_argument("--profile-seed", type=int, default=0, help="seed of the hidden profile")
+    parser.add_argument("--targets", default=None, metavar="PH,PH,...", help="target pH values drawn per trial (default 4.5,5,5.5,8.5)")
+    parser.add_argument("--curves", action="store_true", help="include every method's per-trial curve in the output")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from labconsole.commands.evolve import ProgressBar
+    from labconsole.evolution import DEFAULT_TARGETS, EvolveConfig, run_evolution
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
+    out: dict[str, Any] = {"benchmark": NAME, "command": "labconsole " + shlex.join(sys.argv[1:]) if sys.argv[1:2] == ["bench"] else None,
+                           "trials": args.trials, "window": args.window, "seed": args.seed, "methods": {}}
+    runs = {}
+    with tempfile.TemporaryDirectory(prefix="labconsole-bench-evolve-") as tmp:
+        for method in methods:
+            cfg = EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method=method, lab=args.lab, lab_id=args.lab_id,
+                               profile_seed=args.profile_seed, memory=str(Path(tmp) / f"{method}.duckdb"),
+                               new_bottle_every=args.new_bottle_every, targets=targets)
+            print(f"bench evolve: {method}", file=sys.stderr)
+            with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
+                runs[method] = run_evolution(cfg, on_trial=bar.update)
+    for method, r in runs.items():
+        s = r.summary(args.window)
+        entry = {"first": s["first"], "last": s["last"], "all": s["all"], "memory_size": s["memory_size"], "wall_s_per_trial": s["wall_s_per_trial"]}
+        if args.curves:
+            entry["curve"] = [row.to_dict() for row in r.rows]
+        out["methods"][method] = entry
+        out["lab"] = r.lab_name
+    if "labevolver" in runs:
+        ev = out["methods"]["labevolver"]["last"]
+        out["labevolver_vs"] = {}
+        for other in (m for m in runs if m != "labevolver"):
+            o = out["methods"][other]["last"]
+            out["labevolver_vs"][other] = {
+                "additions": f"{o['additions']:.2f} -> {ev['additions']:.2f}",
+                "pours": f"{o['pours']:.2f} -> {ev['pours']:.2f}",
+                "lab_time_change": round(ev["lab_time_s"] / o["lab_time_s"] - 1.0, 3) if o["lab_time_s"] else None,
+                "success_rate": f"{o['success_rate']:.2f} -> {ev['success_rate']:.2f}",
+            }
+    out["paper"] = PAPER
+    return out
