@@ -241,6 +241,9 @@ class PourSkill:
         return {
             "poured_target_g": self.mass_g,
             "stopped": st["stop"],
+            # Flow ended at full tilt (or nothing was left): the robot knows the source is
+            # empty but for a wetting film of a few 10 mg, whatever it believed was in it.
+            "source_empty": st["stop"] in ("dry", "empty"),
             "tilt_max_rad": round(st["tilt_max"], 3),
             "tilt_reach_rad": round(theta_reach, 3),
             "pour_s": round(st["t"], 2),
