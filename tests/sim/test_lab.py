@@ -239,3 +239,30 @@ def test_full_shelf_reagents_can_be_dispensed_and_poured(tube, reagent):
     after = lab.vessels["beaker"].solution.totals
     element = {"NaCl": "Cl", "acetic_acid": "Acetate", "Na2HPO4": "P"}[reagent]
     assert after.get(element, 0.0) > before.get(element, 0.0)
+
+
+def test_pouring_a_tube_out_leaves_only_a_wetting_film_and_says_it_is_empty():
+    lab = Lab(LabCfg(camera=False))
+    assert _grasp(lab, "tube_water").ok
+    assert lab.execute({"action": "dispense", "args": {"reagent": "water", "mass_g": 3.0}}).ok
+    r = lab.execute({"action": "pour", "args": {"target": "beaker", "mass_g": 5.0}})  # more than is in it
+    assert r.ok and r.feedback["source_empty"] and r.feedback["stopped"] == "dry"
+    assert 0.0 < lab.truth()["vessels"]["tube_water"]["liquid_g"] < 0.05
+
+
+def test_a_drop_in_a_dry_tube_stays_in_it():
+    lab = Lab(LabCfg(camera=False))
+    assert _grasp(lab, "tube_water").ok
+    lab.vessels["tube_water"].stock_g = 0.10  # a dry lip, 0.1 g: capillarity holds it
+    before = lab.truth()["vessels"]["beaker"]["liquid_g"]
+    assert lab.execute({"action": "pour", "args": {"target": "beaker", "mass_g": 0.1}}).ok
+    assert lab.truth()["vessels"]["beaker"]["liquid_g"] - before < 0.05
+
+
+def test_place_parks_the_arm_out_of_the_cameras_view():
+    lab = Lab(LabCfg(camera=False))
+    home = lab.tool_pose()
+    assert _grasp(lab, "rod").ok
+    r = lab.execute({"action": "place", "args": {"location": "home"}})
+    assert r.ok
+    assert np.allclose(r.feedback["tool_pose"][:3], home[:3], atol=0.01)
