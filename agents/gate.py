@@ -72,9 +72,13 @@ def block(layer: str, code: str, field: str | None, message: str, remedy: str) -
     return GateVerdict(False, layer, code, field, message, remedy)
 
 
-def check(act: Any, ctx: GateContext) -> GateVerdict:
-    """Run every rule, layer by layer; return the first block or ALLOW."""
-    for layer in LAYERS:
+def check(act: Any, ctx: GateContext, layers: tuple[str, ...] = LAYERS) -> GateVerdict:
+    """Run every rule, layer by layer; return the first block or ALLOW.
+
+    ``layers`` restricts the check (the LLM policy runs the interface layer on a reply before
+    proposing it, so a model can fix a typo without spending a trial step).
+    """
+    for layer in layers:
         for spec in RULES:
             if spec.layer != layer:
                 continue

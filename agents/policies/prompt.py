@@ -1,0 +1,116 @@
+"""The LLM policy's context c_t = (g, s_t, I_LS) as chat messages, kept short.
+
+One system message (role, rules, the goal, the skills as one-liners) and one user message per
+turn: the state (structured methods) or the raw observations (ReAct), the Supervisor's last
+checkpoint with only the steps after it (never the whole history), retrieved experience, the
+last gate exception or fault, and the answer of the last digital tool. Small models have small
+context windows, and every token is paid for on every step.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from agents.labskill import ALL_SKILLS
+from agents.operator import OperatorContext
+
+RECENT_STEPS = 6  # steps after the last checkpoint that go in verbatim
+RAW_STEPS = 8  # ReAct: the last raw observations
+MAX_EXPERIENCE = 3
+
+
+def _compact(obj: Any) -> str:
+    return json.dumps(obj, separators=(",", ":"), default=str)
+
+
+def skill_lines(names: list[str]) -> str:
+    out = []
+    for n in names:
+        spec = ALL_SKILLS[n]
+        props = spec.args_schema.get("properties", {})
+        req = set(spec.args_schema.get("required", []))
+        args = ", ".join(f"{k}{'' if k in req else '?'}" for k in props)
+        out.append(f"- {n}({args}) [{spec.level}]: {spec.description}")
+    return "\n".join(out)
+
+
+def system_message(ctx: OperatorContext, skill_names: list[str], json_mode: bool) -> dict[str, str]:
+    reply = (
+        'Reply with exactly one JSON object and nothing else: {"intent": "<why, a few words>", "action": "<skill>", "args": {...}}.'
+        if json_mode
+        else "Call exactly one tool per turn (a skill). If you cannot call tools, reply with one JSON object "
+        '{"intent": "...", "action": "<skill>", "args": {...}}.'
+    )
+    text = (
+        "You operate a lab robot, one action per turn. Every action passes a safety gate; a blocked action "
+        "comes back with the rule, a message and a remedy: follow the remedy. Numbers are JSON numbers, "
+        "never strings. Grasp before you dispense, pour, stir or measure; place what you hold before you grasp "
+        "something else; stir before you measure; rinse the probe after measuring.\n"
+        f"Goal: {ctx.goal.text()}.\n"
+        f"Objects: {', '.join(sorted(ctx.inventory))}.\n"
+        f"Skills:\n{skill_lines(skill_names)}\n{reply}"
+    )
+    return {"role": "system", "content": text}
+
+
+def state_summary(ctx: OperatorContext) -> dict[str, Any]:
+    s = ctx.state
+    objects = {}
+    for k, o in sorted(s.E.items()):
+        if o.kind == "station":
+            continue
+        entry: dict[str, Any] = {"located": o.pose is not None and o.confidence >= 0.5}
+        if o.liquid_mass_g is not None:
+            entry["liquid_g"] = round(o.liquid_mass_g, 2)
+        if o.kind == "beaker" and not o.stirred_since_addition:
+            entry["needs_stirring"] = True
+        if o.kind == "probe" and not o.clean:
+            entry["needs_rinse"] = True
+        objects[k] = entry
+    out: dict[str, Any] = {"holding": s.A.holding, "objects": objects}
+    if s.readings:
+        out["readings"] = [{"ph": r.get("ph"), "ec_us_cm": r.get("ec_us_cm"), "after_additions": r.get("after_additions")} for r in s.readings[-3:]]
+    if s.additions:
+        out["additions"] = [f"{a['mass_g']:.3f} g {a['reagent']}" for a in s.additions]
+    if s.O.balance_g is not None:
+        out["balance_g"] = round(s.O.balance_g, 2)
+    return out
+
+
+def _step_line(h: dict[str, Any]) -> str:
+    act = h.get("action", {})
+    fb = {k: v for k, v in (h.get("feedback") or {}).items() if k in ("ph", "ec_us_cm", "balance_g", "delivered_g", "holding", "fault", "message", "mass_g", "predicted_ph", "error")}
+    return f"step {h.get('step', '?')}: {_compact(act)} -> {'ok' if h.get('ok') else 'FAULT'} {_compact(fb)}"
+
+
+def user_message(ctx: OperatorContext) -> dict[str, str]:
+    parts: list[str] = []
+    if ctx.structured_state:
+        parts.append("State: " + _compact(state_summary(ctx)))
+        since = int(ctx.checkpoint.get("step", 0)) if ctx.checkpoint else 0
+        if ctx.checkpoint:
+            parts.append("Progress (Supervisor checkpoint): " + str(ctx.checkpoint.get("summary", "")))
+        recent = [h for h in ctx.history if int(h.get("step", 0)) > since][-RECENT_STEPS:]
+    else:
+        recent = ctx.history[-RAW_STEPS:]
+        parts.append("Observations so far (raw):" + ("" if recent else " none yet"))
+    if recent:
+        parts.append("\n".join(_step_line(h) for h in recent))
+    if ctx.experience:
+        parts.append("Experience from earlier trials:\n" + "\n".join(f"- {e.get('text', '')}" for e in ctx.experience[:MAX_EXPERIENCE]))
+    if ctx.last_exception:
+        e = ctx.last_exception
+        parts.append(f"Your last action was refused ({e.get('layer')}: {e.get('code')}): {e.get('message')}. Remedy: {e.get('remedy')}.")
+    last = ctx.history[-1] if ctx.history else None
+    if last is not None and last.get("ok") and last["action"].get("action") in ("dose_calculator", "records"):
+        parts.append("Tool answer: " + _compact(last.get("feedback", {})))
+    parts.append("Choose the next action.")
+    return {"role": "user", "content": "\n".join(parts)}
+
+
+def plan_request(ctx: OperatorContext, skill_names: list[str]) -> list[dict[str, str]]:
+    """The Act method's one request: a whole plan from the goal and the initial state."""
+    sys = system_message(ctx, skill_names, json_mode=True)
+    sys["content"] = sys["content"].rsplit("\n", 1)[0] + '\nReply with exactly one JSON object: {"plan": [{"action": "<skill>", "args": {...}}, ...]}, the whole procedure at once; it runs without feedback.'
+    return [sys, {"role": "user", "content": "Initial state: " + _compact(state_summary(ctx)) + "\nPlan the whole procedure."}]
