@@ -27,7 +27,12 @@ def action_hash(act: dict[str, Any]) -> str:
 @dataclass(frozen=True)
 class ApprovalRule:
     """``effect`` applies to actions of type ``action`` (``*`` for any) whose ``arg`` is at most
-    ``max_value`` (when given). Created by people in the console ("approve actions like this")."""
+    ``max_value`` (when given). Created by people in the console ("approve actions like this").
+
+    ``over`` names *ask* rules that this *allow* rule takes precedence over: "approve pours of at
+    most 0.5 g" must beat the default "ask before every pour", or it could never take effect
+    under deny > ask > allow. A deny is never overridden.
+    """
 
     id: str
     effect: Effect
@@ -35,6 +40,7 @@ class ApprovalRule:
     arg: str | None = None
     max_value: float | None = None
     note: str = ""
+    over: tuple[str, ...] = ()
 
     def matches(self, act: dict[str, Any]) -> bool:
         if self.action not in ("*", act.get("action")):
@@ -48,7 +54,18 @@ class ApprovalRule:
         return True
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)
+        d["over"] = list(self.over)
+        return d
+
+    def describe(self) -> str:
+        """``allow pour with mass_g <= 0.5`` and the like."""
+        text = f"{self.effect} {self.action if self.action != '*' else 'any action'}"
+        if self.arg is not None:
+            text += f" with {self.arg} <= {self.max_value:g}" if self.max_value is not None else f" with a numeric {self.arg}"
+        if self.over:
+            text += f" (over {', '.join(self.over)})"
+        return text
 
 
 DEFAULT_RULES: tuple[ApprovalRule, ...] = (
@@ -73,8 +90,13 @@ class Decision:
 
 
 def evaluate_rules(act: dict[str, Any], rules: list[ApprovalRule] | tuple[ApprovalRule, ...]) -> ApprovalRule | None:
-    """The strictest rule that matches (deny > ask > allow), or None."""
+    """The strictest rule that matches (deny > ask > allow), or None.
+
+    An allow rule that names ask rules in ``over`` removes those from the contest.
+    """
     matching = [r for r in rules if r.matches(act)]
+    overridden = {rid for r in matching if r.effect == "allow" for rid in r.over}
+    matching = [r for r in matching if not (r.effect == "ask" and r.id in overridden)]
     if not matching:
         return None
     return min(matching, key=lambda r: _PRECEDENCE[r.effect])
@@ -96,12 +118,16 @@ class ApprovalPolicy:
             raise ValueError(f"unknown approval mode {self.mode!r}; use one of {', '.join(MODES)}")
 
     def route(self, act: dict[str, Any]) -> tuple[str, str]:
-        """-> (effect, decided_by) before any person is asked."""
-        if self.mode == "never":
-            return "allow", "mode:never"
+        """-> (effect, decided_by) before any person is asked.
+
+        A deny rule wins in every mode (``never`` means no person is asked, not that nothing
+        is refused); then ``never`` allows, ``always`` asks, and ``risky`` follows the rules.
+        """
         rule = evaluate_rules(act, self.rules)
         if rule is not None and rule.effect == "deny":
             return "deny", f"rule:{rule.id}"
+        if self.mode == "never":
+            return "allow", "mode:never"
         if self.mode == "always":
             return "ask", "mode:always"
         if rule is None:

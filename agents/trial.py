@@ -46,7 +46,11 @@ class TrialConfig:
 
 @dataclass
 class TrialControl:
-    """Set from another thread (the console): stop now, or pause at the next checkpoint."""
+    """Set from another thread (the console): stop now, or pause at the next checkpoint.
+
+    A pause ends when ``resume`` is set, when ``pause_at_checkpoint`` is cleared again, or on
+    ``stop``. Methods without a Supervisor (Act, ReAct) pause after the next step instead.
+    """
 
     stop: threading.Event = field(default_factory=threading.Event)
     pause_at_checkpoint: threading.Event = field(default_factory=threading.Event)
@@ -181,6 +185,11 @@ class TrialRunner:
                 continue
 
             decision = self.approver.decide(act, {"step": step, "intent": proposal.intent, "verdict": verdict.to_dict(), "state": state})
+            if self.control.stop.is_set():
+                # Stopped while a person was being asked: the cancelled request is no veto
+                # (it must not downvote experience or become a safety rule), and nothing runs.
+                report = report or "stopped from the console"
+                break
             if decision.kind == "edit":
                 # An edited action is a new action: it must pass the gate on its own.
                 act = decision.action
@@ -231,11 +240,13 @@ class TrialRunner:
                 self._emit("checkpoint", checkpoint)
                 if self.bank is not None:
                     experience = self._retrieve(state, step)
-                if self.control.pause_at_checkpoint.is_set():
-                    self.control.resume.wait()
-                    self.control.resume.clear()
-                    self.control.pause_at_checkpoint.clear()
+                self._pause_if_asked(step)
+            elif supervisor is None:
+                # Act and ReAct take no checkpoints: a pause takes effect after the step.
+                self._pause_if_asked(step)
 
+        if self.control.stop.is_set() and not report:
+            report = f"stopped from the console after step {step}"
         final = self._final(state)
         if goal.task == "pour" and final.get("balance_g") is not None:
             # The receiving beaker stands on the balance, tared empty at the start.
@@ -272,6 +283,20 @@ class TrialRunner:
         return result
 
     # ------------------------------------------------------------------ parts of a step
+
+    def _pause_if_asked(self, step: int) -> None:
+        """Wait here for ``control.resume`` when a pause was asked for (the console's pause)."""
+        if not self.control.pause_at_checkpoint.is_set():
+            return
+        self._emit("log", {"level": "info", "message": f"paused after step {step}; waiting to be resumed", "name": "trial.pause"})
+        # Resumed by ``resume``, by withdrawing the pause request, or by a stop.
+        while not self.control.resume.wait(0.1):
+            if self.control.stop.is_set() or not self.control.pause_at_checkpoint.is_set():
+                break
+        self.control.resume.clear()
+        self.control.pause_at_checkpoint.clear()
+        if not self.control.stop.is_set():
+            self._emit("log", {"level": "info", "message": "resumed", "name": "trial.resume"})
 
     def _bank_for_records(self) -> Any:
         """Every method records trials and steps for SQL analysis when a bank is given."""
