@@ -171,6 +171,7 @@ class LabActions:
             self._remove(v, v.liquid_g)
         lab._sync_masses()
         lab._advance(1.0)
+        lab.keep_awake_on_pan()
         lab.fault_log.append({"kind": FaultKind.DROPPED_OBJECT.value, "object": held, "t_lab": lab.t_lab})
         raise ActionError("object.dropped", f"{held} slipped from the gripper; find it with the camera before grasping again", {"dropped": held})
 
@@ -264,6 +265,7 @@ class LabActions:
         lab.holding = None
         lab.set_fingers(0.04)
         lab._sync_masses()
+        lab.keep_awake_on_pan()
         lab._advance(0.5)
         self._move_linear(np.array([goal[0], goal[1], SAFE_Z]))
         # Retreat out of the camera's view: the agent looks at the bench after a place.

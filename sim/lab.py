@@ -136,6 +136,7 @@ class Lab:
         self._is_arm_geom = np.array([m.geom_bodyid[g] in arm_bodies and bool(m.geom_contype[g]) for g in range(m.ngeom)])
         self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
         self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in self.scene.vessels}
+        self._base_policy = m.tree_sleep_policy.copy()
 
     def _is_under(self, body: int, root: int) -> bool:
         while body != 0:
@@ -206,6 +207,8 @@ class Lab:
         self.data.qpos[self._finger_qadr] = 0.04
         mujoco.mj_forward(self.model, self.data)
         self._home = {name: self.data.xpos[self._bid[name]].copy() for name in self._eq}
+        self.model.tree_sleep_policy[:] = self._base_policy
+        self.keep_awake_on_pan()
         self.hold_arm()
         # Let everything come to rest on the table and the balance settle before t = 0.
         self._advance(1.5, physics=True)
@@ -400,6 +403,17 @@ class Lab:
             # makes the constraint stiff enough to blow up at a 2 ms step.
             self.model.body_inertia[bid] = np.maximum(self._base_inertia[name] * (total_kg / self._base_mass[name]), 2e-5)
             self._show_fill(v)
+
+    def keep_awake_on_pan(self) -> None:
+        """Labware standing on the balance pan never sleeps (a sleeping body's contact force
+        vanishes from the load cell); anything else may sleep once it is at rest."""
+        pan = np.array(self.scene.balance_pos)
+        for name in self._eq:
+            bid = self._bid[name]
+            tree = int(self.model.body_treeid[bid])
+            on_pan = float(np.linalg.norm(self.data.xpos[bid][:2] - pan)) < sc.PAN_RADIUS_M + 0.01 and self.data.xpos[bid][2] > sc.BALANCE_TOP_Z
+            never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+            self.model.tree_sleep_policy[tree] = never if on_pan else self._base_policy[tree]
 
     def lighten_for_carry(self, obj: str) -> None:
         """Give an object about to be welded to the hand a carry mass of at most 70 g.

@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from sim.actions import LabActions
 
 TILT_STEP_RAD = 0.05
+POUR_YAW = -math.pi  # fingers close along world y, so the hand's wide side lies along y
 MAX_TILT_RAD = 2.0  # 115 deg: empties any of our vessels; beyond it the hand dips too low
 #: Horizontal throw of the stream as a share of sqrt(2 g h) x fall time (part of the stream
 #: clings to the outer wall and leaves with less than the weir velocity).
@@ -113,7 +114,9 @@ class PourSkill:
         tcp = acts._tcp()
         offset = (top - tcp) + np.array([-self.src.cfg.radius_m, 0.0, 0.0])
         start_tcp = pivot - offset
-        acts._transit(start_tcp[:2], start_tcp[2])
+        # The hand is 0.2 m wide across the fingers: turn that side across the tilt plane, or
+        # tilting swings one end of it down onto the target's rim.
+        acts._transit(start_tcp[:2], start_tcp[2], yaw=POUR_YAW)
         yaw = acts._yaw()
         thetas, table = self._tilt_table(pivot, offset, yaw)
         if len(thetas) < 2:

@@ -92,6 +92,9 @@ class SceneCfg:
     # the RGB pass; off by default to keep a 640x480 RGB-D frame under 40 ms.
     shadows: bool = False
     shadow_size: int = 1024
+    # Let labware at rest sleep (MuJoCo skips its dynamics and its resting contacts, 3/4 of
+    # the step). Whatever stands on the balance pan is kept awake: the load cell must feel it.
+    sleep: bool = True
 
     def __post_init__(self) -> None:
         if self.tubes is None:
@@ -129,6 +132,8 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
     spec.compiler.degree = False  # joint ranges in radians, like every other angle in our code
     spec.option.timestep = cfg.timestep_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    if cfg.sleep:
+        spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     spec.visual.global_.offwidth = CAMERA_WIDTH
     spec.visual.global_.offheight = CAMERA_HEIGHT
     spec.visual.quality.shadowsize = cfg.shadow_size
@@ -174,8 +179,6 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
         # A 40 ms weld time constant: stiff enough that a full beaker sags < 1 mm, soft enough to
         # stay stable at the 4 ms step (20 ms went unstable with 180 g in the hand).
         spec.add_equality(name=f"hold_{obj}", type=mujoco.mjtEq.mjEQ_WELD, name1=GRIPPER_BODY, name2=obj, objtype=mujoco.mjtObj.mjOBJ_BODY, active=False, solref=[0.04, 1.0])
-        # The hand and what it holds are one rigid piece while welded: no contact between them.
-        spec.add_exclude(bodyname1=GRIPPER_BODY, bodyname2=obj)
     spec.add_sensor(name=BALANCE_SENSOR, type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="load_cell")
     return spec
 
