@@ -1,202 +1,134 @@
-"""The Textual lab console: the run screen with its four panes and the approval step."""
+"""The Textual lab console: run, memory and replay screens over one embedded lab."""
 
 from __future__ import annotations
 
-import traceback
+from pathlib import Path
 from typing import Any
 
-from rich.text import Text
-from textual import work
-from textual.app import App, ComposeResult
+from textual.app import App
 from textual.binding import Binding
-from textual.containers import Horizontal
-from textual.widgets import Footer, Header, RichLog, Static
+from textual.screen import Screen
 
-from agents.approval import ApprovalPolicy, InteractiveApprover
-from agents.trial import TrialControl
-from labconsole.app.messages import ApprovalRequested, LabEvent, TrialFinished
-from labconsole.app.modals import EditModal, VetoModal
-from labconsole.app.panes import ExperiencePane, GatePane, LabStatePane, ProposalPane
+from labconsole.app.commands import ConsoleCommands
+from labconsole.app.screens.help import HelpScreen
+from labconsole.app.screens.memory import MemoryScreen
+from labconsole.app.screens.open_recording import OpenRecordingScreen
+from labconsole.app.screens.replay import ReplayScreen
+from labconsole.app.screens.run import RunScreen
+from labconsole.app.settings import ConsoleSettings, load_settings
+from labconsole.app.themes import THEMES
 
 
 class LabConsoleApp(App):
-    """Run one trial of the embedded lab with a person in the loop."""
+    """Run trials of the embedded lab with a person in the loop, query what the agent learned,
+    and replay recordings.
+
+    Args:
+        spec: The trial to start with (:class:`labconsole.wiring.RunSpec`); None for none.
+        approval: Approval mode, ``always``, ``risky`` or ``never``.
+        speed: Lab seconds per wall second; None for as fast as possible (default from settings).
+        session: A :class:`labconsole.wiring.Session` to run on (tests); else the console makes one.
+        settings: Console settings (default: :func:`load_settings`).
+        replay: Open this MCAP recording instead of running a trial.
+        memory: Experience bank file for the Memory screen when no trial holds one open.
+        script: Events to show instead of running the lab (snapshot tests, demos).
+        script_pending: ``(action, context)`` left awaiting approval after ``script``.
+        approval_rules: The approval rules to start with (default: agents.approval.DEFAULT_RULES).
+        cursor_blink: False makes every text cursor steady (snapshot tests).
+    """
 
     TITLE = "LabEvolver lab console"
-    CSS_PATH = "app.tcss"
+    CSS_PATH = ["global.tcss", "app.tcss"]
+    COMMANDS = App.COMMANDS | {ConsoleCommands}
     BINDINGS = [
-        Binding("a", "approve", "Approve", id="approval.approve"),
-        Binding("v", "veto", "Veto", id="approval.veto"),
-        Binding("e", "edit", "Edit", id="approval.edit"),
-        Binding("r", "toggle_raw", "Raw output", id="proposal.raw"),
-        Binding("m", "cycle_mode", "Approval mode", id="approval.mode"),
-        Binding("q", "quit", "Quit", id="app.quit"),
+        Binding("q", "quit", "Quit", id="app.quit", tooltip="Stop the trial and leave the console"),
+        Binding("f1,question_mark", "help", "Help", id="app.help", tooltip="Every key, its binding id and what it does"),
+        Binding("f2", "memory", "Memory", id="app.memory", tooltip="SQL over the experience bank: example queries, a record and its history"),
+        Binding("f3", "replay", "Replay", id="app.replay", tooltip="Open an MCAP recording and step through it"),
+        Binding("f4", "next_theme", "Theme", id="app.theme", tooltip="Next colour theme", show=False),
     ]
 
-    def __init__(self, spec: Any, approval: str = "risky", session: Any = None) -> None:
+    def __init__(self, spec: Any = None, approval: str = "risky", speed: float | None = None, *, session: Any = None,
+                 settings: ConsoleSettings | None = None, replay: str | Path | None = None, memory: str | None = None,
+                 script: list[dict[str, Any]] | None = None, script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None,
+                 approval_rules: list[Any] | None = None, cursor_blink: bool = True) -> None:
         super().__init__()
-        self.spec = spec
-        self.approver = InteractiveApprover(ApprovalPolicy(approval))
-        self.approver.on_request = self._on_approval_request
-        self.control = TrialControl()
+        self.settings = settings if settings is not None else load_settings()
+        self.spec, self.approval = spec, approval
+        self.speed = speed if speed is not None else self.settings.speed_value
         self.session = session
-        self.pending: dict[str, Any] | None = None
-        self.result: dict[str, Any] | None = None
-        self.lab_time = 0.0
-        self.events_seen: list[str] = []
+        self.replay_path = Path(replay) if replay is not None else None
+        self.memory_path = memory or getattr(spec, "memory", None)
+        self.script, self.script_pending = script, script_pending
+        self.approval_rules = approval_rules
+        self.cursor_blink = cursor_blink
+        self.keymap = dict(self.settings.keymap)
+        self._memory_bank: Any = None
+        for theme in THEMES:
+            self.register_theme(theme)
+        self.theme = self.settings.theme if self.settings.theme in self.available_themes else "labevolver"
+        if self.keymap:
+            self.set_keymap(self.keymap)
 
-    # ------------------------------------------------------------------ layout
+    def get_default_screen(self) -> Screen:
+        if self.replay_path is not None:
+            return ReplayScreen(self.replay_path, closable=False)
+        return RunScreen(self.spec, self.approval, self.speed, session=self.session, script=self.script, script_pending=self.script_pending,
+                         plot_refresh_s=self.settings.plot_refresh_s, camera=self.settings.camera, rules=self.approval_rules)
 
-    def compose(self) -> ComposeResult:
-        yield Header()
-        with Horizontal(id="panes"):
-            yield LabStatePane(id="lab-state")
-            yield ProposalPane(id="proposal")
-            yield GatePane(id="gate")
-            yield ExperiencePane(id="experience")
-        log = RichLog(id="event-log", wrap=True, markup=False)
-        log.border_title = "Events"
-        yield log
-        yield Static(id="status")
-        yield Footer()
+    @property
+    def run_screen(self) -> RunScreen | None:
+        for screen in self.screen_stack:
+            if isinstance(screen, RunScreen):
+                return screen
+        return None
 
-    def on_mount(self) -> None:
-        self._status()
-        self.run_trial()
+    # ------------------------------------------------------------------ app-wide actions
 
-    def _status(self) -> None:
-        s = self.spec
-        text = f"task {s.goal.task} | {s.goal.text()} | method {s.method} | policy {s.policy} | seed {s.seed} | lab {s.lab_id} | lab time {self.lab_time:7.1f} s | approval {self.approver.policy.mode}"
-        if self.pending is not None:
-            text += " | WAITING FOR YOU"
-        self.query_one("#status", Static).update(text)
+    def action_help(self) -> None:
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen())
 
-    # ------------------------------------------------------------------ the trial worker
-
-    @work(thread=True, exclusive=True, exit_on_error=False, group="trial", description="run the trial")
-    def run_trial(self) -> None:
-        from labconsole.wiring import Session, run_trial
-
-        session = self.session
-        own = session is None
-        try:
-            if own:
-                session = Session(lab_id=self.spec.lab_id, profile_seed=self.spec.profile_seed, memory=self.spec.memory)
-            result = run_trial(session, self.spec, approver=self.approver, subscribers=[lambda e: self.post_message(LabEvent(e))], control=self.control)
-            self.post_message(TrialFinished(result.to_dict()))
-        except Exception as exc:  # shown in the UI, not swallowed
-            self.post_message(TrialFinished(None, f"{exc}\n{traceback.format_exc()}"))
-        finally:
-            if own and session is not None:
-                session.close()
-
-    def _on_approval_request(self, action: dict[str, Any], context: dict[str, Any]) -> None:
-        # Called in the worker thread: hand over to the UI thread by message.
-        self.post_message(ApprovalRequested(action, {k: v for k, v in context.items() if k != "state"}))
-
-    # ------------------------------------------------------------------ messages from the worker
-
-    def on_lab_event(self, message: LabEvent) -> None:
-        e = message.event
-        t, data = e["type"], e["data"]
-        self.events_seen.append(t)
-        self.lab_time = e["t_lab"]
-        log = self.query_one("#event-log", RichLog)
-        if t == "state":
-            self.query_one(LabStatePane).show_state(data)
-        elif t == "proposal":
-            self.query_one(ProposalPane).show(data, pending=False)
-        elif t == "gate":
-            self.query_one(GatePane).verdict(e["step"], data)
-        elif t == "decision":
-            self.query_one(GatePane).decision(e["step"], data)
-        elif t == "retrieval":
-            self.query_one(ExperiencePane).show(data)
-        if t in ("trial.start", "dispatch", "checkpoint", "memory", "trial.end"):
-            log.write(Text.assemble((f"[{e['t_lab']:8.1f} s] ", "dim"), (t, "bold"), " " + _summary(t, data)))
-        self._status()
-
-    def on_approval_requested(self, message: ApprovalRequested) -> None:
-        self.pending = message.action
-        self.query_one(ProposalPane).show(pending=True)
-        self._status()
-        self.bell()
-
-    def on_trial_finished(self, message: TrialFinished) -> None:
-        log = self.query_one("#event-log", RichLog)
-        self.result = message.result
-        if message.error:
-            log.write(Text(f"the trial stopped with an error:\n{message.error}", style="bold red"))
+    def action_memory(self) -> None:
+        if isinstance(self.screen, MemoryScreen):
+            self.pop_screen()
         else:
-            r = message.result
-            log.write(Text(f"trial finished: {'SUCCESS' if r['success'] else 'goal not reached'}; {r['additions']} additions, {r['gate_intercepts']} gate intercepts, {r['lab_time_s']} s lab time. Press q to quit.", style="bold green" if r["success"] else "bold yellow"))
+            self.push_screen(MemoryScreen(self.bank))
 
-    # ------------------------------------------------------------------ approval actions
+    def action_replay(self) -> None:
+        def done(path: Path | None) -> None:
+            if path is not None:
+                self.push_screen(ReplayScreen(path))
 
-    def action_approve(self) -> None:
-        if self.pending is None:
-            self.notify("nothing awaits approval", severity="warning")
-            return
-        self._resolve("approve")
+        self.push_screen(OpenRecordingScreen(str(self.replay_path or "")), done)
 
-    def action_veto(self) -> None:
-        if self.pending is None:
-            self.notify("nothing awaits approval", severity="warning")
-            return
+    def action_next_theme(self) -> None:
+        names = sorted(self.available_themes)
+        self.theme = names[(names.index(self.theme) + 1) % len(names)] if self.theme in names else names[0]
 
-        def done(reason: str | None) -> None:
-            if reason is not None:
-                self._resolve("veto", reason=reason)
+    def bank(self) -> Any:
+        """The experience bank for the Memory screen: the one the trials write to, else the
+        ``--memory`` file opened read-only. Raises BankError saying how to give one."""
+        from memory import BankError, ExperienceBank
 
-        self.push_screen(VetoModal(), done)
-
-    def action_edit(self) -> None:
-        if self.pending is None:
-            self.notify("nothing awaits approval", severity="warning")
-            return
-
-        def done(action: dict[str, Any] | None) -> None:
-            if action is not None:
-                self._resolve("edit", action=action)
-
-        self.push_screen(EditModal(self.pending), done)
-
-    def _resolve(self, kind: str, action: dict[str, Any] | None = None, reason: str = "") -> None:
-        self.approver.resolve(kind, action=action, reason=reason)
-        self.pending = None
-        self.query_one(ProposalPane).show(pending=False)
-        self._status()
-
-    def action_toggle_raw(self) -> None:
-        pane = self.query_one(ProposalPane)
-        pane.show_raw = not pane.show_raw
-        pane.show()
-
-    def action_cycle_mode(self) -> None:
-        modes = ["always", "risky", "never"]
-        policy = self.approver.policy
-        policy.mode = modes[(modes.index(policy.mode) + 1) % len(modes)]
-        self.notify(f"approval mode: {policy.mode}")
-        self._status()
+        run = self.run_screen
+        session = run.session if run is not None else None
+        if session is not None and session.bank is not None:
+            return session.bank
+        if self._memory_bank is None:
+            if not self.memory_path:
+                raise BankError("no experience bank: start the console with --memory PATH (or set $LABCONSOLE_MEMORY)")
+            if not Path(self.memory_path).exists():
+                raise BankError(f"{self.memory_path}: no bank there yet; it is created by the first trial that uses it")
+            self._memory_bank = ExperienceBank(self.memory_path, read_only=True)
+        return self._memory_bank
 
     async def action_quit(self) -> None:
-        self.control.stop.set()
-        self.approver.cancelled = True
-        self.exit(self.result)
-
-
-def _summary(t: str, data: dict[str, Any]) -> str:
-    if t == "dispatch":
-        act = data["action"]
-        fb = {k: v for k, v in data.get("feedback", {}).items() if k not in ("tool_pose",)}
-        status = "ok" if data["ok"] else f"FAULT {data.get('fault')}: {data.get('message')}"
-        return f"{act.get('action')} {act.get('args', {})} -> {status} {fb} ({data.get('lab_time_s')} s)"
-    if t == "checkpoint":
-        return data.get("summary", "")
-    if t == "memory":
-        return f"{data.get('op')} {data.get('experience_id')} {data.get('reason', '')}"
-    if t == "trial.start":
-        return f"{data.get('goal_text')} ({data.get('method')}/{data.get('policy')}, seed {data.get('seed')})"
-    if t == "trial.end":
-        return f"success={data.get('success')} additions={data.get('additions')} intercepts={data.get('gate_intercepts')}"
-    return ""
+        run = self.run_screen
+        result = None
+        if run is not None:
+            result = run.model.result
+            run.shutdown()
+        if self._memory_bank is not None:
+            self._memory_bank.close()
+        self.exit(result)

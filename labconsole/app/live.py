@@ -1,0 +1,175 @@
+"""One trial run from the console: approver, control, pacing and the bridge to the UI.
+
+No Textual widget is touched here. The trial runs in a worker thread (``run``); everything it
+wants to show goes through ``post`` (the run screen's ``post_message``, which is thread-safe),
+and everything a person decides comes back through the approver and the trial control.
+"""
+
+from __future__ import annotations
+
+import threading
+import traceback
+from typing import Any, Callable
+
+from textual.message import Message
+
+from agents.approval import ApprovalPolicy, ApprovalRule, InteractiveApprover, evaluate_rules
+from agents.trial import TrialControl
+from labconsole.app.camera import decode_thumbnail
+from labconsole.app.messages import ApprovalRequested, CameraFrame, LabEvent, PreviewReady, SensorsUpdated, TrialFinished
+from labconsole.app.pacing import LabPacer
+from labconsole.app.preview import clone_lab, predict
+from labconsole.app.series import SensorSeries
+
+
+class LiveTrial:
+    """The console's side of one trial.
+
+    Args:
+        spec: What to run (:class:`labconsole.wiring.RunSpec`).
+        approval: Approval mode, ``always``, ``risky`` or ``never``.
+        speed: Lab seconds per wall second (None: as fast as possible).
+        post: Delivers a message to the UI; called from the trial's thread.
+        session_provider: Gives the :class:`labconsole.wiring.Session` for ``spec``; called in
+            the trial's thread (a new one is made and closed when None).
+        rules: Approval rules to start with (kept across trials of one console).
+    """
+
+    def __init__(self, spec: Any, approval: str, speed: float | None, post: Callable[[Message], Any], *, session_provider: Callable[[Any], Any] | None = None, rules: list[ApprovalRule] | None = None) -> None:
+        self.spec = spec
+        policy = ApprovalPolicy(approval)
+        if rules is not None:
+            policy.rules = list(rules)
+        self.approver = InteractiveApprover(policy)
+        self.approver.on_request = self._on_request
+        self.control = TrialControl()
+        self.pacer = LabPacer(speed, interrupt=self.control.stop)
+        self.series = SensorSeries()
+        self.post = post
+        self.session_provider = session_provider
+        self.session: Any = None
+        self._close_session = session_provider is None
+        self._done_lock = threading.Lock()
+        # Held while the preview copies the lab: the trial must not move it meanwhile.
+        self.lab_lock = threading.Lock()
+        self.paused = False  # the trial reported it is waiting at a pause
+        self.finished = False
+
+    # ------------------------------------------------------------------ in the trial's thread
+
+    def run(self) -> None:
+        """Run the trial to its end (the worker's body); never raises."""
+        from labconsole.wiring import Session, run_trial
+
+        try:
+            s = self.spec
+            self.session = self.session_provider(s) if self.session_provider else Session(lab_id=s.lab_id, profile_seed=s.profile_seed, memory=s.memory)
+            result = run_trial(self.session, self.spec, approver=self.approver, subscribers=[self._on_event], control=self.control)
+            self.post(TrialFinished(result.to_dict()))
+        except Exception as exc:  # shown in the UI, not swallowed
+            self.post(TrialFinished(None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+        finally:
+            with self._done_lock:
+                self.finished = True
+                if self.session is not None:
+                    # The renderer's EGL context belongs to this thread: free it here (the lab
+                    # stays usable; the next trial's thread makes its own).
+                    self.session.lab.close()
+                    if self._close_session:
+                        self.session.close()
+
+    def close_session_when_done(self) -> None:
+        """Close the session once the trial has stopped (now, if it has): the app is quitting."""
+        with self._done_lock:
+            if self.finished:
+                if self.session is not None:
+                    self.session.close()
+            else:
+                self._close_session = True
+
+    def _on_event(self, event: dict[str, Any]) -> None:
+        t = event["type"]
+        self.pacer.wait_for(float(event["t_lab"]))
+        if self.series.observe(event):
+            self.post(SensorsUpdated(self.series.snapshot(), float(event["t_lab"])))
+        if t == "sensor":
+            return  # drawn from the series only
+        if t == "camera":
+            # Decoding the JPEG costs milliseconds: do it here, not on the UI thread.
+            self.post(CameraFrame(decode_thumbnail(event["data"]), float(event["t_lab"]), int(event["seq"])))
+            return
+        if t == "log":
+            name = (event.get("data") or {}).get("name")
+            if name == "trial.pause":
+                self.paused = True
+            elif name == "trial.resume":
+                self.paused = False
+        self.post(LabEvent(event))
+
+    def _on_request(self, action: dict[str, Any], context: dict[str, Any]) -> None:
+        self.post(ApprovalRequested(action, {k: v for k, v in context.items() if k != "state"}))
+
+    # ------------------------------------------------------------------ from the UI thread
+
+    @property
+    def pending(self) -> dict[str, Any] | None:
+        return self.approver.pending
+
+    def resolve(self, kind: str, action: dict[str, Any] | None = None, reason: str = "") -> None:
+        """Hand a person's decision to the waiting trial (waits for a preview's copy to finish)."""
+        with self.lab_lock:
+            self.approver.resolve(kind, action=action, reason=reason)
+
+    def preview(self, action: dict[str, Any], holding: Any, action_hash: str) -> None:
+        """Run ``action`` on a copy of the lab and post :class:`PreviewReady` (a worker's body)."""
+        with self.lab_lock:
+            if self.session is None or self.approver.pending is None:
+                return
+            copy = clone_lab(self.session.lab)
+        self.post(PreviewReady(action_hash, predict(copy, action, holding)))
+
+    def set_mode(self, mode: str) -> None:
+        self.approver.policy.mode = mode
+
+    def set_rules(self, rules: list[ApprovalRule]) -> None:
+        # Replace the list, never mutate it: the trial's thread may be iterating the old one.
+        self.approver.policy.rules = list(rules)
+
+    def pause(self) -> None:
+        self.control.pause_at_checkpoint.set()
+
+    def resume(self) -> None:
+        self.control.pause_at_checkpoint.clear()
+        if self.paused:
+            self.control.resume.set()
+
+    def stop(self) -> None:
+        """Stop now: no further action is dispatched; a pending request is cancelled."""
+        self.control.stop.set()
+        self.approver.cancelled = True
+        self.control.pause_at_checkpoint.clear()
+
+
+def suggest_rule(action: dict[str, Any], rules: list[ApprovalRule], n: int) -> ApprovalRule:
+    """The rule "approve actions like this" proposes for ``action``.
+
+    It allows the same action type with its amount (``mass_g``, then ``duration_s``, then any
+    numeric argument) at most this action's, and takes precedence over the ask rules that sent
+    this action to a person.
+    """
+    args = action.get("args") or {}
+    numeric = [k for k, v in args.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    arg = next((k for k in ("mass_g", "duration_s") if k in numeric), numeric[0] if numeric else None)
+    asks = [r.id for r in rules if r.effect == "ask" and r.matches(action)]
+    strictest = evaluate_rules(action, rules)
+    if strictest is not None and strictest.effect == "ask" and strictest.id not in asks:
+        asks.append(strictest.id)
+    return ApprovalRule(
+        id=f"like-{n}",
+        effect="allow",
+        action=str(action.get("action", "*")),
+        arg=arg,
+        max_value=float(args[arg]) if arg is not None else None,
+        note=f"approved like {action.get('action')} {args.get(arg) if arg else ''}".rstrip(),
+        over=tuple(asks),
+    )

@@ -1,0 +1,42 @@
+"""Help screen: every key, its binding id (for the keymap file) and what it does."""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Vertical
+from textual.widgets import DataTable, Label, Markdown
+
+from labconsole.app.screens.dialog import Dialog
+
+INTRO = """\
+**LabEvolver lab console.** The trial runs in the background; when the approval mode sends an
+action to you, the Proposal pane says *AWAITING APPROVAL*. Approve, veto (with a reason, which
+becomes safety experience) or edit it (the gate checks the edit again). `ctrl+p` opens the command
+palette. Remap any key by its id in `~/.config/labconsole/keymap.toml` (`"approval.approve" = "y"`).
+"""
+
+
+class HelpScreen(Dialog[None]):
+    """Keys by scope; Esc or F1 closes."""
+
+    BINDINGS = [Binding("escape,f1,q", "close", "Close help", id="help.close", tooltip="Back to where you were")]
+
+    def compose(self) -> ComposeResult:
+        with Vertical(classes="dialog", id="help"):
+            yield Label("Help", classes="dialog-title")
+            yield Markdown(INTRO, id="help-intro")
+            yield DataTable(id="help-keys", cursor_type="row", zebra_stripes=True)
+
+    def on_mount(self) -> None:
+        super().on_mount()
+        from labconsole.app.keys import key_rows
+
+        table = self.query_one(DataTable)
+        table.add_columns("where", "keys", "binding id", "what it does")
+        for row in key_rows(getattr(self.app, "keymap", {})):
+            table.add_row(row.scope, row.keys, row.id, row.tooltip or row.description)
+        table.focus()
+
+    def action_close(self) -> None:
+        self.dismiss(None)

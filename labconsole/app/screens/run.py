@@ -1,0 +1,467 @@
+"""The run screen: one live trial of the embedded lab, with a person in the loop."""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Header
+
+from agents.approval import MODES, ApprovalRule, action_hash
+from labconsole.app.live import LiveTrial, suggest_rule
+from labconsole.app.messages import (
+    ApprovalRequested,
+    ApprovalResolved,
+    CameraFrame,
+    LabEvent,
+    PreviewReady,
+    SensorsUpdated,
+    TrialFinished,
+    TrialStarted,
+)
+from labconsole.app.model import TrialModel
+from labconsole.app.pacing import SPEEDS, speed_label
+from labconsole.app.screens.edit import EditModal
+from labconsole.app.screens.new_trial import NewTrial, NewTrialScreen
+from labconsole.app.screens.rule_editor import RuleEdit, RuleEditor
+from labconsole.app.screens.veto import VetoModal
+from labconsole.app.series import SeriesSnapshot
+from labconsole.app.widgets.camera_view import CameraView
+from labconsole.app.widgets.gate_log import RulesTable
+from labconsole.app.widgets.proposal import ProposalPane
+from labconsole.app.widgets.status_bar import StatusBar
+from labconsole.app.widgets.trial_view import TrialView
+
+#: Actions that need something waiting for approval.
+_NEEDS_PENDING = frozenset({"approve", "veto", "edit", "like", "preview"})
+
+
+class ScriptedTrial(LiveTrial):
+    """A LiveTrial fed from a list of events instead of the lab (snapshot tests, demos).
+
+    The events go through the same ``_on_event`` as a live trial's, without pacing; ``pending``
+    ends the feed with that action waiting for approval.
+    """
+
+    def __init__(self, events: list[dict[str, Any]], *args: Any, pending: tuple[dict[str, Any], dict[str, Any]] | None = None, **kw: Any) -> None:
+        super().__init__(*args, **kw)
+        self.events, self.pending_request = events, pending
+        self.pacer.speed = None
+
+    def run(self) -> None:
+        for e in self.events:
+            self._on_event(e)
+        if self.pending_request is not None:
+            action, context = self.pending_request
+            self.approver.pending = action
+            self._on_request(action, context)
+
+
+class RunScreen(Screen):
+    """Four panes, plots, events, camera and the status bar for the trial that runs now."""
+
+    BINDINGS = [
+        Binding("a", "approve", "Approve", id="approval.approve", tooltip="Dispatch the pending action as proposed"),
+        Binding("v", "veto", "Veto", id="approval.veto", tooltip="Refuse the pending action, with a reason (it becomes safety experience)"),
+        Binding("e", "edit", "Edit", id="approval.edit", tooltip="Edit the pending action as JSON; the gate checks the edit again"),
+        Binding("l", "like", "Approve like this", id="approval.like", tooltip="Approve, and add a rule that approves actions like this one from now on"),
+        Binding("p", "preview", "Preview", id="approval.preview", tooltip="Run the pending action on a copy of the lab and show what it would do"),
+        Binding("m", "cycle_mode", "Mode", id="approval.mode", tooltip="Approval mode: always (every action), risky (rules decide), never"),
+        Binding("u", "new_rule", "Rule", id="approval.rules", tooltip="Add an approval rule (select one in the rules table to change or delete it)"),
+        Binding("r", "toggle_raw", "Raw", id="proposal.raw", tooltip="Show or hide the policy's raw output"),
+        Binding("z", "toggle_pause", "Pause/resume", id="trial.pause", tooltip="Pause at the next checkpoint, or resume"),
+        Binding("x", "stop", "Stop", id="trial.stop", tooltip="Stop the trial now: nothing more is dispatched"),
+        Binding("n", "new_trial", "New trial", id="trial.new", tooltip="Start another trial: task, goal, method, policy, seed, speed"),
+        Binding("right_square_bracket", "faster", "Faster", id="trial.faster", tooltip="Run the lab faster (lab seconds per wall second)", show=False),
+        Binding("left_square_bracket", "slower", "Slower", id="trial.slower", tooltip="Run the lab slower", show=False),
+        Binding("c", "toggle_camera", "Camera", id="view.camera", tooltip="Show or hide the camera panel"),
+    ]
+
+    def __init__(self, spec: Any, approval: str = "risky", speed: float | None = None, *, session: Any = None,
+                 script: list[dict[str, Any]] | None = None, script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None,
+                 plot_refresh_s: float = 0.25, camera: bool = True, rules: list[ApprovalRule] | None = None) -> None:
+        super().__init__()
+        self.spec = spec
+        self.approval = approval
+        self.speed = speed
+        self.session = session  # given (tests) or made by the first trial
+        self._session_key: tuple[Any, ...] | None = None
+        self._own_session = False
+        self.script, self.script_pending = script, script_pending
+        self.plot_refresh_s = 0.0 if script is not None else plot_refresh_s
+        self.camera_visible = camera
+        self.live: LiveTrial | None = None
+        self.model = TrialModel()
+        self.rules: list[ApprovalRule] | None = list(rules) if rules is not None else None  # kept across trials
+        self.state_text = ""
+        self.error: str | None = None
+        self._next: NewTrial | None = None
+        self._like_ids = itertools.count(1)
+        self._series: SeriesSnapshot | None = None
+        self._series_dirty = False
+        self._shut = False
+
+    # ------------------------------------------------------------------ layout
+
+    def compose(self) -> ComposeResult:
+        yield Header(icon="⚗")
+        yield TrialView(id="trial-view")
+        yield StatusBar(id="status")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.query_one(CameraView).display = self.camera_visible
+        if self.plot_refresh_s > 0:
+            self.set_interval(self.plot_refresh_s, self._draw_series)
+        if self.spec is not None:
+            self.start_trial(self.spec, self.speed)
+        self._status()
+
+    @property
+    def view(self) -> TrialView:
+        return self.query_one(TrialView)
+
+    # ------------------------------------------------------------------ starting and running trials
+
+    def start_trial(self, spec: Any, speed: float | None) -> None:
+        """Start ``spec`` now, or as soon as the running trial has stopped."""
+        if self.live is not None and not self.live.finished:
+            self._next = NewTrial(spec, speed)
+            self.live.stop()
+            self.view.log.note("stopping the running trial to start the new one")
+            return
+        if self.live is not None:
+            self.view.clear()
+        self.spec, self.speed = spec, speed
+        self.model, self.error, self._series = TrialModel(), None, None
+        post = self.post_message
+
+        def tagged(message: Any, token: int = id(spec)) -> bool:
+            message.trial_token = token
+            return post(message)
+
+        if self.script is not None:
+            self.live = ScriptedTrial(self.script, spec, self.approval, speed, tagged, session_provider=self._session_for, rules=self.rules, pending=self.script_pending)
+        else:
+            self.live = LiveTrial(spec, self.approval, speed, tagged, session_provider=self._session_for, rules=self.rules)
+        self.live.trial_token = id(spec)  # type: ignore[attr-defined]
+        self._show_rules()
+        self.post_message(TrialStarted(spec))
+        if self.script is not None:
+            self.live.run()
+        else:
+            self._run_worker(self.live)
+        self._status()
+
+    def _session_for(self, spec: Any) -> Any:
+        """The console's one Session (lab + bank), reused while lab and bank stay the same.
+
+        Called in the trial's thread. Reusing it keeps the bank open for the Memory screen and
+        the lab's hidden profile the same across trials, as in a real lab.
+        """
+        from labconsole.wiring import Session
+
+        key = (spec.lab_id, spec.profile_seed, spec.memory)
+        if self.session is not None and (self._session_key is None or self._session_key == key):
+            return self.session
+        if self.session is not None and self._own_session:
+            self.session.close()
+        self.session, self._session_key, self._own_session = Session(lab_id=spec.lab_id, profile_seed=spec.profile_seed, memory=spec.memory), key, True
+        return self.session
+
+    @work(thread=True, exclusive=True, exit_on_error=False, group="trial", description="run the trial")
+    def _run_worker(self, live: LiveTrial) -> None:
+        live.run()
+
+    def _current(self, message: Any) -> bool:
+        """Messages of a trial that was replaced are dropped."""
+        token = getattr(message, "trial_token", None)
+        return token is None or (self.live is not None and token == getattr(self.live, "trial_token", None))
+
+    # ------------------------------------------------------------------ messages from the trial
+
+    def on_lab_event(self, message: LabEvent) -> None:
+        if not self._current(message):
+            return
+        e = message.event
+        changed = self.model.apply(e)
+        self.view.update_parts(self.model, changed)
+        if e["type"] == "decision" and self.query_one(ProposalPane).pending is not None:
+            self.query_one(ProposalPane).set_pending(None)
+        if e["type"] == "trial.start":
+            self.sub_title = e["data"].get("goal_text", "")
+        self._status()
+
+    def on_sensors_updated(self, message: SensorsUpdated) -> None:
+        if not self._current(message):
+            return
+        self._series, self._series_dirty = message.snapshot, True
+        if self.plot_refresh_s <= 0:
+            self._draw_series()
+
+    def _draw_series(self) -> None:
+        # Plotting is the costly part of an update: at most once per plot_refresh_s.
+        if self._series_dirty and self._series is not None:
+            self._series_dirty = False
+            from labconsole.app.widgets.sensor_plots import SensorPlots
+
+            self.query_one(SensorPlots).show(self._series)
+
+    def on_camera_frame(self, message: CameraFrame) -> None:
+        if self._current(message):
+            self.view.show_camera(message.rgb, message.t_lab)
+
+    def on_approval_requested(self, message: ApprovalRequested) -> None:
+        if not self._current(message):
+            return
+        self.query_one(ProposalPane).set_pending(message.action, str(message.context.get("routed_by", "")))
+        self.refresh_bindings()
+        self._status()
+        self.app.bell()
+
+    def on_preview_ready(self, message: PreviewReady) -> None:
+        pane = self.query_one(ProposalPane)
+        if self._current(message) and pane.pending is not None and action_hash(pane.pending) == message.action_hash:
+            pane.set_prediction(message.prediction)
+
+    def on_trial_finished(self, message: TrialFinished) -> None:
+        if not self._current(message):
+            return
+        self.query_one(ProposalPane).set_pending(None)
+        self.error = message.error
+        if message.error:
+            self.view.log.note(f"the trial stopped with an error:\n{message.error}", "error", self.model.t_lab)
+        else:
+            r = message.result or {}
+            self.model.result = r
+            verdict = "SUCCESS" if r.get("success") else "goal not reached"
+            self.view.log.note(f"trial finished: {verdict}; {r.get('report') or ''} Press n for a new trial, q to quit.", "success" if r.get("success") else "warning", self.model.t_lab)
+        self.refresh_bindings()
+        self._status()
+        if self._next is not None:
+            nxt, self._next = self._next, None
+            self.start_trial(nxt.spec, nxt.speed)
+
+    # ------------------------------------------------------------------ status
+
+    def trial_state(self) -> str:
+        live = self.live
+        if live is None:
+            return "NO TRIAL"
+        if self.error:
+            return "ERROR"
+        if live.finished or self.model.result is not None:
+            return "STOPPED" if live.control.stop.is_set() else "FINISHED"
+        if self.query_one(ProposalPane).pending is not None:
+            return "WAITING FOR YOU"
+        if live.paused:
+            return "PAUSED"
+        if live.control.pause_at_checkpoint.is_set():
+            return "PAUSING AT NEXT CHECKPOINT"
+        if live.control.stop.is_set():
+            return "STOPPING"
+        return "RUNNING"
+
+    def _status(self) -> None:
+        s = self.spec
+        if s is None:
+            self.query_one(StatusBar).show([("", "no trial: press n to start one")])
+            return
+        mode = self.live.approver.policy.mode if self.live else self.approval
+        fields = [("task", s.goal.task), ("", s.goal.text()), ("method", s.method), ("policy", s.policy), ("seed", s.seed),
+                  ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step), ("speed", speed_label(self.live.pacer.speed if self.live else self.speed)),
+                  ("approval", mode)]
+        self.state_text = self.trial_state()
+        self.query_one(StatusBar).show(fields, self.state_text)
+
+    # ------------------------------------------------------------------ approval
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        if action in _NEEDS_PENDING:
+            return self.live is not None and self.query_one(ProposalPane).pending is not None
+        if action in ("toggle_pause", "stop"):
+            return self.live is not None and not self.live.finished
+        return True
+
+    @property
+    def pending(self) -> dict[str, Any] | None:
+        return self.query_one(ProposalPane).pending
+
+    def _resolve(self, kind: str, action: dict[str, Any] | None = None, reason: str = "") -> None:
+        pending = self.pending
+        if self.live is None or pending is None:
+            return
+        self.live.resolve(kind, action=action, reason=reason)
+        self.query_one(ProposalPane).set_pending(None)
+        self.post_message(ApprovalResolved(kind, action or pending, reason))
+        self.refresh_bindings()
+        self._status()
+
+    def action_approve(self) -> None:
+        self._resolve("approve")
+
+    def action_veto(self) -> None:
+        def done(reason: str | None) -> None:
+            if reason is not None:
+                self._resolve("veto", reason=reason)
+
+        self.app.push_screen(VetoModal(self.pending), done)
+
+    def action_edit(self) -> None:
+        if self.pending is None:
+            return
+
+        def done(action: dict[str, Any] | None) -> None:
+            if action is not None:
+                self._resolve("edit", action=action)
+
+        self.app.push_screen(EditModal(self.pending), done)
+
+    def action_like(self) -> None:
+        pending = self.pending
+        if pending is None or self.live is None:
+            return
+        rules = list(self.live.approver.policy.rules)
+        suggestion = suggest_rule(pending, rules, next(self._like_ids))
+
+        def done(edit: RuleEdit | None) -> None:
+            if edit is None or edit.rule is None:
+                return
+            self._apply_rule_edit(edit)
+            self.notify(f"rule {edit.rule.id}: {edit.rule.describe()}", title="approval rule added")
+            self._resolve("approve")
+
+        self.app.push_screen(RuleEditor(suggestion, new=True, title="Approve actions like this"), done)
+
+    def action_new_rule(self) -> None:
+        if self.live is None:
+            return
+        rule = ApprovalRule(id=f"rule-{next(self._like_ids)}", effect="ask", action="pour")
+        self.app.push_screen(RuleEditor(rule, new=True), lambda edit: edit is not None and self._apply_rule_edit(edit))
+
+    def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
+        if not isinstance(event.data_table, RulesTable) or self.live is None:
+            return
+        rule = next((r for r in self.live.approver.policy.rules if r.id == event.row_key.value), None)
+        if rule is not None:
+            self.app.push_screen(RuleEditor(rule, new=False), lambda edit: edit is not None and self._apply_rule_edit(edit))
+
+    def _apply_rule_edit(self, edit: RuleEdit) -> None:
+        assert self.live is not None
+        rules = [r for r in self.live.approver.policy.rules if r.id != edit.original_id]
+        if edit.rule is not None:
+            rules = [r for r in rules if r.id != edit.rule.id]
+            # Person-made rules go first in the table; precedence does not depend on order.
+            rules.insert(0, edit.rule)
+        self.rules = rules
+        self.live.set_rules(rules)
+        self._show_rules()
+
+    def _show_rules(self) -> None:
+        if self.live is not None:
+            self.query_one(RulesTable).show_rules(self.live.approver.policy.rules)
+
+    def action_preview(self) -> None:
+        pending = self.pending
+        if pending is None or self.live is None:
+            return
+        if self.script is not None or self.live.session is None:
+            self.notify("preview needs the live lab", severity="warning")
+            return
+        holding = ((self.model.state or {}).get("A") or {}).get("holding")
+        self.query_one(ProposalPane).set_prediction(None, running=True)
+        self._preview_worker(self.live, pending, holding)
+
+    @work(thread=True, exclusive=True, exit_on_error=False, group="preview", description="preview the pending action on a copy of the lab")
+    def _preview_worker(self, live: LiveTrial, action: dict[str, Any], holding: Any) -> None:
+        live.preview(action, holding, action_hash(action))
+
+    def action_cycle_mode(self) -> None:
+        if self.live is None:
+            return
+        mode = MODES[(MODES.index(self.live.approver.policy.mode) + 1) % len(MODES)]
+        self.set_mode(mode)
+
+    def set_mode(self, mode: str) -> None:
+        """Switch the approval mode of the running trial (and of the next ones)."""
+        self.approval = mode
+        if self.live is not None:
+            self.live.set_mode(mode)
+        self.notify(f"approval mode: {mode}" + ("  (the action waiting now still needs you)" if self.pending is not None and mode != "always" else ""))
+        self._status()
+
+    def action_toggle_raw(self) -> None:
+        pane = self.query_one(ProposalPane)
+        pane.set_raw(not pane.show_raw)
+
+    # ------------------------------------------------------------------ trial control
+
+    def action_toggle_pause(self) -> None:
+        live = self.live
+        if live is None or live.finished:
+            return
+        if live.paused or live.control.pause_at_checkpoint.is_set():
+            live.resume()
+            self.notify("resumed")
+        else:
+            live.pause()
+            self.notify("pausing at the next checkpoint")
+        self._status()
+
+    def action_stop(self) -> None:
+        if self.live is not None and not self.live.finished:
+            self.live.stop()
+            self.view.log.note("stop requested: nothing more is dispatched", "warning", self.model.t_lab)
+            self._status()
+
+    def action_new_trial(self) -> None:
+        def done(answer: NewTrial | None) -> None:
+            if answer is not None:
+                self.start_trial(answer.spec, answer.speed)
+
+        self.app.push_screen(NewTrialScreen(self.spec, self.live.pacer.speed if self.live else self.speed), done)
+
+    def set_speed(self, speed: float | None) -> None:
+        self.speed = speed
+        if self.live is not None:
+            self.live.pacer.speed = speed
+        self._status()
+
+    def _step_speed(self, direction: int) -> None:
+        current = self.live.pacer.speed if self.live else self.speed
+        i = SPEEDS.index(current) if current in SPEEDS else len(SPEEDS) - 1
+        self.set_speed(SPEEDS[max(0, min(len(SPEEDS) - 1, i + direction))])
+        self.notify(f"speed {speed_label(self.speed)}")
+
+    def action_faster(self) -> None:
+        self._step_speed(+1)
+
+    def action_slower(self) -> None:
+        self._step_speed(-1)
+
+    def action_toggle_camera(self) -> None:
+        cam = self.query_one(CameraView)
+        cam.display = not cam.display
+        self.camera_visible = cam.display
+
+    def on_unmount(self) -> None:
+        # However the app ends (q, an exception, a test's teardown), the trial's thread must
+        # not be left waiting for a person who is gone.
+        self.shutdown()
+
+    def shutdown(self) -> None:
+        """Stop the trial and let go of the lab and bank (the app is quitting); idempotent."""
+        if self._shut:
+            return
+        self._shut = True
+        if self.live is not None:
+            self.live.stop()
+        if self.session is not None and self._own_session:
+            if self.live is not None and not self.live.finished:
+                self.live.close_session_when_done()
+            else:
+                self.session.close()

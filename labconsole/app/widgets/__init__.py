@@ -1,0 +1,1 @@
+"""Widgets of the console, one module each; the run and replay screens share them."""

@@ -1,0 +1,95 @@
+"""Proposal pane: intent u_t, action a_t with its arguments, the approval banner, the preview
+and (on demand) the policy's raw output."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from rich.text import Text
+from textual.containers import VerticalScroll
+from textual.widgets import Static
+
+from labconsole.app.preview import Prediction
+
+
+class ProposalPane(VerticalScroll):
+    """What the Operator proposes now, and whether it waits for you."""
+
+    COMPONENT_CLASSES = {"proposal--key", "proposal--action", "proposal--pending", "proposal--experience", "proposal--preview"}
+    DEFAULT_CSS = """
+    ProposalPane > .proposal--key { color: $text-muted; }
+    ProposalPane > .proposal--action { color: $primary; text-style: bold; }
+    ProposalPane > .proposal--pending { color: $background; background: $accent; text-style: bold; }
+    ProposalPane > .proposal--experience { color: $success; }
+    ProposalPane > .proposal--preview { color: $secondary; text-style: italic; }
+    """
+
+    def __init__(self, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.border_title = "Proposal"
+        self.border_subtitle = "raw: off"
+        self.show_raw = False
+        self.proposal: dict[str, Any] | None = None
+        self.step = 0
+        self.pending: dict[str, Any] | None = None
+        self.routed_by = ""
+        self.prediction: Prediction | None = None
+        self.preview_running = False
+
+    def compose(self):
+        yield Static("waiting for the Operator...", id="proposal-body")
+
+    def set_raw(self, on: bool) -> None:
+        self.show_raw = on
+        self.border_subtitle = "raw: on" if on else "raw: off"
+        self.refresh_body()
+
+    def show(self, proposal: dict[str, Any] | None, step: int) -> None:
+        self.proposal, self.step = proposal, step
+        self.refresh_body()
+
+    def set_pending(self, action: dict[str, Any] | None, routed_by: str = "") -> None:
+        self.pending, self.routed_by = action, routed_by
+        if action is None:
+            self.prediction, self.preview_running = None, False
+        self.refresh_body()
+
+    def set_prediction(self, prediction: Prediction | None, running: bool = False) -> None:
+        self.prediction, self.preview_running = prediction, running
+        self.refresh_body()
+
+    def refresh_body(self) -> None:
+        p = self.proposal
+        if p is None:
+            return
+        key = self.get_component_rich_style("proposal--key")
+        text = Text()
+        text.append(f"step {self.step}  ", key)
+        text.append("intent ", key)
+        text.append(str(p.get("intent", "")) + "\n", "bold")
+        act = p.get("action") if isinstance(p.get("action"), dict) else {"action": repr(p.get("action"))}
+        shown = self.pending if self.pending is not None else act
+        text.append("action ", key)
+        text.append(str(shown.get("action", "?")) + "\n", self.get_component_rich_style("proposal--action"))
+        for k, v in (shown.get("args") or {}).items():
+            text.append(f"  {k} = ", key)
+            text.append(json.dumps(v) + "\n")
+        if p.get("used_experience"):
+            text.append(f"uses experience {', '.join(p['used_experience'])}\n", self.get_component_rich_style("proposal--experience"))
+        if self.pending is not None:
+            text.append("\n")
+            text.append(" AWAITING APPROVAL ", self.get_component_rich_style("proposal--pending"))
+            text.append(f"  asked by {self.routed_by}\n" if self.routed_by else "\n", key)
+            text.append("[a] approve  [v] veto  [e] edit  [l] approve like this  [p] preview\n", key)
+        if self.preview_running:
+            text.append("\npreview: running the action on a copy of the lab...\n", self.get_component_rich_style("proposal--preview"))
+        elif self.prediction is not None and self.pending is not None:
+            text.append("\npredicted on a copy of the lab\n", self.get_component_rich_style("proposal--preview"))
+            for label, value in self.prediction.lines():
+                text.append(f"  {label}: ", key)
+                text.append(value + "\n")
+        if self.show_raw:
+            text.append("\nraw policy output\n", key)
+            text.append(str(p.get("raw", "")))
+        self.query_one("#proposal-body", Static).update(text)

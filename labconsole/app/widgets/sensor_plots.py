@@ -1,0 +1,71 @@
+"""Live plots of pH, EC and balance mass over lab time (textual-plotext)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from textual.containers import Horizontal
+from textual_plotext import PlotextPlot
+
+from labconsole.app.series import SeriesSnapshot
+
+#: (quantity, title, y label)
+PLOTS = (("ph", "pH", "pH"), ("ec_us_cm", "EC", "uS/cm"), ("balance_g", "Balance", "g"))
+
+
+class QuantityPlot(PlotextPlot):
+    """One quantity over lab time; an optional target band (e.g. pH 5.0 +- 0.2)."""
+
+    def __init__(self, quantity: str, title: str, unit: str, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.quantity, self.title, self.unit = quantity, title, unit
+        self.border_title = title
+        self.target: tuple[float, float] | None = None
+        self._points: list[tuple[float, float]] = []
+
+    def on_mount(self) -> None:
+        super().on_mount()
+        self._draw()
+
+    def set_points(self, points: list[tuple[float, float]]) -> None:
+        if points == self._points:
+            return
+        self._points = points
+        self._draw()
+
+    def _draw(self) -> None:
+        plt = self.plt
+        plt.clear_data()
+        plt.clear_figure()
+        plt.xlabel("lab time (s)")
+        if self._points:
+            xs = [p[0] for p in self._points]
+            ys = [p[1] for p in self._points]
+            if self.target is not None:
+                centre, tol = self.target
+                plt.hline(centre + tol, "green")
+                plt.hline(centre - tol, "green")
+            plt.plot(xs, ys, marker="braille")
+            plt.title(f"{self.title} {ys[-1]:.2f} {self.unit}".rstrip())
+        else:
+            plt.title(f"{self.title}: no reading yet")
+        self.refresh()
+
+
+class SensorPlots(Horizontal):
+    """pH, EC and balance side by side."""
+
+    def compose(self):
+        for q, title, unit in PLOTS:
+            yield QuantityPlot(q, title, unit, id=f"plot-{q.replace('_', '-')}")
+
+    def set_goal(self, goal: dict[str, Any] | None) -> None:
+        goal = goal or {}
+        ph = self.query_one("#plot-ph", QuantityPlot)
+        ph.target = (goal["target_ph"], goal.get("ph_tolerance", 0.2)) if goal.get("target_ph") is not None else None
+        ec = self.query_one("#plot-ec-us-cm", QuantityPlot)
+        ec.target = (goal["target_ec_us_cm"], goal.get("ec_tolerance_us_cm", 30.0)) if goal.get("target_ec_us_cm") is not None else None
+
+    def show(self, snapshot: SeriesSnapshot) -> None:
+        for plot in self.query(QuantityPlot):
+            plot.set_points(snapshot.points.get(plot.quantity, []))

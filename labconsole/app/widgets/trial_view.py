@@ -1,0 +1,83 @@
+"""The trial as the run and replay screens show it: four panes above, plots, events and camera below."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from textual.containers import Container, Horizontal
+
+from labconsole.app.camera import decode_thumbnail
+from labconsole.app.model import TrialModel
+from labconsole.app.series import SeriesSnapshot
+from labconsole.app.widgets.camera_view import CameraView
+from labconsole.app.widgets.event_log import EventLog
+from labconsole.app.widgets.experience import ExperiencePane
+from labconsole.app.widgets.gate_log import GateLog, GatePane
+from labconsole.app.widgets.lab_state import LabStatePane
+from labconsole.app.widgets.proposal import ProposalPane
+from labconsole.app.widgets.sensor_plots import SensorPlots
+
+
+class TrialView(Container):
+    """Draws a :class:`TrialModel`: incrementally while a trial runs, in full when replay jumps."""
+
+    def compose(self):
+        with Horizontal(id="panes"):
+            yield LabStatePane(id="lab-state")
+            yield ProposalPane(id="proposal")
+            yield GatePane(id="gate")
+            yield ExperiencePane(id="experience")
+        with Horizontal(id="lower"):
+            yield SensorPlots(id="plots")
+            yield EventLog(id="event-log")
+            yield CameraView(id="camera")
+
+    # ------------------------------------------------------------------ incremental (live)
+
+    def update_parts(self, model: TrialModel, changed: set[str], *, series: SeriesSnapshot | None = None) -> None:
+        """Redraw what ``changed`` names; gate and log entries are appended (the newest one)."""
+        if "state" in changed:
+            self.query_one(LabStatePane).show_state(model.state, model.prev_state)
+        if "proposal" in changed:
+            self.query_one(ProposalPane).show(model.proposal, model.proposal_step)
+        if "gate" in changed and model.gate:
+            self.query_one(GateLog).entry(model.gate[-1])
+        if "experience" in changed:
+            self.query_one(ExperiencePane).show(model.experience, model.retrieval_step)
+        if "log" in changed and model.log:
+            self.query_one(EventLog).entry(model.log[-1])
+        if "series" in changed and series is not None:
+            self.query_one(SensorPlots).show(series)
+        if model.start is not None and "status" in changed and model.events == 1:
+            self.query_one(SensorPlots).set_goal(model.start.get("goal"))
+
+    def show_camera(self, rgb: np.ndarray | None, t_lab: float | None) -> None:
+        self.query_one(CameraView).show(rgb, t_lab)
+
+    # ------------------------------------------------------------------ in full (replay, reset)
+
+    def render_model(self, model: TrialModel, camera_event_t: float | None = None) -> None:
+        """Draw everything from ``model`` (after a jump in the replay)."""
+        self.query_one(SensorPlots).set_goal((model.start or {}).get("goal"))
+        self.query_one(LabStatePane).show_state(model.state, model.prev_state)
+        proposal = self.query_one(ProposalPane)
+        proposal.set_pending(None)
+        proposal.show(model.proposal, model.proposal_step)
+        self.query_one(GateLog).replace_all(model.gate)
+        self.query_one(ExperiencePane).show(model.experience, model.retrieval_step)
+        self.query_one(EventLog).replace_all(model.log)
+        self.query_one(SensorPlots).show(model.series.snapshot())
+        self.show_camera(decode_thumbnail(model.camera) if model.camera else None, camera_event_t)
+
+    def clear(self) -> None:
+        """Back to empty, for a new trial."""
+        self.render_model(TrialModel())
+        self.query_one(LabStatePane).clear()
+
+    @property
+    def log(self) -> EventLog:  # type: ignore[override]
+        return self.query_one(EventLog)
+
+    def pane(self, cls: type[Any]) -> Any:
+        return self.query_one(cls)

@@ -1,0 +1,32 @@
+"""``labconsole replay FILE.mcap``: step or scrub through a recorded trial in the console's panes."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``replay`` command (CLI plug-in, docs/contracts.md)."""
+    p = subparsers.add_parser(
+        "replay", help="replay an MCAP recording in the console (step, scrub, play)",
+        description="Open a recorded trial in the console's run-screen panes. Keys: right/left next/previous step, "
+                    ". and , one event, space play/pause, [ ] speed, home/end, click the timeline. F2 opens the "
+                    "Memory screen on --memory. See docs/console.md.")
+    p.add_argument("recording", metavar="FILE.mcap", help="a recording written by labconsole run --record")
+    p.add_argument("--memory", metavar="PATH", default=os.environ.get("LABCONSOLE_MEMORY"),
+                   help="experience bank for the Memory screen, opened read-only (default $LABCONSOLE_MEMORY)")
+    p.set_defaults(func=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    path = Path(args.recording)
+    if not path.is_file():
+        print(f"labconsole replay: {path}: no such file (record one with labconsole run --record runs/)", file=sys.stderr)
+        return 2
+    from labconsole.app import run_replay
+
+    return run_replay(str(path), memory=args.memory)

@@ -1,0 +1,66 @@
+"""Helpers for the console tests: waiting on a running app, and recording the messages it posts."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+from textual.message import Message
+
+from agents.goals import Goal
+
+
+def ph_spec(**kw: Any) -> Any:
+    """A pH 5.0 trial spec; short by default (Pilot tests stop early)."""
+    from labconsole.wiring import RunSpec
+
+    fields: dict[str, Any] = dict(goal=Goal(task="ph", target_ph=5.0), seed=1, max_steps=12)
+    fields.update(kw)
+    return RunSpec(**fields)
+
+
+class Posted:
+    """A ``message_hook`` that keeps every message the app handled, in order."""
+
+    def __init__(self) -> None:
+        self.messages: list[Message] = []
+
+    def __call__(self, message: Message) -> None:
+        self.messages.append(message)
+
+    def of(self, cls: type) -> list[Any]:
+        return [m for m in self.messages if isinstance(m, cls)]
+
+    def events(self, type_: str) -> list[dict[str, Any]]:
+        """Event dicts of ``type_`` from the LabEvent messages."""
+        from labconsole.app.messages import LabEvent
+
+        return [m.event for m in self.of(LabEvent) if m.event["type"] == type_]
+
+    def index(self, message: Message) -> int:
+        return next(i for i, m in enumerate(self.messages) if m is message)
+
+
+async def wait_until(pilot: Any, predicate: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
+    """Let the app run until ``predicate()`` is truthy; fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        await pilot.pause(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+async def approve_until(pilot: Any, app: Any, predicate: Callable[[], Any], timeout: float = 30.0, what: str = "condition") -> Any:
+    """Like :func:`wait_until`, approving whatever the run screen asks about meanwhile."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        run = app.run_screen
+        if app.screen is run and run.pending is not None:
+            await pilot.press("a")
+        await pilot.pause(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
