@@ -9,6 +9,8 @@ import os
 # come before anything imports mujoco. EGL works without a display (Mesa or NVIDIA).
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from sim.faults import FaultConfig  # noqa: E402
 from sim.lab import Lab, LabCfg  # noqa: E402
+from sim.scene import SceneCfg  # noqa: E402
 
-__all__ = ["Lab", "LabCfg"]
+__all__ = ["Lab", "LabCfg", "SceneCfg", "FaultConfig"]
