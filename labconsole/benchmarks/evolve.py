@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile-seed", type=int, default=0, help="seed of the hidden profile")
     parser.add_argument("--targets", default=None, metavar="PH,PH,...", help="target pH values drawn per trial (default 4.5,5,5.5,8.5)")
     parser.add_argument("--curves", action="store_true", help="include every method's per-trial curve in the output")
+    parser.add_argument("--jobs", type=int, default=1, help="run the methods in this many processes at once (default 1: one after another)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -50,13 +51,26 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                            "trials": args.trials, "window": args.window, "seed": args.seed, "methods": {}}
     runs = {}
     with tempfile.TemporaryDirectory(prefix="labconsole-bench-evolve-") as tmp:
-        for method in methods:
-            cfg = EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method=method, lab=args.lab, lab_id=args.lab_id,
-                               profile_seed=args.profile_seed, memory=str(Path(tmp) / f"{method}.duckdb"),
-                               new_bottle_every=args.new_bottle_every, targets=targets)
-            print(f"bench evolve: {method}", file=sys.stderr)
-            with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
-                runs[method] = run_evolution(cfg, on_trial=bar.update)
+        cfgs = {m: EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method=m, lab=args.lab, lab_id=args.lab_id,
+                                profile_seed=args.profile_seed, memory=str(Path(tmp) / f"{m}.duckdb"),
+                                new_bottle_every=args.new_bottle_every, targets=targets) for m in methods}
+        if args.jobs > 1:
+            # One process per method (each owns its lab and its bank); spawned, so no MuJoCo or
+            # GL state is inherited from this process.
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            print(f"bench evolve: {', '.join(methods)} in {min(args.jobs, len(methods))} processes", file=sys.stderr)
+            with ProcessPoolExecutor(max_workers=min(args.jobs, len(methods)), mp_context=multiprocessing.get_context("spawn")) as pool:
+                futures = {m: pool.submit(run_evolution, cfg) for m, cfg in cfgs.items()}
+                for m in methods:
+                    runs[m] = futures[m].result()
+                    print(f"bench evolve: {m} done ({runs[m].wall_s:.0f} s)", file=sys.stderr)
+        else:
+            for method, cfg in cfgs.items():
+                print(f"bench evolve: {method}", file=sys.stderr)
+                with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
+                    runs[method] = run_evolution(cfg, on_trial=bar.update)
     for method, r in runs.items():
         s = r.summary(args.window)
         entry = {"first": s["first"], "last": s["last"], "all": s["all"], "memory_size": s["memory_size"], "wall_s_per_trial": s["wall_s_per_trial"]}
