@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     state = mujoco.MjData(lab.model)
     mujoco.mj_copyData(state, lab.model, lab.data)
     lab_times, raw_times = [], []
-    for _ in range(3):
+    for _ in range(5):  # interleaved, best of 5 each: the machine may be shared
         mujoco.mj_copyData(lab.data, lab.model, state)
         t0 = time.perf_counter()
         lab.actions._follow(traj)
