@@ -246,7 +246,8 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Any = None, bank: Any = None) -> I
                 row = events.row(n, result, goal, capture.last if result.method == "labevolver" else [], drift, _bank_size(bank))
                 if stream is not None:
                     stream.write(json.dumps({"trial": n, "trial_id": result.trial_id, "success": result.success, "used": events.used,
-                                             "new": [e.to_dict() for e in capture.last] if result.method == "labevolver" else []}, default=str) + "\n")
+                                             "new": [e.to_dict() for e in capture.last] if result.method == "labevolver" else [],
+                                             "row": row.to_dict()}, default=str) + "\n")
                     stream.flush()
                 yield row
     finally:

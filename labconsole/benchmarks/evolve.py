@@ -37,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile-seed", type=int, default=0, help="seed of the hidden profile")
     parser.add_argument("--targets", default=None, metavar="PH,PH,...", help="target pH values drawn per trial (default 4.5,5,5.5,8.5)")
     parser.add_argument("--curves", action="store_true", help="include every method's per-trial curve in the output")
+    parser.add_argument("--streams", metavar="DIR", default=None, help="write each method's per-trial rows and extracted experience to DIR/METHOD.jsonl as it runs")
     parser.add_argument("--jobs", type=int, default=1, help="run the methods in this many processes at once (default 1: one after another)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -53,7 +54,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="labconsole-bench-evolve-") as tmp:
         cfgs = {m: EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method=m, lab=args.lab, lab_id=args.lab_id,
                                 profile_seed=args.profile_seed, memory=str(Path(tmp) / f"{m}.duckdb"),
-                                new_bottle_every=args.new_bottle_every, targets=targets) for m in methods}
+                                new_bottle_every=args.new_bottle_every, targets=targets,
+                                stream=str(Path(args.streams) / f"{m}.jsonl") if args.streams else None) for m in methods}
+        if args.streams:
+            Path(args.streams).mkdir(parents=True, exist_ok=True)
+            for cfg in cfgs.values():
+                Path(cfg.stream).unlink(missing_ok=True)
         if args.jobs > 1:
             # One process per method (each owns its lab and its bank); spawned, so no MuJoCo or
             # GL state is inherited from this process.
