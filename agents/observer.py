@@ -212,12 +212,17 @@ class Observer:
             delivered = float(args["mass_g"])  # nothing measures it: the agent's own estimate
         delivered = max(delivered, 0.0)
         new.pours.append({"source": src.id, "target": target.id, "requested_g": float(args["mass_g"]), "delivered_g": round(delivered, 4), "faulted": measured_only, "t_lab": new.t_lab})
+        if fb.get("source_empty"):
+            # The pour skill tilted to the end and nothing more came: what clings to the glass
+            # is a film that will not pour. Counting it as contents would have the next plan
+            # pour an empty tube.
+            src.liquid_mass_g = 0.0
         if delivered < ARRIVAL_THRESHOLD_G:
             return
         target.liquid_mass_g = (target.liquid_mass_g or 0.0) + delivered
         # What left the source but did not arrive spilled or clings to the glass; the agent
         # cannot tell, so it assumes the source kept it.
-        src.liquid_mass_g = max(0.0, (src.liquid_mass_g or 0.0) - delivered)
+        src.liquid_mass_g = 0.0 if fb.get("source_empty") else max(0.0, (src.liquid_mass_g or 0.0) - delivered)
         if target.kind == "beaker":
             target.stirred_since_addition = False
         reagent = src.reagent if src.kind == "tube" else (self.inventory.get(src.id, {}).get("liquid") or src.id)
