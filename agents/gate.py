@@ -226,7 +226,8 @@ def _pour_empty(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
         return None
     held, _ = _held(ctx)
     src = ctx.state.obj(held or "")
-    if src is not None and (src.liquid_mass_g or 0.0) <= 0.0:
+    # Unknown content (None: a source vessel nobody weighed) is not an empty vessel.
+    if src is not None and src.liquid_mass_g is not None and src.liquid_mass_g <= 0.0:
         return block("procedural", "proc.pour_empty", "action", f"{held} is empty", "dispense into it first")
     return None
 

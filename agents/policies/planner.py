@@ -39,7 +39,11 @@ MAX_DOSE_G = 10.0
 # Without experience the bottle's true strength is unknown (labels are off by up to ~20 %):
 # aim a little short of the target on the first dose rather than overshoot and back-titrate.
 FIRST_DOSE_HEDGE = 0.85
-REACT_PROBE_DOSE_G = 0.3
+# ReAct's first probe dose of a reagent, g (2 % of the sample): no model says how much to use.
+REACT_PROBE_DOSE_G = 1.0
+REACT_SECANT_DAMPING = 0.8
+REACT_SALT_PROBE_FRACTION = 0.4
+REACT_MAX_STEP_RATIO = 3.0
 
 
 class PlannerPolicy:
@@ -212,7 +216,7 @@ class PlannerPolicy:
         if self.method.structured_state:
             reagent, grams, why = self._model_dose(ctx, ph, ec)
         else:
-            reagent, grams, why = self._react_dose(ctx, ph)
+            reagent, grams, why = self._react_dose(ctx, ph, ec)
         grams = round(min(max(grams, MIN_DOSE_G), MAX_DOSE_G), 3)
         self._enqueue(f"add {grams:.3f} g {reagent}", {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": grams, "target": "beaker"}}, ctx)
         self._enqueue(MEASURE_AFTER, {"action": "measure_solution", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}, ctx)
@@ -249,19 +253,55 @@ class PlannerPolicy:
         why["dose_for"] = "ph"
         return reagent, grams, why
 
-    def _react_dose(self, ctx: OperatorContext, ph: float) -> tuple[str, float, dict[str, Any]]:
-        """Secant on the raw (cumulative dose, pH) history; a small probe dose to start."""
+    def _react_dose(self, ctx: OperatorContext, ph: float, ec: float | None) -> tuple[str, float, dict[str, Any]]:
+        """Step by step on the raw readings alone: a secant on (cumulative dose, reading).
+
+        pH first (acid or base), then, for phec, EC with the salt. Without two readings that a
+        dose of this reagent measurably moved, a probe dose: ``REACT_PROBE_DOSE_G`` at first,
+        doubled each time the last one moved nothing (a strong buffer, or a dose that did not
+        arrive: ReAct cannot tell which).
+        """
         goal = self.goal
-        reagent = "HCl" if ph > goal.target_ph else "NaOH"
-        points = _raw_titration_points(ctx.history)
-        signed = points[-1][0] if points else 0.0
-        if len(points) >= 2 and abs(points[-1][1] - points[-2][1]) > 1e-3 and points[-1][0] != points[-2][0]:
-            slope = (points[-1][1] - points[-2][1]) / (points[-1][0] - points[-2][0])  # pH per signed g
-            step = (goal.target_ph - ph) / slope
-            grams = abs(step) if (step > 0) == (reagent == "NaOH") else REACT_PROBE_DOSE_G / 2
+        ph_ok = abs(ph - goal.target_ph) <= goal.ph_tolerance * 0.75
+        if goal.task == "phec" and ph_ok and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75:
+            reagent, value, target, quantity, eps = "KCl", float(ec), float(goal.target_ec_us_cm), "ec", 3.0
         else:
-            grams = REACT_PROBE_DOSE_G
-        return reagent, grams, {"ph": ph, "secant_points": points[-2:], "cum_signed_g": signed}
+            reagent, value, target, quantity, eps = ("HCl" if ph > goal.target_ph else "NaOH"), ph, goal.target_ph, "ph", 0.03
+        points = _raw_points(ctx.history, quantity)
+        # Readings that differ in this reagent's cumulative dose, in order.
+        moves = [(a, b) for a, b in zip(points, points[1:]) if abs(b[0] - a[0]) > 1e-9 and abs(b[1] - a[1]) > eps]
+        last_probe = next((abs(b[0] - a[0]) for a, b in reversed(list(zip(points, points[1:]))) if abs(b[0] - a[0]) > 1e-9), None)
+        why: dict[str, Any] = {quantity: value, "points": points[-3:]}
+        below = [p for p in points if p[1] < target]
+        above = [p for p in points if p[1] > target]
+        if quantity == "ph" and below and above:
+            # Overshot once: the target is bracketed. Regula falsi between the closest readings
+            # on either side (the curve is monotonic in the signed dose), no more straight lines.
+            lo, hi = max(below, key=lambda p: p[1]), min(above, key=lambda p: p[1])
+            c_star = lo[0] + (target - lo[1]) * (hi[0] - lo[0]) / (hi[1] - lo[1])
+            step = c_star - points[-1][0]
+            reagent = "NaOH" if step > 0 else "HCl"
+            why["bracket"] = [lo, hi]
+            return reagent, abs(step), why
+        if moves:
+            (d0, v0), (d1, v1) = moves[-1]
+            slope = (v1 - v0) / (d1 - d0)  # reading per signed g (acid negative)
+            step = (target - value) / slope
+            sign = -1.0 if reagent == "HCl" else 1.0
+            grams = step * sign if step * sign > 0 else REACT_PROBE_DOSE_G / 2
+            # A titration curve bends: a straight line through two points overshoots. Aim short
+            # and never step more than a few times the largest dose seen so far.
+            largest = max(abs(b[0] - a[0]) for a, b in zip(points, points[1:]))
+            grams = min(grams * REACT_SECANT_DAMPING, REACT_MAX_STEP_RATIO * largest)
+            why["secant_slope"] = round(slope, 4)
+        elif last_probe is not None:
+            grams = 2.0 * last_probe
+            why["probe"] = "the last dose moved nothing measurable: doubled"
+        else:
+            # EC cannot be brought back down: probe the salt more carefully than an acid.
+            grams = REACT_PROBE_DOSE_G * (REACT_SALT_PROBE_FRACTION if quantity == "ec" else 1.0)
+            why["probe"] = "first dose of this reagent"
+        return reagent, grams, why
 
     # ------------------------------------------------------------------ act: one plan
 
@@ -563,10 +603,13 @@ def _pours_that_did_not_arrive(pours: list[dict[str, Any]]) -> int:
     return n
 
 
-def _raw_titration_points(history: list[dict[str, Any]]) -> list[tuple[float, float]]:
-    """(cumulative signed grams: acid negative, measured pH) from raw action/feedback pairs."""
+def _raw_points(history: list[dict[str, Any]], quantity: str) -> list[tuple[float, float]]:
+    """(cumulative signed grams, reading) at each raw measurement: for ``ph`` the acid (negative)
+    and base poured so far, for ``ec`` the salt. Poured means what the pour's feedback says
+    arrived (the balance), else what was asked."""
     points: list[tuple[float, float]] = []
     cum, reagent = 0.0, None
+    key = "ph" if quantity == "ph" else "ec_us_cm"
     for h in history:
         act, fb = h.get("action", {}), h.get("feedback", {})
         if not h.get("ok"):
@@ -574,10 +617,13 @@ def _raw_titration_points(history: list[dict[str, Any]]) -> list[tuple[float, fl
         if act.get("action") == "dispense":
             reagent = act["args"].get("reagent")
         elif act.get("action") == "pour":
-            sign = -1.0 if reagent == "HCl" else 1.0
-            cum += sign * float(act["args"].get("mass_g", 0.0))
-        elif act.get("action") == "measure" and fb.get("ph") is not None:
-            points.append((cum, float(fb["ph"])))
+            grams = float(fb["delivered_g"]) if fb.get("delivered_g") is not None else float(act["args"].get("mass_g", 0.0))
+            if quantity == "ph" and reagent in ("HCl", "NaOH"):
+                cum += (-1.0 if reagent == "HCl" else 1.0) * grams
+            elif quantity == "ec" and reagent == "KCl":
+                cum += grams
+        elif act.get("action") == "measure" and fb.get(key) is not None:
+            points.append((round(cum, 4), float(fb[key])))
     return points
 
 
@@ -587,7 +633,7 @@ def _latest_raw_reading(history: list[dict[str, Any]]) -> dict[str, Any] | None:
         if not h.get("ok"):
             continue
         name = h["action"].get("action")
-        if name == "pour":
+        if name == "pour" and float(h["feedback"].get("delivered_g", 1.0)) >= 0.02:
             return None
         if name == "measure" and h["feedback"].get("ph") is not None:
             return {"ph": h["feedback"]["ph"], "ec_us_cm": h["feedback"].get("ec_us_cm")}

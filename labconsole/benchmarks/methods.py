@@ -1,0 +1,141 @@
+"""The four methods on each task over seeds: success, additions, gate intercepts, lab time.
+
+Every trial runs headless on one lab (``lab-1``, one hidden profile) through the same safety
+gate, with the planner policy by default. LabEvolver keeps one fresh experience bank per task,
+filled by the seeds in order (seed 1's trial teaches seed 2's), as the outer loop intends; the
+other methods use no experience. Success is judged on the agent's final measurement (as in
+every trial); the simulator's truth is reported beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+NAME = "methods"
+HELP = "act / react / inner / labevolver on each task over seeds: success rate, additions, gate intercepts, lab time"
+
+METHOD_ORDER = ("act", "react", "inner", "labevolver")
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``1-5`` or ``1,3,7`` or ``2-4,9``."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if "-" in part:
+            a, b = part.split("-", 1)
+            out.extend(range(int(a), int(b) + 1))
+        else:
+            out.append(int(part))
+    if not out:
+        raise argparse.ArgumentTypeError(f"no seeds in {text!r}; use e.g. 1-5 or 1,3,7")
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--tasks", default="ph,phec", help="comma-separated tasks: ph, phec, pour (default ph,phec)")
+    parser.add_argument("--methods", default=",".join(METHOD_ORDER), help="comma-separated methods (default all four)")
+    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1-5"), help="seeds, e.g. 1-5 or 1,3,7 (default 1-5)")
+    parser.add_argument("--target-ph", type=float, default=None, help="target pH (default 5.0 for ph, 6.0 for phec)")
+    parser.add_argument("--target-ec", type=float, default=300.0, help="target EC for phec, uS/cm (default 300)")
+    parser.add_argument("--liquid", default="water", help="liquid for pour (default water)")
+    parser.add_argument("--mass", type=float, default=20.0, help="target mass for pour, g (default 20)")
+    parser.add_argument("--max-steps", type=int, default=120, help="Operator steps per trial (default 120)")
+    parser.add_argument("--profile-seed", type=int, default=0, help="hidden lab profile seed (default 0)")
+    parser.add_argument("--trials", action="store_true", help="also list every trial")
+
+
+def goal_for(task: str, args: argparse.Namespace) -> Any:
+    from agents.goals import Goal
+
+    if task == "ph":
+        return Goal(task="ph", target_ph=5.0 if args.target_ph is None else args.target_ph)
+    if task == "phec":
+        return Goal(task="phec", target_ph=6.0 if args.target_ph is None else args.target_ph, target_ec_us_cm=args.target_ec)
+    if task == "pour":
+        return Goal(task="pour", liquid=args.liquid, target_mass_g=args.mass)
+    raise ValueError(f"unknown task {task!r}; use ph, phec or pour")
+
+
+def run_trials(tasks: list[str], methods: list[str], seeds: list[int], args: argparse.Namespace, progress: Any = None) -> list[dict[str, Any]]:
+    """Every (task, method, seed) trial; one dict per trial."""
+    from labconsole.wiring import RunSpec, Session, run_trial
+
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="bench_methods_") as tmp:
+        for task in tasks:
+            goal = goal_for(task, args)
+            for method in methods:
+                memory = str(Path(tmp) / f"{task}-{method}.duckdb") if method == "labevolver" else None
+                session = Session(lab_id="lab-1", profile_seed=args.profile_seed, memory=memory, camera=True)
+                try:
+                    for seed in seeds:
+                        t0 = time.perf_counter()
+                        spec = RunSpec(goal=goal, method=method, seed=seed, lab_id="lab-1", profile_seed=args.profile_seed, memory=memory, camera_events=False, max_steps=args.max_steps)
+                        r = run_trial(session, spec)
+                        truth = session.lab.truth()["vessels"].get("beaker", {})
+                        row = {
+                            "task": task, "method": method, "seed": seed, "success": r.success, "additions": r.additions,
+                            "gate_intercepts": r.gate_intercepts, "lab_time_s": r.lab_time_s, "wall_time_s": round(time.perf_counter() - t0, 2),
+                            "steps": r.steps, "final": r.final, "report": r.report,
+                            "truth": {k: round(v, 3) for k, v in truth.items() if k in ("ph", "ec_us_cm", "liquid_g") and isinstance(v, float)},
+                        }
+                        rows.append(row)
+                        if progress is not None:
+                            progress(row)
+                finally:
+                    session.close()
+    return rows
+
+
+def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per task and method: success rate and means over the seeds."""
+    table = []
+    keys = sorted({(r["task"], r["method"]) for r in rows}, key=lambda k: (k[0], METHOD_ORDER.index(k[1]) if k[1] in METHOD_ORDER else 99))
+    for task, method in keys:
+        group = [r for r in rows if r["task"] == task and r["method"] == method]
+        table.append({
+            "task": task,
+            "method": method,
+            "trials": len(group),
+            "success": round(sum(r["success"] for r in group) / len(group), 3),
+            "additions": round(statistics.fmean(r["additions"] for r in group), 2),
+            "gate_intercepts": round(statistics.fmean(r["gate_intercepts"] for r in group), 2),
+            "lab_time_s": round(statistics.fmean(r["lab_time_s"] for r in group), 1),
+        })
+    return table
+
+
+def markdown(table: list[dict[str, Any]]) -> str:
+    head = "| task | method | success | additions | gate intercepts | lab time (s) |\n|---|---|---|---|---|---|"
+    lines = [f"| {r['task']} | {r['method']} | {r['success'] * r['trials']:.0f}/{r['trials']} | {r['additions']:.1f} | {r['gate_intercepts']:.1f} | {r['lab_time_s']:.0f} |" for r in table]
+    return "\n".join([head, *lines])
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    import sys
+
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    for m in methods:
+        if m not in METHOD_ORDER:
+            raise SystemExit(f"labconsole bench methods: unknown method {m!r}; use {', '.join(METHOD_ORDER)}")
+
+    def progress(row: dict[str, Any]) -> None:
+        print(f"[bench methods] {row['task']:<5} {row['method']:<10} seed {row['seed']}: {'ok ' if row['success'] else 'MISS'} "
+              f"{row['additions']} additions, {row['gate_intercepts']} intercepts, {row['lab_time_s']:.0f} s lab ({row['wall_time_s']:.1f} s wall) {row['report'][:80]}", file=sys.stderr)
+
+    t0 = time.perf_counter()
+    rows = run_trials(tasks, methods, args.seeds, args, progress)
+    table = summarise(rows)
+    out: dict[str, Any] = {"seeds": args.seeds, "policy": "planner", "table": table, "markdown": markdown(table), "wall_time_s": round(time.perf_counter() - t0, 1)}
+    if args.trials:
+        out["trials"] = rows
+    return out
