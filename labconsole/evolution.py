@@ -41,6 +41,9 @@ class EvolveConfig:
 
     task: str = "ph"
     trials: int = 20
+    #: Number of the first trial: a method without memory run on trials 81..100 sees exactly
+    #: what a full run's last 20 trials see (with no drift); a method with memory does not.
+    first_trial: int = 1
     seed: int = 1
     method: str = "labevolver"
     policy: str = "planner"
@@ -234,7 +237,7 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Any = None, bank: Any = None) -> I
     stream = open(cfg.stream, "a") if cfg.stream else None
     try:
         with strategist.using(capture):
-            for n in range(1, cfg.trials + 1):
+            for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
                 drift = _advance_profile(lab, n) if cfg.new_bottle_every else []
                 lab.profile.sample = trial_sample(cfg, base_sample, n)
                 goal = trial_goal(cfg, n)

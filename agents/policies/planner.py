@@ -685,17 +685,16 @@ def _resolve_strength(records: list[dict[str, Any]]) -> tuple[float | None, list
         v = e["payload"].get("_rtol")
         return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else K_AGREE_RTOL
 
-    live = list(records)
-    superseded = []
-    for a in records:
-        old_k = a["payload"].get("_replaces_k")
-        if not isinstance(old_k, (int, float)):
-            continue
-        for b in records:
-            kb = float(b["payload"]["k"])
-            if b is not a and abs(kb - float(old_k)) <= rtol(b) * kb and abs(kb - float(a["payload"]["k"])) > rtol(a) * kb and b in live:
-                live.remove(b)
-                superseded.append(b)
+    def replaces(a: dict[str, Any], b: dict[str, Any]) -> bool:
+        old_k, kb = a["payload"].get("_replaces_k"), float(b["payload"]["k"])
+        return (a is not b and isinstance(old_k, (int, float)) and abs(kb - float(old_k)) <= rtol(b) * kb
+                and abs(kb - float(a["payload"]["k"])) > rtol(a) * kb)
+
+    # Two records that each claim to replace the other (noisy first doses) settle nothing.
+    superseded = [b for b in records if any(replaces(a, b) and not replaces(b, a) for a in records)]
+    live = [e for e in records if all(e is not b for b in superseded)] or list(records)
+    if len(live) == len(records):
+        superseded = []
     groups: list[list[dict[str, Any]]] = []
     for e in sorted(live, key=lambda e: -float(e.get("score", 0.0))):
         k = float(e["payload"]["k"])

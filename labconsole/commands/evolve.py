@@ -34,6 +34,7 @@ def register(subparsers: Any) -> None:
     )
     add_trial_arguments(p)
     p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
+    p.add_argument("--start", type=int, default=1, metavar="N", help="number of the first trial (default 1): the plan of trial N is the same in every run")
     p.add_argument("--lab", choices=["mujoco", "chemistry"], default="mujoco",
                    help="mujoco: the MuJoCo bench (default; ~10-30 s a trial); chemistry: the chemistry-only bench "
                         "(same hidden profile and chemistry, no robot physics, ~1 s a trial)")
@@ -58,7 +59,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
     if args.policy == "llm" or args.strategist == "llm":
         llm = {"base_url": args.llm_base_url, "model": args.llm_model, "api_key": os.environ.get(args.llm_api_key_env, ""), "timeout_s": args.llm_timeout}
     targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
-    return EvolveConfig(task=args.task, trials=args.trials, seed=args.seed, method=args.method, policy=args.policy, lab=args.lab,
+    return EvolveConfig(task=args.task, trials=args.trials, first_trial=args.start, seed=args.seed, method=args.method, policy=args.policy, lab=args.lab,
                         lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory, new_bottle_every=args.new_bottle_every,
                         target=args.target, targets=targets, tolerance=args.tolerance, target_ec=args.target_ec,
                         vary_sample=not args.fixed_sample, max_steps=args.max_steps, forgetting=not args.no_forgetting,

@@ -87,3 +87,11 @@ def test_remembered_strength_sets_the_first_dose_unhedged() -> None:
         doses[name] = next(act for _, act in policy.queue if act["action"] == "dispense")["args"]["mass_g"]
     # k = 0.8 means a weaker bottle: more grams; and no 0.85 hedge.
     assert doses["k"] == pytest.approx(doses["none"] / 0.85 / 0.80, rel=0.03)
+
+
+def test_records_that_each_claim_to_replace_the_other_settle_nothing() -> None:
+    a = _skill("a", 1.00, 2.0, _replaces_k=0.90)
+    b = _skill("b", 0.90, 3.0, _replaces_k=1.00)
+    k, ids, why = _resolve_strength([a, b])
+    assert k == pytest.approx(0.90) and set(ids) == {"a", "b"}
+    assert "superseded" not in why
