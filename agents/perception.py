@@ -33,6 +33,7 @@ _MIN_HEIGHT_M = 0.052
 _MAX_HEIGHT_M = 0.24
 _GRID_M = 0.01
 _MIN_POINTS = 12
+_FIT_POINTS = 400
 # Likelihood widths: height (m), width (log ratio), chromaticity (distance), brightness (log),
 # cylinder-fit residual (m, on top of a floor for depth noise).
 _SIGMA_HEIGHT_M = 0.007
@@ -106,24 +107,38 @@ def flying_pixel_mask(depth_m: np.ndarray, rel: float = 0.012) -> np.ndarray:
     return valid & ((hi - lo) <= rel * np.maximum(d, 0.1))
 
 
+_RAYS: dict[tuple, np.ndarray] = {}
+
+
+def _rays(h: int, w: int, fx: float, fy: float, cx: float, cy: float, rot: np.ndarray, stride: int) -> np.ndarray:
+    """Per-pixel ray directions in the base frame (depth 1 along the optical axis), cached:
+    the bench camera does not move, so this is computed once per calibration."""
+    key = (h, w, round(fx, 6), round(fy, 6), round(cx, 6), round(cy, 6), stride, rot.round(9).tobytes())
+    rays = _RAYS.get(key)
+    if rays is None:
+        rows, cols = np.mgrid[0:h:stride, 0:w:stride]
+        cam = np.stack([(cols - cx) / fx, -(rows - cy) / fy, -np.ones_like(cols, dtype=float)], axis=-1)
+        rays = (cam @ rot.T).astype(np.float64)
+        if len(_RAYS) > 8:
+            _RAYS.clear()
+        _RAYS[key] = rays
+    return rays
+
+
 def back_project(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float, camera_to_base: np.ndarray, stride: int = 1, mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Pixels -> 3-D points in the base frame (MuJoCo/OpenGL camera: looks along -z, y up).
 
     Returns the points (N, 3) and the (row, col) of each, subsampled by ``stride``.
     """
     h, w = depth_m.shape
-    rows, cols = np.mgrid[0:h:stride, 0:w:stride]
-    d = depth_m[rows, cols]
+    d = depth_m[::stride, ::stride]
     valid = (d > 0.05) & (d < 5.0)
     if mask is not None:
-        valid &= mask[rows, cols]
-    rows, cols, d = rows[valid], cols[valid], d[valid].astype(np.float64)
-    x = (cols - cx) * d / fx
-    y = -(rows - cy) * d / fy
-    z = -d
-    pts_cam = np.stack([x, y, z], axis=1)
-    pts = pts_cam @ camera_to_base[:3, :3].T + camera_to_base[:3, 3]
-    return pts, np.stack([rows, cols], axis=1)
+        valid &= mask[::stride, ::stride]
+    rows, cols = np.nonzero(valid)
+    rays = _rays(h, w, fx, fy, cx, cy, camera_to_base[:3, :3], stride)[rows, cols]
+    pts = rays * d[rows, cols].astype(np.float64)[:, None] + camera_to_base[:3, 3]
+    return pts, np.stack([rows * stride, cols * stride], axis=1)
 
 
 def _view_axes(camera_to_base: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -145,6 +160,8 @@ def _fit_circle(points: np.ndarray, top_m: float, radius_m: float, along: np.nda
     side = points[points[:, 2] < top_m - 0.005]
     if len(side) < 8:
         return _face_centre(points, top_m, radius_m, along), 0.0
+    if len(side) > _FIT_POINTS:
+        side = side[:: len(side) // _FIT_POINTS + 1]  # evenly thinned: the fit needs a few hundred
     s = side[:, :2]
     centre = np.median(s, axis=0) + along * radius_m
     for _ in range(10):

@@ -42,6 +42,8 @@ def system_message(ctx: OperatorContext, skill_names: list[str], json_mode: bool
         else "Call exactly one tool per turn (a skill). If you cannot call tools, reply with one JSON object "
         '{"intent": "...", "action": "<skill>", "args": {...}}.'
     )
+    # With tools the skills travel as tool definitions; listing them again costs ~400 tokens.
+    skills = f"Skills:\n{skill_lines(skill_names)}\n" if json_mode else ""
     text = (
         "You operate a lab robot, one action per turn. Every action passes a safety gate; a blocked action "
         "comes back with the rule, a message and a remedy: follow the remedy. Numbers are JSON numbers, "
@@ -49,7 +51,7 @@ def system_message(ctx: OperatorContext, skill_names: list[str], json_mode: bool
         "something else; stir before you measure; rinse the probe after measuring.\n"
         f"Goal: {ctx.goal.text()}.\n"
         f"Objects: {', '.join(sorted(ctx.inventory))}.\n"
-        f"Skills:\n{skill_lines(skill_names)}\n{reply}"
+        f"{skills}{reply}"
     )
     return {"role": "system", "content": text}
 

@@ -248,4 +248,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         lab.close()
     table = [{"condition": c, **{k: v for k, v in r.items() if k != "objects"}} for c, r in per.items()]
-    return {"scenes_per_condition": args.scenes, "objects_per_scene": len(next(iter(per.values()))) if per else 0, "table": table, "per_condition": per}
+    objects = next(iter(per.values()))["objects"] // max(args.scenes, 1) if per else 0
+    return {"scenes_per_condition": args.scenes, "objects_per_scene": objects, "displace_mm": args.displace_mm, "fiducials": args.fiducials, "table": table}
