@@ -246,15 +246,20 @@ class Strategist:
         The planner doses to the target with its current strength estimate, so the requested
         mass says which strength it believed (unless the dose was clamped).
         """
-        first = t.additions[0]
-        after = next((r for r in t.readings if r.get("after_additions") == 1), None)
-        if after is None or first["reagent"] not in ACID_BASE or goal.target_ph is None:
+        # The first acid or base dose (a pH+EC trial may add salt first).
+        i = next((n for n, a in enumerate(t.additions) if a["reagent"] in ACID_BASE), None)
+        if i is None or goal.target_ph is None:
             return None
+        first = t.additions[i]
+        after = next((r for r in t.readings if r.get("after_additions") == i + 1), None)
+        if after is None:
+            return None
+        before = t.doses(i)
         out: dict[str, Any] = {"reagent": first["reagent"], "error_ph": round(float(after["ph"]) - goal.target_ph, 3)}
         requested = float(first.get("requested_g") or first["mass_g"])
         if DOSE_CLAMP_G[0] < requested < DOSE_CLAMP_G[1]:
             probe = SampleModel(water_g=t.model.water_g, phosphate_mol=t.model.phosphate_mol, basic_fraction=t.model.basic_fraction, fitted=True)
-            k = probe.fit_strength(first["reagent"], {first["reagent"]: requested}, goal.target_ph, t.labels)
+            k = probe.fit_strength(first["reagent"], {**before, first["reagent"]: before.get(first["reagent"], 0.0) + requested}, goal.target_ph, t.labels)
             if K_BOUNDS[0] * 1.05 < k < K_BOUNDS[1] * 0.95:
                 out["assumed_k"] = k
         return out

@@ -330,6 +330,11 @@ class _TrialEvents:
         readings = data.get("readings", [])
         if readings and readings[0].get("ph") is not None:
             self.initial_ph = float(readings[0]["ph"])
-        after = next((r for r in readings if r.get("after_additions") == 1 and r.get("ph") is not None), None)
+        # The first acid or base dose (a pH+EC trial may add salt first, which moves no pH).
+        adds = data.get("additions", [])
+        i = next((n for n, a in enumerate(adds) if a.get("reagent") in ("HCl", "NaOH")), None)
+        if i is None:
+            return
+        after = next((r for r in readings if r.get("after_additions") == i + 1 and r.get("ph") is not None), None)
         if after is not None:
             self._first_after = float(after["ph"])

@@ -514,11 +514,13 @@ class PlannerPolicy:
         """After the first dose made with a remembered strength: did it land where it should?"""
         xp = self._xp
         adds = ctx.state.additions
-        if xp.checked or not adds:
+        # The first acid or base dose (a pH+EC trial may add salt first, which moves no pH).
+        first = next((i for i, a in enumerate(adds) if a["reagent"] in ("HCl", "NaOH")), None)
+        if xp.checked or first is None:
             return
-        reagent = adds[0]["reagent"]
+        reagent = adds[first]["reagent"]
         reading = self._latest_reading(ctx)
-        if reagent not in xp.seeded or reading is None or len(adds) != 1:
+        if reagent not in xp.seeded or reading is None or len(adds) != first + 1:
             xp.checked = reading is not None
             return
         xp.checked = True
