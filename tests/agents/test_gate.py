@@ -140,3 +140,11 @@ def test_grasping_a_vessel_whose_target_is_unlocated_is_blocked_for_pour(state, 
     state.E["beaker"].confidence = 0.2
     v = _gate({"action": "pour", "args": {"target": "beaker", "mass_g": 0.5}}, state, inventory)
     assert (v.code, v.field) == ("phys.unlocated", "args.target")
+
+
+def test_the_docs_list_every_rule():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "agents.md").read_text()
+    missing = [r["code"] for r in rules_table() if f"`{r['code']}`" not in doc]
+    assert not missing, f"docs/agents.md lacks gate rules {missing}"
