@@ -35,6 +35,7 @@ class LabConsoleApp(App):
         script_pending: ``(action, context)`` left awaiting approval after ``script``.
         approval_rules: The approval rules to start with (default: agents.approval.DEFAULT_RULES).
         cursor_blink: False makes every text cursor steady (snapshot tests).
+        show_timings: False leaves wall-clock timings off the screen (snapshot tests).
     """
 
     TITLE = "LabEvolver lab console"
@@ -51,7 +52,7 @@ class LabConsoleApp(App):
     def __init__(self, spec: Any = None, approval: str = "risky", speed: float | None = None, *, session: Any = None,
                  settings: ConsoleSettings | None = None, replay: str | Path | None = None, memory: str | None = None,
                  script: list[dict[str, Any]] | None = None, script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None,
-                 approval_rules: list[Any] | None = None, cursor_blink: bool = True) -> None:
+                 approval_rules: list[Any] | None = None, cursor_blink: bool = True, show_timings: bool = True) -> None:
         super().__init__()
         self.settings = settings if settings is not None else load_settings()
         self.spec, self.approval = spec, approval
@@ -62,6 +63,7 @@ class LabConsoleApp(App):
         self.script, self.script_pending = script, script_pending
         self.approval_rules = approval_rules
         self.cursor_blink = cursor_blink
+        self.show_timings = show_timings
         self.keymap = dict(self.settings.keymap)
         self._memory_bank: Any = None
         for theme in THEMES:
@@ -74,7 +76,7 @@ class LabConsoleApp(App):
         if self.replay_path is not None:
             return ReplayScreen(self.replay_path, closable=False)
         return RunScreen(self.spec, self.approval, self.speed, session=self.session, script=self.script, script_pending=self.script_pending,
-                         plot_refresh_s=self.settings.plot_refresh_s, camera=self.settings.camera, rules=self.approval_rules)
+                         plot_refresh_s=self.settings.plot_refresh_s, view_refresh_s=self.settings.view_refresh_s, camera=self.settings.camera, rules=self.approval_rules)
 
     @property
     def run_screen(self) -> RunScreen | None:
@@ -132,3 +134,4 @@ class LabConsoleApp(App):
         if self._memory_bank is not None:
             self._memory_bank.close()
         self.exit(result)
+

@@ -44,14 +44,26 @@ def fit(rgb: np.ndarray, cells_w: int, cells_h: int) -> np.ndarray:
     return cv2.resize(rgb, (new_w, new_h), interpolation=cv2.INTER_AREA)
 
 
+_STYLES: dict[tuple[int, ...], Style] = {}
+
+
+def _style(key: tuple[int, ...]) -> Style:
+    style = _STYLES.get(key)
+    if style is None:
+        if len(_STYLES) > 50_000:
+            _STYLES.clear()
+        r1, g1, b1, r2, g2, b2 = key
+        style = _STYLES[key] = Style(color=Color.from_rgb(r1, g1, b1), bgcolor=Color.from_rgb(r2, g2, b2))
+    return style
+
+
 def half_block_lines(rgb: np.ndarray) -> list[list[Segment]]:
-    """One list of segments per terminal row (two pixel rows)."""
+    """One list of segments per terminal row (two pixel rows).
+
+    Colours are quantised to 5 bits per channel (invisible at this size) so the styles of a
+    frame mostly come from a cache: building a frame is then a few ms, not tens.
+    """
     h = rgb.shape[0] - rgb.shape[0] % 2
-    lines = []
-    for y in range(0, h, 2):
-        top, bottom = rgb[y], rgb[y + 1]
-        row = []
-        for (r1, g1, b1), (r2, g2, b2) in zip(top.tolist(), bottom.tolist()):
-            row.append(Segment("▀", Style(color=Color.from_rgb(r1, g1, b1), bgcolor=Color.from_rgb(r2, g2, b2))))
-        lines.append(row)
-    return lines
+    q = (rgb[:h] & 0xF8).astype(np.uint8)
+    pairs = np.concatenate([q[0::2], q[1::2]], axis=2)  # (rows, width, 6): top rgb, bottom rgb
+    return [[Segment("▀", _style(tuple(px))) for px in row] for row in pairs.tolist()]

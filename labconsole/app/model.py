@@ -67,6 +67,7 @@ class TrialModel:
         changed = {"status"}
         if t == "trial.start":
             self.start = data
+            changed.add("start")
         elif t == "state":
             self.prev_state, self.state = self.state, data
             changed.add("state")

@@ -22,6 +22,7 @@ copyreg.pickle(types.MappingProxyType, lambda proxy: (types.MappingProxyType, (d
 
 #: Readings compared before and after (name, unit).
 READINGS = (("balance_g", "g"), ("ph", ""), ("ec_us_cm", "uS/cm"))
+_SHOWN_ABOVE = frozenset({"balance_g", "balance_stable", "ph", "ec_us_cm", "holding", "gripper", "tool_pose", "joint_pos"})
 
 
 @dataclass(frozen=True)
@@ -54,9 +55,11 @@ class Prediction:
                 rows.append((key, f"{b} -> {a} {unit}".rstrip()))
         if self.before.get("holding") != self.after.get("holding"):
             rows.append(("holding", f"{self.before.get('holding')} -> {self.after.get('holding')}"))
-        for key in ("dispensed_g", "poured_g", "grasped", "placed", "stirred_s"):
-            if key in self.feedback:
-                rows.append((key, str(self.feedback[key])))
+        for key, value in self.feedback.items():
+            # What the action itself reports (dispensed mass, poured mass, settled reading...);
+            # readings and the gripper are compared above.
+            if key not in _SHOWN_ABOVE:
+                rows.append((key, f"{value:.3f}" if isinstance(value, float) else str(value)))
         return rows
 
 

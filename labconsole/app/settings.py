@@ -41,8 +41,11 @@ class ConsoleSettings(BaseModel):
     camera: bool = True
     """Show the camera panel on the run screen (toggle with ``c``)."""
 
-    plot_refresh_s: float = Field(0.25, gt=0, le=5)
+    plot_refresh_s: float = Field(0.5, gt=0, le=5)
     """Redraw the pH/EC/balance plots at most this often (wall s): plotting is the costly part."""
+
+    view_refresh_s: float = Field(0.25, ge=0, le=2)
+    """Draw the trial's events at most this often (wall s; 0 draws each event as it comes)."""
 
     keymap: dict[str, str] = Field(default_factory=dict)
     """Binding id -> keys (see docs/console.md for the ids)."""

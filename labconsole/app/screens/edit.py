@@ -36,6 +36,7 @@ class EditModal(Dialog[dict[str, Any] | None]):
     BINDINGS = [
         Binding("ctrl+s", "save", "Dispatch edit", id="edit.save", tooltip="Send the edited action; the gate checks it again first"),
         Binding("escape", "cancel", "Cancel", id="edit.cancel", tooltip="Close without editing: the action still waits"),
+        Binding("f7", "select_all", "Select all", id="edit.select_all", tooltip="Select the whole action, to type a new one over it"),
     ]
 
     def __init__(self, action: dict[str, Any]) -> None:
@@ -55,6 +56,11 @@ class EditModal(Dialog[dict[str, Any] | None]):
             self.query_one("#edit-error", Static).update(str(exc))
             return
         self.dismiss(value)
+
+    def action_select_all(self) -> None:
+        editor = self.query_one("#edit-json", TextArea)
+        editor.focus()
+        editor.select_all()
 
     def action_cancel(self) -> None:
         self.dismiss(None)

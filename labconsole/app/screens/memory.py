@@ -118,7 +118,8 @@ class MemoryScreen(Screen):
         table.add_columns(*message.columns)
         for i, row in enumerate(message.rows):
             table.add_row(*[_cell(v) for v in row], key=str(i))
-        self._show_status(Text(f"{len(message.rows)} rows in {message.elapsed_s * 1000:.0f} ms" + (f" (first {MAX_ROWS} shown)" if len(message.rows) >= MAX_ROWS else "")))
+        timing = f" in {message.elapsed_s * 1000:.0f} ms" if getattr(self.app, "show_timings", True) else ""
+        self._show_status(Text(f"{len(message.rows)} rows{timing}" + (f" (first {MAX_ROWS} shown)" if len(message.rows) >= MAX_ROWS else "")))
 
     def _show_status(self, text: Text) -> None:
         self.query_one("#memory-status", Static).update(text)

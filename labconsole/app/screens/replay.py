@@ -16,6 +16,7 @@ from textual.widgets import Footer, Header
 from labconsole.app.camera import decode_thumbnail
 from labconsole.app.model import TrialModel, fold
 from labconsole.app.pacing import SPEEDS, speed_label
+from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.scrubber import ReplayScrubber
 from labconsole.app.widgets.status_bar import StatusBar
 from labconsole.app.widgets.trial_view import TrialView
@@ -90,6 +91,8 @@ class ReplayScreen(Screen):
 
     def on_mount(self) -> None:
         self.sub_title = f"Replay: {self.path.name}"
+        # Approval rules live in a console, not in the recording (decisions name their rule).
+        self.query_one(RulesTable).display = False
         self._status()
         if self._preloaded:
             self.post_message(RecordingLoaded(self.path, self.events))

@@ -83,7 +83,7 @@ class RunScreen(Screen):
 
     def __init__(self, spec: Any, approval: str = "risky", speed: float | None = None, *, session: Any = None,
                  script: list[dict[str, Any]] | None = None, script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None,
-                 plot_refresh_s: float = 0.25, camera: bool = True, rules: list[ApprovalRule] | None = None) -> None:
+                 plot_refresh_s: float = 0.5, view_refresh_s: float = 0.25, camera: bool = True, rules: list[ApprovalRule] | None = None) -> None:
         super().__init__()
         self.spec = spec
         self.approval = approval
@@ -93,6 +93,8 @@ class RunScreen(Screen):
         self._own_session = False
         self.script, self.script_pending = script, script_pending
         self.plot_refresh_s = 0.0 if script is not None else plot_refresh_s
+        self.view_refresh_s = 0.0 if script is not None else view_refresh_s
+        self._changed: set[str] = set()
         self.camera_visible = camera
         self.live: LiveTrial | None = None
         self.model = TrialModel()
@@ -117,6 +119,8 @@ class RunScreen(Screen):
         self.query_one(CameraView).display = self.camera_visible
         if self.plot_refresh_s > 0:
             self.set_interval(self.plot_refresh_s, self._draw_series)
+        if self.view_refresh_s > 0:
+            self.set_interval(self.view_refresh_s, self._flush_view)
         if self.spec is not None:
             self.start_trial(self.spec, self.speed)
         self._status()
@@ -137,7 +141,7 @@ class RunScreen(Screen):
         if self.live is not None:
             self.view.clear()
         self.spec, self.speed = spec, speed
-        self.model, self.error, self._series = TrialModel(), None, None
+        self.model, self.error, self._series, self._changed = TrialModel(), None, None, set()
         post = self.post_message
 
         def tagged(message: Any, token: int = id(spec)) -> bool:
@@ -188,13 +192,26 @@ class RunScreen(Screen):
         if not self._current(message):
             return
         e = message.event
-        changed = self.model.apply(e)
-        self.view.update_parts(self.model, changed)
+        self._changed |= self.model.apply(e)
         if e["type"] == "decision" and self.query_one(ProposalPane).pending is not None:
             self.query_one(ProposalPane).set_pending(None)
         if e["type"] == "trial.start":
             self.sub_title = e["data"].get("goal_text", "")
-        self._status()
+        if self.view_refresh_s <= 0:
+            self._flush_view()
+
+    def _flush_view(self) -> None:
+        """Draw what changed since the last flush.
+
+        A trial at 100x sends dozens of events a second; drawing each one would keep the UI
+        thread busy (and every log line or tree rebuild costs a layout pass). Folding them into
+        the model as they come and drawing at most ``view_refresh_s`` apart keeps the screen
+        current and leaves the UI thread free for keys.
+        """
+        if self._changed:
+            changed, self._changed = self._changed, set()
+            self.view.update_parts(self.model, changed)
+            self._status()
 
     def on_sensors_updated(self, message: SensorsUpdated) -> None:
         if not self._current(message):
@@ -218,6 +235,7 @@ class RunScreen(Screen):
     def on_approval_requested(self, message: ApprovalRequested) -> None:
         if not self._current(message):
             return
+        self._flush_view()  # the proposal it belongs to must be on screen with it
         self.query_one(ProposalPane).set_pending(message.action, str(message.context.get("routed_by", "")))
         self.refresh_bindings()
         self._status()
@@ -231,6 +249,7 @@ class RunScreen(Screen):
     def on_trial_finished(self, message: TrialFinished) -> None:
         if not self._current(message):
             return
+        self._flush_view()
         self.query_one(ProposalPane).set_pending(None)
         self.error = message.error
         if message.error:

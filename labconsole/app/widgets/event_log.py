@@ -23,7 +23,7 @@ class EventLog(RichLog):
     """
 
     def __init__(self, **kw: Any) -> None:
-        super().__init__(wrap=True, markup=False, min_width=30, **kw)
+        super().__init__(wrap=True, markup=False, min_width=30, max_lines=2000, **kw)
         self.border_title = "Events"
 
     def entry(self, e: LogEntry) -> None:

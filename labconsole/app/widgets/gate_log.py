@@ -27,7 +27,7 @@ class GateLog(RichLog):
     """
 
     def __init__(self, **kw: Any) -> None:
-        super().__init__(wrap=True, markup=False, min_width=20, **kw)
+        super().__init__(wrap=True, markup=False, min_width=20, max_lines=2000, **kw)
 
     def entry(self, e: GateEntry) -> None:
         dim = self.get_component_rich_style("gate--dim")

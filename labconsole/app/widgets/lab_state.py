@@ -59,6 +59,9 @@ class LabStatePane(Tree[str]):
         self.guide_depth = 2
         self._expanded = {"A", "E", "O", "E.beaker"}
         self.changed: set[str] = set()
+        self._shape: tuple[Any, ...] | None = None
+        self._leaves: dict[str, Any] = {}
+        self._objects: dict[str, Any] = {}
 
     def on_mount(self) -> None:
         self.root.add_leaf(Text("waiting for the first observation...", style="italic"))
@@ -71,35 +74,60 @@ class LabStatePane(Tree[str]):
         self._expanded.discard(event.node.data or "")
 
     def show_state(self, state: dict[str, Any] | None, previous: dict[str, Any] | None) -> None:
-        """Redraw from ``state``; leaves whose value differs from ``previous`` are highlighted."""
+        """Redraw from ``state``; leaves whose value differs from ``previous`` are highlighted.
+
+        When the tree has the same shape as before (the usual case: one dispatch changes a few
+        values) only the labels change, in place: no rebuild, no layout pass.
+        """
         if state is None:
             return
         now, before = flatten(state), flatten(previous)
         self.changed = {p for p, v in now.items() if p in before and before[p] != v}
-        key_style = self.get_component_rich_style("lab-state--key")
-        changed_style = self.get_component_rich_style("lab-state--changed")
-        obj_style = self.get_component_rich_style("lab-state--object")
+        objects = [(obj_id, obj.get("kind"), f"{obj.get('confidence', 0):.2f}") for obj_id, obj in (state.get("E") or {}).items() if obj.get("kind") != "station"]
+        shape = (tuple(now), tuple(objects))
+        if shape == self._shape:
+            for path, node in self._leaves.items():
+                label = self._leaf_label(path, now[path])
+                if label != node.label:
+                    node.set_label(label)
+            for obj_id, kind, conf in objects:
+                label = self._object_label(obj_id, kind, conf)
+                node = self._objects[obj_id]
+                if label != node.label:
+                    node.set_label(label)
+            return
+        self._rebuild(state, now, objects)
+        self._shape = shape
 
-        def leaf(node: Any, path: str, key: str) -> None:
-            style = changed_style if path in self.changed else ""
-            node.add_leaf(Text.assemble((f"{key}: ", key_style), (_shown(now[path]), style)), data=path)
+    def _leaf_label(self, path: str, value: Any) -> Text:
+        key = path.rsplit(".", 1)[-1]
+        style = self.get_component_rich_style("lab-state--changed") if path in self.changed else ""
+        return Text.assemble((f"{key}: ", self.get_component_rich_style("lab-state--key")), (_shown(value), style))
+
+    def _object_label(self, obj_id: str, kind: Any, conf: str) -> Text:
+        mark = " *" if any(p.startswith(f"E.{obj_id}.") for p in self.changed) else ""
+        return Text.assemble((obj_id, self.get_component_rich_style("lab-state--object")), f"  {kind}, conf {conf}", (mark, self.get_component_rich_style("lab-state--changed")))
+
+    def _rebuild(self, state: dict[str, Any], now: dict[str, Any], objects: list[tuple[str, Any, str]]) -> None:
+        self._leaves, self._objects = {}, {}
+
+        def leaf(node: Any, path: str) -> None:
+            self._leaves[path] = node.add_leaf(self._leaf_label(path, now[path]), data=path)
 
         cursor = self.cursor_line
         self.clear()
         a = self.root.add("A  embodiment", data="A", expand="A" in self._expanded)
         for k in (state.get("A") or {}):
-            leaf(a, f"A.{k}", k)
+            leaf(a, f"A.{k}")
         e = self.root.add("E  environment", data="E", expand="E" in self._expanded)
-        for obj_id, obj in (state.get("E") or {}).items():
-            if obj.get("kind") == "station":
-                continue
-            mark = " *" if any(p.startswith(f"E.{obj_id}.") for p in self.changed) else ""
-            node = e.add(Text.assemble((obj_id, obj_style), f"  {obj.get('kind')}, conf {obj.get('confidence', 0):.2f}", (mark, changed_style)), data=f"E.{obj_id}", expand=f"E.{obj_id}" in self._expanded)
+        for obj_id, kind, conf in objects:
+            node = e.add(self._object_label(obj_id, kind, conf), data=f"E.{obj_id}", expand=f"E.{obj_id}" in self._expanded)
+            self._objects[obj_id] = node
             for k in OBJECT_FIELDS:
                 if f"E.{obj_id}.{k}" in now:
-                    leaf(node, f"E.{obj_id}.{k}", k)
+                    leaf(node, f"E.{obj_id}.{k}")
         o = self.root.add("O  observations", data="O", expand="O" in self._expanded)
         for k in (*OBSERVATION_FIELDS, "additions", "readings"):
-            leaf(o, f"O.{k}", k)
+            leaf(o, f"O.{k}")
         if cursor >= 0:  # keep the reader's place in the tree
             self.call_after_refresh(lambda: setattr(self, "cursor_line", min(cursor, self.last_line)))

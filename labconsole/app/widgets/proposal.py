@@ -13,6 +13,10 @@ from textual.widgets import Static
 from labconsole.app.preview import Prediction
 
 
+#: (binding id suffix, default key, label) of the keys the approval banner names.
+_HINTS = (("approve", "a", "approve"), ("veto", "v", "veto"), ("edit", "e", "edit"), ("like", "l", "approve like this"), ("preview", "p", "preview"))
+
+
 class ProposalPane(VerticalScroll):
     """What the Operator proposes now, and whether it waits for you."""
 
@@ -81,7 +85,9 @@ class ProposalPane(VerticalScroll):
             text.append("\n")
             text.append(" AWAITING APPROVAL ", self.get_component_rich_style("proposal--pending"))
             text.append(f"  asked by {self.routed_by}\n" if self.routed_by else "\n", key)
-            text.append("[a] approve  [v] veto  [e] edit  [l] approve like this  [p] preview\n", key)
+            keymap = getattr(self.app, "keymap", {})
+            hints = [(keymap.get(f"approval.{name}", default), label) for name, default, label in _HINTS]
+            text.append("  ".join(f"[{k}] {label}" for k, label in hints) + "\n", key)
         if self.preview_running:
             text.append("\npreview: running the action on a copy of the lab...\n", self.get_component_rich_style("proposal--preview"))
         elif self.prediction is not None and self.pending is not None:

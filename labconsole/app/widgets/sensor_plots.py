@@ -22,6 +22,8 @@ class QuantityPlot(PlotextPlot):
         self.border_title = title
         self.target: tuple[float, float] | None = None
         self._points: list[tuple[float, float]] = []
+        self._version = 0
+        self._cached: tuple[Any, Any] | None = None  # (key, rendered text)
 
     def on_mount(self) -> None:
         super().on_mount()
@@ -49,7 +51,16 @@ class QuantityPlot(PlotextPlot):
             plt.title(f"{self.title} {ys[-1]:.2f} {self.unit}".rstrip())
         else:
             plt.title(f"{self.title}: no reading yet")
+        self._version += 1
         self.refresh()
+
+    def render(self):
+        # Plotext builds the whole figure in Python (milliseconds per plot): build it when the
+        # data, size or theme changed, not on every repaint of the screen around it.
+        key = (self._version, self.size, self.app.theme)
+        if self._cached is None or self._cached[0] != key:
+            self._cached = (key, super().render())
+        return self._cached[1]
 
 
 class SensorPlots(Horizontal):

@@ -1,4 +1,4 @@
-"""The status bar: task, method, policy, lab time, speed, approval mode, and what the trial waits for."""
+"""The status bar: what the trial waits for, then task, method, policy, lab time, speed, approval mode."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from textual.widgets import Static
 
 
 class StatusBar(Static):
-    """One line of ``label value`` pairs; the state on the right (RUNNING, WAITING FOR YOU, ...)."""
+    """One line: the state (RUNNING, WAITING FOR YOU, ...), then ``label value`` pairs."""
 
     COMPONENT_CLASSES = {"status--label", "status--state"}
     DEFAULT_CSS = """
@@ -21,13 +21,14 @@ class StatusBar(Static):
     def show(self, fields: list[tuple[str, Any]], state: str = "") -> None:
         label = self.get_component_rich_style("status--label")
         text = Text(no_wrap=True, overflow="ellipsis")
+        if state:
+            # First, so a narrow terminal cuts the details, never what the trial waits for.
+            text.append(f" {state} ", self.get_component_rich_style("status--state"))
+            text.append("  ")
         for i, (name, value) in enumerate(fields):
             if i:
                 text.append(" | ", label)
             if name:
                 text.append(f"{name} ", label)
             text.append(str(value))
-        if state:
-            text.append("  ")
-            text.append(f" {state} ", self.get_component_rich_style("status--state"))
-        self.update(text)
+        self.update(text, layout=False)  # one line, always: no layout pass per event

@@ -35,21 +35,31 @@ class TrialView(Container):
 
     # ------------------------------------------------------------------ incremental (live)
 
+    gate_shown = 0  # entries of model.gate / model.log already written to the logs
+    log_shown = 0
+
     def update_parts(self, model: TrialModel, changed: set[str], *, series: SeriesSnapshot | None = None) -> None:
-        """Redraw what ``changed`` names; gate and log entries are appended (the newest one)."""
+        """Redraw what ``changed`` names (changes may have piled up since the last call); gate
+        and log entries not shown yet are appended."""
         if "state" in changed:
             self.query_one(LabStatePane).show_state(model.state, model.prev_state)
         if "proposal" in changed:
             self.query_one(ProposalPane).show(model.proposal, model.proposal_step)
-        if "gate" in changed and model.gate:
-            self.query_one(GateLog).entry(model.gate[-1])
+        if "gate" in changed:
+            log = self.query_one(GateLog)
+            for entry in model.gate[self.gate_shown :]:
+                log.entry(entry)
+            self.gate_shown = len(model.gate)
         if "experience" in changed:
             self.query_one(ExperiencePane).show(model.experience, model.retrieval_step)
-        if "log" in changed and model.log:
-            self.query_one(EventLog).entry(model.log[-1])
+        if "log" in changed:
+            events = self.query_one(EventLog)
+            for entry in model.log[self.log_shown :]:
+                events.entry(entry)
+            self.log_shown = len(model.log)
         if "series" in changed and series is not None:
             self.query_one(SensorPlots).show(series)
-        if model.start is not None and "status" in changed and model.events == 1:
+        if model.start is not None and "start" in changed:
             self.query_one(SensorPlots).set_goal(model.start.get("goal"))
 
     def show_camera(self, rgb: np.ndarray | None, t_lab: float | None) -> None:
@@ -67,13 +77,16 @@ class TrialView(Container):
         self.query_one(GateLog).replace_all(model.gate)
         self.query_one(ExperiencePane).show(model.experience, model.retrieval_step)
         self.query_one(EventLog).replace_all(model.log)
+        self.gate_shown, self.log_shown = len(model.gate), len(model.log)
         self.query_one(SensorPlots).show(model.series.snapshot())
         self.show_camera(decode_thumbnail(model.camera) if model.camera else None, camera_event_t)
 
     def clear(self) -> None:
         """Back to empty, for a new trial."""
         self.render_model(TrialModel())
-        self.query_one(LabStatePane).clear()
+        pane = self.query_one(LabStatePane)
+        pane.clear()
+        pane._shape = None
 
     @property
     def log(self) -> EventLog:  # type: ignore[override]

@@ -1,0 +1,208 @@
+"""``labconsole bench console_latency``: key press to screen latency while a trial runs at 100x.
+
+The key is ``r`` (show / hide the policy's raw output). Its effect is visible in the Proposal
+pane's border: ``raw: on`` / ``raw: off``. A press counts from the moment its bytes are handed
+to the console until that text is on the screen.
+
+Two ways to measure (``--terminal``):
+
+- ``inprocess``: the real app, rendering to a driver that timestamps every write (no
+  terminal emulator). The key event enters where a terminal driver's input thread would put
+  it; latency = first frame written that shows the change. Precise; excludes the terminal.
+- ``tmux``: the real ``labconsole run`` program in a tmux pane; ``tmux send-keys``, then
+  ``tmux capture-pane`` polled until the text shows. Includes the pty and tmux; the polling
+  adds up to one capture (its median cost is reported) to each figure, so it is an upper bound.
+
+Both run a real pH trial on the embedded lab at ``--speed`` (default 100x real time) with
+approval mode ``never``, so the lab is busy in its worker thread the whole time; a press made
+after the trial ended is reported (``presses_while_running``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+NAME = "console_latency"
+HELP = "key press to screen latency of the console while a trial runs at 100x real time (target <= 100 ms)"
+TARGET_MS = 100.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--terminal", choices=["inprocess", "tmux", "both"], default="both", help="where to measure (default both; tmux is skipped when not installed)")
+    parser.add_argument("--presses", type=int, default=40, help="key presses per measurement (default 40)")
+    parser.add_argument("--interval", type=float, default=0.15, help="wall seconds between presses (default 0.15)")
+    parser.add_argument("--speed", type=float, default=100.0, help="lab seconds per wall second of the trial (default 100)")
+    parser.add_argument("--seed", type=int, default=1, help="trial seed (default 1)")
+    parser.add_argument("--size", default="200x50", help="terminal size COLSxROWS (default 200x50)")
+
+
+def _summary(latencies_s: list[float]) -> dict[str, Any]:
+    if not latencies_s:
+        return {"n": 0}
+    ms = sorted(x * 1000 for x in latencies_s)
+    q = lambda p: ms[min(len(ms) - 1, int(round(p * (len(ms) - 1))))]  # noqa: E731
+    return {"n": len(ms), "p50_ms": round(q(0.5), 2), "p95_ms": round(q(0.95), 2), "max_ms": round(ms[-1], 2), "mean_ms": round(statistics.fmean(ms), 2),
+            "within_target": sum(1 for x in ms if x <= TARGET_MS)}
+
+
+# ---------------------------------------------------------------------------------------- in process
+
+def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, Any]:
+    from textual import events
+    from textual.drivers.headless_driver import HeadlessDriver
+
+    from agents.goals import Goal
+    from labconsole.app.app import LabConsoleApp
+    from labconsole.app.settings import ConsoleSettings
+    from labconsole.wiring import RunSpec
+
+    class TimedDriver(HeadlessDriver):
+        """Renders like a terminal driver (the app composes and writes frames) but keeps them."""
+
+        frames: list[tuple[float, str]] = []
+        changed = threading.Condition()
+
+        @property
+        def is_headless(self) -> bool:
+            return False
+
+        def write(self, data: str) -> None:
+            with TimedDriver.changed:
+                TimedDriver.frames.append((time.perf_counter(), data))
+                TimedDriver.changed.notify_all()
+
+    spec = RunSpec(goal=Goal(task="ph", target_ph=5.0), seed=args.seed, max_steps=400, camera_events=True)
+    app = LabConsoleApp(spec, approval="never", speed=args.speed, settings=ConsoleSettings(**getattr(args, "settings", {})))
+    app.driver_class = TimedDriver
+    latencies: list[float] = []
+    running: list[bool] = []
+    errors: list[str] = []
+
+    def presser(driver: Any) -> None:
+        screen = app.run_screen
+        assert screen is not None
+        for i in range(args.presses):
+            time.sleep(args.interval)
+            want = "raw: on" if i % 2 == 0 else "raw: off"
+            with TimedDriver.changed:
+                start = len(TimedDriver.frames)
+            live = screen.live
+            running.append(live is not None and not live.finished)
+            t0 = time.perf_counter()
+            driver.process_message(events.Key("r", "r"))
+            deadline = t0 + 5.0
+            seen = None
+            with TimedDriver.changed:
+                while seen is None and time.perf_counter() < deadline:
+                    for t, data in TimedDriver.frames[start:]:
+                        if want in data:
+                            seen = t
+                            break
+                    start = len(TimedDriver.frames) if seen is None else start
+                    if seen is None:
+                        TimedDriver.changed.wait(0.05)
+            if seen is None:
+                errors.append(f"press {i}: {want!r} never drawn")
+            else:
+                latencies.append(seen - t0)
+
+    async def main() -> None:
+        async with app.run_test(headless=False, size=size) as pilot:
+            # The trial must be under way: wait for its first dispatches.
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                screen = app.run_screen
+                if screen is not None and screen.model.step >= 3:
+                    break
+                await pilot.pause(0.05)
+            thread = threading.Thread(target=presser, args=(app._driver,), daemon=True)
+            thread.start()
+            while thread.is_alive():
+                await asyncio.sleep(0.05)
+            screen = app.run_screen
+            lab_time = screen.model.t_lab if screen else None
+            if screen is not None:
+                screen.shutdown()
+            app.exit()
+            out["lab_time_s_at_end"] = lab_time
+
+    out: dict[str, Any] = {}
+    asyncio.run(main())
+    return {**_summary(latencies), "presses": args.presses, "presses_while_running": sum(running), "errors": errors, **out}
+
+
+# ---------------------------------------------------------------------------------------- tmux
+
+def _tmux(*args: str, **kw: Any) -> subprocess.CompletedProcess:
+    return subprocess.run(["tmux", *args], capture_output=True, text=True, **kw)
+
+
+def _measure_tmux(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, Any]:
+    exe = Path(sys.executable).with_name("labconsole")
+    name = f"labconsole-bench-{uuid.uuid4().hex[:8]}"
+    env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
+    cmd = f"env -u COLUMNS -u LINES LABCONSOLE_SPEED={args.speed:g} {exe} run --seed {args.seed} --approval never --max-steps 400"
+    subprocess.run(["tmux", "new-session", "-d", "-s", name, "-x", str(size[0]), "-y", str(size[1]), cmd], check=True, env=env)
+    latencies: list[float] = []
+    captures: list[float] = []
+    running: list[bool] = []
+    errors: list[str] = []
+    try:
+        def screen() -> str:
+            t = time.perf_counter()
+            out = _tmux("capture-pane", "-p", "-t", name).stdout
+            captures.append(time.perf_counter() - t)
+            return out
+
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not re.search(r"step +([3-9]|\d\d+) ", screen()):
+            time.sleep(0.1)
+        for i in range(args.presses):
+            time.sleep(args.interval)
+            want = "raw: on" if i % 2 == 0 else "raw: off"
+            running.append("RUNNING" in screen())
+            t0 = time.perf_counter()
+            _tmux("send-keys", "-t", name, "r")
+            seen = None
+            while time.perf_counter() - t0 < 5.0:
+                if want in screen():
+                    seen = time.perf_counter()
+                    break
+            if seen is None:
+                errors.append(f"press {i}: {want!r} never shown")
+            else:
+                latencies.append(seen - t0)
+        final = screen()
+        m = re.search(r"lab time +([\d.]+) s", final)
+        _tmux("send-keys", "-t", name, "q")
+    finally:
+        time.sleep(0.5)
+        _tmux("kill-session", "-t", name)
+    return {**_summary(latencies), "presses": args.presses, "presses_while_running": sum(running), "capture_pane_p50_ms": round(statistics.median(captures) * 1000, 2) if captures else None,
+            "errors": errors, "lab_time_s_at_end": float(m.group(1)) if m else None}
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    cols, rows = (int(x) for x in args.size.lower().split("x"))
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    figures: dict[str, Any] = {"key": "r (raw output on/off)", "speed": f"{args.speed:g}x", "target_ms": TARGET_MS, "size": f"{cols}x{rows}", "cpus": os.cpu_count()}
+    if args.terminal in ("inprocess", "both"):
+        figures["inprocess"] = _measure_inprocess(args, (cols, rows))
+    if args.terminal in ("tmux", "both"):
+        if shutil.which("tmux") is None:
+            figures["tmux"] = {"skipped": "tmux is not installed"}
+        else:
+            figures["tmux"] = _measure_tmux(args, (cols, rows))
+    return figures

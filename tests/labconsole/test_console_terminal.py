@@ -1,0 +1,146 @@
+"""End to end: the real ``labconsole`` program in a real terminal (tmux), driven by keys.
+
+Starts ``labconsole run --seed 1 --approval always`` in a 200x50 tmux window, waits for text,
+sends keys and reads the screen back with ``capture-pane``: approve (the Lab state shows what
+the approved action changed), veto with a reason, edit (re-gated, then dispatched), quit.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed (bash scripts/bootstrap.sh test installs it)")
+
+LABCONSOLE = Path(sys.executable).with_name("labconsole")
+
+
+class Terminal:
+    """One tmux session running one command."""
+
+    def __init__(self, command: str, env: dict[str, str], width: int = 200, height: int = 50) -> None:
+        self.name = f"labconsole-e2e-{uuid.uuid4().hex[:8]}"
+        args = ["tmux", "new-session", "-d", "-s", self.name, "-x", str(width), "-y", str(height)]
+        for k, v in env.items():
+            args += ["-e", f"{k}={v}"]
+        # COLUMNS/LINES would override the pane's real size (a tmux server started from a test
+        # runner may carry them in its global environment): drop them for the program.
+        clean = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
+        # After the program the pane says how it ended, and stays a while to be read.
+        subprocess.run([*args, f"env -u COLUMNS -u LINES {command}; echo; echo \"EXIT=$?\"; sleep 60"], check=True, env=clean)
+
+    def screen(self) -> str:
+        return subprocess.run(["tmux", "capture-pane", "-p", "-t", self.name], capture_output=True, text=True, check=True).stdout
+
+    def keys(self, *keys: str, literal: bool = False) -> None:
+        subprocess.run(["tmux", "send-keys", "-t", self.name, *(["-l"] if literal else []), *keys], check=True)
+
+    def wait_for(self, pattern: str, timeout: float = 30.0, after: str | None = None) -> str:
+        """Poll the screen until ``pattern`` (a regex) shows; returns the screen."""
+        deadline = time.monotonic() + timeout
+        screen = ""
+        while time.monotonic() < deadline:
+            screen = self.screen()
+            if re.search(pattern, screen):
+                return screen
+            time.sleep(0.1)
+        raise AssertionError(f"{pattern!r} did not show within {timeout} s; the screen was:\n{screen}")
+
+    def exit_status(self) -> str | None:
+        """The program's exit status once it has ended, else None."""
+        m = re.search(r"^EXIT=(\d+)$", self.screen(), re.M)
+        return m.group(1) if m else None
+
+    def close(self) -> None:
+        subprocess.run(["tmux", "kill-session", "-t", self.name], capture_output=True)
+
+
+def _step_of(screen: str) -> int:
+    m = re.search(r"step (\d+)  intent", screen)
+    assert m, screen
+    return int(m.group(1))
+
+
+def _pending_action(screen: str) -> str:
+    m = re.search(r"│action (\w+)\s", screen)
+    assert m, screen
+    return m.group(1)
+
+
+@pytest.fixture
+def terminal(tmp_path):
+    env = {
+        "LABCONSOLE_CONFIG": str(tmp_path / "absent.toml"),
+        "LABCONSOLE_KEYMAP": str(tmp_path / "absent-keymap.toml"),
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+        "TERM": "xterm-256color",
+    }
+    term = Terminal(f"{LABCONSOLE} run --seed 1 --approval always --max-steps 20", env)
+    yield term
+    term.close()
+
+
+def test_approve_veto_edit_and_quit_in_a_real_terminal(terminal):
+    t = terminal
+    screen = t.wait_for(r"AWAITING APPROVAL", timeout=60)
+    for title in ("Lab state", "Proposal", "Gate", "Experience"):
+        assert f"─ {title} ─" in screen
+    assert "WAITING FOR YOU" in screen and "approval always" in screen
+    assert re.search(r"holding: None", screen)
+
+    # approve: the action is dispatched and the Lab state shows what it changed
+    step, action = _step_of(screen), _pending_action(screen)
+    obj = re.search(r'object = "(\w+)"', screen)
+    t.keys("a")
+    screen = t.wait_for(rf"dispatch {action} ")
+    assert re.search(rf"{step:3d} APPROVE by human", screen)
+    if action == "grasp" and obj and "-> ok" in screen:
+        screen = t.wait_for(rf"holding: {obj.group(1)}")
+        assert not re.search(r"holding: None", screen)
+
+    # veto, with a reason
+    screen = t.wait_for(rf"step (?!{step}\b)\d+  intent[\s\S]*AWAITING APPROVAL")
+    step = _step_of(screen)
+    t.keys("v")
+    t.wait_for(r"Veto: why\?")
+    t.keys("tool is not clean", literal=True)
+    t.keys("Enter")
+    screen = t.wait_for(r"VETO by human: tool is not clean")
+    assert re.search(rf"{step:3d} VETO by human", screen)
+
+    # edit: replace the action; the gate checks the edit, then it runs
+    screen = t.wait_for(rf"step (?!{step}\b)\d+  intent[\s\S]*AWAITING APPROVAL")
+    step = _step_of(screen)
+    t.keys("e")
+    t.wait_for(r"Edit the action")
+    edited = '{"action": "wait", "args": {"duration_s": 3}}'
+    for _ in range(3):
+        # F7 selects all, typing replaces the selection. Textual runs a key binding only after
+        # the key has bubbled back up from the editor, so characters sent in the same instant
+        # reach the editor first: give F7 a moment, check the editor holds just the edit, and
+        # else select and type again.
+        t.keys("F7")
+        time.sleep(0.5)
+        t.keys(edited, literal=True)
+        time.sleep(0.3)
+        screen = t.screen()
+        if f"▊ {edited} " in screen and not re.search(r'▊ +"action": "', screen):
+            break
+    t.keys("C-s")
+    screen = t.wait_for(r"EDIT by human[\s\S]*edit re-gated: PASS")
+    screen = t.wait_for(r"dispatch wait \{'duration_s': 3\} -> ok")
+
+    # quit
+    t.keys("q")
+    deadline = time.monotonic() + 20
+    while t.exit_status() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert t.exit_status() == "0", t.screen()
