@@ -9,6 +9,8 @@ and benchmarks only and is not part of the agent's protocol.
 
 from __future__ import annotations
 
+import dataclasses
+
 import copy
 import math
 from dataclasses import dataclass, field, replace
@@ -445,7 +447,7 @@ class Lab:
         density = flow.density_g_ml
         if v.stock_reagent is not None and v.stock_reagent in self.dispensers:
             density = self.dispensers[v.stock_reagent].density_g_ml()
-        return Liquid(name=name, density_g_ml=density, viscosity_mpa_s=flow.viscosity_mpa_s, surface_tension_mn_m=flow.surface_tension_mn_m)
+        return dataclasses.replace(flow, name=name, density_g_ml=density)
 
     def _load_on_pan_g(self) -> float:
         """Gross load the load cell feels: contact forces, a falling stream's impact, spill."""

@@ -22,6 +22,7 @@ import numpy as np
 from sim.chemistry import Solution
 from sim.instruments import BalanceSpec
 from sim.mixing import MixingParams
+from sim.pouring import Liquid
 from sim.reagents import get_reagent
 
 PROFILE_VERSION = 1
@@ -94,21 +95,13 @@ class SampleBuffer:
         )
 
 
-@dataclass
-class LiquidFlow:
-    """Flow constants of a pourable liquid at lab temperature.
+#: Flow constants of a pourable liquid: the pour model's own record, so the profile's values
+#: go straight into a pour.
+LiquidFlow = Liquid
 
-    Attributes:
-        name: ``"water"``, ``"sucrose_50"`` or ``"olive_oil"``.
-        density_g_ml: g/mL.
-        viscosity_mpa_s: Dynamic viscosity, mPa s.
-        surface_tension_mn_m: mN/m.
-    """
 
-    name: str
-    density_g_ml: float
-    viscosity_mpa_s: float
-    surface_tension_mn_m: float
+def _flow(name: str, density_g_ml: float, viscosity_mpa_s: float, surface_tension_mn_m: float) -> Liquid:
+    return Liquid(name=name, density_g_ml=density_g_ml, viscosity_mpa_s=viscosity_mpa_s, surface_tension_mn_m=surface_tension_mn_m)
 
 
 @dataclass(frozen=True)
@@ -199,16 +192,16 @@ class LabProfile:
         t = sample.temp_c
         # Reference values at 20-25 C; per-lab variation stands in for temperature and batch.
         liquids = {
-            "water": LiquidFlow(
+            "water": _flow(
                 "water", round(0.9982 - 0.00025 * (t - 20), 5),
                 round(1.002 * float(np.exp(-0.024 * (t - 20))), 4), 72.0,
             ),
-            "sucrose_50": LiquidFlow(
+            "sucrose_50": _flow(
                 "sucrose_50", round(float(rng.normal(1.23, 0.005)), 4),
                 round(15.0 * float(rng.lognormal(0.0, 0.12)), 3),
                 round(float(rng.normal(76.0, 1.0)), 2),
             ),
-            "olive_oil": LiquidFlow(
+            "olive_oil": _flow(
                 "olive_oil", round(float(rng.normal(0.914, 0.003)), 4),
                 round(float(rng.uniform(65.0, 90.0)), 2),
                 round(float(rng.normal(32.0, 0.8)), 2),
