@@ -7,6 +7,7 @@ import json
 import sys
 from typing import Any
 
+from labconsole.commands._errors import bank_errors, usage
 from labconsole.commands.sql import add_memory_argument, memory_path, open_for_reading, write_rows
 
 
@@ -15,7 +16,7 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "memory", help="experience bank: stats, show a record, its history, roll back a change",
         description="Inspect the experience bank and roll back changes (docs/memory.md).")
-    parser.set_defaults(func=lambda args: _usage(parser))
+    parser.set_defaults(func=lambda args: usage(parser))
     sub = parser.add_subparsers(dest="memory_command", metavar="COMMAND")
 
     stats = sub.add_parser("stats", help="how many records, events, trials; scores")
@@ -28,27 +29,7 @@ def register(subparsers: Any) -> None:
     for p, fn in ((stats, _stats), (show, _show), (history, _history), (rollback, _rollback)):
         add_memory_argument(p)
         p.add_argument("--json", action="store_true", help="print JSON")
-        p.set_defaults(func=_guarded(fn))
-
-
-def _usage(parser: argparse.ArgumentParser) -> int:
-    parser.print_help(sys.stderr)
-    return 2
-
-
-def _guarded(fn: Any) -> Any:
-    """A BankError becomes one line on stderr and exit status 1."""
-
-    def run(args: argparse.Namespace) -> int:
-        from memory import BankError
-
-        try:
-            return fn(args)
-        except BankError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 1
-
-    return run
+        p.set_defaults(func=bank_errors(fn))
 
 
 def _print_json(value: Any) -> None:

@@ -7,13 +7,15 @@ import json
 import sys
 from typing import Any
 
+from labconsole.commands._errors import recording_errors, usage
+
 
 def register(subparsers: Any) -> None:
     """Add the ``recordings`` command and its sub-commands (CLI plug-in, docs/contracts.md)."""
     parser = subparsers.add_parser(
         "recordings", help="inspect, validate, repair and export MCAP trial recordings",
         description="Inspect, validate, repair and export MCAP trial recordings (docs/recordings.md).")
-    parser.set_defaults(func=lambda args: _usage(parser))
+    parser.set_defaults(func=lambda args: usage(parser))
     sub = parser.add_subparsers(dest="recordings_command", metavar="COMMAND")
 
     info = sub.add_parser("info", help="topics, counts, time ranges, trial and metadata")
@@ -41,31 +43,7 @@ def register(subparsers: Any) -> None:
     check.set_defaults(func=_check)
 
 
-def _usage(parser: argparse.ArgumentParser) -> int:
-    parser.print_help(sys.stderr)
-    return 2
-
-
-def _guarded(fn: Any) -> Any:
-    """Turn a RecordingError into one line on stderr and exit status 1 (no traceback)."""
-
-    def run(args: argparse.Namespace) -> int:
-        from recordings import RecordingError
-
-        try:
-            return fn(args)
-        except RecordingError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 1
-        except OSError as exc:
-            print(f"error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
-            return 1
-
-    run.__doc__ = fn.__doc__
-    return run
-
-
-@_guarded
+@recording_errors
 def _info(args: argparse.Namespace) -> int:
     from recordings import recording_info
 
@@ -106,7 +84,7 @@ def _format_info(info: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-@_guarded
+@recording_errors
 def _recover(args: argparse.Namespace) -> int:
     from recordings import recover
 
@@ -120,7 +98,7 @@ def _recover(args: argparse.Namespace) -> int:
     return 0
 
 
-@_guarded
+@recording_errors
 def _export(args: argparse.Namespace) -> int:
     from recordings.rerun_export import export_rerun
 
@@ -129,7 +107,7 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
-@_guarded
+@recording_errors
 def _check(args: argparse.Namespace) -> int:
     from recordings.check import check
 
