@@ -30,6 +30,7 @@ import contextlib
 import json
 import logging
 import re
+import time
 from dataclasses import dataclass, field
 from typing import Any, Iterator
 
@@ -151,9 +152,11 @@ def strength_rtol(ph_moved: float) -> float:
     """How precisely a strength is known from a dose that moved the pH by ``ph_moved``.
 
     A reading is good to ~0.02 pH, so a 2-unit move pins k to a few per cent and a 0.2-unit move
-    to ~25 %. The bank treats two strengths further apart than this as a contradiction.
+    to ~25 %; the floor of 8 % is the model's own reproducibility (its buffer is a guess fitted to
+    one reading: a base's strength fitted from different samples varies by ~3-5 %). The bank
+    treats two strengths further apart than this as a contradiction.
     """
-    return round(min(0.25, max(0.06, 0.04 + 0.04 / max(ph_moved, 0.1))), 3)
+    return round(min(0.25, max(0.08, 0.04 + 0.04 / max(ph_moved, 0.1))), 3)
 
 
 # --------------------------------------------------------------------------- the extractor
@@ -216,9 +219,12 @@ class Strategist:
                 replaced = first_dose.get("assumed_k") if _trusted_experience(traj, first_dose) else None
                 if replaced is not None and abs(first_dose["error_ph"]) > goal.ph_tolerance and abs(replaced - k) / k > payload["_rtol"]:
                     payload["_replaces_k"] = round(replaced, 4)
+                    # When it was noted (Unix s), like the date in a lab notebook: a bottle can
+                    # come back to an old strength, and then the later of two claims is the truth.
+                    payload["_noted_at"] = round(time.time(), 3)
             text = f"In {lab_id}, {reagent} acts as {k * label:.4f} M ({k:.3f} x its {label:g} M label)"
             if "_replaces_k" in payload:
-                text += f", not {payload['_replaces_k']:.3f} x as assumed before (a new bottle?)"
+                text += f", not {payload['_replaces_k']:.3f} x as its first dose assumed (a new bottle?)"
             if "_first_dose_error_ph" in payload:
                 text += f"; the first dose ended {payload['_first_dose_error_ph']:+.2f} pH from target"
             out.append(Experience(kind="skill", task=goal.task, condition={**base, "reagent": reagent}, payload=payload,
@@ -258,8 +264,17 @@ class Strategist:
         out: dict[str, Any] = {"reagent": first["reagent"], "error_ph": round(float(after["ph"]) - goal.target_ph, 3)}
         requested = float(first.get("requested_g") or first["mass_g"])
         if DOSE_CLAMP_G[0] < requested < DOSE_CLAMP_G[1]:
-            probe = SampleModel(water_g=t.model.water_g, phosphate_mol=t.model.phosphate_mol, basic_fraction=t.model.basic_fraction, fitted=True)
-            k = probe.fit_strength(first["reagent"], {**before, first["reagent"]: before.get(first["reagent"], 0.0) + requested}, goal.target_ph, t.labels)
+            reagent = first["reagent"]
+
+            def implied_k(grams: float) -> float:
+                probe = SampleModel(water_g=t.model.water_g, phosphate_mol=t.model.phosphate_mol, basic_fraction=t.model.basic_fraction, fitted=True)
+                return probe.fit_strength(reagent, {**before, reagent: before.get(reagent, 0.0) + grams}, goal.target_ph, t.labels)
+
+            # The request says whether the planner hedged (no strength known); what arrived says
+            # which strength it believed, since a planner with experience raises its request by
+            # the pour loss it expects, so that the right amount arrives.
+            out["requested_k"] = implied_k(requested)
+            k = implied_k(float(first["mass_g"]))
             if K_BOUNDS[0] * 1.05 < k < K_BOUNDS[1] * 0.95:
                 out["assumed_k"] = k
         return out
@@ -379,8 +394,8 @@ def _trusted_experience(traj: dict[str, Any], first_dose: dict[str, Any]) -> boo
     used = traj.get("used_experience")
     if used is not None:
         return bool(used)
-    assumed = first_dose.get("assumed_k")
-    return assumed is not None and abs(assumed * PLANNER_FIRST_DOSE_HEDGE - 1.0) > 0.02
+    requested = first_dose.get("requested_k")
+    return requested is not None and abs(requested * PLANNER_FIRST_DOSE_HEDGE - 1.0) > 0.02
 
 
 def _limit_g(remedy: str) -> float | None:

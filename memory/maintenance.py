@@ -111,7 +111,7 @@ def merge(old: Experience, new: Experience) -> Experience:
         kind=old.kind,
         task=old.task,
         condition=_merge_values(old.condition, new.condition, m),
-        payload=_merge_values(old.payload, new.payload, m),
+        payload=_merge_payload(old.payload, new.payload, m),
         text=new.text or old.text,
         goal_text=new.goal_text or old.goal_text,
         trial_id=old.trial_id,
@@ -126,6 +126,20 @@ def merge(old: Experience, new: Experience) -> Experience:
         created_tick=old.created_tick,
         last_useful_tick=old.last_useful_tick,
     )
+
+
+def _merge_payload(old: Mapping[str, Any], new: Mapping[str, Any], m: int) -> dict[str, Any]:
+    """Running means of what the payload says; informational keys (``_...``) take the newest
+    value: they describe the latest observation (its error, when it was noted), not an estimate."""
+    out = _merge_values({k: v for k, v in old.items() if not str(k).startswith("_")},
+                        {k: v for k, v in new.items() if not str(k).startswith("_")}, m)
+    for key, value in old.items():
+        if str(key).startswith("_"):
+            out[key] = value
+    for key, value in new.items():
+        if str(key).startswith("_"):
+            out[key] = value
+    return {k: out[k] for k in [*old, *(k for k in new if k not in old)]}
 
 
 def _merge_values(old: Mapping[str, Any], new: Mapping[str, Any], m: int) -> dict[str, Any]:

@@ -692,8 +692,13 @@ def _resolve_strength(records: list[dict[str, Any]]) -> tuple[float | None, list
         return (a is not b and isinstance(old_k, (int, float)) and abs(kb - float(old_k)) <= rtol(b) * kb
                 and abs(kb - float(a["payload"]["k"])) > rtol(a) * kb)
 
-    # Two records that each claim to replace the other (noisy first doses) settle nothing.
-    superseded = [b for b in records if any(replaces(a, b) and not replaces(b, a) for a in records)]
+    def later(a: dict[str, Any], b: dict[str, Any]) -> bool:
+        ta, tb = a["payload"].get("_noted_at"), b["payload"].get("_noted_at")
+        return isinstance(ta, (int, float)) and isinstance(tb, (int, float)) and ta > tb
+
+    # Two records that each claim to replace the other (a bottle came back to an old strength,
+    # and the old record was confirmed again): the later claim holds; without dates, neither.
+    superseded = [b for b in records if any(replaces(a, b) and (not replaces(b, a) or later(a, b)) for a in records)]
     live = [e for e in records if all(e is not b for b in superseded)] or list(records)
     if len(live) == len(records):
         superseded = []

@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from memory import Experience, ExperienceBank
 from memory.similarity import payload_agreement
 
@@ -68,3 +70,14 @@ def test_forgetting_off_keeps_unused_records_at_their_score() -> None:
         for i in range(10):
             bank.maintain([], [], True, f"t{i + 2}")
         assert bank.stats()["experiences"] == 0
+
+
+def test_informational_keys_take_the_newest_value_on_merge() -> None:
+    with ExperienceBank(":memory:") as bank:
+        bank.maintain([_skill(0.90, error=0.5, trial="t1")], [], True, "t1")
+        newer = _skill(0.92, error=-0.1, trial="t2")
+        newer.payload["_noted_at"] = 123.0
+        bank.maintain([newer], [], True, "t2")
+        (rec,) = [bank.get(r[0]) for r in bank.sql("SELECT id FROM experiences")[1]]
+        assert rec.payload["k"] == pytest.approx(0.91)  # an estimate: running mean
+        assert rec.payload["_first_dose_error_ph"] == -0.1 and rec.payload["_noted_at"] == 123.0  # newest

@@ -95,3 +95,12 @@ def test_records_that_each_claim_to_replace_the_other_settle_nothing() -> None:
     k, ids, why = _resolve_strength([a, b])
     assert k == pytest.approx(0.90) and set(ids) == {"a", "b"}
     assert "superseded" not in why
+
+
+def test_when_a_bottle_returns_to_an_old_strength_the_later_claim_holds() -> None:
+    # b replaced a's strength first (new bottle); then a bottle like a's came back and a trial
+    # that trusted b missed, confirmed a again and noted that it replaces b.
+    a = _skill("a", 0.90, 2.0, _replaces_k=1.00, _noted_at=2000.0)
+    b = _skill("b", 1.00, 30.0, _replaces_k=0.90, _noted_at=1000.0)
+    k, ids, why = _resolve_strength([a, b])
+    assert k == pytest.approx(0.90) and "superseded" in why

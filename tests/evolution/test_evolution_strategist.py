@@ -126,7 +126,8 @@ def test_llm_strategist_rewrites_texts_but_not_payloads(monkeypatch: pytest.Monk
     with strategist.using(llm):
         out = strategist.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
     assert [r.text for r in out] == [f"note {i}" for i in range(len(det))]
-    assert [r.payload for r in out] == [r.payload for r in det]
+    undated = lambda p: {k: v for k, v in p.items() if k != "_noted_at"}  # noqa: E731 - a clock reading
+    assert [undated(r.payload) for r in out] == [undated(r.payload) for r in det]
     assert strategist.current().name == "deterministic"
 
 

@@ -104,7 +104,7 @@ def test_new_bottle_stale_strength_is_noticed_downvoted_and_loses_to_the_fresh_o
     assert len(fresh) == 1
     fresh_id, fresh_k, replaces = fresh[0]
     assert fresh_k == pytest.approx(stale_k * 1.3, rel=0.06)
-    assert replaces == pytest.approx(stale_k, rel=0.03)
+    assert replaces == pytest.approx(stale_k, rel=0.08)  # within the stale record's tolerance: it names it
 
     after = run(bench, bank, seed=4)
     assert abs(after.first_dose_error) < abs(drifted.first_dose_error) / 2
