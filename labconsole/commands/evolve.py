@@ -33,6 +33,11 @@ def register(subparsers: Any) -> None:
                     "learning curve: success, additions, gate intercepts, lab time, memory size.",
     )
     add_trial_arguments(p)
+    for action in p._actions:  # the shared flags mean something slightly different here
+        if action.dest == "seed":
+            action.help = "run seed: each trial's goal, sample and noise follow from it and the trial number (default 1)"
+        elif action.dest == "target":
+            action.help = "fix the target pH of every trial (default: drawn per trial from --targets)"
     p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
     p.add_argument("--start", type=int, default=1, metavar="N", help="number of the first trial (default 1): the plan of trial N is the same in every run")
     p.add_argument("--lab", choices=["mujoco", "chemistry"], default="mujoco",
