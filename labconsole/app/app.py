@@ -76,7 +76,8 @@ class LabConsoleApp(App):
         if self.replay_path is not None:
             return ReplayScreen(self.replay_path, closable=False)
         return RunScreen(self.spec, self.approval, self.speed, session=self.session, script=self.script, script_pending=self.script_pending,
-                         plot_refresh_s=self.settings.plot_refresh_s, view_refresh_s=self.settings.view_refresh_s, camera=self.settings.camera, rules=self.approval_rules)
+                         plot_refresh_s=self.settings.plot_refresh_s, view_refresh_s=self.settings.view_refresh_s, camera=self.settings.camera, rules=self.approval_rules,
+                         lab_process=self.settings.lab_process)
 
     @property
     def run_screen(self) -> RunScreen | None:
@@ -114,6 +115,10 @@ class LabConsoleApp(App):
         from memory import BankError, ExperienceBank
 
         run = self.run_screen
+        if run is not None and run.client is not None and run.client.alive and getattr(run.spec, "memory", None):
+            from labconsole.app.lab_client import RemoteBank
+
+            return RemoteBank(run.client)
         session = run.session if run is not None else None
         if session is not None and session.bank is not None:
             return session.bank

@@ -110,10 +110,39 @@ class LiveTrial:
         self.post(ApprovalRequested(action, {k: v for k, v in context.items() if k != "state"}))
 
     # ------------------------------------------------------------------ from the UI thread
+    # LabProcessTrial (lab_client.py) offers the same surface for a lab in a child process.
 
     @property
     def pending(self) -> dict[str, Any] | None:
         return self.approver.pending
+
+    @property
+    def mode(self) -> str:
+        return self.approver.policy.mode
+
+    @property
+    def rules(self) -> list[ApprovalRule]:
+        return list(self.approver.policy.rules)
+
+    @property
+    def speed(self) -> float | None:
+        return self.pacer.speed
+
+    @speed.setter
+    def speed(self, value: float | None) -> None:
+        self.pacer.speed = value
+
+    @property
+    def stop_requested(self) -> bool:
+        return self.control.stop.is_set()
+
+    @property
+    def pause_requested(self) -> bool:
+        return self.control.pause_at_checkpoint.is_set()
+
+    @property
+    def can_preview(self) -> bool:
+        return self.session is not None
 
     def resolve(self, kind: str, action: dict[str, Any] | None = None, reason: str = "") -> None:
         """Hand a person's decision to the waiting trial (waits for a preview's copy to finish)."""

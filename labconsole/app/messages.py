@@ -103,3 +103,31 @@ class TrialFinished(Message, bubble=False):
         super().__init__()
         self.result = result
         self.error = error
+
+
+# ---------------------------------------------------------------------------------------- wire
+
+def to_wire(message: Message) -> tuple[str, tuple[Any, ...]]:
+    """A trial's message as plain picklable data (the lab process sends these to the console)."""
+    if isinstance(message, LabEvent):
+        return "LabEvent", (message.event,)
+    if isinstance(message, SensorsUpdated):
+        return "SensorsUpdated", (message.snapshot.points, message.t_lab)
+    if isinstance(message, CameraFrame):
+        return "CameraFrame", (message.rgb, message.t_lab, message.seq)
+    if isinstance(message, ApprovalRequested):
+        return "ApprovalRequested", (message.action, message.context)
+    if isinstance(message, PreviewReady):
+        return "PreviewReady", (message.action_hash, message.prediction)
+    if isinstance(message, TrialFinished):
+        return "TrialFinished", (message.result, message.error)
+    raise TypeError(f"{type(message).__name__} does not travel between processes")
+
+
+def from_wire(kind: str, args: tuple[Any, ...]) -> Message:
+    """The message :func:`to_wire` encoded."""
+    if kind == "SensorsUpdated":
+        points, t_lab = args
+        return SensorsUpdated(SeriesSnapshot(points), t_lab)
+    cls = {"LabEvent": LabEvent, "CameraFrame": CameraFrame, "ApprovalRequested": ApprovalRequested, "PreviewReady": PreviewReady, "TrialFinished": TrialFinished}[kind]
+    return cls(*args)

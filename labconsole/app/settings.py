@@ -47,6 +47,10 @@ class ConsoleSettings(BaseModel):
     view_refresh_s: float = Field(0.25, ge=0, le=2)
     """Draw the trial's events at most this often (wall s; 0 draws each event as it comes)."""
 
+    lab_process: bool = True
+    """Run the lab in a child process (the UI keeps a core and the interpreter lock to itself);
+    false runs it in a thread of the console's process."""
+
     keymap: dict[str, str] = Field(default_factory=dict)
     """Binding id -> keys (see docs/console.md for the ids)."""
 

@@ -10,12 +10,13 @@ Two ways to measure (``--terminal``):
   terminal emulator). The key event enters where a terminal driver's input thread would put
   it; latency = first frame written that shows the change. Precise; excludes the terminal.
 - ``tmux``: the real ``labconsole run`` program in a tmux pane; ``tmux send-keys``, then
-  ``tmux capture-pane`` polled until the text shows. Includes the pty and tmux; the polling
-  adds up to one capture (its median cost is reported) to each figure, so it is an upper bound.
+  ``tmux capture-pane`` polled (every 3 ms) until the text shows. Includes the pty and tmux;
+  the polling adds up to one capture plus 3 ms (the capture's median cost is reported) to each
+  figure, so it is an upper bound.
 
 Both run a real pH trial on the embedded lab at ``--speed`` (default 100x real time) with
-approval mode ``never``, so the lab is busy in its worker thread the whole time; a press made
-after the trial ended is reported (``presses_while_running``).
+approval mode ``never``, so the lab is busy the whole time (a trial that ends is started again,
+between presses); ``while_running`` has the presses made while a trial ran.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from typing import Any
 NAME = "console_latency"
 HELP = "key press to screen latency of the console while a trial runs at 100x real time (target <= 100 ms)"
 TARGET_MS = 100.0
+POLL_S = 0.003  # tmux mode: pause between screen captures
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,6 +90,7 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
     app.driver_class = TimedDriver
     latencies: list[float] = []
     running: list[bool] = []
+    during: list[bool] = []
     errors: list[str] = []
 
     def presser(driver: Any) -> None:
@@ -95,6 +98,10 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
         assert screen is not None
         for i in range(args.presses):
             time.sleep(args.interval)
+            if screen.live is not None and screen.live.finished:
+                # Keep the lab busy: the same trial again (as the New-trial dialog would).
+                app.call_from_thread(screen.start_trial, spec, args.speed)
+                time.sleep(0.5)
             want = "raw: on" if i % 2 == 0 else "raw: off"
             with TimedDriver.changed:
                 start = len(TimedDriver.frames)
@@ -117,6 +124,7 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
                 errors.append(f"press {i}: {want!r} never drawn")
             else:
                 latencies.append(seen - t0)
+                during.append(running[-1])
 
     async def main() -> None:
         async with app.run_test(headless=False, size=size) as pilot:
@@ -140,7 +148,8 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
 
     out: dict[str, Any] = {}
     asyncio.run(main())
-    return {**_summary(latencies), "presses": args.presses, "presses_while_running": sum(running), "errors": errors, **out}
+    return {**_summary(latencies), "while_running": _summary([x for x, r in zip(latencies, during) if r]), "presses": args.presses,
+            "presses_while_running": sum(running), "errors": errors, **out}
 
 
 # ---------------------------------------------------------------------------------------- tmux
@@ -158,6 +167,7 @@ def _measure_tmux(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, 
     latencies: list[float] = []
     captures: list[float] = []
     running: list[bool] = []
+    during: list[bool] = []
     errors: list[str] = []
     try:
         def screen() -> str:
@@ -171,6 +181,17 @@ def _measure_tmux(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, 
             time.sleep(0.1)
         for i in range(args.presses):
             time.sleep(args.interval)
+            if re.search(r" (FINISHED|STOPPED) ", screen()):
+                # Keep the lab busy: n opens the New-trial dialog on the same trial, ctrl+s starts it.
+                _tmux("send-keys", "-t", name, "n")
+                deadline = time.monotonic() + 10
+                while "New trial:" not in screen() and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                time.sleep(0.3)
+                _tmux("send-keys", "-t", name, "C-s")
+                deadline = time.monotonic() + 20
+                while not re.search(r"RUNNING[\s\S]*step +[3-9] ", screen()) and time.monotonic() < deadline:
+                    time.sleep(0.05)
             want = "raw: on" if i % 2 == 0 else "raw: off"
             running.append("RUNNING" in screen())
             t0 = time.perf_counter()
@@ -180,24 +201,30 @@ def _measure_tmux(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, 
                 if want in screen():
                     seen = time.perf_counter()
                     break
+                # Each capture starts a tmux client; polling flat out would take the CPU the
+                # console needs (the figure gains up to this much).
+                time.sleep(POLL_S)
             if seen is None:
                 errors.append(f"press {i}: {want!r} never shown")
             else:
                 latencies.append(seen - t0)
+                during.append(running[-1])
         final = screen()
         m = re.search(r"lab time +([\d.]+) s", final)
         _tmux("send-keys", "-t", name, "q")
     finally:
         time.sleep(0.5)
         _tmux("kill-session", "-t", name)
-    return {**_summary(latencies), "presses": args.presses, "presses_while_running": sum(running), "capture_pane_p50_ms": round(statistics.median(captures) * 1000, 2) if captures else None,
+    return {**_summary(latencies), "while_running": _summary([x for x, r in zip(latencies, during) if r]), "presses": args.presses,
+            "presses_while_running": sum(running), "capture_pane_p50_ms": round(statistics.median(captures) * 1000, 2) if captures else None,
             "errors": errors, "lab_time_s_at_end": float(m.group(1)) if m else None}
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     cols, rows = (int(x) for x in args.size.lower().split("x"))
     os.environ.setdefault("MUJOCO_GL", "egl")
-    figures: dict[str, Any] = {"key": "r (raw output on/off)", "speed": f"{args.speed:g}x", "target_ms": TARGET_MS, "size": f"{cols}x{rows}", "cpus": os.cpu_count()}
+    figures: dict[str, Any] = {"key": "r (raw output on/off)", "speed": f"{args.speed:g}x", "target_ms": TARGET_MS, "size": f"{cols}x{rows}", "cpus": os.cpu_count(),
+                               "load_average_1min_before": round(os.getloadavg()[0], 2)}
     if args.terminal in ("inprocess", "both"):
         figures["inprocess"] = _measure_inprocess(args, (cols, rows))
     if args.terminal in ("tmux", "both"):

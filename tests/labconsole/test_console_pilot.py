@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from console_testkit import Posted, approve_until, ph_spec, wait_until
 from textual.widgets import Input, TextArea
 
@@ -23,20 +24,27 @@ SIZE = (200, 50)
 
 
 def _app(lab_session, approval="always", **kw) -> LabConsoleApp:
-    spec = ph_spec(**{k: kw.pop(k) for k in ("max_steps", "seed", "method") if k in kw})
+    """The console on a short pH trial. ``lab_session`` given: the lab in a thread of this
+    process (fast, shared across tests); None: the default, the lab in its own process."""
+    spec = ph_spec(**{k: kw.pop(k) for k in ("max_steps", "seed", "method", "memory") if k in kw})
     return LabConsoleApp(spec, approval=approval, session=lab_session, cursor_blink=False, **kw)
+
+
+@pytest.fixture(params=["lab-process", "lab-thread"])
+def lab(request, lab_session):
+    """Both ways the console runs the lab: its own process (the default) or a thread here."""
+    return None if request.param == "lab-process" else lab_session
 
 
 def _requests(posted: Posted) -> list[ApprovalRequested]:
     return posted.of(ApprovalRequested)
 
 
-async def test_approve_dispatches_exactly_the_approved_action_and_the_lab_state_shows_it(lab_session):
+async def test_approve_dispatches_exactly_the_approved_action_and_the_lab_state_shows_it(lab):
     posted = Posted()
-    app = _app(lab_session)
+    app = _app(lab)
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         request = (await wait_until(pilot, lambda: _requests(posted), what="an approval request"))[0]
-        lab_time_before = lab_session.lab.clock()
         await pilot.press("a")
         decision = await wait_until(pilot, lambda: [d for d in posted.events("decision") if d["data"]["by"] == "human"], what="the decision")
         dispatch = await wait_until(pilot, lambda: [d for d in posted.events("dispatch") if d["seq"] > decision[0]["seq"]], what="the dispatch")
@@ -48,21 +56,20 @@ async def test_approve_dispatches_exactly_the_approved_action_and_the_lab_state_
         assert decision[0]["data"]["kind"] == "approve"
         assert decision[0]["data"]["action_hash"] == action_hash(request.action)
         assert dispatch[0]["data"]["action"] == request.action
-        assert lab_session.lab.clock() > lab_time_before
+        assert dispatch[0]["data"]["lab_time_s"] > 0  # the lab moved
         # what the screen shows: the Lab state pane follows the dispatch's feedback
         feedback = dispatch[0]["data"]["feedback"]
         pane = app.screen.query_one(LabStatePane)
         assert pane.border_title == "Lab state"
-        shown = {str(n.label) for n in pane.root.children[0].children}
         if request.action["action"] == "grasp" and dispatch[0]["data"]["ok"]:
-            assert f"holding: {feedback['holding']}" in shown
+            await wait_until(pilot, lambda: f"holding: {feedback['holding']}" in {str(n.label) for n in pane.root.children[0].children}, what="the Lab state pane")
         assert state[0]["data"]["A"]["holding"] == feedback.get("holding", state[0]["data"]["A"]["holding"])
         await pilot.press("q")
 
 
-async def test_veto_with_a_reason_reaches_the_trial_as_a_human_veto_and_nothing_is_dispatched(lab_session):
+async def test_veto_with_a_reason_reaches_the_trial_as_a_human_veto_and_nothing_is_dispatched(lab):
     posted = Posted()
-    app = _app(lab_session)
+    app = _app(lab)
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         request = (await wait_until(pilot, lambda: _requests(posted), what="an approval request"))[0]
         await pilot.press("v")
@@ -76,9 +83,9 @@ async def test_veto_with_a_reason_reaches_the_trial_as_a_human_veto_and_nothing_
         await pilot.press("q")
 
 
-async def test_an_edit_is_gated_again_and_the_edited_action_is_what_gets_dispatched(lab_session):
+async def test_an_edit_is_gated_again_and_the_edited_action_is_what_gets_dispatched(lab):
     posted = Posted()
-    app = _app(lab_session)
+    app = _app(lab)
     edited = {"action": "wait", "args": {"duration_s": 2.0}}
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         await wait_until(pilot, lambda: _requests(posted), what="an approval request")
@@ -118,7 +125,7 @@ async def test_switching_the_mode_live_lets_rules_decide_the_next_actions(lab_se
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         await wait_until(pilot, lambda: _requests(posted), what="an approval request")
         await pilot.press("m")  # always -> risky
-        assert app.screen.live.approver.policy.mode == "risky"
+        assert app.screen.live.mode == "risky"
         assert "approval risky" in str(app.screen.query_one("#status").render())
         await pilot.press("a")
         by_rule = await wait_until(pilot, lambda: [d for d in posted.events("decision") if d["data"]["by"].startswith("rule:")], what="a rule's decision")
@@ -138,7 +145,7 @@ async def test_approve_like_this_adds_a_visible_rule_that_then_decides_the_same_
         await pilot.press("ctrl+s")
         resolved = await wait_until(pilot, lambda: posted.of(ApprovalResolved), what="the approval")
         assert resolved[0].kind == "approve"
-        rules = app.run_screen.live.approver.policy.rules
+        rules = app.run_screen.live.rules
         like = next(r for r in rules if r.id == "like-1")
         assert like.effect == "allow" and like.action == request.action["action"] and like.over == ("ask-any",)
         table = app.run_screen.query_one(RulesTable)
@@ -150,26 +157,29 @@ async def test_approve_like_this_adds_a_visible_rule_that_then_decides_the_same_
         await pilot.press("q")
 
 
-async def test_preview_runs_the_pending_action_on_a_copy_and_leaves_the_lab_untouched(lab_session):
+async def test_preview_runs_the_pending_action_on_a_copy_and_leaves_the_lab_untouched(lab):
     posted = Posted()
-    app = _app(lab_session)
+    app = _app(lab)
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         request = (await wait_until(pilot, lambda: _requests(posted), what="an approval request"))[0]
-        clock, sensors = lab_session.lab.clock(), lab_session.lab.read_sensors()
+        asked_at = posted.events("gate")[-1]["t_lab"]
         await pilot.press("p")
         ready = (await wait_until(pilot, lambda: posted.of(PreviewReady), what="the preview"))[0]
         assert ready.action_hash == action_hash(request.action)
         p = ready.prediction
         assert p.error is None and p.action == request.action
         assert p.lab_time_s > 0 or not p.ok
-        assert lab_session.lab.clock() == clock and lab_session.lab.read_sensors().balance_g == sensors.balance_g
         assert app.screen.query_one(ProposalPane).prediction is p
+        # the real lab did not move: the approved action starts where the request was made
+        await pilot.press("a")
+        dispatch = (await wait_until(pilot, lambda: posted.events("dispatch"), what="the dispatch"))[0]
+        assert dispatch["t_lab"] - dispatch["data"]["lab_time_s"] == pytest.approx(asked_at, abs=1e-3)
         await pilot.press("q")
 
 
-async def test_pause_takes_effect_at_the_next_checkpoint_resume_continues_and_stop_ends_the_trial(lab_session):
+async def test_pause_takes_effect_at_the_next_checkpoint_resume_continues_and_stop_ends_the_trial(lab):
     posted = Posted()
-    app = _app(lab_session, approval="never", max_steps=60)
+    app = _app(lab, approval="never", max_steps=60)
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         await wait_until(pilot, lambda: posted.events("trial.start"), what="the trial")
         await pilot.press("z")
@@ -206,10 +216,10 @@ async def test_new_trial_dialog_starts_the_trial_it_describes(lab_session):
         await pilot.press("q")
 
 
-async def test_the_ui_answers_keys_while_the_lab_runs_in_its_worker(lab_session):
-    """A key's effect shows while the trial is busy in its thread (at 100x real time)."""
+async def test_the_ui_answers_keys_while_the_lab_runs_in_its_worker(lab):
+    """A key's effect shows while the trial is busy (at 100x real time)."""
     posted = Posted()
-    app = _app(lab_session, approval="never", max_steps=60, speed=100.0)
+    app = _app(lab, approval="never", max_steps=60, speed=100.0)
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         await wait_until(pilot, lambda: len(posted.events("dispatch")) >= 2, what="the trial running")
         pane = app.screen.query_one(ProposalPane)
@@ -219,4 +229,22 @@ async def test_the_ui_answers_keys_while_the_lab_runs_in_its_worker(lab_session)
             assert pane.show_raw is not before and pane.border_subtitle == ("raw: on" if pane.show_raw else "raw: off")
         assert not app.screen.live.finished  # still running: the keys did not wait for the lab
         app.screen.live.stop()
+        await pilot.press("q")
+
+
+async def test_memory_screen_queries_the_bank_the_lab_process_writes(tmp_path):
+    posted = Posted()
+    bank = tmp_path / "bank.duckdb"
+    app = _app(None, approval="never", max_steps=3, memory=str(bank))
+    async with app.run_test(size=SIZE, message_hook=posted) as pilot:
+        await wait_until(pilot, lambda: posted.of(TrialFinished), what="the trial")
+        await pilot.press("f2")
+        from labconsole.app.screens.memory import QueryFinished
+
+        await wait_until(pilot, lambda: posted.of(QueryFinished), what="the default query")
+        app.screen.query_one(TextArea).text = "SELECT trial_id, count(*) AS steps FROM steps GROUP BY trial_id"
+        await pilot.press("ctrl+r")
+        q = await wait_until(pilot, lambda: len(posted.of(QueryFinished)) >= 2 and posted.of(QueryFinished)[-1], what="the query")
+        assert q.error is None
+        assert q.rows == [(posted.events("trial.start")[0]["data"]["trial_id"], 3)]
         await pilot.press("q")

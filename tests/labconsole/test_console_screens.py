@@ -191,7 +191,7 @@ async def test_the_command_palette_switches_the_approval_mode(scripted_events):
         await pilot.press(*"Approval mode: never")
         await pilot.pause(0.5)
         await pilot.press("enter")
-        await wait_until(pilot, lambda: app.run_screen.live.approver.policy.mode == "never", timeout=5, what="the mode switch")
+        await wait_until(pilot, lambda: app.run_screen.live.mode == "never", timeout=5, what="the mode switch")
         await pilot.press("q")
 
 

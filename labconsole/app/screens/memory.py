@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import re
 import time
-from dataclasses import asdict
+from dataclasses import asdict, is_dataclass
 from typing import Any
 
 from rich.text import Text
@@ -157,7 +157,8 @@ class MemoryScreen(Screen):
             bank = self.bank_source()
             history = bank.history(exp_id)
             try:
-                record = asdict(bank.get(exp_id))
+                found = bank.get(exp_id)
+                record = asdict(found) if is_dataclass(found) else dict(found)
             except Exception:
                 record = None  # forgotten: the history still says why
             self.post_message(RecordLoaded(exp_id, dict(record) if record else None, history, None))

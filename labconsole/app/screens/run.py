@@ -12,6 +12,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header
 
 from agents.approval import MODES, ApprovalRule, action_hash
+from labconsole.app.lab_client import LabClient, LabProcessTrial
 from labconsole.app.live import LiveTrial, suggest_rule
 from labconsole.app.messages import (
     ApprovalRequested,
@@ -83,12 +84,17 @@ class RunScreen(Screen):
 
     def __init__(self, spec: Any, approval: str = "risky", speed: float | None = None, *, session: Any = None,
                  script: list[dict[str, Any]] | None = None, script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None,
-                 plot_refresh_s: float = 0.5, view_refresh_s: float = 0.25, camera: bool = True, rules: list[ApprovalRule] | None = None) -> None:
+                 plot_refresh_s: float = 0.5, view_refresh_s: float = 0.25, camera: bool = True, rules: list[ApprovalRule] | None = None,
+                 lab_process: bool = True) -> None:
         super().__init__()
         self.spec = spec
         self.approval = approval
         self.speed = speed
-        self.session = session  # given (tests) or made by the first trial
+        self.session = session  # in-process mode: given (tests) or made by the first trial
+        # The lab runs in a child process unless a session is given (or lab_process=False):
+        # a CPU-bound trial in this process would take half the interpreter lock from the UI.
+        self.lab_process = lab_process and session is None
+        self.client: LabClient | None = None
         self._session_key: tuple[Any, ...] | None = None
         self._own_session = False
         self.script, self.script_pending = script, script_pending
@@ -150,6 +156,8 @@ class RunScreen(Screen):
 
         if self.script is not None:
             self.live = ScriptedTrial(self.script, spec, self.approval, speed, tagged, session_provider=self._session_for, rules=self.rules, pending=self.script_pending)
+        elif self.lab_process:
+            self.live = LabProcessTrial(spec, self.approval, speed, tagged, self._lab_client(), rules=self.rules)
         else:
             self.live = LiveTrial(spec, self.approval, speed, tagged, session_provider=self._session_for, rules=self.rules)
         self.live.trial_token = id(spec)  # type: ignore[attr-defined]
@@ -160,6 +168,12 @@ class RunScreen(Screen):
         else:
             self._run_worker(self.live)
         self._status()
+
+    def _lab_client(self) -> LabClient:
+        """The lab process (started with the first trial, kept for the console's life)."""
+        if self.client is None or not self.client.alive:
+            self.client = LabClient()
+        return self.client
 
     def _session_for(self, spec: Any) -> Any:
         """The console's one Session (lab + bank), reused while lab and bank stay the same.
@@ -274,14 +288,14 @@ class RunScreen(Screen):
         if self.error:
             return "ERROR"
         if live.finished or self.model.result is not None:
-            return "STOPPED" if live.control.stop.is_set() else "FINISHED"
+            return "STOPPED" if live.stop_requested else "FINISHED"
         if self.query_one(ProposalPane).pending is not None:
             return "WAITING FOR YOU"
         if live.paused:
             return "PAUSED"
-        if live.control.pause_at_checkpoint.is_set():
+        if live.pause_requested:
             return "PAUSING AT NEXT CHECKPOINT"
-        if live.control.stop.is_set():
+        if live.stop_requested:
             return "STOPPING"
         return "RUNNING"
 
@@ -290,9 +304,9 @@ class RunScreen(Screen):
         if s is None:
             self.query_one(StatusBar).show([("", "no trial: press n to start one")])
             return
-        mode = self.live.approver.policy.mode if self.live else self.approval
+        mode = self.live.mode if self.live else self.approval
         fields = [("task", s.goal.task), ("", s.goal.text()), ("method", s.method), ("policy", s.policy), ("seed", s.seed),
-                  ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step), ("speed", speed_label(self.live.pacer.speed if self.live else self.speed)),
+                  ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step), ("speed", speed_label(self.live.speed if self.live else self.speed)),
                   ("approval", mode)]
         self.state_text = self.trial_state()
         self.query_one(StatusBar).show(fields, self.state_text)
@@ -344,7 +358,7 @@ class RunScreen(Screen):
         pending = self.pending
         if pending is None or self.live is None:
             return
-        rules = list(self.live.approver.policy.rules)
+        rules = self.live.rules
         suggestion = suggest_rule(pending, rules, next(self._like_ids))
 
         def done(edit: RuleEdit | None) -> None:
@@ -365,13 +379,13 @@ class RunScreen(Screen):
     def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
         if not isinstance(event.data_table, RulesTable) or self.live is None:
             return
-        rule = next((r for r in self.live.approver.policy.rules if r.id == event.row_key.value), None)
+        rule = next((r for r in self.live.rules if r.id == event.row_key.value), None)
         if rule is not None:
             self.app.push_screen(RuleEditor(rule, new=False), lambda edit: edit is not None and self._apply_rule_edit(edit))
 
     def _apply_rule_edit(self, edit: RuleEdit) -> None:
         assert self.live is not None
-        rules = [r for r in self.live.approver.policy.rules if r.id != edit.original_id]
+        rules = [r for r in self.live.rules if r.id != edit.original_id]
         if edit.rule is not None:
             rules = [r for r in rules if r.id != edit.rule.id]
             # Person-made rules go first in the table; precedence does not depend on order.
@@ -382,13 +396,13 @@ class RunScreen(Screen):
 
     def _show_rules(self) -> None:
         if self.live is not None:
-            self.query_one(RulesTable).show_rules(self.live.approver.policy.rules)
+            self.query_one(RulesTable).show_rules(self.live.rules)
 
     def action_preview(self) -> None:
         pending = self.pending
         if pending is None or self.live is None:
             return
-        if self.script is not None or self.live.session is None:
+        if self.script is not None or not self.live.can_preview:
             self.notify("preview needs the live lab", severity="warning")
             return
         holding = ((self.model.state or {}).get("A") or {}).get("holding")
@@ -402,7 +416,7 @@ class RunScreen(Screen):
     def action_cycle_mode(self) -> None:
         if self.live is None:
             return
-        mode = MODES[(MODES.index(self.live.approver.policy.mode) + 1) % len(MODES)]
+        mode = MODES[(MODES.index(self.live.mode) + 1) % len(MODES)]
         self.set_mode(mode)
 
     def set_mode(self, mode: str) -> None:
@@ -423,7 +437,7 @@ class RunScreen(Screen):
         live = self.live
         if live is None or live.finished:
             return
-        if live.paused or live.control.pause_at_checkpoint.is_set():
+        if live.paused or live.pause_requested:
             live.resume()
             self.notify("resumed")
         else:
@@ -442,16 +456,16 @@ class RunScreen(Screen):
             if answer is not None:
                 self.start_trial(answer.spec, answer.speed)
 
-        self.app.push_screen(NewTrialScreen(self.spec, self.live.pacer.speed if self.live else self.speed), done)
+        self.app.push_screen(NewTrialScreen(self.spec, self.live.speed if self.live else self.speed), done)
 
     def set_speed(self, speed: float | None) -> None:
         self.speed = speed
         if self.live is not None:
-            self.live.pacer.speed = speed
+            self.live.speed = speed
         self._status()
 
     def _step_speed(self, direction: int) -> None:
-        current = self.live.pacer.speed if self.live else self.speed
+        current = self.live.speed if self.live else self.speed
         i = SPEEDS.index(current) if current in SPEEDS else len(SPEEDS) - 1
         self.set_speed(SPEEDS[max(0, min(len(SPEEDS) - 1, i + direction))])
         self.notify(f"speed {speed_label(self.speed)}")
@@ -484,3 +498,5 @@ class RunScreen(Screen):
                 self.live.close_session_when_done()
             else:
                 self.session.close()
+        if self.client is not None:
+            self.client.close()
