@@ -29,6 +29,7 @@ import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import uuid
@@ -48,6 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, default=100.0, help="lab seconds per wall second of the trial (default 100)")
     parser.add_argument("--seed", type=int, default=1, help="trial seed (default 1)")
     parser.add_argument("--size", default="200x50", help="terminal size COLSxROWS (default 200x50)")
+    parser.add_argument("--lab", choices=["process", "thread"], default="process", help="where the console runs the lab: its own process (default) or a thread of the UI process")
 
 
 def _summary(latencies_s: list[float]) -> dict[str, Any]:
@@ -86,7 +88,7 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
                 TimedDriver.changed.notify_all()
 
     spec = RunSpec(goal=Goal(task="ph", target_ph=5.0), seed=args.seed, max_steps=400, camera_events=True)
-    app = LabConsoleApp(spec, approval="never", speed=args.speed, settings=ConsoleSettings(**getattr(args, "settings", {})))
+    app = LabConsoleApp(spec, approval="never", speed=args.speed, settings=ConsoleSettings(lab_process=getattr(args, "lab", "process") == "process"))
     app.driver_class = TimedDriver
     latencies: list[float] = []
     running: list[bool] = []
@@ -162,7 +164,10 @@ def _measure_tmux(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, 
     exe = Path(sys.executable).with_name("labconsole")
     name = f"labconsole-bench-{uuid.uuid4().hex[:8]}"
     env = {k: v for k, v in os.environ.items() if k not in ("COLUMNS", "LINES")}
-    cmd = f"env -u COLUMNS -u LINES LABCONSOLE_SPEED={args.speed:g} {exe} run --seed {args.seed} --approval never --max-steps 400"
+    config = tempfile.NamedTemporaryFile("w", suffix=".toml", prefix="labconsole-bench-", delete=False)
+    config.write(f"lab_process = {'true' if getattr(args, 'lab', 'process') == 'process' else 'false'}\n")
+    config.close()
+    cmd = f"env -u COLUMNS -u LINES LABCONSOLE_SPEED={args.speed:g} LABCONSOLE_CONFIG={config.name} {exe} run --seed {args.seed} --approval never --max-steps 400"
     subprocess.run(["tmux", "new-session", "-d", "-s", name, "-x", str(size[0]), "-y", str(size[1]), cmd], check=True, env=env)
     latencies: list[float] = []
     captures: list[float] = []
@@ -215,6 +220,7 @@ def _measure_tmux(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, 
     finally:
         time.sleep(0.5)
         _tmux("kill-session", "-t", name)
+        os.unlink(config.name)
     return {**_summary(latencies), "while_running": _summary([x for x, r in zip(latencies, during) if r]), "presses": args.presses,
             "presses_while_running": sum(running), "capture_pane_p50_ms": round(statistics.median(captures) * 1000, 2) if captures else None,
             "errors": errors, "lab_time_s_at_end": float(m.group(1)) if m else None}
@@ -223,7 +229,7 @@ def _measure_tmux(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     cols, rows = (int(x) for x in args.size.lower().split("x"))
     os.environ.setdefault("MUJOCO_GL", "egl")
-    figures: dict[str, Any] = {"key": "r (raw output on/off)", "speed": f"{args.speed:g}x", "target_ms": TARGET_MS, "size": f"{cols}x{rows}", "cpus": os.cpu_count(),
+    figures: dict[str, Any] = {"key": "r (raw output on/off)", "lab": args.lab, "speed": f"{args.speed:g}x", "target_ms": TARGET_MS, "size": f"{cols}x{rows}", "cpus": os.cpu_count(),
                                "load_average_1min_before": round(os.getloadavg()[0], 2)}
     if args.terminal in ("inprocess", "both"):
         figures["inprocess"] = _measure_inprocess(args, (cols, rows))

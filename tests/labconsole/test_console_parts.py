@@ -277,3 +277,22 @@ def test_a_prediction_reports_readings_before_and_after_and_what_is_held():
     rows = dict(p.lines())
     assert rows["outcome"] == "ok after 3.6 s lab time"
     assert rows["holding"] == "None -> tube_acid" and rows["balance_g"].startswith("50.000 -> 50.000 g")
+
+
+# ---------------------------------------------------------------------------------------- CLI
+
+def test_replay_of_a_missing_file_says_so_and_fails(capsys, tmp_path):
+    from labconsole.cli import main
+
+    assert main(["replay", str(tmp_path / "absent.mcap")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_a_trial_message_crosses_from_the_lab_process_unchanged(scripted_events):
+    from labconsole.app.messages import ApprovalRequested, from_wire, to_wire
+    from labconsole.app.series import SeriesSnapshot
+
+    for message in (LabEvent(scripted_events[3]), SensorsUpdated(SeriesSnapshot({"ph": [(1.0, 7.3)]}), 1.0), ApprovalRequested({"action": "wait", "args": {}}, {"step": 2})):
+        back = from_wire(*to_wire(message))
+        assert type(back) is type(message) and vars(back).keys() >= {k for k in vars(message) if not k.startswith("_")}
+    assert from_wire(*to_wire(LabEvent(scripted_events[3]))).event == scripted_events[3]
