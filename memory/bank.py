@@ -538,6 +538,8 @@ class ExperienceBank:
 
             def vote(exp: Experience, op: str, delta: float, reason: str, useful: bool) -> None:
                 snap = exp.to_dict()
+                if delta > 0:
+                    delta = maintenance.raised(exp.score, delta)
                 exp.score += delta
                 if useful:
                     exp.reinforcements += 1
@@ -594,12 +596,13 @@ class ExperienceBank:
                     old_id, merged = decision.update
                     remember(by_id[old_id])
                     snap = by_id[old_id].to_dict()
-                    merged.score += maintenance.UPDATE_DELTA
+                    raise_by = maintenance.raised(merged.score, maintenance.UPDATE_DELTA)
+                    merged.score += raise_by
                     merged.reinforcements += 1
                     merged.last_useful_tick = tick
                     touched[old_id] = merged
                     pool[pool.index(by_id[old_id])] = merged
-                    events.append({"experience_id": old_id, "op": "UPDATE", "delta": maintenance.UPDATE_DELTA,
+                    events.append({"experience_id": old_id, "op": "UPDATE", "delta": raise_by,
                                    "score_after": merged.score, "reason": decision.reason, "trial_id": trial_id,
                                    "before": snap, "after": merged.to_dict()})
             self._write(list(touched.values()))
@@ -697,9 +700,10 @@ class ExperienceBank:
             events = []
             for exp in records.values():
                 snap = exp.to_dict()
-                exp.score += delta
+                applied = maintenance.raised(exp.score, delta) if delta > 0 else delta
+                exp.score += applied
                 events.append({"experience_id": exp.id, "op": "UPVOTE" if delta > 0 else "DOWNVOTE",
-                               "delta": delta, "score_after": exp.score, "reason": reason,
+                               "delta": applied, "score_after": exp.score, "reason": reason,
                                "trial_id": trial_id, "step": step, "before": snap, "after": exp.to_dict()})
             self._write(list(records.values()))
             changes = self._log(events)

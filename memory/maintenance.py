@@ -37,6 +37,16 @@ UPDATE_DELTA = 0.5
 DOWNVOTE_DELTA = -0.5
 #: Score change per unit of human vote (`feedback(vote=-1)` -> -0.5).
 FEEDBACK_STEP = 0.5
+#: Highest score a record can reach. Retrieval squashes the score (s / (1 + s)), so beyond a few
+#: confirmations more adds nothing there; uncapped, a record confirmed in 300 trials would need
+#: 300 contradicting ones to lose to fresh evidence after the lab changed (a new bottle), and
+#: as many unused trials to be forgotten. Reinforcements (forgetting strength) are not capped.
+MAX_SCORE = 5.0
+
+
+def raised(score: float, delta: float) -> float:
+    """The part of a positive ``delta`` that fits under `MAX_SCORE` (never negative)."""
+    return max(0.0, min(delta, MAX_SCORE - score))
 #: Per-feature kernel similarity every shared feature must reach for two conditions to describe
 #: the same situation (exp(-z^2/2) >= 0.8 means within 0.67 kernel scales).
 MATCH_STATE = 0.8

@@ -81,3 +81,17 @@ def test_informational_keys_take_the_newest_value_on_merge() -> None:
         (rec,) = [bank.get(r[0]) for r in bank.sql("SELECT id FROM experiences")[1]]
         assert rec.payload["k"] == pytest.approx(0.91)  # an estimate: running mean
         assert rec.payload["_first_dose_error_ph"] == -0.1 and rec.payload["_noted_at"] == 123.0  # newest
+
+
+def test_score_is_capped_so_a_long_confirmed_record_loses_to_contradiction_in_a_few_trials() -> None:
+    from memory.maintenance import MAX_SCORE
+
+    with ExperienceBank(":memory:") as bank:
+        bank.maintain([_skill(0.90, trial="t0")], [], True, "t0")
+        rec = bank.sql("SELECT id FROM experiences")[1][0][0]
+        for i in range(1, 30):  # confirmed and used in 29 successful trials
+            bank.maintain([_skill(0.90, trial=f"t{i}")], [rec], True, f"t{i}")
+        assert bank.get(rec).score == MAX_SCORE and bank.get(rec).reinforcements >= 29
+        for i in range(30, 36):  # a new bottle: every trial now contradicts it
+            bank.maintain([_skill(1.10, trial=f"t{i}")], [rec], True, f"t{i}")
+        assert rec not in {r[0] for r in bank.sql("SELECT id FROM experiences")[1]}
