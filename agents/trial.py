@@ -193,6 +193,10 @@ class TrialRunner:
             if decision.kind == "edit":
                 # An edited action is a new action: it must pass the gate on its own.
                 act = decision.action
+                if self.bank is not None and proposal.used_experience and decision.by == "human":
+                    # A person corrected an action that experience informed: that experience
+                    # was not good enough as it stands.
+                    self._memory_events(self.bank.feedback(proposal.used_experience, vote=-1, reason=f"human edit: {decision.reason or 'action edited'}", trial_id=self.trial_id, step=step))
                 verdict = self._gate(act, state, inventory, limits)
                 self._emit("decision", {**decision.to_dict(), "regated": verdict.to_dict()})
                 if not verdict.allowed:

@@ -141,3 +141,25 @@ def test_veto_downvotes_the_experience_behind_the_action_and_becomes_safety_expe
 
     rows = bank.sql("SELECT text, condition->>'reason', payload->>'code' FROM experiences WHERE kind = 'safety'")[1]
     assert ("A person vetoed pour: pour it in two halves near the balance", "pour it in two halves near the balance", "human.veto") in rows
+
+
+class EditFirstPour:
+    """A person who edits the first pour (same pour, a little less), and approves the rest."""
+
+    def __init__(self) -> None:
+        self.edited = False
+
+    def decide(self, act, context):
+        if act["action"] == "pour" and not self.edited:
+            self.edited = True
+            new = {"action": "pour", "args": {**act["args"], "mass_g": round(act["args"]["mass_g"] * 0.9, 3)}}
+            return Decision("edit", "human", new, action_hash(new), "pour a little less")
+        return Decision("approve", "rule:test", act, action_hash(act))
+
+
+def test_an_edit_downvotes_the_experience_behind_the_edited_action(bench, bank) -> None:
+    run(bench, bank, seed=1)
+    edited = run(bench, bank, seed=2, approver=EditFirstPour())
+    pour = next(p for p in edited.of("proposal") if p["action"]["action"] == "pour")
+    votes = {m["experience_id"] for m in edited.memory("DOWNVOTE") if m["reason"].startswith("human edit: pour a little less")}
+    assert pour["used_experience"] and votes == set(pour["used_experience"])
