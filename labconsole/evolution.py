@@ -145,7 +145,7 @@ def trial_goal(cfg: EvolveConfig, n: int) -> Goal:
     if cfg.task == "phec":
         return Goal(task="phec", target_ph=target, ph_tolerance=cfg.tolerance, target_ec_us_cm=cfg.target_ec or 300.0)
     if cfg.task != "ph":
-        raise ValueError(f"evolve runs the ph and phec tasks (the planner does not pour yet), not {cfg.task!r}")
+        raise ValueError(f"evolve runs the ph and phec tasks (its trial plan draws pH goals), not {cfg.task!r}")
     return Goal(task="ph", target_ph=target, ph_tolerance=cfg.tolerance)
 
 

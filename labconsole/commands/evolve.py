@@ -78,7 +78,7 @@ def handle(args: argparse.Namespace) -> int:
         print("labconsole evolve: --trials must be at least 1", file=sys.stderr)
         return 2
     if args.task == "pour":
-        print("labconsole evolve: the planner does not pour yet; use --task ph or phec", file=sys.stderr)
+        print("labconsole evolve: continual runs cover the pH tasks only (its trial plan draws pH goals); use --task ph or phec", file=sys.stderr)
         return 2
     try:
         cfg = config_from_args(args)
