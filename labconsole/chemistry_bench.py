@@ -26,6 +26,7 @@ import numpy as np
 
 from agents.catalogue import DEFAULT_CATALOGUE
 from agents.labskill import ALL_SKILLS
+from sim.camera import RGBDFrame
 from sim.chemistry import Solution
 from sim.instruments import Dispenser
 from sim.profile import LabProfile, ProfileChange
@@ -57,18 +58,6 @@ CAMERA_Y_M = 0.05
 # Small frames: the agent's perception back-projects every pixel, and this bench is for speed.
 # 1.7 mm per pixel at a probe's top still gives it ~40 pixels (at 2 mm it is lost).
 IMAGE_W, IMAGE_H, FOCAL_PX = 480, 420, 490.0
-
-
-@dataclass
-class Frame:
-    rgb: np.ndarray
-    depth_m: np.ndarray
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    camera_to_base: np.ndarray
-    t_lab: float
 
 
 @dataclass
@@ -175,7 +164,7 @@ class ChemistryBench:
         balance = round(self.solution.mass_g - self._tare_g + float(self.rng.normal(0.0, 0.002)), 3)
         return Readings(balance, True, self._last_ph, self._last_ec, self._t)
 
-    def capture_rgbd(self) -> Frame:
+    def capture_rgbd(self) -> RGBDFrame:
         depth = np.full((IMAGE_H, IMAGE_W), CAMERA_Z_M, np.float32)
         rgb = np.full((IMAGE_H, IMAGE_W, 3), (200, 196, 188), np.uint8)
         rows, cols = np.mgrid[0:IMAGE_H, 0:IMAGE_W]
@@ -195,7 +184,7 @@ class ChemistryBench:
             rgb[mask] = app.rgb
         cam = np.eye(4)
         cam[:3, 3] = [0.0, CAMERA_Y_M, CAMERA_Z_M]
-        return Frame(rgb, depth, FOCAL_PX, FOCAL_PX, cx, cy, cam, self._t)
+        return RGBDFrame(rgb, depth, FOCAL_PX, FOCAL_PX, cx, cy, cam, self._t)
 
     def execute(self, action: dict[str, Any]) -> Result:
         name, args = action.get("action"), dict(action.get("args", {}))
