@@ -13,7 +13,7 @@ and drops what costs the wall time:
   the tube), objects go back exactly where they were, nothing spills.
 
 Frames are rendered from straight above: each object a disc of its catalogue colour, width and
-height (the labware as the bench's setter-up wrote it down in ``agents.catalogue``). Figures
+height (the labware as the bench's setter-up wrote it down in ``agents.perception.catalogue``). Figures
 from this bench say "chemistry bench" wherever they are printed; they are not MuJoCo figures.
 """
 
@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.catalogue import DEFAULT_CATALOGUE
-from agents.labskill import ALL_SKILLS
+from agents.perception.catalogue import DEFAULT_CATALOGUE
+from agents.skills.labskill import ALL_SKILLS
 from sim.camera import RGBDFrame
 from sim.chemistry import Solution
 from sim.instruments import Dispenser

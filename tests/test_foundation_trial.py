@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 
 from agents.goals import Goal
-from labconsole.wiring import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, run_trial
 
 CONTRACT_KEYS = {"trial_id", "task", "method", "policy", "success", "additions", "gate_intercepts", "lab_time_s", "wall_time_s", "final", "recording"}
 

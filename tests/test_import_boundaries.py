@@ -22,11 +22,11 @@ def _loaded_after(import_stmt: str) -> set[str]:
 @pytest.mark.parametrize(
     ("stmt", "forbidden"),
     [
-        ("import agents.trial, agents.gate, agents.observer, agents.policies.planner, agents.strategist", {"sim", "recordings", "labconsole", "textual", "mujoco"}),
+        ("import agents.loop.trial, agents.safety.gate, agents.perception.observer, agents.policies.planner, agents.evolution.strategist", {"sim", "recordings", "labconsole", "textual", "mujoco"}),
         ("import sim; import sim.lab", {"agents", "memory", "recordings", "labconsole", "textual"}),
         ("import memory", {"sim", "agents", "recordings", "labconsole", "textual"}),
         ("import recordings", {"sim", "agents", "memory", "labconsole", "textual", "rerun"}),
-        ("import labconsole.wiring, labconsole.commands.run", {"textual"}),
+        ("import labconsole.session, labconsole.commands.run", {"textual"}),
     ],
 )
 def test_package_loads_nothing_it_must_not(stmt: str, forbidden: set[str]) -> None:

@@ -22,11 +22,11 @@ import json
 from collections import deque
 from typing import Any
 
-from agents import gate as gate_mod
+from agents.safety import gate as gate_mod
 from agents.goals import Goal
-from agents.labskill import ALL_SKILLS, action, expand, tool_definitions
+from agents.skills.labskill import ALL_SKILLS, action, expand, tool_definitions
 from agents.methods import Method
-from agents.operator import OperatorContext, Proposal
+from agents.policies.operator import OperatorContext, Proposal
 from agents.policies import prompt
 from agents.policies.llm_client import ChatClient, ChatReply, LLMError
 from agents.policies.wire import WireError, action_from_tool_call, parse_plan, parse_reply_content

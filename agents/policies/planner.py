@@ -16,10 +16,10 @@ from collections import deque
 from typing import Any
 
 from agents.goals import Goal
-from agents.labskill import action, expand
+from agents.skills.labskill import action, expand
 from agents.methods import Method
-from agents.operator import OperatorContext, Proposal
-from agents.tools.dose import SampleModel
+from agents.policies.operator import OperatorContext, Proposal
+from agents.chemistry_model import SampleModel
 
 MAX_ADDITIONS = 8
 # Pours that delivered nothing (by the balance) in a row before the planner stops trying.
@@ -546,7 +546,7 @@ class PlannerPolicy:
 
     def _preempt_known_blocks(self, ctx: OperatorContext, reagent: str, known: bool) -> None:
         """Apply safety rules the gate taught earlier trials, before the dose that would trip them."""
-        from agents.labskill import tube_for
+        from agents.skills.labskill import tube_for
 
         state = ctx.state
         upcoming = [o for o in (tube_for(reagent, ctx.inventory), "rod", "probe") if o]

@@ -12,8 +12,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from agents.labskill import ALL_SKILLS
-from agents.operator import OperatorContext
+from agents.skills.labskill import ALL_SKILLS
+from agents.policies.operator import OperatorContext
 
 RECENT_STEPS = 6  # steps after the last checkpoint that go in verbatim
 RAW_STEPS = 8  # ReAct: the last raw observations

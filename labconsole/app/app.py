@@ -24,16 +24,16 @@ class LabConsoleApp(App):
     and replay recordings.
 
     Args:
-        spec: The trial to start with (:class:`labconsole.wiring.RunSpec`); None for none.
+        spec: The trial to start with (:class:`labconsole.session.RunSpec`); None for none.
         approval: Approval mode, ``always``, ``risky`` or ``never``.
         speed: Lab seconds per wall second; None for as fast as possible (default from settings).
-        session: A :class:`labconsole.wiring.Session` to run on (tests); else the console makes one.
+        session: A :class:`labconsole.session.Session` to run on (tests); else the console makes one.
         settings: Console settings (default: :func:`load_settings`).
         replay: Open this MCAP recording instead of running a trial.
         memory: Experience bank file for the Memory screen when no trial holds one open.
         script: Events to show instead of running the lab (snapshot tests, demos).
         script_pending: ``(action, context)`` left awaiting approval after ``script``.
-        approval_rules: The approval rules to start with (default: agents.approval.DEFAULT_RULES).
+        approval_rules: The approval rules to start with (default: agents.safety.approval.DEFAULT_RULES).
         cursor_blink: False makes every text cursor steady (snapshot tests).
         show_timings: False leaves wall-clock timings off the screen (snapshot tests).
     """
@@ -116,7 +116,7 @@ class LabConsoleApp(App):
 
         run = self.run_screen
         if run is not None and run.client is not None and run.client.alive and getattr(run.spec, "memory", None):
-            from labconsole.app.lab_client import RemoteBank
+            from labconsole.runtime.lab_client import RemoteBank
 
             return RemoteBank(run.client)
         session = run.session if run is not None else None

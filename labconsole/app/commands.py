@@ -8,9 +8,9 @@ from typing import Any, Callable, Iterator
 from textual.binding import Binding
 from textual.command import DiscoveryHit, Hit, Hits, Provider
 
-from agents.approval import MODES
+from agents.safety.approval import MODES
 from labconsole.app.example_queries import EXAMPLE_QUERIES
-from labconsole.app.pacing import SPEEDS, speed_label
+from labconsole.runtime.pacing import SPEEDS, speed_label
 
 Command = tuple[str, str, Callable[[], Any]]
 

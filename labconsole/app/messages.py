@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 from textual.message import Message
 
-from labconsole.app.preview import Prediction
-from labconsole.app.series import SeriesSnapshot
+from labconsole.runtime.preview import Prediction
+from labconsole.runtime.series import SeriesSnapshot
 
 
 class LabEvent(Message, bubble=False):
@@ -87,7 +87,7 @@ class PreviewReady(Message, bubble=False):
 
 
 class TrialStarted(Message, bubble=False):
-    """A trial worker started (``spec`` is its :class:`labconsole.wiring.RunSpec`)."""
+    """A trial worker started (``spec`` is its :class:`labconsole.session.RunSpec`)."""
 
 
     def __init__(self, spec: Any) -> None:

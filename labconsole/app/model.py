@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from labconsole.app.series import SensorSeries
+from labconsole.runtime.series import SensorSeries
 
 #: Event types the event log shows (sensor, camera and state would drown it).
 LOGGED = frozenset({"trial.start", "dispatch", "checkpoint", "memory", "trial.end", "log"})

@@ -20,7 +20,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from labconsole.app.pacing import parse_speed
+from labconsole.runtime.pacing import parse_speed
 
 
 class SettingsError(ValueError):

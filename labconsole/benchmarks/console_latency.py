@@ -70,7 +70,7 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
     from agents.goals import Goal
     from labconsole.app.app import LabConsoleApp
     from labconsole.app.settings import ConsoleSettings
-    from labconsole.wiring import RunSpec
+    from labconsole.session import RunSpec
 
     class TimedDriver(HeadlessDriver):
         """Renders like a terminal driver (the app composes and writes frames) but keeps them."""

@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from labconsole.commands.evolve import ProgressBar
-    from labconsole.evolution import DEFAULT_TARGETS, EvolveConfig, run_evolution
+    from labconsole.experiments.continual import DEFAULT_TARGETS, EvolveConfig, run_evolution
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS

@@ -73,7 +73,7 @@ def _cumulative(xs: list[int]) -> list[int]:
 
 def run_trials(args: argparse.Namespace) -> dict[str, Any]:
     from labconsole.commands.evolve import ProgressBar
-    from labconsole.evolution import EvolveConfig, run_evolution
+    from labconsole.experiments.continual import EvolveConfig, run_evolution
 
     res: dict[str, Any] = {"trials": args.trials, "new_bottle_every": args.new_bottle_every}
     with tempfile.TemporaryDirectory(prefix="labconsole-bench-memory-") as tmp:

@@ -66,7 +66,7 @@ def goal_for(task: str, args: argparse.Namespace) -> Any:
 
 def run_trials(tasks: list[str], methods: list[str], seeds: list[int], args: argparse.Namespace, progress: Any = None) -> list[dict[str, Any]]:
     """Every (task, method, seed) trial; one dict per trial."""
-    from labconsole.wiring import RunSpec, Session, run_trial
+    from labconsole.session import RunSpec, Session, run_trial
 
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="bench_methods_") as tmp:

@@ -196,8 +196,8 @@ def _pct(values: list[float], q: float) -> float | None:
 
 
 def evaluate(lab: Any, conditions: list[str], scenes: int, seed: int = 0, displace_m: float = 0.02, fiducials: bool = False) -> dict[str, Any]:
-    from agents.catalogue import DEFAULT_CATALOGUE
-    from agents.perception import detect
+    from agents.perception.catalogue import DEFAULT_CATALOGUE
+    from agents.perception.detect import detect
 
     results: dict[str, Any] = {}
     for cond in conditions:

@@ -58,7 +58,7 @@ def register(subparsers: Any) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> Any:
-    from labconsole.evolution import DEFAULT_TARGETS, EvolveConfig
+    from labconsole.experiments.continual import DEFAULT_TARGETS, EvolveConfig
 
     llm = {}
     if args.policy == "llm" or args.strategist == "llm":
@@ -72,7 +72,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from labconsole.evolution import run_evolution
+    from labconsole.experiments.continual import run_evolution
 
     if args.trials < 1:
         print("labconsole evolve: --trials must be at least 1", file=sys.stderr)

@@ -44,7 +44,7 @@ def goal_from_args(args: argparse.Namespace) -> Goal:
 
 
 def spec_from_args(args: argparse.Namespace, **overrides: Any):
-    from labconsole.wiring import RunSpec
+    from labconsole.session import RunSpec
 
     llm = {}
     if args.policy == "llm":
@@ -83,7 +83,7 @@ def handle(args: argparse.Namespace) -> int:
 
 def run_headless(spec: Any, as_json: bool) -> int:
     from labconsole.progress import StderrProgress
-    from labconsole.wiring import Session, run_trial
+    from labconsole.session import Session, run_trial
 
     session = Session(lab_id=spec.lab_id, profile_seed=spec.profile_seed, memory=spec.memory)
     try:

@@ -58,8 +58,8 @@ def handle(args: argparse.Namespace) -> int:
 def _observe(lab: Any, inventory: list[dict[str, Any]]) -> list[dict[str, Any]]:
     import numpy as np
 
-    from agents.catalogue import catalogue_for
-    from agents.perception import detect
+    from agents.perception.catalogue import catalogue_for
+    from agents.perception.detect import detect
 
     f = lab.capture_rgbd()
     out = []

@@ -18,7 +18,7 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from agents.labskill import catalogue_listing, tool_definitions
+    from agents.skills.labskill import catalogue_listing, tool_definitions
 
     skills = [s for s in catalogue_listing() if args.level is None or s["level"] == args.level]
     if args.tools:

@@ -5,7 +5,7 @@ Each line is parsed as strictly as the LLM policy parses a model's reply (no NaN
 duplicate keys, no overflowing numbers, nothing but ``action``, ``args`` and ``intent``), then
 gated against the Observer's state of a freshly reset lab of that scenario (built from its
 camera, as in a trial), advanced by each allowed line as if it had gone as planned
-(``agents.dryrun``). Nothing malformed crashes it: every line gets a verdict.
+(``agents.safety.dryrun``). Nothing malformed crashes it: every line gets a verdict.
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ def verdict_line(index: int, raw: str, run: Any) -> dict[str, Any]:
 
 def fresh_dry_run(scenario: str, seed: int) -> Any:
     """The agent's state of a freshly reset lab of ``scenario``, ready to dry-run against."""
-    from agents.dryrun import DryRun
-    from agents.observer import Observer
+    from agents.safety.dryrun import DryRun
+    from agents.perception.observer import Observer
     from sim import Lab, LabCfg
 
     lab = Lab(LabCfg(), seed=seed, scenario=scenario)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from agents.approval import Decision, action_hash
-from agents.operator import OperatorContext, Proposal
+from agents.safety.approval import Decision, action_hash
+from agents.policies.operator import OperatorContext, Proposal
 
 
 class ScriptedPolicy:

@@ -8,10 +8,10 @@ import threading
 
 import pytest
 
-from agents.approval import ApprovalPolicy, ApprovalRule, AutoApprover, Decision, InteractiveApprover, action_hash
+from agents.safety.approval import ApprovalPolicy, ApprovalRule, AutoApprover, Decision, InteractiveApprover, action_hash
 from agents.goals import Goal
 from agents.methods import get_method
-from agents.trial import TrialConfig, TrialRunner
+from agents.loop.trial import TrialConfig, TrialRunner
 from tests.agents.helpers import ScriptedApprover, ScriptedPolicy, events_of
 
 POUR = {"action": "pour", "args": {"target": "beaker", "mass_g": 2.0}}

@@ -7,7 +7,7 @@ from typing import Any, Callable
 
 import pytest
 
-from agents.gate import LAYERS, GateContext, check, rules_table
+from agents.safety.gate import LAYERS, GateContext, check, rules_table
 from agents.state import LabState
 from tests.agents.conftest import LIMITS
 

@@ -12,7 +12,7 @@ import pytest
 
 from agents.goals import Goal
 from agents.methods import get_method
-from agents.operator import OperatorContext
+from agents.policies.operator import OperatorContext
 from agents.policies.llm import LLMPolicy
 from agents.policies.llm_client import ChatClient, LLMError
 
@@ -84,7 +84,7 @@ def test_a_string_for_a_number_is_refused_before_it_costs_a_step(state, inventor
 
 
 def test_retries_are_bounded_and_what_stays_malformed_goes_to_the_gate(state, inventory):
-    from agents.gate import GateContext, check
+    from agents.safety.gate import GateContext, check
     from tests.agents.conftest import LIMITS
 
     script = Script(*[content("I would wait a bit.")] * 3)

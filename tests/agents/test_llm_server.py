@@ -23,9 +23,9 @@ import pytest
 
 from agents.goals import Goal
 from agents.methods import get_method
-from agents.operator import OperatorContext
+from agents.policies.operator import OperatorContext
 from agents.policies.llm import LLMPolicy
-from agents.trial import TrialConfig, TrialRunner
+from agents.loop.trial import TrialConfig, TrialRunner
 
 GGUF = "SmolLM2-135M-Instruct.Q4_1.gguf"
 # A few skills keep the prompt short: ~100 prompt tokens/s on one core.

@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 
 from agents.goals import Goal
-from labconsole.wiring import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, run_trial
 from tests.agents.helpers import events_of
 
 GOALS = {

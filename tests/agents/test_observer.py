@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.catalogue import DEFAULT_CATALOGUE, catalogue_for
-from agents.observer import STALE_FACTOR, Observer
-from agents.perception import detect
+from agents.perception.catalogue import DEFAULT_CATALOGUE, catalogue_for
+from agents.perception.observer import STALE_FACTOR, Observer
+from agents.perception.detect import detect
 from labconsole.benchmarks.observer import make_scene, project, score
 from tests.agents.conftest import INVENTORY
 
@@ -52,7 +52,7 @@ def test_partial_occlusion_loses_some_objects_but_never_names_the_wrong_one(sim_
 
 
 def test_a_fiducial_tag_names_its_object_when_colours_would_mislead(sim_lab):
-    from agents.fiducials import DEFAULT_TAG_MAP, marker_image
+    from agents.perception.fiducials import DEFAULT_TAG_MAP, marker_image
 
     sc = make_scene(sim_lab, "nominal", 0)
     frame = sc.frame

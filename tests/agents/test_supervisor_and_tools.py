@@ -7,9 +7,9 @@ import pytest
 
 from agents.goals import Goal
 from agents.methods import get_method
-from agents.supervisor import Supervisor
-from agents.tools.toolbox import ToolBox, ToolError
-from agents.trial import TrialConfig, TrialRunner
+from agents.loop.supervisor import Supervisor
+from agents.skills.toolbox import ToolBox, ToolError
+from agents.loop.trial import TrialConfig, TrialRunner
 from tests.agents.helpers import FakeBank, ScriptedPolicy, events_of
 
 PH = Goal(task="ph", target_ph=5.0)

@@ -50,7 +50,7 @@ def test_one_json_fence_around_the_object_is_accepted():
 
 def test_strings_for_numbers_survive_parsing_but_not_the_interface_check(state, inventory):
     # Parsing keeps types as they are; the policy then runs the gate's interface layer.
-    from agents.gate import GateContext, check
+    from agents.safety.gate import GateContext, check
 
     act, _ = parse_reply_content('{"action": "wait", "args": {"duration_s": "5"}}')
     v = check(act, GateContext(state, inventory, {}), layers=("interface",))

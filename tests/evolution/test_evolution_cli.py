@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from labconsole.cli import main
-from labconsole.evolution import EvolveConfig, trial_goal, trial_sample
+from labconsole.experiments.continual import EvolveConfig, trial_goal, trial_sample
 from sim.profile import LabProfile
 
 CURVE_KEYS = {"trial", "trial_id", "success", "additions", "pours", "gate_intercepts", "lab_time_s", "memory_size", "first_dose_error_ph", "drift"}

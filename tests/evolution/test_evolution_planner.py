@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from agents.goals import Goal
-from agents.labskill import ALL_SKILLS
+from agents.skills.labskill import ALL_SKILLS
 from agents.methods import get_method
-from agents.operator import OperatorContext
+from agents.policies.operator import OperatorContext
 from agents.policies.planner import PlannerPolicy, _resolve_strength
 from agents.state import LabObject, LabState
 from labconsole.chemistry_bench import ChemistryBench

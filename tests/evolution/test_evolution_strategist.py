@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import pytest
 
-from agents import strategist
+from agents.evolution import strategist
 from agents.goals import Goal
-from agents.tools.dose import SampleModel
+from agents.chemistry_model import SampleModel
 
 LABELS = {"HCl": 0.01, "NaOH": 0.01, "KCl": 0.05}
 PH0, EC0 = 7.30, 220.0

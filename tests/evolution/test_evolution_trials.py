@@ -11,11 +11,11 @@ from typing import Any
 
 import pytest
 
-from agents.approval import AutoApprover, Decision, action_hash
+from agents.safety.approval import AutoApprover, Decision, action_hash
 from agents.goals import Goal
 from agents.methods import get_method
 from agents.policies.planner import PlannerPolicy
-from agents.trial import TrialConfig, TrialRunner
+from agents.loop.trial import TrialConfig, TrialRunner
 from labconsole.chemistry_bench import ChemistryBench
 from memory import ExperienceBank
 

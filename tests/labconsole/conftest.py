@@ -28,7 +28,7 @@ def console_env(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Mo
 def lab_session() -> Iterator[Any]:
     """One real embedded lab for the Pilot tests (each trial resets it)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from labconsole.wiring import Session
+    from labconsole.session import Session
 
     session = Session()
     yield session

@@ -12,7 +12,7 @@ from agents.goals import Goal
 
 def ph_spec(**kw: Any) -> Any:
     """A pH 5.0 trial spec; short by default (Pilot tests stop early)."""
-    from labconsole.wiring import RunSpec
+    from labconsole.session import RunSpec
 
     fields: dict[str, Any] = dict(goal=Goal(task="ph", target_ph=5.0), seed=1, max_steps=12)
     fields.update(kw)

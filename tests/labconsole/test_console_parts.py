@@ -9,18 +9,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.approval import DEFAULT_RULES, ApprovalPolicy, ApprovalRule, evaluate_rules
+from agents.safety.approval import DEFAULT_RULES, ApprovalPolicy, ApprovalRule, evaluate_rules
 from labconsole.app.camera import fit, half_block_lines
 from labconsole.app.example_queries import EXAMPLE_QUERIES
-from labconsole.app.live import suggest_rule
+from labconsole.runtime.live import suggest_rule
 from labconsole.app.messages import CameraFrame, LabEvent, SensorsUpdated
 from labconsole.app.model import TrialModel, fold
-from labconsole.app.pacing import LabPacer, parse_speed, speed_label
-from labconsole.app.preview import Prediction
+from labconsole.runtime.pacing import LabPacer, parse_speed, speed_label
+from labconsole.runtime.preview import Prediction
 from labconsole.app.screens.edit import parse_action
 from labconsole.app.screens.new_trial import build_spec
 from labconsole.app.screens.rule_editor import rule_from_fields
-from labconsole.app.series import SensorSeries, SeriesSnapshot
+from labconsole.runtime.series import SensorSeries, SeriesSnapshot
 from labconsole.app.settings import SettingsError, load_settings
 
 REPO = Path(__file__).resolve().parents[2]
@@ -290,7 +290,7 @@ def test_replay_of_a_missing_file_says_so_and_fails(capsys, tmp_path):
 
 def test_a_trial_message_crosses_from_the_lab_process_unchanged(scripted_events):
     from labconsole.app.messages import ApprovalRequested, from_wire, to_wire
-    from labconsole.app.series import SeriesSnapshot
+    from labconsole.runtime.series import SeriesSnapshot
 
     for message in (LabEvent(scripted_events[3]), SensorsUpdated(SeriesSnapshot({"ph": [(1.0, 7.3)]}), 1.0), ApprovalRequested({"action": "wait", "args": {}}, {"step": 2})):
         back = from_wire(*to_wire(message))

@@ -12,7 +12,7 @@ import pytest
 from console_testkit import Posted, approve_until, ph_spec, wait_until
 from textual.widgets import Input, TextArea
 
-from agents.approval import ApprovalRule, action_hash
+from agents.safety.approval import ApprovalRule, action_hash
 from labconsole.app.app import LabConsoleApp
 from labconsole.app.messages import ApprovalRequested, ApprovalResolved, LabEvent, PreviewReady, TrialFinished, TrialStarted
 from labconsole.app.screens.rule_editor import RuleEditor

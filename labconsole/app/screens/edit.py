@@ -11,7 +11,7 @@ from textual.containers import Vertical
 from labconsole.app.screens.dialog import Dialog
 from textual.widgets import Label, Static, TextArea
 
-from agents.labskill import ALL_SKILLS
+from agents.skills.labskill import ALL_SKILLS
 
 
 def parse_action(text: str) -> dict[str, Any]:

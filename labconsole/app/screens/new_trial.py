@@ -14,7 +14,7 @@ from textual.widgets import Button, Input, Label, Select, Static
 
 from agents.goals import TASKS
 from agents.methods import METHODS
-from labconsole.app.pacing import SPEEDS, parse_speed, speed_label
+from labconsole.runtime.pacing import SPEEDS, parse_speed, speed_label
 from labconsole.app.screens.dialog import Dialog
 
 LIQUIDS = ("water", "sucrose_50", "olive_oil")  # sim.lab.POUR_LIQUIDS, without importing the sim here
@@ -24,7 +24,7 @@ LIQUIDS = ("water", "sucrose_50", "olive_oil")  # sim.lab.POUR_LIQUIDS, without 
 class NewTrial:
     """The dialog's answer."""
 
-    spec: Any  # labconsole.wiring.RunSpec
+    spec: Any  # labconsole.session.RunSpec
     speed: float | None
 
 

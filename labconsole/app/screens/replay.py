@@ -15,7 +15,7 @@ from textual.widgets import Footer, Header
 
 from labconsole.app.camera import decode_thumbnail
 from labconsole.app.model import TrialModel, fold
-from labconsole.app.pacing import SPEEDS, speed_label
+from labconsole.runtime.pacing import SPEEDS, speed_label
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.scrubber import ReplayScrubber
 from labconsole.app.widgets.status_bar import StatusBar

@@ -10,7 +10,7 @@ from textual.containers import Grid, Horizontal, Vertical
 from labconsole.app.screens.dialog import Dialog
 from textual.widgets import Button, Input, Label, Select, Static
 
-from agents.approval import ApprovalRule
+from agents.safety.approval import ApprovalRule
 
 
 @dataclass(frozen=True)

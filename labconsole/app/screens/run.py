@@ -11,9 +11,9 @@ from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header
 
-from agents.approval import MODES, ApprovalRule, action_hash
-from labconsole.app.lab_client import LabClient, LabProcessTrial
-from labconsole.app.live import LiveTrial, suggest_rule
+from agents.safety.approval import MODES, ApprovalRule, action_hash
+from labconsole.runtime.lab_client import LabClient, LabProcessTrial
+from labconsole.runtime.live import LiveTrial, suggest_rule
 from labconsole.app.messages import (
     ApprovalRequested,
     ApprovalResolved,
@@ -25,12 +25,12 @@ from labconsole.app.messages import (
     TrialStarted,
 )
 from labconsole.app.model import TrialModel
-from labconsole.app.pacing import SPEEDS, speed_label
+from labconsole.runtime.pacing import SPEEDS, speed_label
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.new_trial import NewTrial, NewTrialScreen
 from labconsole.app.screens.rule_editor import RuleEdit, RuleEditor
 from labconsole.app.screens.veto import VetoModal
-from labconsole.app.series import SeriesSnapshot
+from labconsole.runtime.series import SeriesSnapshot
 from labconsole.app.widgets.camera_view import CameraView
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.proposal import ProposalPane
@@ -181,7 +181,7 @@ class RunScreen(Screen):
         Called in the trial's thread. Reusing it keeps the bank open for the Memory screen and
         the lab's hidden profile the same across trials, as in a real lab.
         """
-        from labconsole.wiring import Session
+        from labconsole.session import Session
 
         key = (spec.lab_id, spec.profile_seed, spec.memory)
         if self.session is not None and (self._session_key is None or self._session_key == key):

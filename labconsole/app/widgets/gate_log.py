@@ -8,7 +8,7 @@ from rich.text import Text
 from textual.containers import Vertical
 from textual.widgets import DataTable, RichLog
 
-from agents.approval import ApprovalRule
+from agents.safety.approval import ApprovalRule
 from labconsole.app.model import GateEntry
 
 #: Style (component class) per decision kind.

@@ -10,7 +10,7 @@ from rich.text import Text
 from textual.containers import VerticalScroll
 from textual.widgets import Static
 
-from labconsole.app.preview import Prediction
+from labconsole.runtime.preview import Prediction
 
 
 #: (binding id suffix, default key, label) of the keys the approval banner names.

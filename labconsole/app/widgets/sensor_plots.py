@@ -7,7 +7,7 @@ from typing import Any
 from textual.containers import Horizontal
 from textual_plotext import PlotextPlot
 
-from labconsole.app.series import SeriesSnapshot
+from labconsole.runtime.series import SeriesSnapshot
 
 #: (quantity, title, y label)
 PLOTS = (("ph", "pH", "pH"), ("ec_us_cm", "EC", "uS/cm"), ("balance_g", "Balance", "g"))

@@ -9,7 +9,7 @@ from textual.containers import Container, Horizontal
 
 from labconsole.app.camera import decode_thumbnail
 from labconsole.app.model import TrialModel
-from labconsole.app.series import SeriesSnapshot
+from labconsole.runtime.series import SeriesSnapshot
 from labconsole.app.widgets.camera_view import CameraView
 from labconsole.app.widgets.event_log import EventLog
 from labconsole.app.widgets.experience import ExperiencePane

@@ -18,7 +18,7 @@ from agents.goals import Goal
 from labconsole.app.app import LabConsoleApp
 from labconsole.app.messages import ApprovalRequested, PreviewReady
 from labconsole.app.settings import ConsoleSettings
-from labconsole.wiring import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, run_trial
 
 OUT = Path(__file__).resolve().parents[3] / "docs" / "images" / "console.svg"
 

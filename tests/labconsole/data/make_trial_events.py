@@ -15,10 +15,10 @@ import json
 import tempfile
 from pathlib import Path
 
-from agents.approval import ApprovalPolicy, Decision, action_hash
+from agents.safety.approval import ApprovalPolicy, Decision, action_hash
 from agents.goals import Goal
-from agents.operator import Proposal
-from labconsole.wiring import RunSpec, Session, run_trial
+from agents.policies.operator import Proposal
+from labconsole.session import RunSpec, Session, run_trial
 
 OUT = Path(__file__).with_name("ph_trial_events.jsonl")
 UNSAFE_AT_STEP = 8

@@ -8,11 +8,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from agents.approval import Approver
+from agents.safety.approval import Approver
 from agents.goals import Goal
 from agents.methods import get_method
 from agents.policies import make_policy
-from agents.trial import TrialConfig, TrialControl, TrialResult, TrialRunner, new_trial_id
+from agents.loop.trial import TrialConfig, TrialControl, TrialResult, TrialRunner, new_trial_id
 
 
 @dataclass(kw_only=True)

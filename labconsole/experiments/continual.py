@@ -3,7 +3,7 @@
 ``run_evolution`` is what ``labconsole evolve`` and the ``evolve`` / ``memory_growth`` benchmarks
 call. Each trial gets its goal and starting state from the run seed and the trial number (so
 two methods see exactly the same sequence of goals, samples and bottles), runs through the
-ordinary trial loop (``labconsole.wiring.run_trial``), and leaves one row of the learning curve:
+ordinary trial loop (``labconsole.session.run_trial``), and leaves one row of the learning curve:
 success, additions, gate intercepts, lab time, memory size, and what the hidden lab did (a new
 bottle), which only the benchmark knows.
 
@@ -23,9 +23,9 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from agents import strategist
+from agents.evolution import strategist
 from agents.goals import Goal
-from labconsole.wiring import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, run_trial
 
 LABS = ("mujoco", "chemistry")
 #: Targets a pH trial draws from (acid for the first three, base for the last).

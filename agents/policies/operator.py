@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from agents.goals import Goal
-from agents.labskill import SkillSpec
+from agents.skills.labskill import SkillSpec
 from agents.state import LabState
 
 

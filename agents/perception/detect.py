@@ -17,7 +17,7 @@ Classic pipeline, no learned model:
 6. locate the axis with the known-radius circle fit; the grasp point is 1 cm below the top.
 
 Optional: fiducial tags (ArUco 4x4) on the labware, decoded with OpenCV, override colour where
-a tag is seen (``agents.fiducials``).
+a tag is seen (``agents.perception.fiducials``).
 """
 
 from __future__ import annotations
@@ -386,7 +386,7 @@ def detect(
 ) -> list[Detection]:
     """Detect and identify the catalogue's objects; at most one detection per object id.
 
-    With ``fiducials`` a decoded tag names its cluster outright (``agents.fiducials``); the
+    With ``fiducials`` a decoded tag names its cluster outright (``agents.perception.fiducials``); the
     remaining clusters are identified by appearance.
     """
     found = clusters(rgb, depth_m, fx, fy, cx, cy, camera_to_base)
@@ -394,7 +394,7 @@ def detect(
     assigned: list[tuple[Cluster, str, float, str]] = []
     rest, rest_cat = found, catalogue
     if fiducials:
-        from agents.fiducials import DEFAULT_TAG_MAP, tags_on_clusters
+        from agents.perception.fiducials import DEFAULT_TAG_MAP, tags_on_clusters
 
         tagged = tags_on_clusters(rgb, found, tag_map or DEFAULT_TAG_MAP, set(catalogue))
         for i, (obj_id, conf) in tagged.items():

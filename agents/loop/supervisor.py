@@ -4,7 +4,7 @@ A checkpoint says what was done, what was learned and what remains, in a few lin
 Operator's context stays short: the LLM policy's prompt carries the last checkpoint and only
 the steps after it, never the whole history. A checkpoint is taken every ``every_steps``
 dispatched steps and on key events (a measurement, a pour, a fault), and each one triggers a
-retrieval refresh for methods with experience (``agents.trial``).
+retrieval refresh for methods with experience (``agents.loop.trial``).
 """
 
 from __future__ import annotations

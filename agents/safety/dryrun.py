@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from agents import gate as gate_mod
-from agents.labskill import ATOMIC_NAMES, TOOLS, expand
-from agents.observer import Observer
+from agents.safety import gate as gate_mod
+from agents.skills.labskill import ATOMIC_NAMES, TOOLS, expand
+from agents.perception.observer import Observer
 from agents.state import LabState
 
 _TOOL_NAMES = {t.name for t in TOOLS}

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.catalogue import catalogue_for
+from agents.perception.catalogue import catalogue_for
 from agents.lab_interface import RGBDFrame, SensorReadings
-from agents.perception import Appearance, detect
+from agents.perception.detect import Appearance, detect
 from agents.state import LabObject, LabState
 
 # Below this a pour "delivered nothing": the balance's noise and readability, g.
@@ -31,9 +31,9 @@ class Observer:
     Args:
         inventory: The lab's inventory sheet (ids, kinds, capacities, labels; no poses).
         catalogue: What each object looks like (default: the bench's colour-coded labware,
-            sized from the inventory sheet: ``agents.catalogue.catalogue_for``).
+            sized from the inventory sheet: ``agents.perception.catalogue.catalogue_for``).
         sample_ml: The sample the protocol hands out in the beaker, mL (its mass, ~1 g/mL).
-        fiducials: Also decode ArUco tags on labware (``agents.fiducials``).
+        fiducials: Also decode ArUco tags on labware (``agents.perception.fiducials``).
     """
 
     def __init__(self, inventory: list[dict[str, Any]], catalogue: dict[str, Appearance] | None = None, sample_ml: float = 50.0, fiducials: bool = False):

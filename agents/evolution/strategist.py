@@ -35,14 +35,14 @@ from dataclasses import dataclass, field
 from typing import Any, Iterator
 
 from agents.goals import Goal
-from agents.tools.dose import SampleModel
+from agents.chemistry_model import SampleModel
 from memory import Experience
 
 log = logging.getLogger(__name__)
 
 DEFAULT_LABELS = {"HCl": 0.1, "NaOH": 0.1, "KCl": 1.0}
 ACID_BASE = ("HCl", "NaOH")
-#: Bounds of the strength fit (agents.tools.dose.SampleModel.fit_strength); a fit at a bound
+#: Bounds of the strength fit (agents.chemistry_model.SampleModel.fit_strength); a fit at a bound
 #: says the model does not explain the trial.
 K_BOUNDS = (0.2, 5.0)
 #: The planner's dose clamps (agents.policies.planner); a clamped first dose says nothing

@@ -1,7 +1,7 @@
 """The digital tools of LabSkill, answered on the agent's side: no lab time, no lab state.
 
 - ``dose_calculator``: grams of a reagent for a target pH (or a salt for a target EC), from the
-  agent's own chemistry model refitted to this trial's measurements (``agents.tools.dose``),
+  agent's own chemistry model refitted to this trial's measurements (``agents.chemistry_model``),
   never from the lab's hidden profile;
 - ``records``: this trial's additions, pours and readings so far;
 - ``note``: a line for the trial's record, kept with the trajectory the Strategist reads.
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from agents.state import LabState
-from agents.tools.dose import DOSE_REAGENTS, fit_to_measurements
+from agents.chemistry_model import DOSE_REAGENTS, fit_to_measurements
 
 MAX_NOTES = 50
 

@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 import jsonschema
 
-from agents.labskill import ALL_SKILLS
+from agents.skills.labskill import ALL_SKILLS
 from agents.state import LabState
 
 LAYERS = ("interface", "procedural", "physical")

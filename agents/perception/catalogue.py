@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
-from agents.perception import Appearance
+from agents.perception.detect import Appearance
 
 DEFAULT_CATALOGUE: dict[str, Appearance] = {
     "beaker": Appearance("beaker", (155, 179, 191), 0.14, 0.065),

@@ -4,7 +4,7 @@
 stay open across trials, as in one process). One reader thread receives everything the child
 sends: trial messages go to the run screen as the same Textual messages an in-process trial
 posts; replies to bank calls complete their waiting caller. :class:`LabProcessTrial` is one
-trial, with the surface of :class:`labconsole.app.live.LiveTrial` the run screen uses.
+trial, with the surface of :class:`labconsole.runtime.live.LiveTrial` the run screen uses.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 from textual.message import Message
 
-from agents.approval import MODES, ApprovalPolicy, ApprovalRule
+from agents.safety.approval import MODES, ApprovalPolicy, ApprovalRule
 from labconsole.app.messages import from_wire
 
 #: Seconds a bank call waits for the lab process before giving up.
@@ -43,7 +43,7 @@ class LabClient:
         env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
         with os.fdopen(fd, "w") as log:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "labconsole.app.lab_host", str(child_sock.fileno()), self.log_path],
+                [sys.executable, "-m", "labconsole.runtime.lab_host", str(child_sock.fileno()), self.log_path],
                 pass_fds=[child_sock.fileno()], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
                 env=env, start_new_session=True,  # terminal signals are the console's to handle
             )

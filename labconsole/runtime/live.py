@@ -13,24 +13,24 @@ from typing import Any, Callable
 
 from textual.message import Message
 
-from agents.approval import ApprovalPolicy, ApprovalRule, InteractiveApprover, evaluate_rules
-from agents.trial import TrialControl
+from agents.safety.approval import ApprovalPolicy, ApprovalRule, InteractiveApprover, evaluate_rules
+from agents.loop.trial import TrialControl
 from labconsole.app.camera import decode_thumbnail
 from labconsole.app.messages import ApprovalRequested, CameraFrame, LabEvent, PreviewReady, SensorsUpdated, TrialFinished
-from labconsole.app.pacing import LabPacer
-from labconsole.app.preview import clone_lab, predict
-from labconsole.app.series import SensorSeries
+from labconsole.runtime.pacing import LabPacer
+from labconsole.runtime.preview import clone_lab, predict
+from labconsole.runtime.series import SensorSeries
 
 
 class LiveTrial:
     """The console's side of one trial.
 
     Args:
-        spec: What to run (:class:`labconsole.wiring.RunSpec`).
+        spec: What to run (:class:`labconsole.session.RunSpec`).
         approval: Approval mode, ``always``, ``risky`` or ``never``.
         speed: Lab seconds per wall second (None: as fast as possible).
         post: Delivers a message to the UI; called from the trial's thread.
-        session_provider: Gives the :class:`labconsole.wiring.Session` for ``spec``; called in
+        session_provider: Gives the :class:`labconsole.session.Session` for ``spec``; called in
             the trial's thread (a new one is made and closed when None).
         rules: Approval rules to start with (kept across trials of one console).
     """
@@ -59,7 +59,7 @@ class LiveTrial:
 
     def run(self) -> None:
         """Run the trial to its end (the worker's body); never raises."""
-        from labconsole.wiring import Session, run_trial
+        from labconsole.session import Session, run_trial
 
         try:
             s = self.spec

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 if TYPE_CHECKING:
-    from agents.perception import Cluster
+    from agents.perception.detect import Cluster
 
 ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
 

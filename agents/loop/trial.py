@@ -13,20 +13,20 @@ import uuid
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from agents import gate as gate_mod
-from agents import strategist
-from agents.approval import AutoApprover, Approver, action_hash
-from agents.camera import camera_payload
-from agents.events import EventStream
+from agents.safety import gate as gate_mod
+from agents.evolution import strategist
+from agents.safety.approval import AutoApprover, Approver, action_hash
+from agents.perception.camera import camera_payload
+from agents.loop.events import EventStream
 from agents.goals import Goal
 from agents.lab_interface import LabInterface
-from agents.labskill import ALL_SKILLS, ATOMIC_NAMES, TOOLS
+from agents.skills.labskill import ALL_SKILLS, ATOMIC_NAMES, TOOLS
 from agents.methods import Method
-from agents.observer import Observer
-from agents.operator import OperatorContext, Policy
+from agents.perception.observer import Observer
+from agents.policies.operator import OperatorContext, Policy
 from agents.state import LabState, state_fingerprint
-from agents.supervisor import Supervisor
-from agents.tools.toolbox import ToolBox, ToolError
+from agents.loop.supervisor import Supervisor
+from agents.skills.toolbox import ToolBox, ToolError
 
 
 @dataclass(kw_only=True)

@@ -27,13 +27,13 @@ import traceback
 from dataclasses import asdict
 from typing import Any
 
-from agents.approval import ApprovalRule
+from agents.safety.approval import ApprovalRule
 from agents.goals import Goal
 
 
 def spec_from_dict(d: dict[str, Any]) -> Any:
     """A RunSpec back from ``RunSpec.to_dict()``."""
-    from labconsole.wiring import RunSpec
+    from labconsole.session import RunSpec
 
     fields = dict(d)
     fields["goal"] = Goal(**fields["goal"])
@@ -78,7 +78,7 @@ class LabHost:
                 self.session.close()
 
     def session_for(self, spec: Any) -> Any:
-        from labconsole.wiring import Session
+        from labconsole.session import Session
 
         key = (spec.lab_id, spec.profile_seed, spec.memory)
         if self.session is not None and self._key == key:
@@ -89,7 +89,7 @@ class LabHost:
         return self.session
 
     def _run(self, spec_dict: dict[str, Any], mode: str, rules: list[dict[str, Any]], speed: float | None) -> None:
-        from labconsole.app.live import LiveTrial
+        from labconsole.runtime.live import LiveTrial
         from labconsole.app.messages import TrialFinished, to_wire
 
         def post(message: Any) -> None:
@@ -174,7 +174,7 @@ class LabHost:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m labconsole.app.lab_host FD [LOG]``: serve the console on socket ``FD``.
+    """``python -m labconsole.runtime.lab_host FD [LOG]``: serve the console on socket ``FD``.
 
     The console starts this with stdout and stderr on a log file: nothing the lab prints may
     reach the terminal the console draws on.

@@ -1,1 +1,0 @@
-"""Digital tools of LabSkill's second level: the dose calculator, trial records and notes."""
