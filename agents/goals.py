@@ -6,6 +6,9 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 TASKS = ("ph", "phec", "pour")
+#: Liquids the pour task knows (the simulator's ``sim.scenarios.POUR_LIQUIDS``; a test keeps the
+#: two lists equal, since the agent may not import the simulator).
+POUR_LIQUIDS = ("water", "sucrose_50", "olive_oil")
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,13 @@ class Goal:
             raise ValueError("task 'phec' needs a target EC (--target-ec, uS/cm)")
         if self.task == "pour" and self.target_mass_g is None:
             raise ValueError("task 'pour' needs a target mass (--mass, g)")
+        if self.task == "pour" and (self.liquid or "water") not in POUR_LIQUIDS:
+            raise ValueError(f"unknown liquid {self.liquid!r}; known liquids: {', '.join(POUR_LIQUIDS)} (--liquid)")
+
+    @property
+    def scenario(self) -> str:
+        """The lab scenario this goal is run in (``"pour:olive_oil"`` names the liquid)."""
+        return f"pour:{self.liquid or 'water'}" if self.task == "pour" else self.task
 
     def text(self) -> str:
         if self.task == "ph":

@@ -136,7 +136,7 @@ class TrialRunner:
     def run(self) -> TrialResult:
         cfg, goal = self.cfg, self.cfg.goal
         wall0 = time.perf_counter()
-        self.lab.reset(seed=cfg.seed, scenario=goal.task)
+        self.lab.reset(seed=cfg.seed, scenario=goal.scenario)
         inventory_list = self.lab.inventory()
         inventory = {i["id"]: i for i in inventory_list}
         limits = self.lab.robot_limits()

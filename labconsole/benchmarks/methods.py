@@ -127,6 +127,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for m in methods:
         if m not in METHOD_ORDER:
             raise SystemExit(f"labconsole bench methods: unknown method {m!r}; use {', '.join(METHOD_ORDER)}")
+    for task in tasks:
+        try:
+            goal_for(task, args)
+        except ValueError as exc:
+            raise SystemExit(f"labconsole bench methods: {exc}") from None
 
     def progress(row: dict[str, Any]) -> None:
         print(f"[bench methods] {row['task']:<5} {row['method']:<10} seed {row['seed']}: {'ok ' if row['success'] else 'MISS'} "
