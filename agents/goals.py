@@ -64,3 +64,48 @@ class Goal:
 
     def to_dict(self) -> dict[str, Any]:
         return {k: v for k, v in asdict(self).items() if v is not None}
+
+
+# ---- goal values a person may ask for (CLI and the New-trial dialog call this) -------------
+#: pH values at all, and what this bench can reach: its whole beaker headroom (200 g of the
+#: 0.01 M HCl or NaOH into the 50 mL sample) takes an unbuffered sample to pH 2.13 or 11.86 in
+#: the agent's chemistry model (``SampleModel().predict_ph({"HCl": 200.0}, ...)``); a buffer
+#: narrows that further.
+PH_SCALE = (0.0, 14.0)
+REACHABLE_PH = (2.2, 11.8)
+#: EC (uS/cm) this bench can reach: 200 g of its 0.05 M KCl gives ~5400 uS/cm in the model.
+REACHABLE_EC_US_CM = (1.0, 5000.0)
+#: What one pour can put in the 250 mL beaker next to the 50 mL sample (g).
+MAX_POUR_G = 200.0
+
+
+def goal_problems(goal: Goal) -> list[str]:
+    """What is wrong with a goal's values, one sentence each with the valid range (empty: fine).
+
+    Out-of-range values (a pH of 15, a negative tolerance or mass, an unknown liquid) and goals
+    this bench cannot reach are both refused before a trial starts.
+    """
+    problems: list[str] = []
+    if goal.task in ("ph", "phec"):
+        ph = goal.target_ph
+        lo, hi = REACHABLE_PH
+        if ph is None or not PH_SCALE[0] <= ph <= PH_SCALE[1]:
+            problems.append(f"target pH {ph} is not a pH: give a value between {lo} and {hi} (the pH scale is 0..14; this bench reaches {lo}..{hi})")
+        elif not lo <= ph <= hi:
+            problems.append(f"target pH {ph} is out of reach: this bench's 0.01 M acid and base reach pH {lo}..{hi} within the beaker's capacity")
+        if not 0.01 <= goal.ph_tolerance <= 2.0:
+            problems.append(f"pH tolerance {goal.ph_tolerance} is out of range: give 0.01..2.0 (the meter reads to 0.01)")
+    if goal.task == "phec":
+        ec = goal.target_ec_us_cm
+        lo, hi = REACHABLE_EC_US_CM
+        if ec is None or not lo <= ec <= hi:
+            problems.append(f"target EC {ec} uS/cm is out of range: give {lo:g}..{hi:g} uS/cm")
+        if not 0.0 < goal.ec_tolerance_us_cm <= 1000.0:
+            problems.append(f"EC tolerance {goal.ec_tolerance_us_cm} uS/cm is out of range: give more than 0 and at most 1000")
+    if goal.task == "pour":
+        mass = goal.target_mass_g
+        if mass is None or not 0.0 < mass <= MAX_POUR_G:
+            problems.append(f"target mass {mass} g is out of range: give more than 0 and at most {MAX_POUR_G:g} g (the beaker holds 250 mL beside the sample)")
+        if (goal.liquid or "water") not in POUR_LIQUIDS:
+            problems.append(f"unknown liquid {goal.liquid!r}: use one of {', '.join(POUR_LIQUIDS)}")
+    return problems
