@@ -18,27 +18,16 @@ import duckdb
 import numpy as np
 import pyarrow as pa
 
-from . import forgetting, maintenance
-from .embedding import EMBEDDING_DIM, embed, embed_many
+from . import bookkeeping, changes, maintenance
+from .changes import Change
+from .embedding import EMBEDDING_DIM, embed
 from .index import RetrievalIndex
 from .records import KINDS, BankError, Experience, MemoryChange, Retrieved, UnknownExperience
-from .retrieval import WEIGHTS, ranking_sql, query_text
+from .retrieval import WEIGHTS, ranking_sql
 from .schema import ensure_schema, first_row, schema_version
-from .storage import (
-    EXP_COLUMNS,
-    action_type,
-    blocked,
-    dumps,
-    loads,
-    now,
-    open_connection,
-    row_to_experience,
-    sql_str,
-    verdict_field,
-)
+from .storage import EXP_COLUMNS, loads, open_connection, row_to_experience, sql_str
+from .trial_log import TrialLog
 
-#: Buffered step rows are flushed once this many are waiting (and at trial end, maintain, close).
-STEP_FLUSH_ROWS = 256
 
 def _serialised(method: Any) -> Any:
     """Run a public method under the bank's lock.
@@ -89,8 +78,7 @@ class ExperienceBank:
                 raise BankError(f"{self.path} is a DuckDB file but not an experience bank (no bank_meta table)")
         else:
             ensure_schema(self._con)
-        self._steps: list[dict[str, Any]] = []
-        self._retrievals: list[dict[str, Any]] = []
+        self._trial_log = TrialLog(lambda: self.connection)
         # Built on first retrieval: `labconsole sql` and maintenance never need it.
         self._index: RetrievalIndex | None = None
         self._load_counters()
@@ -127,7 +115,7 @@ class ExperienceBank:
     def _load_counters(self) -> None:
         con = self.connection
         self._next_event = first_row(con.execute("SELECT coalesce(max(event_id), 0) + 1 FROM experience_events"))[0]
-        self._next_retrieval = first_row(con.execute("SELECT coalesce(max(retrieval_id), 0) + 1 FROM retrievals"))[0]
+        self._trial_log.load_counter()
 
     def _ensure_index(self) -> RetrievalIndex:
         if self._index is None:
@@ -167,7 +155,7 @@ class ExperienceBank:
         row = first_row(self.connection.execute("SELECT value FROM bank_meta WHERE key = 'trial_clock'"))
         return int(row[0]) if row else 0
 
-    # ----------------------------------------------------------------- trials and steps
+    # ----------------------------------------------------------------- trials and steps (trial_log)
 
     @_serialised
     def record_trial(
@@ -184,14 +172,7 @@ class ExperienceBank:
     ) -> None:
         """Insert the trials row at trial start (`recording`: the MCAP path, if any)."""
         self._writable()
-        try:
-            self.connection.execute(
-                "INSERT INTO trials (trial_id, task, method, policy, seed, lab_id, goal, recording, "
-                "started_lab_s, started_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [trial_id, task, method, policy, seed, lab_id, dumps(dict(goal)), recording, started_lab_s, now()],
-            )
-        except duckdb.ConstraintException as exc:
-            raise BankError(f"trial {trial_id!r} is already recorded; trial ids must be unique") from exc
+        self._trial_log.record_trial(trial_id, task, method, policy, seed, lab_id, goal, started_lab_s, recording)
 
     @_serialised
     def finish_trial(
@@ -199,14 +180,7 @@ class ExperienceBank:
     ) -> None:
         """Complete the trials row at trial end (flushes buffered steps first)."""
         self._writable()
-        self.flush()
-        updated = self.connection.execute(
-            "UPDATE trials SET success = ?, metrics = ?, ended_lab_s = ?, ended_at = ? WHERE trial_id = ? "
-            "RETURNING trial_id",
-            [bool(success), dumps(dict(metrics)), ended_lab_s, now(), trial_id],
-        ).fetchall()
-        if not updated:
-            raise BankError(f"trial {trial_id!r} was never recorded; call record_trial at trial start")
+        self._trial_log.finish_trial(trial_id, success, metrics, ended_lab_s)
 
     @_serialised
     def record_step(
@@ -225,75 +199,31 @@ class ExperienceBank:
         layer and code come from the verdict or its ``exception`` / ``block`` member.
         """
         self._writable()
-        self._steps.append(
-            {
-                "trial_id": trial_id,
-                "step": int(step),
-                "action_type": action_type(action),
-                "action": dumps(dict(action)),
-                "verdict": dumps(dict(verdict)),
-                "result": dumps(dict(result)),
-                "blocked": blocked(verdict),
-                "gate_layer": verdict_field(verdict, "layer"),
-                "gate_code": verdict_field(verdict, "code"),
-                "t_lab": t_lab,
-                "recorded_at": now(),
-            }
-        )
-        if len(self._steps) >= STEP_FLUSH_ROWS:
-            self.flush()
+        self._trial_log.record_step(trial_id, step, action, verdict, result, t_lab)
 
     @_serialised
     def flush(self) -> None:
         """Write buffered steps and retrievals rows, one Arrow batch per table.
 
         Called at trial end, before maintain/feedback/rollback, before `sql`/`stats`, at close
-        and whenever `STEP_FLUSH_ROWS` rows wait. A kill -9 loses only rows not yet flushed.
+        and whenever `trial_log.STEP_FLUSH_ROWS` rows wait. A kill -9 loses only rows not yet flushed.
         """
         if self.read_only or self._con is None:
             return
-        if self._steps:
-            batch, self._steps = pa.Table.from_pylist(self._steps), []
-            self._insert_batch("steps", batch, ("action", "verdict", "result"))
-        if self._retrievals:
-            batch, self._retrievals = pa.Table.from_pylist(self._retrievals), []
-            self._insert_batch("retrievals", batch, ("features",))
-
-    def _insert_batch(self, table: str, batch: pa.Table, json_columns: Sequence[str]) -> None:
-        replace = ", ".join(f"{c}::JSON AS {c}" for c in json_columns)
-        self.connection.register("_batch", batch)
-        try:
-            self.connection.execute(f"INSERT INTO {table} BY NAME SELECT * REPLACE ({replace}) FROM _batch")
-        finally:
-            self.connection.unregister("_batch")
+        self._trial_log.flush()
 
     # ----------------------------------------------------------------- reading records
 
     @_serialised
     def get(self, exp_id: str) -> Experience:
         """The live experience `exp_id`; raises UnknownExperience (with advice) if absent."""
-        found = self._fetch([exp_id])
+        found = changes.fetch(self.connection, [exp_id])
         if exp_id not in found:
             raise UnknownExperience(
                 f"no live experience {exp_id!r}; it may have been forgotten: see its history "
                 f"(labconsole memory history {exp_id}) and roll back its DELETE event"
             )
         return found[exp_id]
-
-    def _fetch(self, ids: Sequence[str]) -> dict[str, Experience]:
-        if not ids:
-            return {}
-        rows = self.connection.execute(
-            f"SELECT {', '.join(EXP_COLUMNS)} FROM experiences WHERE id IN (SELECT unnest(?))", [list(ids)]
-        ).fetchall()
-        return {r[0]: row_to_experience(r) for r in rows}
-
-    def _by_task_kind(self, task: str, kind: str) -> list[Experience]:
-        rows = self.connection.execute(
-            f"SELECT {', '.join(EXP_COLUMNS)} FROM experiences WHERE task = ? AND kind = ? ORDER BY id",
-            [task, kind],
-        ).fetchall()
-        return [row_to_experience(r) for r in rows]
 
     @_serialised
     def history(self, exp_id: str) -> list[dict[str, Any]]:
@@ -375,120 +305,21 @@ class ExperienceBank:
             con.execute("DETACH lab_snapshot")
         return target
 
-    # ----------------------------------------------------------------- writing records
-
-    def _write(self, records: Sequence[Experience], upsert: bool = True) -> None:
-        """Upsert experiences (one Arrow batch); `upsert=False` for ids known to be new (faster)."""
-        if not records:
-            return
-        texts = [query_text(r.goal_text, r.text) for r in records]
-        emb = embed_many(texts)
-        stamp = now()
-        cols: dict[str, Any] = {c: [getattr(r, c) for r in records] for c in EXP_COLUMNS}
-        cols["condition"] = [dumps(r.condition) for r in records]
-        cols["payload"] = [dumps(r.payload) for r in records]
-        cols["created_at"] = [stamp] * len(records)
-        cols["updated_at"] = [stamp] * len(records)
-        batch = pa.table(cols)
-        batch = batch.append_column(
-            "embedding", pa.FixedSizeListArray.from_arrays(pa.array(emb.ravel(), pa.float32()), EMBEDDING_DIM)
-        )
-        con = self.connection
-        con.register("_exp_batch", batch)
-        try:
-            # created_at is left out of the conflict update: an UPDATE is not a new record.
-            con.execute(
-                "INSERT INTO experiences BY NAME SELECT * REPLACE ("
-                "condition::JSON AS condition, payload::JSON AS payload) FROM _exp_batch b "
-                + ("" if not upsert else "ON CONFLICT (id) DO UPDATE SET kind = excluded.kind, task = excluded.task, "
-                "condition = excluded.condition, payload = excluded.payload, text = excluded.text, "
-                "goal_text = excluded.goal_text, trial_id = excluded.trial_id, step_first = excluded.step_first, "
-                "step_last = excluded.step_last, score = excluded.score, reinforcements = excluded.reinforcements, "
-                "merges = excluded.merges, uses = excluded.uses, successes = excluded.successes, "
-                "failures = excluded.failures, created_tick = excluded.created_tick, "
-                "last_useful_tick = excluded.last_useful_tick, updated_at = excluded.updated_at, "
-                "embedding = excluded.embedding")
-            )
-        finally:
-            con.unregister("_exp_batch")
-        self._pending_index.append(("upsert", records, emb))
-
-    def _delete(self, ids: Sequence[str]) -> None:
-        if ids:
-            self.connection.execute("DELETE FROM experiences WHERE id IN (SELECT unnest(?))", [list(ids)])
-            self._pending_index.append(("delete", list(ids), None))
-
-    def _log(self, events: list[dict[str, Any]]) -> list[MemoryChange]:
-        """Append event rows (one Arrow batch) and return them as MemoryChanges."""
-        if not events:
-            return []
-        stamp = now()
-        tick = self._tick_in_tx
-        rows = []
-        for ev in events:
-            rows.append(
-                {
-                    "event_id": self._next_event,
-                    "experience_id": ev["experience_id"],
-                    "op": ev["op"],
-                    "delta": float(ev["delta"]),
-                    "score_after": ev.get("score_after"),
-                    "reason": ev["reason"],
-                    "trial_id": ev.get("trial_id"),
-                    "step": ev.get("step"),
-                    "tick": tick,
-                    "before": None if ev.get("before") is None else dumps(ev["before"]),
-                    "after": None if ev.get("after") is None else dumps(ev["after"]),
-                    "undoes": ev.get("undoes"),
-                    "created_at": stamp,
-                }
-            )
-            self._next_event += 1
-        schema = pa.schema(
-            [
-                ("event_id", pa.int64()), ("experience_id", pa.string()), ("op", pa.string()),
-                ("delta", pa.float64()), ("score_after", pa.float64()), ("reason", pa.string()),
-                ("trial_id", pa.string()), ("step", pa.int32()), ("tick", pa.int32()),
-                ("before", pa.string()), ("after", pa.string()), ("undoes", pa.int64()),
-                ("created_at", pa.timestamp("us")),
-            ]
-        )
-        batch = pa.Table.from_pylist(rows, schema=schema)
-        con = self.connection
-        con.register("_event_batch", batch)
-        try:
-            con.execute(
-                "INSERT INTO experience_events BY NAME SELECT * REPLACE (before::JSON AS before, after::JSON AS after) "
-                "FROM _event_batch"
-            )
-        finally:
-            con.unregister("_event_batch")
-        return [
-            MemoryChange(r["op"], r["experience_id"], r["delta"], r["reason"], r["event_id"], r["score_after"])
-            for r in rows
-        ]
+    # ----------------------------------------------------------------- changing records (bookkeeping)
 
     @contextmanager
-    def _changing(self, advance_clock: bool = False) -> Iterator[None]:
-        """A write transaction whose index updates apply only after it committed."""
+    def _changing(self, advance_clock: bool = False) -> Iterator[Change]:
+        """A write transaction; the retrieval index learns of its writes only once it committed."""
         self._writable()
         self.flush()
-        self._pending_index: list[tuple[str, Any, Any]] = []
         with self._transaction():
             tick = self.tick + (1 if advance_clock else 0)
             if advance_clock:
                 self.connection.execute("UPDATE bank_meta SET value = ? WHERE key = 'trial_clock'", [str(tick)])
-            self._tick_in_tx = tick
-            yield
-        pending, self._pending_index = self._pending_index, []
-        for what, items, emb in pending if self._index is not None else []:
-            if what == "delete":
-                for exp_id in items:
-                    self._index.remove(exp_id)
-            elif what == "score":
-                self._index.set_score(items, emb)
-            else:
-                self._index.upsert_many(items, emb)
+            change = Change(self.connection, tick, self._next_event)
+            yield change
+            self._next_event = change.next_event
+        change.apply_to(self._index)
 
     @_serialised
     def add_many(self, records: Sequence[Experience], reason: str = "import") -> int:
@@ -496,22 +327,8 @@ class ExperienceBank:
 
         Each gets an ADD event. Returns how many were written.
         """
-        with self._changing():
-            tick = self._tick_in_tx
-            for r in records:
-                r.created_tick = r.created_tick or tick
-                r.last_useful_tick = r.last_useful_tick or tick
-            self._write(records, upsert=False)
-            self._log(
-                [
-                    {"experience_id": r.id, "op": "ADD", "delta": r.score, "score_after": r.score,
-                     "reason": reason, "trial_id": r.trial_id, "after": r.to_dict()}
-                    for r in records
-                ]
-            )
-        return len(records)
-
-    # ----------------------------------------------------------------- maintenance
+        with self._changing() as ch:
+            return bookkeeping.add_unmaintained(ch, records, reason)
 
     @_serialised
     def maintain(
@@ -524,159 +341,9 @@ class ExperienceBank:
         `maintenance`); decay every record not useful in this trial (`forgetting`); delete
         records whose score fell below zero; delete the lowest-scored beyond `max_records`.
         """
-        events: list[dict[str, Any]] = []
-        with self._changing(advance_clock=True):
-            tick = self._tick_in_tx
-            touched: dict[str, Experience] = {}
-            before: dict[str, dict[str, Any]] = {}
-
-            def remember(exp: Experience) -> Experience:
-                if exp.id not in before:
-                    before[exp.id] = exp.to_dict()
-                touched[exp.id] = exp
-                return exp
-
-            def vote(exp: Experience, op: str, delta: float, reason: str, useful: bool) -> None:
-                snap = exp.to_dict()
-                if delta > 0:
-                    delta = maintenance.raised(exp.score, delta)
-                exp.score += delta
-                if useful:
-                    exp.reinforcements += 1
-                    exp.last_useful_tick = tick
-                events.append({"experience_id": exp.id, "op": op, "delta": delta, "score_after": exp.score,
-                               "reason": reason, "trial_id": trial_id, "before": snap, "after": exp.to_dict()})
-
-            used = self._fetch(list(dict.fromkeys(used_ids)))
-            # A record the trial used and whose own measurements contradict it (a reagent
-            # strength that was right for the old bottle) did not help, even if the agent
-            # recovered and the trial succeeded: it is weakened, not reinforced.
-            contradicted = self._contradicted(new) if success and used else set()
-            for exp_id in dict.fromkeys(used_ids):
-                exp = used.get(exp_id)
-                if exp is None:
-                    continue  # forgotten since it was retrieved; nothing to reinforce
-                remember(exp)
-                exp.uses += 1
-                if success and exp_id not in contradicted:
-                    exp.successes += 1
-                    vote(exp, "UPVOTE", maintenance.UPVOTE_DELTA, f"used in successful trial {trial_id}", True)
-                elif success:
-                    exp.failures += 1
-                    vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA,
-                         f"used in trial {trial_id}, whose own measurements contradict it", False)
-                else:
-                    exp.failures += 1
-                    vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA, f"used in failed trial {trial_id}", False)
-
-            pools: dict[tuple[str, str], list[Experience]] = {}
-            for item in new:
-                item.trial_id = item.trial_id or trial_id
-                key = (item.task, item.kind)
-                if key not in pools:
-                    pools[key] = [touched.get(e.id, e) for e in self._by_task_kind(*key)]
-                pool = pools[key]
-                decision = maintenance.plan(item, pool)
-                by_id = {e.id: e for e in pool}
-                for old_id in decision.downvote:
-                    vote(remember(by_id[old_id]), "DOWNVOTE", maintenance.DOWNVOTE_DELTA,
-                         f"contradicted by trial {trial_id}", False)
-                if decision.add is not None:
-                    rec = decision.add
-                    rec.score = maintenance.INITIAL_SCORE
-                    rec.created_tick = rec.last_useful_tick = tick
-                    rec.trial_id = rec.trial_id or trial_id
-                    touched[rec.id] = rec
-                    pool.append(rec)
-                    events.append({"experience_id": rec.id, "op": "ADD", "delta": rec.score, "score_after": rec.score,
-                                   "reason": decision.reason, "trial_id": trial_id, "after": rec.to_dict()})
-                elif decision.upvote is not None:
-                    vote(remember(by_id[decision.upvote]), "UPVOTE", maintenance.UPVOTE_DELTA, decision.reason, True)
-                elif decision.update is not None:
-                    old_id, merged = decision.update
-                    remember(by_id[old_id])
-                    snap = by_id[old_id].to_dict()
-                    raise_by = maintenance.raised(merged.score, maintenance.UPDATE_DELTA)
-                    merged.score += raise_by
-                    merged.reinforcements += 1
-                    merged.last_useful_tick = tick
-                    touched[old_id] = merged
-                    pool[pool.index(by_id[old_id])] = merged
-                    events.append({"experience_id": old_id, "op": "UPDATE", "delta": raise_by,
-                                   "score_after": merged.score, "reason": decision.reason, "trial_id": trial_id,
-                                   "before": snap, "after": merged.to_dict()})
-            self._write(list(touched.values()))
-            changes = self._log(events)
-            if self.forgetting:
-                changes += self._forget(tick, trial_id)
-            changes += self._delete_negative(trial_id)
-            changes += self._enforce_bound(trial_id)
-            self.connection.execute("UPDATE trials SET tick = ? WHERE trial_id = ?", [tick, trial_id])
-        return changes
-
-    def _contradicted(self, new: Sequence[Experience]) -> set[str]:
-        """Ids of live records that some of `new` contradicts (a dry run of `maintenance.plan`)."""
-        out: set[str] = set()
-        pools: dict[tuple[str, str], list[Experience]] = {}
-        for item in new:
-            key = (item.task, item.kind)
-            if key not in pools:
-                pools[key] = self._by_task_kind(*key)
-            out.update(maintenance.plan(item, pools[key]).downvote)
-        return out
-
-    def _forget(self, tick: int, trial_id: str) -> list[MemoryChange]:
-        """DECAY every record whose last useful use is before this trial."""
-        rows = self.connection.execute(
-            "SELECT id, score, reinforcements, last_useful_tick FROM experiences "
-            "WHERE last_useful_tick < ? ORDER BY id",
-            [tick],
-        ).fetchall()
-        if not rows:
-            return []
-        events, ids, scores = [], [], []
-        for exp_id, score, reinf, last in rows:
-            delta = -forgetting.decay(tick - last, reinf)
-            ids.append(exp_id)
-            scores.append(score + delta)
-            events.append({"experience_id": exp_id, "op": "DECAY", "delta": delta, "score_after": score + delta,
-                           "reason": f"not useful for {tick - last} trial(s), retention "
-                                     f"{forgetting.retention(tick - last, reinf):.3f}",
-                           "trial_id": trial_id})
-        batch = pa.table({"id": ids, "score": scores})
-        con = self.connection
-        con.register("_decay_batch", batch)
-        try:
-            con.execute("UPDATE experiences SET score = d.score FROM _decay_batch d WHERE experiences.id = d.id")
-        finally:
-            con.unregister("_decay_batch")
-        for exp_id, score in zip(ids, scores):
-            self._pending_index.append(("score", exp_id, score))
-        return self._log(events)
-
-    def _delete_where(self, where: str, params: list[Any], reason: str, trial_id: str | None) -> list[MemoryChange]:
-        rows = self.connection.execute(f"SELECT id FROM experiences WHERE {where}", params).fetchall()
-        ids = [r[0] for r in rows]
-        if not ids:
-            return []
-        records = self._fetch(ids)
-        self._delete(ids)
-        return self._log(
-            [{"experience_id": i, "op": "DELETE", "delta": -records[i].score, "score_after": None,
-              "reason": reason if "{score" not in reason else reason.format(score=records[i].score),
-              "trial_id": trial_id, "before": records[i].to_dict()} for i in ids]
-        )
-
-    def _delete_negative(self, trial_id: str | None) -> list[MemoryChange]:
-        return self._delete_where("score < 0 ORDER BY id", [], "score {score:.3f} fell below zero", trial_id)
-
-    def _enforce_bound(self, trial_id: str | None) -> list[MemoryChange]:
-        if self.max_records is None:
-            return []
-        return self._delete_where(
-            "id IN (SELECT id FROM experiences ORDER BY score DESC, last_useful_tick DESC, id OFFSET ?)",
-            [self.max_records], f"bank holds more than {self.max_records} records; lowest score dropped", trial_id,
-        )
+        with self._changing(advance_clock=True) as ch:
+            return bookkeeping.maintain(ch, new, used_ids, success, trial_id,
+                                        forget=self.forgetting, max_records=self.max_records)
 
     @_serialised
     def feedback(
@@ -691,24 +358,8 @@ class ExperienceBank:
 
         The score moves by ``vote * FEEDBACK_STEP``; a record pushed below zero is deleted.
         """
-        delta = float(vote) * maintenance.FEEDBACK_STEP
-        with self._changing():
-            records = self._fetch(list(dict.fromkeys(experience_ids)))
-            missing = [i for i in experience_ids if i not in records]
-            if missing:
-                raise UnknownExperience(f"no live experience(s) {missing}; feedback was not recorded")
-            events = []
-            for exp in records.values():
-                snap = exp.to_dict()
-                applied = maintenance.raised(exp.score, delta) if delta > 0 else delta
-                exp.score += applied
-                events.append({"experience_id": exp.id, "op": "UPVOTE" if delta > 0 else "DOWNVOTE",
-                               "delta": applied, "score_after": exp.score, "reason": reason,
-                               "trial_id": trial_id, "step": step, "before": snap, "after": exp.to_dict()})
-            self._write(list(records.values()))
-            changes = self._log(events)
-            changes += self._delete_negative(trial_id)
-        return changes
+        with self._changing() as ch:
+            return bookkeeping.feedback(ch, experience_ids, vote, reason, trial_id, step)
 
     @_serialised
     def rollback(self, event_id: int) -> MemoryChange:
@@ -718,36 +369,9 @@ class ExperienceBank:
         back the score it took. Later changes to the record are overwritten by the restored
         state (they stay in the history, and can themselves be rolled back).
         """
-        row = first_row(self.connection.execute(
-            "SELECT experience_id, op, delta, score_after, before FROM experience_events WHERE event_id = ?",
-            [event_id],
-        ))
-        if row is None:
-            raise UnknownExperience(f"no event {event_id}; list a record's events with `labconsole memory history ID`")
-        exp_id, op, delta, score_after, before = row
-        with self._changing():
-            current = self._fetch([exp_id]).get(exp_id)
-            if op == "DECAY":
-                if current is None:
-                    raise BankError(
-                        f"experience {exp_id} was deleted after event {event_id}; roll back its DELETE event first"
-                    )
-                target: Experience | None = Experience.from_dict(current.to_dict())
-                target.score = score_after - delta
-            else:
-                target = None if before is None else Experience.from_dict(loads(before))
-            if target is None:
-                self._delete([exp_id])
-            else:
-                self._write([target])
-            new_score = target.score if target else 0.0
-            (change,) = self._log(
-                [{"experience_id": exp_id, "op": "ROLLBACK", "delta": new_score - (current.score if current else 0.0),
-                  "score_after": target.score if target else None, "reason": f"rollback of event {event_id} ({op})",
-                  "before": current.to_dict() if current else None, "after": target.to_dict() if target else None,
-                  "undoes": event_id}]
-            )
-        return change
+        row = bookkeeping.event_row(self.connection, event_id)
+        with self._changing() as ch:
+            return bookkeeping.rollback(ch, event_id, row)
 
     # ----------------------------------------------------------------- retrieval
 
@@ -779,7 +403,7 @@ class ExperienceBank:
             if exp is not None:
                 out.append(Retrieved(exp, h.total, {"goal": h.goal, "state": h.state, "score": h.score}))
         if log and not self.read_only:
-            self._log_retrieval(task, goal_text, features, kinds, k, out, trial_id, step, time.perf_counter() - t0)
+            self._trial_log.record_retrieval(task, goal_text, features, kinds, k, out, trial_id, step, t0)
         return out
 
     @_serialised
@@ -793,21 +417,8 @@ class ExperienceBank:
         rows = self.connection.execute(sql, params).fetchall()
         order = {kind: i for i, kind in enumerate(kinds)}
         rows.sort(key=lambda r: (order[r[1]], -r[2], r[0]))
-        found = self._fetch([r[0] for r in rows])
+        found = changes.fetch(self.connection, [r[0] for r in rows])
         return [Retrieved(found[r[0]], r[2], {"goal": r[3], "state": r[4], "score": r[5]}) for r in rows]
-
-    def _log_retrieval(self, task, goal_text, features, kinds, k, out, trial_id, step, elapsed_s) -> None:
-        # Buffered like steps: a single-row INSERT costs ~1.7 ms, more than the query itself.
-        rid = self._next_retrieval
-        self._next_retrieval += 1
-        self._retrievals.append(
-            {"retrieval_id": rid, "trial_id": trial_id, "step": step, "task": task, "goal_text": goal_text,
-             "features": dumps(dict(features)), "kinds": list(kinds), "k": k,
-             "experience_ids": [r.experience.id for r in out], "scores": [float(r.score) for r in out],
-             "latency_ms": elapsed_s * 1000.0, "created_at": now()}
-        )
-        if len(self._retrievals) >= STEP_FLUSH_ROWS:
-            self.flush()
 
 
 def _check_kinds(kinds: Iterable[str] | None) -> list[str]:

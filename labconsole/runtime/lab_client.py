@@ -158,8 +158,11 @@ class RemoteBank:
         columns, rows = self.client.call("sql", query) if params is None else self.client.call("sql", query, params)
         return columns, [tuple(r) for r in rows]
 
-    def get(self, exp_id: str) -> dict[str, Any]:
-        return self.client.call("get", exp_id)
+    def get(self, exp_id: str) -> "Experience":
+        """The live experience `exp_id`, as ``ExperienceBank.get`` returns it."""
+        from memory import Experience
+
+        return Experience.from_dict(self.client.call("get", exp_id))
 
     def history(self, exp_id: str) -> list[dict[str, Any]]:
         return self.client.call("history", exp_id)

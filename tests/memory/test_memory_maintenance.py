@@ -120,7 +120,9 @@ def test_maintain_is_one_transaction(bank: ExperienceBank, monkeypatch: pytest.M
     def broken(*_: object) -> list:
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(bank, "_forget", broken)
+    from memory import bookkeeping
+
+    monkeypatch.setattr(bookkeeping, "forget_unused", broken)
     with pytest.raises(RuntimeError):
         bank.maintain([ph_skill(initial_ph=9.0)], [], True, "t2")
     assert bank.stats() == before
