@@ -270,20 +270,15 @@ class ExperienceBank:
             "max_records": self.max_records,
         }
 
-    @_serialised
     def sql(self, query: str, params: Sequence[Any] | None = None) -> tuple[list[str], list[tuple]]:
-        """Run a query on the bank's own connection: (column names, rows).
+        """Run one read-only query: (column names, rows).
 
-        This is how a live process lets people analyse its bank without a second writer.
+        It runs on a snapshot through a separate read-only, locked-down connection, never on
+        the writer's (memory/readonly.py); writes go through the bank's API only.
         """
-        self.flush()
-        try:
-            cur = self.connection.execute(query, params or [])
-        except duckdb.Error as exc:
-            raise BankError(f"query failed: {exc}") from exc
-        if cur.description is None:
-            return [], []
-        return [d[0] for d in cur.description], cur.fetchall()
+        from .readonly import query_live
+
+        return query_live(self, query, params)
 
     @_serialised
     def snapshot(self, path: str | os.PathLike[str]) -> Path:

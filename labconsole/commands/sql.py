@@ -1,9 +1,11 @@
-"""``labconsole sql "QUERY" --memory PATH``: query an experience bank (read-only).
+"""``labconsole sql "QUERY" --memory PATH``: one read-only query on an experience bank.
 
-The bank file is opened read-only. DuckDB allows one writer per file and, while a console or
-a benchmark has the bank open for writing, no other process may open it at all; then this
-command copies the file (and its write-ahead log) to a temporary folder, says so on stderr,
-and queries the copy. Tables and views are described in docs/memory.md.
+Exactly one query statement, on a read-only connection with external access disabled
+(memory/readonly.py): no writes, no files read or written, no extensions. DuckDB allows one
+writer per file and, while a console or a benchmark has the bank open for writing, no other
+process may open it at all; then this command copies the file (and its write-ahead log) to a
+temporary folder, says so on stderr, and queries the copy, read-only as well. Tables and views
+are described in docs/memory.md.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ def memory_path(args: argparse.Namespace) -> str:
 
 @contextmanager
 def open_for_reading(path: str) -> Iterator[Any]:
-    """Open the bank read-only; if a writer holds its lock, open a private copy instead."""
+    """The bank for ``labconsole memory``'s reads (its API, not SQL); a private copy if locked."""
     from memory import BankError, ExperienceBank
 
     try:
@@ -97,16 +99,45 @@ def open_for_reading(path: str) -> Iterator[Any]:
         bank.close()
 
 
+def run_query(path: str, query: str) -> tuple[list[str], list[tuple]]:
+    """One read-only query on the bank file (memory/readonly.py); a private copy if locked."""
+    from memory import BankError
+    from memory.readonly import check_query, private_copy, query_file
+
+    check_query(query)  # refused before any file is touched or copied
+    try:
+        return query_file(path, query)
+    except BankError as exc:
+        if "locked" not in str(exc):
+            raise
+    with private_copy(path) as copy:
+        print(
+            f"note: {path} is open for writing by another process (DuckDB allows one writer and "
+            f"then no readers), so this query runs on a copy taken just now; changes the writer "
+            f"commits later are not in it. If the copy will not open, retry, or have the running "
+            f"process write a snapshot (ExperienceBank.snapshot).",
+            file=sys.stderr,
+        )
+        try:
+            return query_file(copy, query)
+        except BankError as copy_exc:
+            if "query failed" in str(copy_exc):
+                raise
+            raise BankError(f"the copy of {path} taken while it was being written is unreadable "
+                            f"({copy_exc}); retry, or query through the running process") from copy_exc
+
+
 def handle(args: argparse.Namespace) -> int:
     from memory import BankError
 
     try:
         path = memory_path(args)
-        with open_for_reading(path) as bank:
-            try:
-                columns, rows = bank.sql(args.query)
-            except BankError as exc:
-                raise BankError(f"{exc}\n{TABLES_HINT}") from exc
+        try:
+            columns, rows = run_query(path, args.query)
+        except BankError as exc:
+            if str(exc).startswith("no experience bank"):
+                raise
+            raise BankError(f"{exc}\n{TABLES_HINT}") from exc
     except BankError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -22,6 +22,8 @@ def parse_action(text: str) -> dict[str, Any]:
         raise ValueError(f"not valid JSON: {exc}") from None
     if not isinstance(value, dict) or "action" not in value:
         raise ValueError('an action is an object: {"action": "<type>", "args": {...}}')
+    if not isinstance(value["action"], str):
+        raise ValueError('"action" must be a string naming a skill, like "observe"')
     if not isinstance(value.get("args", {}), dict):
         raise ValueError('"args" must be an object')
     if value["action"] not in ALL_SKILLS:

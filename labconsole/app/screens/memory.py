@@ -18,13 +18,13 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, OptionList, Static, TextArea
 
 from labconsole.app.example_queries import EXAMPLE_QUERIES
+from memory import BankError
+from memory.readonly import check_query
 
 #: Longest cell the results table shows (the detail pane shows a record in full).
 CELL_CHARS = 80
 #: Rows the results table shows at most.
 MAX_ROWS = 1000
-#: Statements the screen runs: it reads, it never writes (changes go through the bank's API).
-_READ_ONLY = re.compile(r"^\s*(select|with|from|describe|show|explain|pragma|summarize|values|table)\b", re.I)
 _EXP_ID = re.compile(r"^exp-[0-9a-f]{6,}$")
 
 DEFAULT_QUERY = "SELECT kind, id, text, score, uses, successes FROM experience_usefulness ORDER BY score DESC LIMIT 50;"
@@ -92,8 +92,12 @@ class MemoryScreen(Screen):
         query = self.query_one("#sql-editor", TextArea).text.strip()
         if not query:
             return
-        if not _READ_ONLY.match(query):
-            self._show_status(Text("the Memory screen only reads: SELECT / WITH / DESCRIBE / SHOW ... (change the bank with labconsole memory)", style="bold red"))
+        try:
+            # One query statement; the bank runs it on a separate read-only connection with
+            # external access off (memory/readonly.py), so this check is for a clear message.
+            check_query(query)
+        except BankError as exc:
+            self._show_status(Text(f"the Memory screen only reads: {exc}", style="bold red"))
             return
         self._show_status(Text("running..."))
         self._run(query)
