@@ -36,7 +36,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     if not argv:
-        argv = ["run"]  # the main job: the console on the embedded lab
+        # The main job: the console on the embedded lab, learning across runs in the default bank.
+        from labconsole.commands._checks import default_bank_argv
+
+        argv = ["run", *default_bank_argv()]
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)
     if func is None:
@@ -47,6 +50,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # the last guard: a user's mistake never ends in a traceback
+        from labconsole.commands._errors import EXIT_ERROR, user_error_message
+
+        message = user_error_message(exc, args)
+        if message is None:
+            raise  # a bug: keep its traceback for the report
+        print(f"labconsole {args.command}: error: {message}", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

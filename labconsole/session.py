@@ -27,6 +27,9 @@ class RunSpec:
     profile_seed: int = 0
     memory: str | None = None
     record: str | None = None
+    #: An existing recording is never replaced silently: "new_name" records to NAME-2.mcap
+    #: (and says so), "replace" is ``--force``, "error" refuses.
+    record_if_exists: str = "new_name"
     camera_events: bool = True
     llm: dict[str, Any] = field(default_factory=dict)
     max_steps: int = 120
@@ -98,8 +101,8 @@ class Session:
                     "scene.xml": ("application/xml", self.lab.scene_mjcf().encode()),
                     "run_config.json": ("application/json", json.dumps(spec.to_dict(), indent=2, default=str).encode()),
                 },
+                if_exists=spec.record_if_exists,  # type: ignore[arg-type]
             )
-            writer.path = path  # type: ignore[attr-defined]
             runner.stream.subscribe(writer.write)
         return runner, writer
 

@@ -40,6 +40,9 @@ from .topics import encode, schema_bytes, split_event, wall_ns
 FORMAT_VERSION = "labevolver-recording/1"
 METADATA_NAME = "labevolver.recording"
 Durability = Literal["process", "power"]
+#: What to do when the recording's path exists: refuse, take the next free name
+#: (``r.mcap`` -> ``r-2.mcap``), or replace the file (``--force``).
+IfExists = Literal["error", "new_name", "replace"]
 
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
@@ -62,11 +65,16 @@ class RecordingWriter:
     producer (the trial loop's recorder).
 
     Args:
-        path: output ``.mcap`` file; an existing file is replaced.
+        path: output ``.mcap`` file. It is created exclusively (``O_EXCL``), so an existing
+            recording is never silently replaced, not even by a second writer starting at the
+            same moment; ``if_exists`` says what happens instead. ``self.path`` is the file
+            actually written.
         metadata: file metadata (trial_id, lab_profile_id, ...); values are stringified.
         attachments: ``name -> (media_type, bytes)``, e.g. the scene MJCF and run config.
         durability: ``"process"`` or ``"power"``, see the module docstring.
         compression: chunk compression, ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
+        if_exists: ``"error"`` (default: RecordingError), ``"new_name"`` (the next free
+            ``NAME-2.mcap``, ``NAME-3.mcap``...) or ``"replace"``.
     """
 
     def __init__(
@@ -77,17 +85,14 @@ class RecordingWriter:
         *,
         durability: Durability = "process",
         compression: str = "zstd",
+        if_exists: IfExists = "error",
     ) -> None:
         if durability not in ("process", "power"):
             raise RecordingError(f"durability must be 'process' or 'power', not {durability!r}")
         if compression not in _COMPRESSION:
             raise RecordingError(
                 f"compression must be one of {sorted(_COMPRESSION)}, not {compression!r}")
-        self.path = Path(path)
-        try:
-            self._file: BinaryIO = open(self.path, "wb")
-        except OSError as exc:
-            raise RecordingError(f"cannot create recording {self.path}: {exc.strerror}") from exc
+        self.path, self._file = create_recording_file(Path(path), if_exists)
         self._fsync = durability == "power"
         self._mcap = Writer(
             self._file,
@@ -183,6 +188,34 @@ class RecordingWriter:
     def _check_open(self) -> None:
         if self._closed:
             raise RecordingError(f"recording {self.path} is closed; open a new RecordingWriter")
+
+
+def create_recording_file(path: Path, if_exists: IfExists = "error") -> tuple[Path, BinaryIO]:
+    """Create ``path`` for writing without ever replacing a file unless ``if_exists="replace"``.
+
+    Returns the path actually created and its open file. Raises RecordingError saying what to do
+    when the path exists (``"error"``), its folder is missing, or it cannot be written.
+    """
+    if if_exists not in ("error", "new_name", "replace"):
+        raise RecordingError(f"if_exists must be 'error', 'new_name' or 'replace', not {if_exists!r}")
+    candidates = [path]
+    if if_exists == "new_name":
+        candidates += [path.with_name(f"{path.stem}-{n}{path.suffix}") for n in range(2, 10_000)]
+    for candidate in candidates:
+        try:
+            return candidate, open(candidate, "wb" if if_exists == "replace" else "xb")
+        except FileExistsError:
+            if candidate.is_dir():
+                raise RecordingError(f"{candidate} is a folder; give a .mcap file name, or the folder to get one file per trial") from None
+            if if_exists == "error":
+                raise RecordingError(f"{candidate} exists and is not replaced: choose a new name, or replace it on purpose (--force)") from None
+        except IsADirectoryError:
+            raise RecordingError(f"{candidate} is a folder; give a .mcap file name") from None
+        except FileNotFoundError:
+            raise RecordingError(f"cannot create recording {candidate}: its folder {candidate.parent} does not exist") from None
+        except OSError as exc:
+            raise RecordingError(f"cannot create recording {candidate}: {exc.strerror}; record to a folder you can write") from exc
+    raise RecordingError(f"{path}: no free name left beside it; choose another name")
 
 
 _REQUIRED = {"type": str, "trial_id": str, "seq": int, "step": int,

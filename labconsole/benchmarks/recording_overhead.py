@@ -40,13 +40,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     def produce_and_record() -> float:
         t0 = time.perf_counter()
         with RecordingWriter(workdir / "trial.mcap", {"trial_id": "overhead"},
-                             durability=args.durability) as writer:
+                             durability=args.durability, if_exists="replace") as writer:
             for event in synthetic_trial(args.steps, 0, "overhead", frames):
                 writer.write(event)
         return time.perf_counter() - t0
 
     def per_event(sample: list[dict[str, Any]]) -> float:
-        with RecordingWriter(workdir / "kind.mcap", durability=args.durability) as writer:
+        with RecordingWriter(workdir / "kind.mcap", durability=args.durability, if_exists="replace") as writer:
             t0 = time.perf_counter()
             for event in sample:
                 writer.write(event)

@@ -10,7 +10,6 @@ gate intercepts, lab time, memory size) goes to stdout as a table, or as JSON wi
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import sys
@@ -50,8 +49,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--strategist", choices=["deterministic", "llm"], default="deterministic", help="experience extractor (llm: texts by the --llm-* endpoint)")
     p.add_argument("--record", metavar="DIR", default=None, help="MCAP recording of each trial into DIR")
     p.add_argument("--stream", metavar="FILE", default=None, help="append each trial's extracted experience as JSON lines (for bench memory_growth --replay)")
-    p.add_argument("--window", type=int, default=20, help="trials in the first/last summary windows (default 20)")
-    p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve: PNG via matplotlib if installed, else a plotext text/HTML plot")
+    p.add_argument("--window", type=int, default=20, help="trials in the first/last summary windows (default 20); shrunk to half the trials, "
+                   "with a note, so the two windows never share a trial")
+    p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve with matplotlib into FILE.png (or .svg, .pdf); other names are refused")
     p.add_argument("--json", action="store_true", help="print the curve and summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=handle)
@@ -82,14 +82,25 @@ def handle(args: argparse.Namespace) -> int:
         return 2
     try:
         cfg = config_from_args(args)
+        check_goal_values(args, cfg)
     except ValueError as exc:
         print(f"labconsole evolve: {exc}", file=sys.stderr)
         return 2
+    if args.plot and (problem := plot_problem(args.plot)):
+        print(f"labconsole evolve: --plot {args.plot}: {problem}", file=sys.stderr)
+        return 2
+    window = effective_window(args.window, cfg.trials)
+    if window != args.window:
+        print(f"labconsole evolve: --window {args.window} with {cfg.trials} trials would make the first and last windows share trials; "
+              f"using windows of {window}", file=sys.stderr)
+    from labconsole.commands._checks import check_bank
+
+    check_bank(cfg.memory)
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
     with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
         run = run_evolution(cfg, on_trial=bar.update)
-    out = run.to_dict(window=args.window)
+    out = run.to_dict(window=window)
     if args.plot:
         out["plot"] = plot_curve(run, args.plot)
     if args.json:
@@ -97,6 +108,43 @@ def handle(args: argparse.Namespace) -> int:
     else:
         print(format_curve(out))
     return 0
+
+
+def effective_window(window: int, trials: int) -> int:
+    """The first/last window size: at most half the trials, so the windows never overlap."""
+    return max(1, min(window, trials // 2 if trials >= 2 else 1))
+
+
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+def plot_problem(path: str) -> str | None:
+    """Why ``--plot path`` cannot be written (before any trial runs), or None."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.suffix.lower() not in PLOT_SUFFIXES:
+        return f"give a file name ending in {', '.join(PLOT_SUFFIXES)} (the plot is drawn with matplotlib)"
+    if not p.parent.is_dir():
+        return f"folder {p.parent} does not exist"
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return "matplotlib is not installed (pip install matplotlib)"
+    return None
+
+
+def check_goal_values(args: argparse.Namespace, cfg: Any) -> None:
+    """The fixed target (if any) and tolerances, checked like ``run`` checks them (GoalError)."""
+    from agents.goals import Goal
+    from labconsole.commands._checks import check_goal
+
+    targets = [cfg.target] if cfg.target is not None else list(cfg.targets)
+    for target in targets:
+        if cfg.task == "phec":
+            check_goal(Goal(task="phec", target_ph=target, ph_tolerance=cfg.tolerance, target_ec_us_cm=cfg.target_ec if cfg.target_ec is not None else 300.0, ec_tolerance_us_cm=args.ec_tolerance))
+        else:
+            check_goal(Goal(task="ph", target_ph=target, ph_tolerance=cfg.tolerance))
 
 
 class ProgressBar:
@@ -159,43 +207,23 @@ def format_curve(out: dict[str, Any]) -> str:
 
 
 def plot_curve(run: Any, path: str) -> str:
-    """Additions, lab time and memory size per trial. PNG with matplotlib, else plotext text/HTML."""
+    """Additions, lab time and memory size per trial, drawn with matplotlib into ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as mpl
+
     xs = [r.trial for r in run.rows]
     adds = [r.additions for r in run.rows]
     mem = [r.memory_size for r in run.rows]
     lab_min = [r.lab_time_s / 60.0 for r in run.rows]
-    title = f"{run.config.method} on {run.lab_name}, seed {run.config.seed}"
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as mpl
-    except ImportError:
-        mpl = None
-    if mpl is not None:
-        fig, ax = mpl.subplots(3, 1, sharex=True, figsize=(7, 6))
-        for a, ys, label in zip(ax, (adds, lab_min, mem), ("additions", "lab time (min)", "memory size")):
-            a.plot(xs, ys, marker=".")
-            a.set_ylabel(label)
-        ax[0].set_title(title)
-        ax[-1].set_xlabel("trial")
-        fig.tight_layout()
-        fig.savefig(path)
-        return f"{path} (matplotlib)"
-    import plotext as plt
-
-    plt.clear_figure()
-    plt.subplots(3, 1)
-    for i, (ys, label) in enumerate(((adds, "additions"), (lab_min, "lab time (min)"), (mem, "memory size")), start=1):
-        plt.subplot(i, 1)
-        plt.plot(xs, ys, marker="braille")
-        plt.ylabel(label)
-        if i == 1:
-            plt.title(title)
-    plt.xlabel("trial")
-    plt.plotsize(100, 45)
-    plt.build()  # save_fig writes the last built figure
-    with contextlib.redirect_stdout(sys.stderr):  # plotext announces the file on stdout
-        plt.save_fig(path, keep_colors=path.endswith(".html"))
-    kind = "HTML" if path.endswith(".html") else "text"
-    return f"{path} (plotext {kind}: matplotlib is not installed)"
+    fig, ax = mpl.subplots(3, 1, sharex=True, figsize=(7, 6))
+    for a, ys, label in zip(ax, (adds, lab_min, mem), ("additions", "lab time (min)", "memory size")):
+        a.plot(xs, ys, marker=".")
+        a.set_ylabel(label)
+    ax[0].set_title(f"{run.config.method} on {run.lab_name}, seed {run.config.seed}")
+    ax[-1].set_xlabel("trial")
+    fig.tight_layout()
+    fig.savefig(path)
+    mpl.close(fig)
+    return path

@@ -8,19 +8,33 @@ import os
 import sys
 from typing import Any
 
-from agents.goals import TASKS, Goal
+from agents.goals import MAX_POUR_G, POUR_LIQUIDS, REACHABLE_EC_US_CM, REACHABLE_PH, TASKS, Goal
 from agents.methods import METHODS
+from labconsole.commands._errors import EXIT_GOAL_NOT_REACHED, EXIT_USAGE
+
+#: Default goal values when a flag is left out (shown in --help).
+DEFAULT_TARGET_PH = {"ph": 5.0, "phec": 6.0}
+DEFAULT_TARGET_EC = 300.0
+DEFAULT_MASS_G = 20.0
+
+EXIT_CODES = """exit codes:
+  0  the trial reached its goal (or the console was closed)
+  1  an error the message explains (bank not usable or held by another process, recording not writable)
+  2  a usage error: a bad argument or goal value (nothing ran)
+  3  the trial ran to its end without reaching its goal (headless)
+"""
 
 
 def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments shared by ``run`` and ``evolve``."""
     p.add_argument("--task", choices=TASKS, default="ph", help="ph (target pH), phec (pH and EC), pour (mass of a liquid); default ph")
-    p.add_argument("--target", type=float, default=None, help="target pH (ph, phec); default 5.0")
-    p.add_argument("--tolerance", type=float, default=0.2, help="pH tolerance (default 0.2)")
-    p.add_argument("--target-ec", type=float, default=None, metavar="US_CM", help="target EC in uS/cm (phec; default 300)")
-    p.add_argument("--ec-tolerance", type=float, default=30.0, metavar="US_CM", help="EC tolerance in uS/cm (default 30)")
-    p.add_argument("--liquid", default="water", help="liquid to pour (pour): water, sucrose_50, olive_oil")
-    p.add_argument("--mass", type=float, default=None, metavar="G", help="target mass in g (pour; default 20)")
+    lo, hi = REACHABLE_PH
+    p.add_argument("--target", type=float, default=None, metavar="PH", help=f"target pH, {lo}..{hi} on this bench; default {DEFAULT_TARGET_PH['ph']} for ph, {DEFAULT_TARGET_PH['phec']} for phec")
+    p.add_argument("--tolerance", type=float, default=0.2, metavar="PH", help="pH tolerance, 0.01..2 (default 0.2)")
+    p.add_argument("--target-ec", type=float, default=None, metavar="US_CM", help=f"target EC in uS/cm, {REACHABLE_EC_US_CM[0]:g}..{REACHABLE_EC_US_CM[1]:g} (phec; default {DEFAULT_TARGET_EC:g})")
+    p.add_argument("--ec-tolerance", type=float, default=30.0, metavar="US_CM", help="EC tolerance in uS/cm, more than 0 (default 30)")
+    p.add_argument("--liquid", default="water", help=f"liquid to pour (pour): {', '.join(POUR_LIQUIDS)} (default water)")
+    p.add_argument("--mass", type=float, default=None, metavar="G", help=f"target mass in g, more than 0 and at most {MAX_POUR_G:g} (pour; default {DEFAULT_MASS_G:g})")
     p.add_argument("--method", choices=sorted(METHODS), default="labevolver", help="act | react | inner | labevolver (default)")
     p.add_argument("--policy", choices=["planner", "llm"], default="planner", help="planner (offline, default) or llm (OpenAI-compatible endpoint)")
     p.add_argument("--seed", type=int, default=1, help="trial seed (noise, starting state); default 1")
@@ -36,11 +50,19 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def goal_from_args(args: argparse.Namespace) -> Goal:
-    if args.task == "ph":
-        return Goal(task="ph", target_ph=5.0 if args.target is None else args.target, ph_tolerance=args.tolerance)
-    if args.task == "phec":
-        return Goal(task="phec", target_ph=6.0 if args.target is None else args.target, ph_tolerance=args.tolerance, target_ec_us_cm=300.0 if args.target_ec is None else args.target_ec, ec_tolerance_us_cm=args.ec_tolerance)
-    return Goal(task="pour", liquid=args.liquid, target_mass_g=20.0 if args.mass is None else args.mass)
+    """The goal the flags ask for; raises ValueError (GoalError) naming any value out of range."""
+    from labconsole.commands._checks import check_goal
+
+    if args.task in DEFAULT_TARGET_PH:
+        target = DEFAULT_TARGET_PH[args.task] if args.target is None else args.target
+        if args.task == "ph":
+            goal = Goal(task="ph", target_ph=target, ph_tolerance=args.tolerance)
+        else:
+            goal = Goal(task="phec", target_ph=target, ph_tolerance=args.tolerance, target_ec_us_cm=DEFAULT_TARGET_EC if args.target_ec is None else args.target_ec, ec_tolerance_us_cm=args.ec_tolerance)
+    else:
+        goal = Goal(task="pour", liquid=args.liquid, target_mass_g=DEFAULT_MASS_G if args.mass is None else args.mass)
+    check_goal(goal)
+    return goal
 
 
 def spec_from_args(args: argparse.Namespace, **overrides: Any):
@@ -55,33 +77,48 @@ def spec_from_args(args: argparse.Namespace, **overrides: Any):
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("run", help="run one trial (opens the console unless --headless)", description="Run one trial on the embedded lab. Without --headless the console opens on it; with --headless --json one JSON summary goes to stdout and progress to stderr.")
+    p = subparsers.add_parser("run", help="run one trial (opens the console unless --headless)",
+                              description="Run one trial on the embedded lab. Without --headless the console opens on it; with --headless (or "
+                                          "--json, or when stdout is not a terminal) the trial runs without UI, progress goes to stderr and a "
+                                          "summary (one JSON object with --json) to stdout.",
+                              epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_trial_arguments(p)
-    p.add_argument("--record", metavar="PATH", default=None, help="MCAP recording: a .mcap file, or a folder for one file per trial")
-    p.add_argument("--headless", action="store_true", help="no UI: run to the end and print a summary")
-    p.add_argument("--json", action="store_true", help="with --headless: print the summary as one JSON object")
+    p.add_argument("--record", metavar="PATH", default=None, help="MCAP recording: a .mcap file, or a folder for one file per trial. "
+                   "An existing file is never replaced: the trial records to NAME-2.mcap and says so (--force replaces it)")
+    p.add_argument("--force", action="store_true", help="with --record FILE.mcap: replace an existing recording")
+    p.add_argument("--headless", action="store_true", help="no UI: run to the end and print a summary (implied by --json and by a stdout that is not a terminal)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object (runs headless)")
     p.add_argument("--approval", choices=["always", "risky", "never"], default=None, help="approval mode in the console (default risky); headless runs use never")
     p.add_argument("--no-camera-events", action="store_true", help="do not put camera frames on the event stream (smaller recordings)")
     p.set_defaults(func=handle)
 
 
 def handle(args: argparse.Namespace) -> int:
+    from labconsole.commands._checks import check_bank
+
     try:
-        spec = spec_from_args(args, camera_events=not args.no_camera_events)
+        spec = spec_from_args(args, camera_events=not args.no_camera_events, record_if_exists="replace" if args.force else "new_name")
     except ValueError as exc:
         print(f"labconsole run: {exc}", file=sys.stderr)
-        return 2
-    if not args.headless:
+        return EXIT_USAGE
+    headless = args.headless or args.json
+    if not headless and not sys.stdout.isatty():
+        # A console drawn into a pipe or file is garbage there and waits for keys no one types.
+        print("labconsole run: stdout is not a terminal, so the trial runs headless (as with --headless)", file=sys.stderr)
+        headless = True
+    if headless and args.approval not in (None, "never"):
+        print("labconsole run: a headless trial has no one to ask; use --approval never (the default) or run it in a terminal without --headless/--json", file=sys.stderr)
+        return EXIT_USAGE
+    check_bank(spec.memory)  # not a bank, held by another process, damaged: say so before the lab starts
+    if not headless:
         from labconsole.app import run_console
 
         return run_console(spec, approval=args.approval or "risky")
-    if args.approval not in (None, "never"):
-        print("labconsole run: --headless has no one to ask; use --approval never (the default) or drop --headless", file=sys.stderr)
-        return 2
     return run_headless(spec, as_json=args.json)
 
 
 def run_headless(spec: Any, as_json: bool) -> int:
+    """Run ``spec`` without UI; 0 when the goal was reached, 3 when the trial ended without it."""
     from labconsole.progress import StderrProgress
     from labconsole.session import Session, run_trial
 
@@ -92,10 +129,16 @@ def run_headless(spec: Any, as_json: bool) -> int:
     finally:
         session.close()
     summary = result.to_dict()
+    asked = spec.record
+    if asked and summary.get("recording") and asked.endswith(".mcap") and summary["recording"] != asked:
+        print(f"labconsole run: {asked} exists and was kept; this trial is recorded to {summary['recording']} (--force replaces it)", file=sys.stderr)
     if as_json:
         print(json.dumps(summary))
     else:
         width = max(len(k) for k in summary)
         for key, value in summary.items():
             print(f"{key.ljust(width)}  {value}")
-    return 0  # the run completed; whether the goal was reached is in the summary
+    if not summary.get("success"):
+        print(f"labconsole run: goal not reached ({summary.get('report') or 'see the summary'}); exit status {EXIT_GOAL_NOT_REACHED}", file=sys.stderr)
+        return EXIT_GOAL_NOT_REACHED
+    return 0
