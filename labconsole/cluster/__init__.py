@@ -1,0 +1,13 @@
+"""The one executor for long runs (benchmarks, sweeps, the paper's reproduction, fleets).
+
+In-process by default (``local``); on Ray for a local or an existing cluster (``ray``,
+``ray://HOST:PORT``, ``HOST:PORT``). The unit of work is a continual stream (its bank carries
+over; :class:`StreamUnit`) or an independent trial (:class:`TrialUnit`); any object with the
+:class:`Unit` surface runs too. See docs/cluster.md.
+"""
+
+from labconsole.cluster.executor import MODES, ClusterError, Executor, LocalExecutor, RowEvent, UnitResult, add_cluster_argument, check_cluster, open_executor
+from labconsole.cluster.units import FnStreamUnit, Row, StreamUnit, TrialUnit, Unit
+
+__all__ = ["open_executor", "Executor", "LocalExecutor", "RowEvent", "UnitResult", "ClusterError", "MODES", "check_cluster",
+           "add_cluster_argument", "Unit", "Row", "StreamUnit", "TrialUnit", "FnStreamUnit"]

@@ -1,0 +1,181 @@
+"""The one executor for long runs: in-process (``local``) or on Ray (``ray``, an address).
+
+    with open_executor("ray") as ex:
+        results = ex.run([StreamUnit("labevolver-s1", cfg1), StreamUnit("inner-s1", cfg2)],
+                         on_row=print, progress=True)
+
+``run`` returns one :class:`UnitResult` per unit, in the order given, after every unit has
+finished or failed; ``on_row`` sees each row as it commits (from any node), once. A unit that
+raises is reported failed with its error (on Ray after its retries); the others still finish.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+from labconsole.cluster.units import Row, Unit
+
+#: ``--cluster`` values besides an address.
+MODES = ("local", "ray")
+
+
+class ClusterError(RuntimeError):
+    """The cluster could not be reached or used (the message says what to do)."""
+
+
+@dataclass(frozen=True)
+class RowEvent:
+    """One committed row, as it arrives: from which unit, which attempt, which worker."""
+
+    key: str
+    index: int
+    row: Row
+    attempt: int = 1
+    pid: int | None = None
+    node: str | None = None
+
+
+@dataclass
+class UnitResult:
+    """How a unit ended: its rows (by index, each once), or its error."""
+
+    key: str
+    status: str  # "ok" | "failed"
+    rows: list[Row] = field(default_factory=list)
+    error: str | None = None
+    attempts: int = 1
+    wall_s: float = 0.0
+    workdir: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"key": self.key, "status": self.status, "rows": len(self.rows), "error": self.error,
+                "attempts": self.attempts, "wall_s": round(self.wall_s, 3)}
+
+
+class Executor:
+    """Runs units; ``local`` one after another here, ``ray`` as Ray tasks (see ray_executor)."""
+
+    name = "local"
+
+    def __init__(self, workdir: str | Path | None = None) -> None:
+        self._tmp = None
+        if workdir is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="labconsole-cluster-")
+            workdir = self._tmp.name
+        self.workdir = Path(workdir)
+        self.workdir.mkdir(parents=True, exist_ok=True)
+
+    def unit_dir(self, unit: Unit) -> Path:
+        return self.workdir / unit.key
+
+    def run(self, units: Sequence[Unit], *, on_row: Callable[[RowEvent], None] | None = None,
+            progress: bool | Any = False) -> list[UnitResult]:
+        _check_keys(units)
+        bar = _progress(progress, units)
+        results = []
+        try:
+            for unit in units:
+                t0, rows, seen = time.perf_counter(), [], set()
+                try:
+                    for index, row in unit.run(self.unit_dir(unit)):
+                        if index in seen:
+                            continue
+                        seen.add(index)
+                        rows.append(row)
+                        event = RowEvent(unit.key, index, row)
+                        if bar is not None:
+                            bar.row(event)
+                        if on_row is not None:
+                            on_row(event)
+                    results.append(UnitResult(unit.key, "ok", rows, wall_s=time.perf_counter() - t0, workdir=str(self.unit_dir(unit))))
+                except Exception as exc:  # a failing unit is reported; the others run
+                    error = f"{type(exc).__name__}: {exc}"
+                    results.append(UnitResult(unit.key, "failed", rows, error, wall_s=time.perf_counter() - t0,
+                                              workdir=str(self.unit_dir(unit))))
+                    results[-1].traceback = traceback.format_exc()  # type: ignore[attr-defined]
+                if bar is not None:
+                    bar.unit_done(results[-1])
+        finally:
+            if bar is not None:
+                bar.close()
+        return results
+
+    def close(self) -> None:
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+    def __enter__(self) -> "Executor":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def describe(self) -> dict[str, Any]:
+        return {"executor": self.name, "workers": 1}
+
+
+LocalExecutor = Executor
+
+
+def open_executor(cluster: str = "local", *, workdir: str | Path | None = None, retries: int = 2, **ray_options: Any) -> Executor:
+    """The executor for ``--cluster``: ``local``, ``ray`` (start or join a Ray instance on this
+    machine) or an existing cluster's address (``ray://HOST:PORT`` for Ray Client, ``HOST:PORT``
+    from a node of the cluster).
+
+    ``workdir`` holds each unit's folder (its checkpoints); for resuming a unit on another node
+    it must be storage every node sees. ``retries``: Ray retries of a unit that failed or whose
+    worker was lost, before it is reported failed.
+    """
+    cluster = (cluster or "local").strip()
+    if cluster == "local":
+        return Executor(workdir)
+    from labconsole.cluster.ray_executor import RayExecutor
+
+    return RayExecutor(cluster, workdir=workdir, retries=retries, **ray_options)
+
+
+def check_cluster(value: str) -> str:
+    """argparse type for ``--cluster``: local, ray, ray://HOST:PORT or HOST:PORT."""
+    import argparse
+
+    v = value.strip()
+    if v in MODES or v.startswith("ray://") or (":" in v and v.rsplit(":", 1)[1].isdigit()):
+        return v
+    raise argparse.ArgumentTypeError(f"--cluster {value!r}: use local, ray, ray://HOST:PORT (Ray Client) or HOST:PORT (a cluster's GCS address)")
+
+
+def add_cluster_argument(parser: Any) -> None:
+    """The shared ``--cluster`` flag (and ``--cluster-dir``) of the long-run commands."""
+    parser.add_argument("--cluster", type=check_cluster, default="local", metavar="local|ray|ray://HOST:PORT",
+                        help="where the streams run: local (default, in this process, one after another), ray (start or "
+                             "join a Ray instance on this machine), or an existing Ray cluster's address (docs/cluster.md)")
+    parser.add_argument("--cluster-dir", metavar="DIR", default=None,
+                        help="work folder of the streams' checkpoints (default: a temporary one); on a multi-node cluster, "
+                             "storage every node sees, so a lost stream resumes on any node")
+
+
+def _check_keys(units: Iterable[Unit]) -> None:
+    keys = [u.key for u in units]
+    dup = sorted({k for k in keys if keys.count(k) > 1})
+    if dup:
+        raise ValueError(f"unit keys must be unique within a run; repeated: {', '.join(dup)}")
+
+
+def _progress(progress: bool | Any, units: Sequence[Unit]) -> Any:
+    if progress is False or progress is None:
+        return None
+    if progress is True:
+        from labconsole.cluster.progress import ClusterProgress
+
+        return ClusterProgress(sum(u.total for u in units), len(units))
+    return progress

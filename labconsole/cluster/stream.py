@@ -1,0 +1,125 @@
+"""A continual stream that survives losing its worker: bank checkpoints beside a stream log.
+
+A stream's work folder holds:
+
+- ``rows.jsonl``: one curve row per finished trial (the stream log);
+- ``bank-NNNNN.duckdb``: a consistent copy of the stream's bank taken right after trial NNNNN
+  (``ExperienceBank.snapshot``);
+- ``committed.json``: which trial is committed and which copy holds its bank. It is replaced
+  atomically (write, then rename) after the copy and the row are on disk: that rename is the
+  trial's commit.
+- ``bank.duckdb``: the working bank, restored from the last copy at every (re)start.
+
+So a stream killed anywhere resumes after its last committed trial: the bank is the one that
+trial left, log lines past the commit are dropped, and the lab is advanced to that trial (its
+drift events replayed, since the hidden profile's drift is a function of the trial number).
+Rows of a resumed stream are the rows of an uninterrupted one (wall times aside).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Iterator
+
+MARKER = "committed.json"
+ROWS = "rows.jsonl"
+WORK_BANK = "bank.duckdb"
+
+
+def committed(workdir: Path) -> tuple[list[dict[str, Any]], Path | None]:
+    """The committed rows of the stream in ``workdir`` and the bank copy they left (or None)."""
+    marker = Path(workdir) / MARKER
+    if not marker.exists():
+        return [], None
+    meta = json.loads(marker.read_text())
+    k = int(meta["trials"])
+    lines = (Path(workdir) / ROWS).read_text().splitlines()[:k]
+    return [json.loads(line) for line in lines], Path(workdir) / meta["bank"]
+
+
+def final_bank(workdir: Path) -> Path | None:
+    """The bank copy of the last committed trial (what the stream's bank holds at its end)."""
+    return committed(workdir)[1]
+
+
+def run_stream(cfg: Any, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Run (or resume) the stream ``cfg`` in ``workdir``; yields ``(trial, row)`` once committed.
+
+    Rows already committed by an earlier attempt are yielded first (the executor reports each
+    trial once). ``cfg.memory`` is not used: the stream's bank lives in ``workdir``.
+    """
+    from labconsole.experiments.continual import iter_evolution, open_bank, open_lab
+
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    rows, ckpt = committed(workdir)
+    for row in rows:
+        yield int(row["trial"]), row
+    k = len(rows)
+    # Lines past the commit belong to a trial that never committed.
+    _keep_lines(workdir / ROWS, k)
+    if cfg.stream:
+        _keep_stream(Path(cfg.stream), cfg.first_trial + k)
+    if k >= cfg.trials:
+        return
+    bank_path = workdir / WORK_BANK
+    for p in (bank_path, Path(str(bank_path) + ".wal")):
+        p.unlink(missing_ok=True)
+    if ckpt is not None:
+        shutil.copyfile(ckpt, bank_path)
+    run_cfg = replace(cfg, first_trial=cfg.first_trial + k, trials=cfg.trials - k, memory=str(bank_path))
+    lab, _ = open_lab(run_cfg)
+    bank = open_bank(run_cfg)
+    try:
+        if k and cfg.new_bottle_every:
+            lab.profile.new_bottle_every = cfg.new_bottle_every
+            n = run_cfg.first_trial - 1
+            lab.start_trial(n) if hasattr(lab, "start_trial") else lab.profile.on_trial(n)
+        for row in iter_evolution(run_cfg, lab=lab, bank=bank):
+            k += 1
+            d = row.to_dict()
+            _commit(bank, workdir, d, k)
+            yield int(d["trial"]), d
+    finally:
+        bank.close()
+        lab.close()
+
+
+def _commit(bank: Any, workdir: Path, row: dict[str, Any], k: int) -> None:
+    n = int(row["trial"])
+    copy = workdir / f"bank-{n:05d}.duckdb"
+    for p in (copy, Path(str(copy) + ".wal")):
+        p.unlink(missing_ok=True)  # left by an attempt that died before committing trial n
+    bank.snapshot(copy)
+    with open(workdir / ROWS, "a") as f:
+        f.write(json.dumps(row, default=str) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    marker, tmp = workdir / MARKER, workdir / (MARKER + ".tmp")
+    old = json.loads(marker.read_text())["bank"] if marker.exists() else None
+    tmp.write_text(json.dumps({"trials": k, "trial": n, "bank": copy.name}))
+    os.replace(tmp, marker)
+    if old and old != copy.name:
+        (workdir / old).unlink(missing_ok=True)
+
+
+def _keep_lines(path: Path, k: int) -> None:
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    if len(lines) > k:
+        path.write_text("".join(lines[:k]))
+
+
+def _keep_stream(path: Path, first_uncommitted: int) -> None:
+    """Drop experience-stream lines (``EvolveConfig.stream``) of trials not committed."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    kept = [line for line in lines if line.strip() and json.loads(line).get("trial", 0) < first_uncommitted]
+    if len(kept) != len(lines):
+        path.write_text("".join(kept))

@@ -1,0 +1,103 @@
+"""Units of work for the executor: a continual stream, or one independent trial.
+
+A unit is any picklable object with a ``key`` (unique within a run; it names the unit's work
+folder), a ``total`` (rows it will yield, for the progress bar) and ``run(workdir)``, which
+yields ``(index, row)`` pairs as its work commits. ``row`` is a JSON-serialisable dict.
+
+A unit may be run more than once (a worker lost mid-stream is retried). On a retry ``run`` is
+called again with the same ``workdir`` and must resume from what it committed there; it may
+yield rows it had already committed again, with the same index: the executor reports each
+``(key, index)`` once. A unit that yields an index it never committed before a crash gets the
+row of the retry, so a unit yields a row only once its effects are committed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Protocol, runtime_checkable
+
+Row = dict[str, Any]
+
+
+@runtime_checkable
+class Unit(Protocol):
+    """What the executor runs."""
+
+    key: str
+
+    @property
+    def total(self) -> int:
+        """Rows the unit yields when it completes."""
+        ...
+
+    def run(self, workdir: Path) -> Iterator[tuple[int, Row]]:
+        """Do the work (resuming from ``workdir``), yielding each row once it is committed."""
+        ...
+
+
+@dataclass
+class StreamUnit:
+    """One continual stream: ``config.trials`` trials of one lab, its bank carried over.
+
+    Its bank lives in ``workdir`` (``labconsole.cluster.stream``): after every trial the bank is
+    checkpointed with the trial's row, so a retried stream resumes after its last committed
+    trial. The row is ``TrialRow.to_dict()``; the index is the trial number.
+    """
+
+    key: str
+    config: Any  # labconsole.experiments.continual.EvolveConfig
+    #: Extra fields copied into every row (e.g. the method and seed of a sweep).
+    tags: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def total(self) -> int:
+        return int(self.config.trials)
+
+    def run(self, workdir: Path) -> Iterator[tuple[int, Row]]:
+        from labconsole.cluster.stream import run_stream
+
+        for n, row in run_stream(self.config, workdir):
+            yield n, {**row, **self.tags}
+
+
+@dataclass
+class TrialUnit:
+    """One independent piece of work (a trial, an episode): ``fn(*args)`` returns its row.
+
+    Nothing to resume: a retry calls ``fn`` again, so ``fn`` must give the same row for the
+    same arguments (seeded), and must be importable on the workers (a module-level function).
+    """
+
+    key: str
+    fn: Callable[..., Row]
+    args: tuple[Any, ...] = ()
+    index: int = 0
+
+    @property
+    def total(self) -> int:
+        return 1
+
+    def run(self, workdir: Path) -> Iterator[tuple[int, Row]]:
+        yield self.index, self.fn(*self.args)
+
+
+@dataclass
+class FnStreamUnit:
+    """A stream of rows from ``fn(workdir, *args)``, a generator of ``(index, row)`` pairs.
+
+    For streams other than the pH continual run (e.g. ALFWorld task streams): ``fn`` owns its
+    resume, from what it committed under ``workdir``, and yields a row only once committed.
+    """
+
+    key: str
+    fn: Callable[..., Iterator[tuple[int, Row]]]
+    n_rows: int
+    args: tuple[Any, ...] = ()
+
+    @property
+    def total(self) -> int:
+        return self.n_rows
+
+    def run(self, workdir: Path) -> Iterator[tuple[int, Row]]:
+        yield from self.fn(workdir, *self.args)
