@@ -9,10 +9,7 @@ and benchmarks only and is not part of the agent's protocol.
 
 from __future__ import annotations
 
-import dataclasses
-
 import copy
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -21,17 +18,16 @@ import mujoco
 import numpy as np
 
 from sim import scene as sc
-from sim.actions import ActionError, LabActions
+from sim.actions import LabActions
 from sim.faults import FaultConfig, FaultInjector, FaultKind
 from sim.instruments import Balance, Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
-from sim.pouring import Liquid
+from sim.motion import ActionError
+from sim.physics import BenchPhysics
 from sim.profile import LabProfile, ProfileChange
-from sim.robot import FINGERS, JOINTS, ArmKinematics, tool_rotation
+from sim.robot import ArmKinematics, tool_rotation
 from sim.camera import RGBDFrame, capture, offscreen_renderer
 from sim.scenarios import POUR_LIQUIDS, SCENARIOS, Vessel, parse_scenario, scene_for
-
-LOAD_MEAN_S = 0.5  # window of the load-cell mean used while physics is skipped, s
 
 
 @dataclass(kw_only=True)
@@ -83,8 +79,10 @@ class ActionResult:
     lab_time_s: float
 
 
-class Lab:
+class Lab(BenchPhysics):
     """A simulated bench. Satisfies ``agents.lab_interface.LabInterface`` structurally.
+
+    What its actions act on (model, data, stepping, instruments, liquids) is ``BenchPhysics``.
 
     Args:
         cfg: How the lab is built.
@@ -115,37 +113,10 @@ class Lab:
             scene = scene_for(self.cfg.scene, scenario)
             model, spec = sc.compile_scene(scene)
             self._models[key] = (model, scene, spec)
-        self.model, self.scene, self._spec = self._models[key]
-        self.data = mujoco.MjData(self.model)
+        model, scene, self._spec = self._models[key]
+        self.bind(model, scene, self.cfg.control_dt_s)
         self._scene_key = key
         self.close()
-        self._substeps = max(1, round(self.cfg.control_dt_s / self.model.opt.timestep))
-        m = self.model
-        self._bid = {m.body(i).name: i for i in range(m.nbody)}
-        self._eq = {m.equality(i).name.removeprefix("hold_"): i for i in range(m.neq)}
-        self._act = {m.actuator(i).name: i for i in range(m.nu)}
-        self._arm_act = np.array([self._act[j] for j in JOINTS])
-        self._finger_act = np.array([self._act[f] for f in FINGERS])
-        self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in JOINTS])
-        self._finger_qadr = np.array([m.joint(f"{f}_joint").qposadr[0] for f in FINGERS])
-        self._tcp = m.site(sc.TCP_SITE).id
-        self._balance_adr = m.sensor(sc.BALANCE_SENSOR).adr[0]
-        self._pan_mass_g = float(m.body_subtreemass[m.body(sc.PAN_BODY).id]) * 1000.0
-        self._base_mass = {name: float(m.body_mass[i]) for name, i in self._bid.items()}
-        self._base_inertia = {name: m.body_inertia[i].copy() for name, i in self._bid.items()}
-        arm_root = m.body("panda/link0").id
-        arm_bodies = {i for i in range(m.nbody) if self._is_under(i, arm_root)}
-        self._is_arm_geom = np.array([m.geom_bodyid[g] in arm_bodies and bool(m.geom_contype[g]) for g in range(m.ngeom)])
-        self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
-        self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in self.scene.vessels}
-        self._base_policy = m.tree_sleep_policy.copy()
-
-    def _is_under(self, body: int, root: int) -> bool:
-        while body != 0:
-            if body == root:
-                return True
-            body = int(self.model.body_parentid[body])
-        return False
 
     def reset(self, seed: int | None = None, scenario: str = "ph") -> None:
         """Put the bench back in its starting state for ``scenario``.
@@ -165,22 +136,21 @@ class Lab:
         self.pour_liquid = liquid if name == "pour" else None
         self.faults = FaultInjector(self.cfg.faults, self.seed)
         self.fault_log: list[dict[str, Any]] = []
-        mujoco.mj_resetData(self.model, self.data)
-        self.data.eq_active[:] = 0
+        self.reset_data()
         self.t_lab = 0.0
         self.holding: str | None = None
         self.spilled_g = 0.0  # liquid that missed its target or fell with a dropped vessel
-        self._pan_spill_g = 0.0  # the part of it lying on the balance pan
+        self.pan_spill_g = 0.0  # the part of it lying on the balance pan
         self.balance = Balance(self.rng, self.profile.balance_spec())
         self.meter = WaterQualityMeter(self.rng, slope_fraction=self.profile.ph_slope_fraction, offset_ph=self.profile.ph_offset)
         if self.faults.check(FaultKind.METER_DRIFT, "trial start"):
             self.meter.drift_ph_per_h = self.faults.config.meter_drift_ph_per_h
             self.fault_log.append({"kind": FaultKind.METER_DRIFT.value, "t_lab": 0.0})
         self.stirring = False
-        self._stream_impact_g = 0.0
-        self._load_mean_g: float | None = None
+        self.stir_target = None
+        self.stream_impact_g = 0.0
         self._last_read: SensorReadings | None = None
-        self._last_measure: dict[str, Any] | None = None
+        self.last_measure = None
         self.stock_left_ml = {st.reagent: self.cfg.stock_ml for st in self.scene.stations}
         self.dispensers = {
             st.reagent: Dispenser(st.reagent, self.profile.true_molar(st.reagent), self.rng, bias=self.profile.dispenser_bias)
@@ -204,18 +174,14 @@ class Lab:
         for st in self.scene.stations:
             molar = self.dispensers[st.reagent].molar if st.reagent in self.dispensers else None
             self.vessels[st.tube] = Vessel(cfg=next(t for t in self.scene.tubes or [] if t.name == st.tube), stock_reagent=st.reagent, stock_molar=molar)
-        self._sync_masses()
-        self.data.qpos[self._arm_qadr] = self.scene.arm.home_q
-        self.data.qpos[self._finger_qadr] = 0.04
-        mujoco.mj_forward(self.model, self.data)
-        self._home = {name: self.data.xpos[self._bid[name]].copy() for name in self._eq}
-        self.model.tree_sleep_policy[:] = self._base_policy
+        self.sync_masses()
+        self.start_pose(self.scene.arm.home_q)
         self.keep_awake_on_pan()
         self.hold_arm()
         # Let everything come to rest on the table and the balance settle before t = 0.
-        self._advance(1.5, physics=True)
-        self.balance.settle(self._load_on_pan_g())
-        self._advance(1.0, physics=True)
+        self.advance(1.5, physics=True)
+        self.balance.settle(self.load_on_pan_g())
+        self.advance(1.0, physics=True)
         self.t_lab = 0.0
         self.balance.tare()
 
@@ -311,20 +277,17 @@ class Lab:
     def execute(self, action: dict[str, Any]) -> ActionResult:
         """Run one atomic action. Never raises for a bad action: it returns a fault."""
         t0 = self.t_lab
-        warnings0 = self._warnings()
+        warnings0 = self.warnings()
         try:
             feedback = self.actions.run(action)
             result = ActionResult(True, None, "ok", self._feedback(feedback), self.t_lab - t0)
         except ActionError as exc:
             result = ActionResult(False, exc.code, str(exc), self._feedback(exc.feedback), self.t_lab - t0)
-        if self._warnings() != warnings0:
+        if self.warnings() != warnings0:
             # A physics blow-up is a simulator bug, not lab behaviour: say so instead of hiding it.
             names = [mujoco.mjtWarning(i).name for i, w in enumerate(self.data.warning) if w.number]
             return ActionResult(False, "sim.unstable", f"MuJoCo reported {', '.join(names)} during {action.get('action')!r}; this is a simulator fault, please report it", result.feedback, result.lab_time_s)
         return result
-
-    def _warnings(self) -> tuple[int, ...]:
-        return tuple(int(w.number) for w in self.data.warning)
 
     def _feedback(self, extra: dict[str, Any]) -> dict[str, Any]:
         b = self.balance.reading
@@ -332,7 +295,7 @@ class Lab:
             "gripper": "closed" if self.holding else "open",
             "holding": self.holding,
             "tool_pose": self.tool_pose(),
-            "joint_pos": [round(float(q), 4) for q in self.data.qpos[self._arm_qadr]],
+            "joint_pos": [round(float(q), 4) for q in self.arm_q()],
             "balance_g": b.value_g,
             "balance_stable": b.stable,
         }
@@ -349,164 +312,20 @@ class Lab:
             self._renderer.close()
         self._renderer = None
 
-    # ------------------------------------------------------------------ simulation core
-
-    def tool_pose(self) -> list[float]:
-        """Tool centre point pose from the arm's encoders: [x, y, z, qw, qx, qy, qz]."""
-        pos = self.data.site_xpos[self._tcp]
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tcp])
-        return [round(float(v), 5) for v in (*pos, *quat)]
-
-    def arm_q(self) -> np.ndarray:
-        """Measured joint angles, rad."""
-        return self.data.qpos[self._arm_qadr].copy()
-
-    def hold_arm(self, q: np.ndarray | None = None) -> None:
-        """Servo the arm to ``q`` (default: where it is now)."""
-        self.data.ctrl[self._arm_act] = self.arm_q() if q is None else q
-
-    def set_fingers(self, opening_m: float) -> None:
-        """Finger set-point: each finger this far from the centre, m (0 to 0.04)."""
-        self.data.ctrl[self._finger_act] = float(np.clip(opening_m, 0.0, 0.04))
-
-    def arm_contacts(self) -> list[tuple[str, str]]:
-        """Pairs (arm body, other body) in contact now, excluding what the gripper holds."""
-        n = self.data.ncon
-        if n == 0:
-            return []
-        geoms = self.data.contact.geom[:n]
-        hit = self._is_arm_geom[geoms]
-        rows = np.nonzero(hit[:, 0] | hit[:, 1])[0]
-        out = []
-        for i in rows:
-            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
-            a, b = (g1, g2) if hit[i, 0] else (g2, g1)
-            other = self._geom_owner[b]
-            if other == self.holding:
-                continue
-            out.append((self._geom_owner[a], other))
-        return out
-
-    def _sync_masses(self) -> None:
-        """Vessel masses follow their contents, so the balance feels every gram.
-
-        The held vessel keeps the mass it had when grasped until it is put down: changing the
-        mass of a body held by a weld destabilises the constraint, and nothing measures what
-        the arm carries (the arm has no wrist force sensor).
-        """
-        for name, v in self.vessels.items():
-            if name == self.holding:
-                continue
-            bid = self._bid[name]
-            total_kg = self._base_mass[name] + v.liquid_g / 1000.0
-            self.model.body_mass[bid] = total_kg
-            # Floor the inertia: a thin tube's axial inertia (~1e-7 kg m^2) welded to the wrist
-            # makes the constraint stiff enough to blow up at a 2 ms step.
-            self.model.body_inertia[bid] = np.maximum(self._base_inertia[name] * (total_kg / self._base_mass[name]), 2e-5)
-            self._show_fill(v)
-
-    def keep_awake_on_pan(self) -> None:
-        """Labware standing on the balance pan never sleeps (a sleeping body's contact force
-        vanishes from the load cell); anything else may sleep once it is at rest."""
-        pan = np.array(self.scene.balance_pos)
-        for name in self._eq:
-            bid = self._bid[name]
-            tree = int(self.model.body_treeid[bid])
-            on_pan = float(np.linalg.norm(self.data.xpos[bid][:2] - pan)) < sc.PAN_RADIUS_M + 0.01 and self.data.xpos[bid][2] > sc.BALANCE_TOP_Z
-            never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
-            self.model.tree_sleep_policy[tree] = never if on_pan else self._base_policy[tree]
-
-    def lighten_for_carry(self, obj: str) -> None:
-        """Give an object about to be welded to the hand a carry mass of at most 70 g.
-
-        Nothing on the bench measures what the arm carries (no wrist force sensor), but a heavy
-        body on a weld at a 4 ms step makes the constraint blow up (a 180 g beaker did). The
-        true mass returns in ``_sync_masses`` when the object is put down.
-        """
-        bid = self._bid[obj]
-        kg = min(float(self.model.body_mass[bid]), 0.07)
-        scale = kg / float(self.model.body_mass[bid])
-        self.model.body_mass[bid] = kg
-        self.model.body_inertia[bid] = np.maximum(self.model.body_inertia[bid] * scale, 2e-5)
-
-    def _show_fill(self, v: Vessel) -> None:
-        """Resize the visual liquid column to the fill level."""
-        gid = self._liquid_geom[v.cfg.name]
-        rho = self.liquid_of(v).density_g_ml
-        level = min(v.liquid_g / rho * 1e-6 / (math.pi * v.cfg.radius_m**2), v.cfg.height_m)
-        half = max(level / 2, 0.0005)
-        self.model.geom_size[gid, 1] = half
-        self.model.geom_pos[gid, 2] = -v.cfg.height_m / 2 + half + 0.0005
-        self.model.geom_rgba[gid, 3] = 0.85 if level > 0.001 else 0.0
-
-    def liquid_of(self, v: Vessel) -> Liquid:
-        """Flow properties of what ``v`` holds (this lab's, from the hidden profile)."""
-        name = v.bulk_liquid or "water"
-        flow = self.profile.liquids[name]
-        density = flow.density_g_ml
-        if v.stock_reagent is not None and v.stock_reagent in self.dispensers:
-            density = self.dispensers[v.stock_reagent].density_g_ml()
-        return dataclasses.replace(flow, name=name, density_g_ml=density)
-
-    def _load_on_pan_g(self) -> float:
-        """Gross load the load cell feels: contact forces, a falling stream's impact, spill."""
-        fz = float(self.data.sensordata[self._balance_adr + 2])
-        return fz / 9.81 * 1000.0 - self._pan_mass_g + self._stream_impact_g + self._pan_spill_g
-
-    def _advance(self, duration_s: float, *, physics: bool = True, on_tick: Any = None) -> None:
-        """Let ``duration_s`` of lab time pass in control ticks.
-
-        With ``physics=False`` the arm is at rest and nothing moves, so MuJoCo is not stepped
-        (its state would not change): instruments, mixing and the clock still advance. This is
-        what keeps long electrode settling waits cheap.
-        """
-        dt = self.cfg.control_dt_s
-        n = max(1, round(duration_s / dt))
-        for _ in range(n):
-            if on_tick is not None and on_tick(dt) is False:
-                break
-            if physics:
-                mujoco.mj_step(self.model, self.data, nstep=self._substeps)
-            self._instrument_tick(dt, stepped=physics)
-
-    def _instrument_tick(self, dt: float, *, stepped: bool = True) -> None:
-        self.t_lab += dt
-        # The load cell's contact force jitters by a few 0.01 g from step to step (a flat
-        # cylinder on a flat pan). Keep a 0.5 s running mean of the samples: while physics is
-        # skipped, the frozen state stands for that mean, not for the last, random, sample.
-        if stepped:
-            load = self._load_on_pan_g()
-            a = min(1.0, dt / LOAD_MEAN_S)
-            self._load_mean_g = load if self._load_mean_g is None else self._load_mean_g + a * (load - self._load_mean_g)
-        else:
-            load = self._load_mean_g if self._load_mean_g is not None else self._load_on_pan_g()
-        for v in self.vessels.values():
-            if v.solution is not None:
-                v.mixing.advance(dt, stirring=self.stirring and self.actions.stir_target == v.cfg.name)
-        self.balance.step(load, dt)
-        vessel = self.meter.vessel
-        if vessel is not None:
-            v = self.vessels[vessel]
-            local = v.mixing.local_solution(v.solution)
-            self.meter.step(dt, local.ph, local.ec_us_cm)
-        else:
-            self.meter.step(dt, None, None)
-
     # ------------------------------------------------------------------ ground truth (tests only)
 
     def truth(self) -> dict[str, Any]:
         """Simulator ground truth. For tests and benchmarks: the agent never sees this."""
-        out: dict[str, Any] = {"t_lab": self.t_lab, "holding": self.holding, "vessels": {}, "spilled_g": self.spilled_g, "pan_spill_g": self._pan_spill_g}
+        out: dict[str, Any] = {"t_lab": self.t_lab, "holding": self.holding, "vessels": {}, "spilled_g": self.spilled_g, "pan_spill_g": self.pan_spill_g}
         for name, v in self.vessels.items():
-            entry: dict[str, Any] = {"liquid_g": v.liquid_g, "pos": self.data.xpos[self._bid[name]].tolist()}
+            entry: dict[str, Any] = {"liquid_g": v.liquid_g, "pos": self.body_pos(name).tolist()}
             if v.solution is not None:
                 entry.update(ph=v.solution.ph, ec_us_cm=v.solution.ec_us_cm, homogeneity=v.mixing.homogeneity)
             if v.bulk_liquid is not None:
                 entry["liquid"] = v.bulk_liquid
             out["vessels"][name] = entry
         for t in self.scene.tools:
-            out.setdefault("tools", {})[t.name] = self.data.xpos[self._bid[t.name]].tolist()
+            out.setdefault("tools", {})[t.name] = self.body_pos(t.name).tolist()
         out["profile_id"] = self.profile_id
         out["faults"] = [f.to_dict() for f in self.faults.history]
         out["meter_drift_ph_per_h"] = self.meter.drift_ph_per_h
@@ -527,7 +346,6 @@ class Lab:
             d._rng = other.rng
         other.kin = ArmKinematics(self.cfg.scene.arm)
         other.actions = LabActions(other)
-        other.actions.stir_target = self.actions.stir_target
         return other
 
 

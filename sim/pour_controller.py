@@ -1,4 +1,4 @@
-"""The pour skill: a PD controller on wrist tilt velocity, closed on the balance reading.
+"""The pour controller: PD on wrist tilt velocity, closed on the balance reading.
 
 The arm holds the source so that it turns about its own lip, which stays ``POUR_CLEARANCE_M``
 above the target's opening (a joint-space tilt table from IK, one entry per 0.05 rad). Each
@@ -10,18 +10,21 @@ in the target, or spills when its landing point misses the opening.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from sim import scene as sc
-from sim.actions import POUR_CLEARANCE_M, POUR_DRAIN_S, POUR_TIMEOUT_S, SAFE_Z, TILT_SPEED_RAD_S, ActionError, tilt_speed_limit
+from sim.motion import SAFE_Z, ActionError, Motion
 from sim.pouring import DRIP_MIN_TILT_RAD, PourModel, critical_tilt_rad
-from sim.robot import Unreachable, tilt_rotation, tool_rotation
+from sim.robot import JOINT_SPEED_RAD_S, SPEED_MARGIN, Unreachable, tilt_rotation, tool_rotation
 
-if TYPE_CHECKING:
-    from sim.actions import LabActions
-
+TILT_SPEED_RAD_S = 1.2
+# Lip above the target's rim while pouring, m: high enough that the hand, which swings below the
+# grasp point past 90 degrees of tilt, clears the balance.
+POUR_CLEARANCE_M = 0.05
+POUR_DRAIN_S = 1.5  # hold just below the flow threshold after a pour so the lip film drips in, s
+POUR_TIMEOUT_S = 60.0
 TILT_STEP_RAD = 0.05
 POUR_YAW = -math.pi  # fingers close along world y, so the hand's wide side lies along y
 MAX_TILT_RAD = 2.0  # 115 deg: empties any of our vessels; beyond it the hand dips too low
@@ -38,11 +41,19 @@ TAP_S = 0.6
 RATE_FILTER_S = 0.15  # time constant of the balance-rate estimate behind the D term, s
 
 
-class PourSkill:
+def tilt_speed_limit(dq_dtheta: np.ndarray) -> float:
+    """Fastest tilt rate (rad/s) that keeps every joint within its planning speed limit."""
+    need = np.abs(dq_dtheta)
+    with np.errstate(divide="ignore"):
+        lim = np.where(need > 1e-9, JOINT_SPEED_RAD_S * SPEED_MARGIN / need, np.inf)
+    return float(min(TILT_SPEED_RAD_S, lim.min()))
+
+
+class PourController:
     """One pour; :meth:`run` returns the action's feedback or raises ``ActionError``."""
 
-    def __init__(self, acts: "LabActions", held: str, target: str, mass_g: float, kp: float, kd: float, pre_stop_g: float) -> None:
-        self.acts, self.lab = acts, acts.lab
+    def __init__(self, motion: Motion, held: str, target: str, mass_g: float, kp: float, kd: float, pre_stop_g: float) -> None:
+        self.motion, self.lab = motion, motion.physics
         self.held, self.target = held, target
         self.mass_g, self.kp, self.kd, self.pre_stop_g = float(mass_g), float(kp), float(kd), float(pre_stop_g)
         self.src = self.lab.vessels[held]
@@ -52,10 +63,8 @@ class PourSkill:
 
     def _source_axis(self) -> tuple[np.ndarray, np.ndarray]:
         """Top centre (m) and axis (unit, up) of the source, from MuJoCo."""
-        d = self.lab.data
-        bid = self.lab._bid[self.held]
-        axis = d.xmat[bid].reshape(3, 3)[:, 2].copy()
-        return d.xpos[bid] + axis * self.src.cfg.height_m / 2, axis
+        axis = self.lab.body_axis(self.held)
+        return self.lab.body_pos(self.held) + axis * self.src.cfg.height_m / 2, axis
 
     def _lip(self) -> tuple[np.ndarray, float, np.ndarray]:
         """Lowest rim point (m), tilt from upright (rad) and the stream's horizontal heading.
@@ -74,13 +83,12 @@ class PourSkill:
 
     def _target_geometry(self) -> tuple[np.ndarray, float, float]:
         """Target axis xy, rim height and liquid surface height, m."""
-        d = self.lab.data
-        c = d.xpos[self.lab._bid[self.target]]
+        c = self.lab.body_pos(self.target)
         cfg = self.dst.cfg
         bottom = c[2] - cfg.height_m / 2
         rho = self.lab.liquid_of(self.dst).density_g_ml
         level = self.dst.liquid_g / rho * 1e-6 / (math.pi * cfg.radius_m**2)
-        return c[:2].copy(), bottom + cfg.height_m, bottom + min(level, cfg.height_m)
+        return c[:2], bottom + cfg.height_m, bottom + min(level, cfg.height_m)
 
     def _tilt_table(self, pivot: np.ndarray, offset: np.ndarray, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles that turn the source about its lip, every TILT_STEP_RAD up to the reach."""
@@ -102,7 +110,7 @@ class PourSkill:
     # -- the skill ------------------------------------------------------------------------------
 
     def run(self) -> dict[str, Any]:
-        lab, acts = self.lab, self.acts
+        lab, motion = self.lab, self.motion
         if self.src.liquid_g <= 1e-6:
             raise ActionError("pour.empty", f"{self.held} is empty")
         centre, rim_z, _ = self._target_geometry()
@@ -111,13 +119,13 @@ class PourSkill:
         # stream is thrown (the source leans toward -x), so the throw still lands inside.
         pivot = np.array([centre[0] + 0.4 * r_t, centre[1], rim_z + POUR_CLEARANCE_M])
         top, _ = self._source_axis()
-        tcp = acts._tcp()
+        tcp = lab.tcp_pos()
         offset = (top - tcp) + np.array([-self.src.cfg.radius_m, 0.0, 0.0])
         start_tcp = pivot - offset
         # The hand is 0.2 m wide across the fingers: turn that side across the tilt plane, or
         # tilting swings one end of it down onto the target's rim.
-        acts._transit(start_tcp[:2], start_tcp[2], yaw=POUR_YAW)
-        yaw = acts._yaw()
+        motion.transit(start_tcp[:2], start_tcp[2], yaw=POUR_YAW)
+        yaw = lab.tcp_yaw()
         thetas, table = self._tilt_table(pivot, offset, yaw)
         if len(thetas) < 2:
             raise ActionError("motion.unreachable", "the arm cannot tilt the source over this target; move the target closer to the arm")
@@ -213,34 +221,34 @@ class PourSkill:
             source_now = model.ledger.source_g + model.ledger.film_g
             out = source_before - source_now
             if out > 0:
-                acts._remove(self.src, out)
+                lab.remove_liquid(self.src, out)
             source_before = source_now
             landed = model.ledger.poured_g - poured0
             if landed > 0:
-                acts._deliver(self.dst, landed, self.src, template)
+                lab.deliver_liquid(self.dst, landed, self.src, template)
             spilled = model.ledger.spilled_g - spilled0
             if spilled > 0:
                 lab.spilled_g += spilled
                 if on_pan:  # a puddle on the pan: the balance weighs it, the beaker does not hold it
-                    lab._pan_spill_g += spilled
-            lab._stream_impact_g = model.impact_g
+                    lab.pan_spill_g += spilled
+            lab.stream_impact_g = model.impact_g
             # "Dry": what still creeps over the lip is below a drop every few seconds.
             st["dry_s"] = st["dry_s"] + dt if model.flow_g_s < DRY_FLOW_G_S else 0.0
-            lab._sync_masses()
+            lab.sync_masses()
             return not (st["phase"] == "upright" and st["theta"] <= 0.0 and not model.in_flight)
 
-        lab._advance(POUR_TIMEOUT_S + 30.0, on_tick=tick)
+        lab.advance(POUR_TIMEOUT_S + 30.0, on_tick=tick)
         if model.wet_lip:
             self.src.lip_wet_t = lab.t_lab
-        lab._stream_impact_g = 0.0
+        lab.stream_impact_g = 0.0
         lab.balance.set_filter_mode("normal")
         if st["hit"] is not None:
             lab.hold_arm()
             arm_part, other = st["hit"]
             raise ActionError("motion.collision", f"the arm ({arm_part.removeprefix('panda/')}) hit {other} while pouring; the pour was stopped", {"collision": [arm_part, other]})
         # What is left of the lip film ran back into the source when it turned upright.
-        lab._advance(0.5)
-        acts._move_linear(np.array([start_tcp[0], start_tcp[1], SAFE_Z]))
+        lab.advance(0.5)
+        motion.move_linear(np.array([start_tcp[0], start_tcp[1], SAFE_Z]))
         return {
             "poured_target_g": self.mass_g,
             "stopped": st["stop"],
@@ -253,4 +261,4 @@ class PourSkill:
         }
 
 
-__all__ = ["PourSkill", "TILT_SPEED_RAD_S"]
+__all__ = ["PourController", "TILT_SPEED_RAD_S", "tilt_speed_limit"]

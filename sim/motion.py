@@ -1,0 +1,137 @@
+"""Arm motions on the bench: joint trajectories on the servos, stopped by the first collision.
+
+Motions are joint-space trajectories from IK (``sim.robot``) executed on the arm's position
+servos through ``BenchPhysics``; a contact between the arm and anything but what it holds stops
+the motion and is reported as ``motion.collision``. ``ActionError`` is how the robot and the
+instruments report a fault; ``Lab.execute`` turns it into a faulted ``ActionResult``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sim.faults import FaultKind
+from sim.physics import BenchPhysics
+from sim.robot import JOINT_SPEED_RAD_S, SPEED_MARGIN, JointTrajectory, Unreachable, tool_rotation
+
+ARM_SPEED_M_S = 0.25  # tcp speed limit for lab work (Franka allows 1.7 m/s; glassware does not)
+TRACKING_TOLERANCE_M = 0.01
+SAFE_Z = 0.30  # transit height of the tcp, m
+
+
+class ActionError(Exception):
+    """A fault reported by the robot or an instrument.
+
+    Attributes:
+        code: Machine-readable fault code (``grasp.missed``).
+        feedback: What the hardware reported before the fault (merged into the result).
+    """
+
+    def __init__(self, code: str, message: str, feedback: dict[str, Any] | None = None):
+        super().__init__(message)
+        self.code = code
+        self.feedback = feedback or {}
+
+
+class Motion:
+    """Straight lines, transits at a safe height and parking, on one bench's physics."""
+
+    def __init__(self, physics: BenchPhysics) -> None:
+        self.physics = physics
+
+    def follow(self, traj: Any, *, on_tick: Any = None) -> None:
+        """Run a joint trajectory on the servos, stopping at the first collision."""
+        ph = self.physics
+        t = [0.0]
+        hit: list[tuple[str, str]] = []
+        # Contacts that exist before the motion (the arm resting where a collision stopped it)
+        # do not stop it again: that is how the agent backs out.
+        already = set(ph.arm_contacts())
+
+        def tick(dt: float) -> bool:
+            contacts = [c for c in ph.arm_contacts() if c not in already]
+            if contacts:
+                hit.extend(contacts)
+                ph.hold_arm()
+                return False
+            t[0] += dt
+            ph.hold_arm(traj.at(t[0]))
+            if on_tick is not None:
+                on_tick(dt)
+            return True
+
+        ph.advance(traj.duration_s + 0.25, on_tick=tick)
+        if hit:
+            ph.advance(0.2)
+            arm_part, other = hit[0]
+            raise ActionError("motion.collision", f"the arm ({arm_part.removeprefix('panda/')}) hit {other}; the motion was stopped", {"collision": [arm_part, other]})
+
+    def move_linear(self, goal: np.ndarray, tilt: float = 0.0, yaw: float | None = None) -> None:
+        """Straight-line tcp motion at up to ARM_SPEED_M_S, tool down (tilted by ``tilt``)."""
+        ph = self.physics
+        yaw = ph.tcp_yaw() if yaw is None else yaw
+        start = ph.tcp_pos()
+        dist = float(np.linalg.norm(goal - start))
+        try:
+            traj = ph.kin.line(ph.arm_q(), goal, tool_rotation(tilt, yaw), min_duration_s=1.5 * dist / ARM_SPEED_M_S)
+        except Unreachable as exc:
+            raise ActionError("motion.unreachable", f"{exc}; choose a target within robot_limits()['reach_envelope']") from None
+        self.follow(traj)
+        err = float(np.linalg.norm(ph.tcp_pos() - goal))
+        if err > TRACKING_TOLERANCE_M:
+            raise ActionError("motion.tracking", f"arm stopped {err * 1000:.0f} mm from its target (collision or overload)")
+
+    def transit(self, xy: np.ndarray, z: float, *, yaw: float | None = None, check_reach: bool = True) -> None:
+        """Lift to the transit height, travel, descend. Reach is checked before the arm moves.
+
+        ``yaw`` turns the hand about the vertical (default: the base's azimuth of the goal).
+        """
+        ph = self.physics
+        goal = np.array([xy[0], xy[1], z], dtype=float)
+        yaw = ph.kin.natural_yaw(goal) if yaw is None else yaw
+        if check_reach and not ph.kin.reachable(goal, yaw=yaw):
+            raise ActionError("motion.unreachable", f"target {np.round(goal, 3).tolist()} m is out of the arm's reach; see robot_limits()['reach_envelope']")
+        here = ph.tcp_pos()
+        if here[2] < SAFE_Z - 0.01:
+            self.move_linear(np.array([here[0], here[1], SAFE_Z]))
+        self.maybe_drop()
+        self.move_linear(np.array([xy[0], xy[1], SAFE_Z]), yaw=yaw)
+        if abs(z - SAFE_Z) > 1e-4:
+            self.move_linear(goal, yaw=yaw)
+
+    def lift(self, xy: np.ndarray) -> None:
+        """Straight up (or down) to the transit height above ``xy``."""
+        self.move_linear(np.array([xy[0], xy[1], SAFE_Z]))
+
+    def park(self) -> None:
+        """Joint-space move to the parked pose, folded back over the base: out of the camera's
+        view of the labware, so the next frame sees the bench unobstructed."""
+        ph = self.physics
+        home = np.asarray(ph.scene.arm.home_q, dtype=float)
+        q = ph.arm_q()
+        if np.max(np.abs(home - q)) < 1e-3:
+            return
+        waypoints = np.array([q, home])
+        traj = JointTrajectory(waypoints, 1.5 * float(np.max(np.abs(home - q) / (JOINT_SPEED_RAD_S * SPEED_MARGIN))))
+        self.follow(traj)
+
+    def maybe_drop(self) -> None:
+        """Fault: the carried object slips out of the gripper while the arm travels."""
+        ph = self.physics
+        held = ph.holding
+        if held is None or not ph.faults.check(FaultKind.DROPPED_OBJECT, f"carry {held}"):
+            return
+        ph.release()
+        v = ph.vessels.get(held)
+        if v is not None and v.liquid_g > 0:
+            # A falling open vessel loses what it held.
+            ph.spilled_g += v.liquid_g
+            ph.remove_liquid(v, v.liquid_g)
+        ph.sync_masses()
+        ph.advance(1.0)
+        ph.keep_awake_on_pan()
+        ph.fault_log.append({"kind": FaultKind.DROPPED_OBJECT.value, "object": held, "t_lab": ph.t_lab})
+        raise ActionError("object.dropped", f"{held} slipped from the gripper; find it with the camera before grasping again", {"dropped": held})

@@ -1,0 +1,351 @@
+"""``BenchPhysics``: what the lab and its actions share, behind public methods.
+
+The MuJoCo model and data of the bench in use, the ids the bench's code looks up (bodies, welds,
+actuators, the tool centre point, the balance's load cell), stepping in control ticks with the
+instruments and the clock, vessel masses that follow their contents, and the liquid moved
+between vessels. ``sim.lab.Lab`` builds and resets it; ``sim.actions``, ``sim.motion`` and
+``sim.pour_controller`` act through it and nothing else, so none of them reaches into the Lab.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Callable
+
+import mujoco
+import numpy as np
+
+from sim import scene as sc
+from sim.faults import FaultInjector
+from sim.instruments import Balance, Dispenser, WaterQualityMeter
+from sim.pouring import Liquid
+from sim.profile import LabProfile
+from sim.robot import FINGERS, JOINTS, ArmKinematics
+from sim.scenarios import Vessel
+
+LOAD_MEAN_S = 0.5  # window of the load-cell mean used while physics is skipped, s
+
+
+class BenchPhysics:
+    """The bench's physical state and the operations on it that the lab's actions need.
+
+    Attributes set by the lab at reset: ``t_lab`` (s), ``holding`` (the object welded to the
+    hand, or None), ``vessels``, ``balance``, ``meter``, ``dispensers``, ``stock_left_ml``,
+    ``stirring`` / ``stir_target`` (the stirred vessel), ``spilled_g`` (liquid that missed its
+    target), ``pan_spill_g`` (the part lying on the balance pan), ``stream_impact_g`` (a
+    falling stream's force on the pan, as g), ``last_measure`` (the meter's last result),
+    ``faults`` / ``fault_log`` (the trial's fault injector and what it did).
+    """
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    scene: sc.SceneCfg
+    profile: LabProfile
+    kin: ArmKinematics
+    rng: np.random.Generator
+    t_lab: float
+    holding: str | None
+    vessels: dict[str, Vessel]
+    balance: Balance
+    meter: WaterQualityMeter
+    dispensers: dict[str, Dispenser]
+    stock_left_ml: dict[str, float]
+    stirring: bool
+    stir_target: str | None = None
+    spilled_g: float
+    pan_spill_g: float
+    stream_impact_g: float
+    last_measure: dict[str, Any] | None
+    faults: FaultInjector
+    fault_log: list[dict[str, Any]]
+
+    # ------------------------------------------------------------------ binding a model
+
+    def bind(self, model: mujoco.MjModel, scene: sc.SceneCfg, control_dt_s: float) -> None:
+        """Use ``model`` (of ``scene``) with fresh data; look up the ids the bench needs."""
+        self.model, self.scene = model, scene
+        self.data = mujoco.MjData(model)
+        self.control_dt_s = control_dt_s
+        m = model
+        self._substeps = max(1, round(control_dt_s / m.opt.timestep))
+        self._bid = {m.body(i).name: i for i in range(m.nbody)}
+        self._eq = {m.equality(i).name.removeprefix("hold_"): i for i in range(m.neq)}
+        self._act = {m.actuator(i).name: i for i in range(m.nu)}
+        self._arm_act = np.array([self._act[j] for j in JOINTS])
+        self._finger_act = np.array([self._act[f] for f in FINGERS])
+        self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in JOINTS])
+        self._finger_qadr = np.array([m.joint(f"{f}_joint").qposadr[0] for f in FINGERS])
+        self._tcp = m.site(sc.TCP_SITE).id
+        self._balance_adr = m.sensor(sc.BALANCE_SENSOR).adr[0]
+        self._pan_mass_g = float(m.body_subtreemass[m.body(sc.PAN_BODY).id]) * 1000.0
+        self._base_mass = {name: float(m.body_mass[i]) for name, i in self._bid.items()}
+        self._base_inertia = {name: m.body_inertia[i].copy() for name, i in self._bid.items()}
+        arm_root = m.body("panda/link0").id
+        arm_bodies = {i for i in range(m.nbody) if self._is_under(i, arm_root)}
+        self._is_arm_geom = np.array([m.geom_bodyid[g] in arm_bodies and bool(m.geom_contype[g]) for g in range(m.ngeom)])
+        self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
+        self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in scene.vessels}
+        self._base_policy = m.tree_sleep_policy.copy()
+
+    def _is_under(self, body: int, root: int) -> bool:
+        while body != 0:
+            if body == root:
+                return True
+            body = int(self.model.body_parentid[body])
+        return False
+
+    def reset_data(self) -> None:
+        """MuJoCo's state back to the model's initial one, every weld off."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.eq_active[:] = 0
+        self._load_mean_g: float | None = None
+
+    def start_pose(self, home_q: Any) -> None:
+        """Arm at ``home_q`` with open fingers; remembers where every graspable object stands."""
+        self.data.qpos[self._arm_qadr] = home_q
+        self.data.qpos[self._finger_qadr] = 0.04
+        mujoco.mj_forward(self.model, self.data)
+        self._home = {name: self.data.xpos[self._bid[name]].copy() for name in self._eq}
+        self.model.tree_sleep_policy[:] = self._base_policy
+
+    # ------------------------------------------------------------------ where things are
+
+    def is_object(self, name: str) -> bool:
+        """Whether ``name`` is a body on the bench."""
+        return name in self._bid
+
+    def is_graspable(self, name: str) -> bool:
+        """Whether the hand can hold ``name`` (it has a weld to the gripper)."""
+        return name in self._eq
+
+    def body_pos(self, name: str) -> np.ndarray:
+        """Centre of body ``name`` in the world frame, m (a copy)."""
+        return self.data.xpos[self._bid[name]].copy()
+
+    def body_axis(self, name: str) -> np.ndarray:
+        """The body's own z axis in the world frame (unit; a copy)."""
+        return self.data.xmat[self._bid[name]].reshape(3, 3)[:, 2].copy()
+
+    def site_pos(self, name: str) -> np.ndarray:
+        """Position of site ``name``, m (a copy)."""
+        return self.data.site(name).xpos.copy()
+
+    def home_pos(self, name: str) -> np.ndarray:
+        """Where graspable ``name`` stood at reset, m."""
+        return self._home[name]
+
+    def tcp_pos(self) -> np.ndarray:
+        """Tool centre point, m (a copy)."""
+        return self.data.site_xpos[self._tcp].copy()
+
+    def tcp_yaw(self) -> float:
+        """The tool's yaw about the vertical, rad."""
+        r = self.data.site_xmat[self._tcp].reshape(3, 3)
+        return math.atan2(r[1, 0], r[0, 0])
+
+    def tool_pose(self) -> list[float]:
+        """Tool centre point pose from the arm's encoders: [x, y, z, qw, qx, qy, qz]."""
+        pos = self.data.site_xpos[self._tcp]
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._tcp])
+        return [round(float(v), 5) for v in (*pos, *quat)]
+
+    def arm_q(self) -> np.ndarray:
+        """Measured joint angles, rad."""
+        return self.data.qpos[self._arm_qadr].copy()
+
+    # ------------------------------------------------------------------ the arm and the hand
+
+    def hold_arm(self, q: np.ndarray | None = None) -> None:
+        """Servo the arm to ``q`` (default: where it is now)."""
+        self.data.ctrl[self._arm_act] = self.arm_q() if q is None else q
+
+    def set_fingers(self, opening_m: float) -> None:
+        """Finger set-point: each finger this far from the centre, m (0 to 0.04)."""
+        self.data.ctrl[self._finger_act] = float(np.clip(opening_m, 0.0, 0.04))
+
+    def arm_contacts(self) -> list[tuple[str, str]]:
+        """Pairs (arm body, other body) in contact now, excluding what the gripper holds."""
+        n = self.data.ncon
+        if n == 0:
+            return []
+        geoms = self.data.contact.geom[:n]
+        hit = self._is_arm_geom[geoms]
+        rows = np.nonzero(hit[:, 0] | hit[:, 1])[0]
+        out = []
+        for i in rows:
+            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
+            a, b = (g1, g2) if hit[i, 0] else (g2, g1)
+            other = self._geom_owner[b]
+            if other == self.holding:
+                continue
+            out.append((self._geom_owner[a], other))
+        return out
+
+    def attach(self, obj: str) -> None:
+        """Weld ``obj`` to the gripper where it is now; the hand holds it."""
+        m, d = self.model, self.data
+        eq = self._eq[obj]
+        g, o = self._bid["panda/gripper"], self._bid[obj]
+        # relpose of body2 (object) in body1 (gripper) frame, so the weld holds it where it is.
+        rg, ro = d.xmat[g].reshape(3, 3), d.xmat[o].reshape(3, 3)
+        rel_pos = rg.T @ (d.xpos[o] - d.xpos[g])
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, (rg.T @ ro).flatten())
+        m.eq_data[eq, 0:3] = 0.0
+        m.eq_data[eq, 3:6] = rel_pos
+        m.eq_data[eq, 6:10] = quat
+        m.eq_data[eq, 10] = 1.0
+        d.eq_active[eq] = 1
+        self.holding = obj
+
+    def release(self) -> None:
+        """Let go of what the hand holds: weld off, fingers open."""
+        self.data.eq_active[self._eq[self.holding]] = 0
+        self.holding = None
+        self.set_fingers(0.04)
+
+    def lighten_for_carry(self, obj: str) -> None:
+        """Give an object about to be welded to the hand a carry mass of at most 70 g.
+
+        Nothing on the bench measures what the arm carries (no wrist force sensor), but a heavy
+        body on a weld at a 4 ms step makes the constraint blow up (a 180 g beaker did). The
+        true mass returns in ``sync_masses`` when the object is put down.
+        """
+        bid = self._bid[obj]
+        kg = min(float(self.model.body_mass[bid]), 0.07)
+        scale = kg / float(self.model.body_mass[bid])
+        self.model.body_mass[bid] = kg
+        self.model.body_inertia[bid] = np.maximum(self.model.body_inertia[bid] * scale, 2e-5)
+
+    def keep_awake_on_pan(self) -> None:
+        """Labware standing on the balance pan never sleeps (a sleeping body's contact force
+        vanishes from the load cell); anything else may sleep once it is at rest."""
+        pan = np.array(self.scene.balance_pos)
+        for name in self._eq:
+            bid = self._bid[name]
+            tree = int(self.model.body_treeid[bid])
+            on_pan = float(np.linalg.norm(self.data.xpos[bid][:2] - pan)) < sc.PAN_RADIUS_M + 0.01 and self.data.xpos[bid][2] > sc.BALANCE_TOP_Z
+            never = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+            self.model.tree_sleep_policy[tree] = never if on_pan else self._base_policy[tree]
+
+    # ------------------------------------------------------------------ liquids and masses
+
+    def sync_masses(self) -> None:
+        """Vessel masses follow their contents, so the balance feels every gram.
+
+        The held vessel keeps the mass it had when grasped until it is put down: changing the
+        mass of a body held by a weld destabilises the constraint, and nothing measures what
+        the arm carries (the arm has no wrist force sensor).
+        """
+        for name, v in self.vessels.items():
+            if name == self.holding:
+                continue
+            bid = self._bid[name]
+            total_kg = self._base_mass[name] + v.liquid_g / 1000.0
+            self.model.body_mass[bid] = total_kg
+            # Floor the inertia: a thin tube's axial inertia (~1e-7 kg m^2) welded to the wrist
+            # makes the constraint stiff enough to blow up at a 2 ms step.
+            self.model.body_inertia[bid] = np.maximum(self._base_inertia[name] * (total_kg / self._base_mass[name]), 2e-5)
+            self._show_fill(v)
+
+    def _show_fill(self, v: Vessel) -> None:
+        """Resize the visual liquid column to the fill level."""
+        gid = self._liquid_geom[v.cfg.name]
+        rho = self.liquid_of(v).density_g_ml
+        level = min(v.liquid_g / rho * 1e-6 / (math.pi * v.cfg.radius_m**2), v.cfg.height_m)
+        half = max(level / 2, 0.0005)
+        self.model.geom_size[gid, 1] = half
+        self.model.geom_pos[gid, 2] = -v.cfg.height_m / 2 + half + 0.0005
+        self.model.geom_rgba[gid, 3] = 0.85 if level > 0.001 else 0.0
+
+    def liquid_of(self, v: Vessel) -> Liquid:
+        """Flow properties of what ``v`` holds (this lab's, from the hidden profile)."""
+        name = v.bulk_liquid or "water"
+        flow = self.profile.liquids[name]
+        density = flow.density_g_ml
+        if v.stock_reagent is not None and v.stock_reagent in self.dispensers:
+            density = self.dispensers[v.stock_reagent].density_g_ml()
+        return dataclasses.replace(flow, name=name, density_g_ml=density)
+
+    def remove_liquid(self, src: Vessel, g: float) -> None:
+        """Take ``g`` of what ``src`` holds out of it."""
+        if src.solution is not None:
+            # What is left has the same composition, less of it.
+            src.solution = src.solution.scaled(max(src.solution.mass_g - g, 0.0) / src.solution.mass_g)
+        elif src.bulk_liquid is not None and src.stock_reagent is None:
+            src.bulk_g = max(0.0, src.bulk_g - g)
+        else:
+            src.stock_g = max(0.0, src.stock_g - g)
+
+    def deliver_liquid(self, dst: Vessel, g: float, src: Vessel, template: Any = None) -> None:
+        """Add ``g`` of what ``src`` holds to ``dst``.
+
+        ``template`` is the source's solution at the start of the pour (its composition, which
+        pouring does not change), for sources that hold a chemistry sample.
+        """
+        if dst.solution is not None:
+            before = dst.solution.copy()
+            if template is not None:
+                dst.solution.add_solution(template.scaled(g / template.mass_g))
+            elif src.stock_reagent in (None, "water"):
+                dst.solution.add("water", g=g)
+            else:
+                dst.solution.add(src.stock_reagent, molar=src.stock_molar, g=g)
+            dst.mixing.add(before)
+        else:
+            # A target without chemistry (the pour scenario) just gains the liquid.
+            dst.bulk_liquid = dst.bulk_liquid or src.bulk_liquid or "water"
+            dst.bulk_g += g
+
+    # ------------------------------------------------------------------ time
+
+    def load_on_pan_g(self) -> float:
+        """Gross load the load cell feels: contact forces, a falling stream's impact, spill."""
+        fz = float(self.data.sensordata[self._balance_adr + 2])
+        return fz / 9.81 * 1000.0 - self._pan_mass_g + self.stream_impact_g + self.pan_spill_g
+
+    def advance(self, duration_s: float, *, physics: bool = True, on_tick: Callable[[float], Any] | None = None) -> None:
+        """Let ``duration_s`` of lab time pass in control ticks.
+
+        ``on_tick(dt)`` runs before each tick; returning False ends the wait. With
+        ``physics=False`` the arm is at rest and nothing moves, so MuJoCo is not stepped (its
+        state would not change): instruments, mixing and the clock still advance. This is what
+        keeps long electrode settling waits cheap.
+        """
+        dt = self.control_dt_s
+        n = max(1, round(duration_s / dt))
+        for _ in range(n):
+            if on_tick is not None and on_tick(dt) is False:
+                break
+            if physics:
+                mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+            self._instrument_tick(dt, stepped=physics)
+
+    def _instrument_tick(self, dt: float, *, stepped: bool = True) -> None:
+        self.t_lab += dt
+        # The load cell's contact force jitters by a few 0.01 g from step to step (a flat
+        # cylinder on a flat pan). Keep a 0.5 s running mean of the samples: while physics is
+        # skipped, the frozen state stands for that mean, not for the last, random, sample.
+        if stepped:
+            load = self.load_on_pan_g()
+            a = min(1.0, dt / LOAD_MEAN_S)
+            self._load_mean_g = load if self._load_mean_g is None else self._load_mean_g + a * (load - self._load_mean_g)
+        else:
+            load = self._load_mean_g if self._load_mean_g is not None else self.load_on_pan_g()
+        for v in self.vessels.values():
+            if v.solution is not None:
+                v.mixing.advance(dt, stirring=self.stirring and self.stir_target == v.cfg.name)
+        self.balance.step(load, dt)
+        vessel = self.meter.vessel
+        if vessel is not None:
+            v = self.vessels[vessel]
+            local = v.mixing.local_solution(v.solution)
+            self.meter.step(dt, local.ph, local.ec_us_cm)
+        else:
+            self.meter.step(dt, None, None)
+
+    def warnings(self) -> tuple[int, ...]:
+        """MuJoCo's warning counters (a change during an action means the physics blew up)."""
+        return tuple(int(w.number) for w in self.data.warning)
