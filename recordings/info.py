@@ -21,7 +21,8 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     ``labevolver.recording`` record), ``complete`` (closed normally), ``events``, ``messages``,
     ``topics`` (topic -> schema, encoding, message count), ``event_types`` (type -> count),
     ``seq`` range, ``steps`` range, ``t_lab`` and ``t_wall`` (s) ranges, ``attachments``
-    (name -> media type, bytes) and damage found (``chunks_skipped``, ``stopped_because``).
+    (name -> media type, bytes), ``ended`` (its ``trial.end`` event is in it) and damage found
+    (``chunks_skipped``, ``resyncs``, ``stopped_because``).
     """
     stats = ScanStats()
     schemas: dict[int, Schema] = {}
@@ -85,7 +86,9 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
         "steps": ranges.get("step"),
         "t_lab": ranges.get("t_lab"),
         "t_wall": ranges.get("t_wall"),
+        "ended": "trial.end" in event_types,
         "chunks_skipped": stats.chunks_bad,
+        "resyncs": stats.resyncs,
         "stopped_because": stats.stopped_because,
         "data_section_crc_ok": stats.data_section_crc_ok,
     }

@@ -10,7 +10,7 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from .errors import RecordingError
-from .scan import ScanStats, scan_records
+from .scan import ScanStats, open_recording, scan_records
 from .topics import EVENT_TOPIC_PREFIX
 
 
@@ -31,7 +31,19 @@ class RecoveryReport:
     bytes_total: int = 0
     bytes_dropped: int = 0           # the unreadable tail
     chunks_skipped: list[str] = field(default_factory=list)
+    resyncs: list[str] = field(default_factory=list)   # damaged stretches skipped inside the file
+    bytes_skipped: int = 0
     stopped_because: str = ""
+
+    @property
+    def events_lost(self) -> bool:
+        """Whether damage inside the file cost events (a gap in seq, or a skipped chunk)."""
+        return bool(self.missing_seqs or self.chunks_skipped)
+
+    @property
+    def damaged_inside(self) -> bool:
+        """Whether anything before the end of the file had to be skipped or repaired."""
+        return bool(self.chunks_skipped or self.resyncs)
 
     def summary(self) -> str:
         """One paragraph for the CLI."""
@@ -41,14 +53,34 @@ class RecoveryReport:
             lines.append(f"seq {self.first_seq}..{self.last_seq}"
                          + (f", {len(self.missing_seqs)} missing" if self.missing_seqs else
                             ", no gaps"))
-        if self.source_was_complete:
+        if self.source_was_complete and not self.damaged_inside:
             lines.append("the source was closed normally; nothing was lost")
-        else:
+        elif not self.source_was_complete:
             lines.append(f"the source was cut short ({self.stopped_because}); "
                          f"dropped its last {self.bytes_dropped} bytes")
+        for reason in self.resyncs:
+            lines.append(f"repaired: {reason}")
         for reason in self.chunks_skipped:
             lines.append(f"skipped damaged {reason}")
+        if self.missing_seqs:
+            lines.append(f"WARNING: {len(self.missing_seqs)} events lost inside the recording "
+                         f"(seq {_ranges(self.missing_seqs)})")
+        elif self.chunks_skipped:
+            lines.append("WARNING: damaged chunks were skipped; messages in them are lost "
+                         "(no event envelope is missing)")
         return "\n".join(lines)
+
+
+def _ranges(values: list[int], limit: int = 8) -> str:
+    """``[3, 4, 5, 9]`` -> ``"3..5, 9"`` (at most ``limit`` ranges, then how many more)."""
+    spans: list[list[int]] = []
+    for v in values:
+        if spans and v == spans[-1][1] + 1:
+            spans[-1][1] = v
+        else:
+            spans.append([v, v])
+    text = ", ".join(f"{a}..{b}" if a != b else f"{a}" for a, b in spans[:limit])
+    return text + (f" and {len(spans) - limit} more stretches" if len(spans) > limit else "")
 
 
 def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> RecoveryReport:
@@ -56,15 +88,52 @@ def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> R
 
     Schemas, channels, messages (in their original order), attachments and metadata are kept.
     The output is written with normal-size chunks and a full summary, so any MCAP reader, Foxglove
-    and Rerun open it.
+    and Rerun open it. It is written beside ``out_path`` as ``OUT.partial`` and renamed into
+    place only when complete; on any failure nothing is left behind. Damage inside the source is
+    skipped by resynchronising (see :mod:`recordings.scan`) and reported.
+
+    Raises:
+        RecordingError: the source is not a recording, its output exists or cannot be written,
+            or not one event could be recovered.
     """
     src, dst = Path(path), Path(out_path)
+    open_recording(src).close()  # not an MCAP file: fail before creating anything
     if src.resolve() == dst.resolve():
         raise RecordingError("recover writes a new file; give an output path other than the input")
+    if dst.exists():
+        raise RecordingError(f"{dst} exists and is not replaced; give a new output path")
+    if not dst.parent.is_dir():
+        raise RecordingError(f"cannot write {dst}: folder {dst.parent} does not exist")
     stats = ScanStats()
     report = RecoveryReport(source=str(src), output=str(dst))
     seqs: list[int] = []
     tmp = dst.with_name(dst.name + ".partial")
+    try:
+        _copy_records(src, tmp, stats, report, seqs)
+        if report.events == 0:
+            raise RecordingError(
+                f"no event could be recovered from {src} ({stats.stopped_because or 'no valid chunk'}); "
+                "nothing was written")
+        os.replace(tmp, dst)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    report.source_was_complete = stats.has_footer
+    report.bytes_total = stats.bytes_total
+    report.bytes_dropped = stats.bytes_total - stats.bytes_used
+    report.chunks_skipped = list(stats.chunks_bad)
+    report.resyncs = list(stats.resyncs)
+    report.bytes_skipped = stats.bytes_skipped
+    report.stopped_because = stats.stopped_because
+    if seqs:
+        report.first_seq, report.last_seq = min(seqs), max(seqs)
+        present = set(seqs)
+        report.missing_seqs = [s for s in range(report.first_seq, report.last_seq + 1)
+                               if s not in present]
+    return report
+
+
+def _copy_records(src: Path, tmp: Path, stats: ScanStats, report: RecoveryReport, seqs: list[int]) -> None:
     with open(tmp, "wb") as out:
         writer = Writer(out, compression=CompressionType.ZSTD, enable_crcs=True,
                         enable_data_crcs=True)
@@ -108,15 +177,3 @@ def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> R
         writer.finish()
         out.flush()
         os.fsync(out.fileno())
-    os.replace(tmp, dst)
-    report.source_was_complete = stats.has_footer
-    report.bytes_total = stats.bytes_total
-    report.bytes_dropped = stats.bytes_total - stats.bytes_used
-    report.chunks_skipped = list(stats.chunks_bad)
-    report.stopped_because = stats.stopped_because
-    if seqs:
-        report.first_seq, report.last_seq = min(seqs), max(seqs)
-        present = set(seqs)
-        report.missing_seqs = [s for s in range(report.first_seq, report.last_seq + 1)
-                               if s not in present]
-    return report

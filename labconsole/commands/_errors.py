@@ -68,6 +68,8 @@ def guarded(*errors: Callable[[], type[BaseException]]) -> Callable[[Callable[[a
             except types as exc:
                 print(f"error: {explain_bank_error(str(exc), getattr(args, 'memory', None))}", file=sys.stderr)
                 return 1
+            except BrokenPipeError:
+                raise  # the reader of stdout left: labconsole.cli ends quietly
             except OSError as exc:
                 print(f"error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
                 return 1

@@ -17,29 +17,44 @@ def register(subparsers: Any) -> None:
         description="Inspect, validate, repair and export MCAP trial recordings (docs/recordings.md).")
     parser.set_defaults(func=lambda args: usage(parser))
     sub = parser.add_subparsers(dest="recordings_command", metavar="COMMAND")
+    raw = argparse.RawDescriptionHelpFormatter
 
-    info = sub.add_parser("info", help="topics, counts, time ranges, trial and metadata")
-    info.add_argument("file", metavar="FILE")
-    info.add_argument("--json", action="store_true", help="print the summary as JSON")
+    info = sub.add_parser("info", help="topics, counts, time ranges, trial and metadata", formatter_class=raw,
+                          description="Summarise a recording by streaming it once: whether it was closed normally, its trial "
+                                      "and lab profile, how many events (seq and step ranges), lab time and wall-clock dates, "
+                                      "topics with message counts, attachments and metadata. Works on a file cut short by a crash.")
+    info.add_argument("file", metavar="FILE", help="an .mcap recording (from labconsole run --record)")
+    info.add_argument("--json", action="store_true", help="print the summary as JSON (times as Unix seconds)")
     info.set_defaults(func=_info)
 
-    recover = sub.add_parser("recover", help="rewrite every complete record of a damaged "
-                                             "recording into a valid indexed MCAP")
-    recover.add_argument("file", metavar="FILE")
-    recover.add_argument("-o", "--output", required=True, metavar="OUT")
+    recover = sub.add_parser("recover", help="rewrite every complete record of a damaged recording into a valid indexed MCAP",
+                             formatter_class=raw,
+                             description="Copy every complete, CRC-valid record of FILE into a new, indexed MCAP file OUT that any "
+                                         "reader, Foxglove and Rerun open. Damage inside the file (a flipped bit in a record "
+                                         "length, a garbled or CRC-failing chunk) is skipped by resynchronising on the next valid "
+                                         "record, and reported.",
+                             epilog="exit codes:\n  0  recovered; the source was intact or only cut short at its end (a crash)\n"
+                                    "  1  recovered, but damage inside the source was skipped or repaired (events may be lost: see "
+                                    "the WARNING), or nothing could be recovered (no output is written)")
+    recover.add_argument("file", metavar="FILE", help="the damaged or unclosed .mcap recording")
+    recover.add_argument("-o", "--output", required=True, metavar="OUT", help="the new .mcap file (must not exist; FILE is never changed)")
     recover.add_argument("--json", action="store_true", help="print the report as JSON")
     recover.set_defaults(func=_recover)
 
-    export = sub.add_parser("export-rerun", help="convert a recording to a Rerun .rrd file")
-    export.add_argument("file", metavar="FILE.mcap")
-    export.add_argument("-o", "--output", required=True, metavar="FILE.rrd")
+    export = sub.add_parser("export-rerun", help="convert a recording to a Rerun .rrd file",
+                            description="Convert a recording to a Rerun .rrd file: camera frames, depth, sensor series and the "
+                                        "event log on the recording's lab-time timeline. Open it with `rerun FILE.rrd`.")
+    export.add_argument("file", metavar="FILE.mcap", help="the recording to convert")
+    export.add_argument("-o", "--output", required=True, metavar="FILE.rrd", help="the .rrd file to write (its folder must exist)")
     export.set_defaults(func=_export)
 
-    check = sub.add_parser("check", help="validate structure, CRCs, schemas, seq and images "
-                                         "(and run `rerun mcap check`)")
-    check.add_argument("file", metavar="FILE")
+    check = sub.add_parser("check", help="validate structure, CRCs, schemas, seq and images (and run `rerun mcap check`)",
+                           description="Validate a recording independently of the reader: MCAP structure and summary, chunk and "
+                                       "data CRCs, every message against its JSON schema, seq without gaps, JPEG frames decode; "
+                                       "also runs `rerun mcap check` when the rerun CLI is installed. Exit 0: OK; 1: problems found.")
+    check.add_argument("file", metavar="FILE", help="the .mcap recording to check")
     check.add_argument("--no-rerun", action="store_true", help="skip the rerun CLI check")
-    check.add_argument("--json", action="store_true")
+    check.add_argument("--json", action="store_true", help="print the report as JSON")
     check.set_defaults(func=_check)
 
 
@@ -61,12 +76,11 @@ def _format_info(info: dict[str, Any]) -> str:
         return "-" if not value else f"{value[0]:g}..{value[1]:g}{unit}"
 
     lines = [
-        f"file        {info['path']} ({info['bytes']} bytes, "
-        f"{'complete' if info['complete'] else 'NOT CLOSED: recover it'})",
+        f"file        {info['path']} ({info['bytes']} bytes, {_closed_state(info)})",
         f"trial       {info['trial_id']}   lab profile {info['lab_profile_id']}",
         f"events      {info['events']} (seq {span('seq')}, steps {span('steps')})",
         f"lab time    {span('t_lab', ' s')}",
-        f"wall time   {span('t_wall', ' s (Unix)')}",
+        f"wall time   {_dates(info.get('t_wall'))}",
         "topics",
     ]
     for topic, t in sorted(info["topics"].items()):
@@ -81,7 +95,30 @@ def _format_info(info: dict[str, Any]) -> str:
         lines += [f"  {k:<22} {v}" for k, v in sorted(meta.items())]
     for problem in info["chunks_skipped"]:
         lines.append(f"damaged     {problem}")
+    for problem in info.get("resyncs", []):
+        lines.append(f"damaged     {problem}")
     return "\n".join(lines)
+
+
+def _closed_state(info: dict[str, Any]) -> str:
+    """Closed normally, all events but no index (writer stopped before closing), or cut short."""
+    if info["complete"]:
+        return "complete, closed normally"
+    if info.get("ended"):
+        return ("all events through trial.end, but not closed: no index, so some readers refuse it; "
+                "`labconsole recordings recover FILE -o NEW.mcap` adds one")
+    return "NOT CLOSED, cut short before trial.end: `labconsole recordings recover FILE -o NEW.mcap` keeps every complete event"
+
+
+def _dates(span: list[float] | None) -> str:
+    """A wall-clock range as UTC dates: ``2026-12-16 18:30:05.1 .. 18:30:13.4 UTC (8.3 s)``."""
+    if not span:
+        return "-"
+    from datetime import datetime, timezone
+
+    a, b = (datetime.fromtimestamp(t, tz=timezone.utc) for t in span)
+    end = b.strftime("%H:%M:%S.%f")[:-5] if a.date() == b.date() else b.strftime("%Y-%m-%d %H:%M:%S.%f")[:-5]
+    return f"{a.strftime('%Y-%m-%d %H:%M:%S.%f')[:-5]} .. {end} UTC ({span[1] - span[0]:.1f} s)"
 
 
 @recording_errors
@@ -92,16 +129,26 @@ def _recover(args: argparse.Namespace) -> int:
     if args.json:
         from dataclasses import asdict
 
-        print(json.dumps(asdict(report), indent=2))
+        print(json.dumps({**asdict(report), "events_lost": report.events_lost, "damaged_inside": report.damaged_inside}, indent=2))
     else:
         print(report.summary())
-    return 0
+    return 1 if report.damaged_inside else 0
 
 
 @recording_errors
 def _export(args: argparse.Namespace) -> int:
-    from recordings.rerun_export import export_rerun
+    from pathlib import Path
 
+    from recordings import RecordingError
+    from recordings.rerun_export import export_rerun
+    from recordings.scan import open_recording
+
+    open_recording(args.file).close()
+    out = Path(args.output)
+    if not out.parent.is_dir():
+        raise RecordingError(f"cannot write {out}: folder {out.parent} does not exist (create it, or give -o a path in an existing folder)")
+    if out.is_dir():
+        raise RecordingError(f"{out} is a folder; give -o a file name ending in .rrd")
     export_rerun(args.file, args.output)
     print(f"wrote {args.output}; open it with `rerun {args.output}`")
     return 0

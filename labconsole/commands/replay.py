@@ -27,6 +27,25 @@ def handle(args: argparse.Namespace) -> int:
     if not path.is_file():
         print(f"labconsole replay: {path}: no such file (record one with labconsole run --record runs/)", file=sys.stderr)
         return 2
+    problem = unreadable(path)
+    if problem:
+        print(f"labconsole replay: {problem}", file=sys.stderr)
+        return 1
     from labconsole.app import run_replay
 
     return run_replay(str(path), memory=args.memory)
+
+
+def unreadable(path: Path) -> str | None:
+    """Why ``path`` cannot be replayed (not MCAP, no event readable), or None: checked before the
+    console opens, so a bad file gives an error and a non-zero exit, not a console in ERROR."""
+    from recordings import RecordingError, read_events
+
+    try:
+        first = next(iter(read_events(path)), None)
+    except RecordingError as exc:
+        return str(exc)
+    if first is None:
+        return (f"{path}: no event could be read from it (damaged from the start?); "
+                f"`labconsole recordings check {path}` says what is wrong")
+    return None

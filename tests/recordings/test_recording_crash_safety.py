@@ -47,7 +47,7 @@ def test_recover_makes_an_indexed_file_with_every_acknowledged_event(
     path, sizes = recording
     data = path.read_bytes()
     for cut in (sizes[10] + 5, sizes[len(sizes) // 2], len(data) - 3):
-        damaged, fixed = tmp_path / "damaged.mcap", tmp_path / "fixed.mcap"
+        damaged, fixed = tmp_path / "damaged.mcap", tmp_path / f"fixed-{cut}.mcap"
         damaged.write_bytes(data[:cut])
         report = recover(damaged, fixed)
         acknowledged = sum(1 for s in sizes if s <= cut)
