@@ -19,12 +19,21 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=lambda args: usage(parser))
     sub = parser.add_subparsers(dest="memory_command", metavar="COMMAND")
 
-    stats = sub.add_parser("stats", help="how many records, events, trials; scores")
-    show = sub.add_parser("show", help="one experience, with where it came from")
-    show.add_argument("id", metavar="ID", help="experience id (exp-...)")
-    history = sub.add_parser("history", help="every change to one experience, oldest first")
+    stats = sub.add_parser("stats", help="how many records, events, trials; scores",
+                           description="Counts of the bank: experience records by kind, change events, trials, retrievals, "
+                                       "and the score range. Opens the bank read-only (a copy while another process writes it).")
+    show = sub.add_parser("show", help="one experience, with where it came from",
+                          description="One experience record: kind, condition, payload, text, score and counters, and the "
+                                      "trial, recording and step range it was extracted from.")
+    show.add_argument("id", metavar="ID", help="experience id (exp-...), e.g. from `labconsole sql \"SELECT id, text FROM experiences\"`")
+    history = sub.add_parser("history", help="every change to one experience, oldest first",
+                             description="Every change to one experience (ADD, UPDATE, UPVOTE, DOWNVOTE, DECAY, DELETE, ROLLBACK), "
+                                         "oldest first, with its event id, score after it, tick, trial, step and reason.")
     history.add_argument("id", metavar="ID", help="experience id (exp-...)")
-    rollback = sub.add_parser("rollback", help="restore a record to its state before an event")
+    rollback = sub.add_parser("rollback", help="restore a record to its state before an event",
+                              description="Restore one experience to its state just before EVENT_ID (from `memory history`); the "
+                                          "rollback is itself recorded as an event. Opens the bank for writing: no other process "
+                                          "may hold it.")
     rollback.add_argument("event_id", metavar="EVENT_ID", type=int, help="event id from `memory history`")
     for p, fn in ((stats, _stats), (show, _show), (history, _history), (rollback, _rollback)):
         add_memory_argument(p)
