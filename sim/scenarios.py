@@ -2,6 +2,14 @@
 
 ``ph`` / ``phec``: the sample beaker on the balance and the reagent stations; ``pour``: an empty
 100 mL beaker on the balance and a 250 mL source beaker of water, 50 % sucrose or olive oil.
+
+The ``ph`` sample is the lab's own (its hidden profile's phosphate background, pH ~5 to 8). The
+``phec`` protocol hands out a defined buffered sample (:data:`PHEC_SAMPLE`): 0.4 mM KH2PO4 +
+0.4 mM Na2HPO4, pH ~7.1, ~120 uS/cm. From it all four of the paper's targets (pH 6 / 9 x EC
+200 / 300 uS/cm) are reachable with the shelf's reagents, each in doses a tube can pour (HCl
+~1.8 g or NaOH ~2 g of 0.01 M, then KCl 0.4 to 1.4 g of 0.05 M); nothing on the shelf lowers
+EC but water, so a sample that starts above 200 uS/cm (the profile's often does) could not
+reach EC 200 at pH 9.
 """
 
 from __future__ import annotations
@@ -12,9 +20,23 @@ from sim import labware as lw
 from sim import scene as sc
 from sim.chemistry import Solution
 from sim.mixing import MixingState
+from sim.profile import SampleBuffer
 
 SCENARIOS = ("ph", "phec", "pour")
 POUR_LIQUIDS = ("water", "sucrose_50", "olive_oil")
+
+
+#: Phosphate of the pH-EC sample, mmol/L of sample water (half KH2PO4, half Na2HPO4).
+PHEC_PHOSPHATE_MM = 0.8
+
+
+def sample_for(scenario: str, lab_sample: SampleBuffer) -> SampleBuffer:
+    """The sample a scenario hands out: the lab's own for ``ph``, the defined buffer for
+    ``phec`` (the lab's volume and temperature)."""
+    if scenario != "phec":
+        return lab_sample
+    half = PHEC_PHOSPHATE_MM / 2
+    return replace(lab_sample, kh2po4_mm=half, na2hpo4_mm=half, nacl_mm=0.0)
 
 
 @dataclass
