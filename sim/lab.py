@@ -24,10 +24,10 @@ from sim.instruments import Balance, Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
 from sim.motion import ActionError
 from sim.physics import BenchPhysics
-from sim.profile import LabProfile, ProfileChange
+from sim.profile import LabProfile, ProfileChange, SampleBuffer
 from sim.robot import ArmKinematics, tool_rotation
 from sim.camera import RGBDFrame, capture, offscreen_renderer
-from sim.scenarios import POUR_LIQUIDS, SCENARIOS, Vessel, parse_scenario, scene_for
+from sim.scenarios import POUR_LIQUIDS, SCENARIOS, Vessel, parse_scenario, sample_for, scene_for
 
 
 @dataclass(kw_only=True)
@@ -166,10 +166,7 @@ class Lab(BenchPhysics):
                 else:
                     vessel.bulk_liquid = liquid
             else:
-                sample = self.profile.sample
-                if self.cfg.sample_water_ml is not None:
-                    sample = replace(sample, water_ml=self.cfg.sample_water_ml)
-                vessel.solution = sample.make_solution()
+                vessel.solution = self._sample().make_solution()
             self.vessels[v.name] = vessel
         for st in self.scene.stations:
             molar = self.dispensers[st.reagent].molar if st.reagent in self.dispensers else None
@@ -184,6 +181,13 @@ class Lab(BenchPhysics):
         self.advance(1.0, physics=True)
         self.t_lab = 0.0
         self.balance.tare()
+
+    def _sample(self) -> SampleBuffer:
+        """The sample handed out this trial (the profile's, with ``sample_water_ml`` if set)."""
+        sample = sample_for(self.scenario, self.profile.sample)
+        if self.cfg.sample_water_ml is not None:
+            sample = replace(sample, water_ml=self.cfg.sample_water_ml)
+        return sample
 
     def _mixing(self) -> MixingState:
         return MixingState(MixingParams(stirred_tau_s=self.profile.mixing_stirred_tau_s, unstirred_tau_s=self.profile.mixing_unstirred_tau_s))
@@ -222,6 +226,11 @@ class Lab(BenchPhysics):
             item = {"id": v.name, "kind": "beaker", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "location": loc}
             if self.scenario == "pour" and v.name != "beaker":
                 item["liquid"] = self.pour_liquid
+            elif self.scenario == "pour":
+                item["contents"] = "empty"
+            else:
+                # The protocol's note on the beaker: a sample of this nominal volume.
+                item["contents"], item["sample_ml"] = "sample", round(self._sample().water_ml, 1)
             items.append(item)
         for st in self.scene.stations:
             items.append({"id": st.name, "kind": "station", "reagent": st.reagent, "label_molar": st.label_molar, "stock_ml": self.stock_left_ml[st.reagent], "tube": st.tube})
