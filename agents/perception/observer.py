@@ -61,21 +61,33 @@ class Observer:
         for obj_id, obj in state.E.items():
             if obj.kind != "beaker":
                 continue
-            item = self.inventory[obj_id]
-            if "liquid" in item:
-                # A source vessel of a liquid: the sheet may say how much it holds.
-                obj.liquid_mass_g = item.get("liquid_g")
-            elif item.get("location") == "balance":
-                # The protocol hands out a sample of known volume; its mass is the agent's estimate.
-                obj.liquid_mass_g = self.sample_ml
-            else:
-                obj.liquid_mass_g = 0.0
+            obj.liquid_mass_g = self._contents_g(self.inventory[obj_id])
         self.refresh(state, frame)
         self.home_pose = {k: list(o.pose) for k, o in state.E.items() if o.pose is not None}
         if tool_pose is not None:
             state.A.tool_pose = list(tool_pose)
         self._readings(state, readings)
         return state
+
+    def _contents_g(self, item: dict[str, Any]) -> float | None:
+        """What a beaker holds at the start, g, from the sheet's note on it (``None``: unknown).
+
+        A source vessel of a liquid may say how much it holds; a beaker noted as holding the
+        sample holds the sample's volume (~1 g/mL; the sheet's volume, else the protocol's);
+        one noted empty holds nothing. Where the sheet says nothing the agent does not know:
+        standing on the balance does not make a beaker the sample beaker. From then on the
+        balance says what arrives (``_apply_pour``).
+        """
+        if "liquid" in item:
+            return item.get("liquid_g")
+        contents = item.get("contents")
+        if contents == "empty":
+            return 0.0
+        if contents == "sample":
+            return float(item.get("sample_ml") or self.sample_ml)
+        if contents is None and item.get("location") != "balance":
+            return 0.0
+        return None
 
     def refresh(self, state: LabState, frame: RGBDFrame) -> list[str]:
         """Re-detect labware in ``frame`` and update poses in place; returns the ids found.
@@ -222,7 +234,11 @@ class Observer:
         target.liquid_mass_g = (target.liquid_mass_g or 0.0) + delivered
         # What left the source but did not arrive spilled or clings to the glass; the agent
         # cannot tell, so it assumes the source kept it.
-        src.liquid_mass_g = 0.0 if fb.get("source_empty") else max(0.0, (src.liquid_mass_g or 0.0) - delivered)
+        # A source nobody weighed stays unknown (it is not empty for having poured).
+        if fb.get("source_empty"):
+            src.liquid_mass_g = 0.0
+        elif src.liquid_mass_g is not None:
+            src.liquid_mass_g = max(0.0, src.liquid_mass_g - delivered)
         if target.kind == "beaker":
             target.stirred_since_addition = False
         reagent = src.reagent if src.kind == "tube" else (self.inventory.get(src.id, {}).get("liquid") or src.id)
