@@ -255,10 +255,33 @@ class Lab(BenchPhysics):
             "reach_max": [0.46, 0.34, 0.42],
             "reach_envelope": {"shoulder": self.kin.base.round(4).tolist(), "wrist_offset_m": 0.21, "r_max": 0.72, "r_min_horizontal": 0.30},
             "balance_capacity_g": self.balance.spec.capacity_g,
+            # Where labware may be put down and what stands on the bench (the gate's place and
+            # grasp rules; an installation drawing of a real bench gives the same).
+            "graspable": self.scene.graspables(),
+            "surfaces": self._surfaces(),
+            "fixtures": self._fixtures(),
             "probe_min_immersion_m": 0.012,
             "max_tilt_rad": 2.0,
             "joint_speed_rad_s": [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61],
         }
+
+    def _surfaces(self) -> list[dict[str, Any]]:
+        """Level surfaces labware stands on: the bench top (z = 0) and the balance pan."""
+        bx, by = self.scene.balance_pos
+        return [
+            {"name": "balance", "z_m": sc.BALANCE_TOP_Z, "centre": [bx, by], "radius_m": sc.PAN_RADIUS_M},
+            {"name": "bench", "z_m": 0.0, "x": [-0.65, 0.65], "y": [-0.35, 0.69]},
+        ]
+
+    def _fixtures(self) -> list[dict[str, Any]]:
+        """Fixed furniture on the bench top (x/y extents, m): the balance housing, the tube rack."""
+        bx, by = self.scene.balance_pos
+        out: list[dict[str, Any]] = [{"name": "balance", "x": [bx - 0.08, bx + 0.08], "y": [by - 0.13, by + 0.09]}]
+        tubes = self.scene.tubes or []
+        if tubes:
+            xs, y = [t.pos[0] for t in tubes], tubes[0].pos[1]
+            out.append({"name": "tube_rack", "x": [min(xs) - 0.03, max(xs) + 0.03], "y": [y - 0.02, y + 0.02]})
+        return out
 
     def reachable(self, point: list[float] | np.ndarray, tilt: float = 0.0) -> bool:
         """Whether the arm can put its tcp at ``point`` (m, world frame) pointing down."""

@@ -5,20 +5,23 @@ went as planned: the Observer's update rule applied to the feedback a nominal ex
 give (the gripper closes on what was grasped, a pour into the vessel on the balance shows on
 the balance, a stir stirs). A semantic skill is expanded and each atomic step gated in turn; a
 step that is blocked blocks the whole line and leaves the predicted state as it was before the
-line (the same transaction the Observer keeps). Used by ``labconsole validate`` and the console.
+line (the same transaction the Observer keeps). Used by ``labconsole validate`` and the console,
+and by the trial gate's ``proc.not_atomic`` rule, which says which step of a semantic skill
+would be blocked.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
-from agents.safety import gate as gate_mod
-from agents.skills.labskill import ATOMIC_NAMES, TOOLS, expand
 from agents.perception.observer import Observer
+from agents.safety.rules import GateContext, GateVerdict, block, rule, run_rules
+from agents.skills.labskill import ATOMIC_NAMES, SEMANTIC, TOOLS, expand
 from agents.state import LabState
 
 _TOOL_NAMES = {t.name for t in TOOLS}
+_SEMANTIC_NAMES = {s.name for s in SEMANTIC}
 
 
 @dataclass
@@ -51,18 +54,21 @@ class DryRun:
     def __init__(self, observer: Observer, state: LabState, inventory: dict[str, dict[str, Any]], limits: dict[str, Any]):
         self.observer, self.state, self.inventory, self.limits = observer, state, inventory, limits
 
-    def step(self, act: Any) -> gate_mod.GateVerdict:
+    def _ctx(self, state: LabState) -> GateContext:
+        return GateContext(state, self.inventory, self.limits, atomic_only=False)
+
+    def step(self, act: Any) -> GateVerdict:
         """Gate ``act`` (atomic, semantic or tool) and, if allowed, advance the predicted state."""
-        first = gate_mod.check(act, gate_mod.GateContext(self.state, self.inventory, self.limits))
+        first = run_rules(act, self._ctx(self.state))
         if not first.allowed:
             return first
         steps = expand(act, self.inventory, self.state)
         state = self.state
         for atomic in steps:
-            verdict = gate_mod.check(atomic, gate_mod.GateContext(state, self.inventory, self.limits))
+            verdict = run_rules(atomic, self._ctx(state))
             if not verdict.allowed:
                 if len(steps) > 1:
-                    verdict = gate_mod.GateVerdict(False, verdict.layer, verdict.code, verdict.field, f"step {atomic['action']} of {act['action']}: {verdict.message}", verdict.remedy)
+                    verdict = GateVerdict(False, verdict.layer, verdict.code, verdict.field, f"step {atomic['action']} of {act['action']}: {verdict.message}", verdict.remedy)
                 return verdict
             state = self._predict(state, atomic)
         self.state = state
@@ -74,3 +80,15 @@ class DryRun:
         fb = nominal_feedback(state, act, self.inventory)
         readings = _Readings(fb.get("balance_g"), True, None, None, state.t_lab)
         return self.observer.update(state, act, True, fb, None, readings)
+
+
+@rule("procedural", "proc.not_atomic", "The trial loop dispatches atomic actions and digital tools only: a semantic skill is blocked there, with the verdict of its first step that would be blocked (labconsole validate expands and gates each step).")
+def _not_atomic(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    if not ctx.atomic_only or act["action"] not in _SEMANTIC_NAMES:
+        return None
+    dry = DryRun(Observer(list(ctx.inventory.values())), ctx.state, ctx.inventory, ctx.limits)
+    verdict = dry.step(act)
+    if not verdict.allowed:
+        return replace(verdict, remedy=f"{verdict.remedy} (and propose the atomic steps of {act['action']} one at a time)".strip())
+    steps = ", ".join(s["action"] for s in expand(act, ctx.inventory, ctx.state))
+    return block("procedural", "proc.not_atomic", "action", f"{act['action']} is a semantic skill; the lab runs atomic actions", f"propose its steps one at a time: {steps}")

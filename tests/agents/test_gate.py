@@ -12,8 +12,17 @@ from agents.state import LabState
 from tests.agents.conftest import LIMITS
 
 
+# The bench's geometry as sim.Lab.robot_limits() describes it (surfaces, fixtures, envelope).
+GATE_LIMITS = {
+    **LIMITS,
+    "reach_envelope": {"shoulder": [0.0, 0.56, 0.333], "wrist_offset_m": 0.21, "r_max": 0.72, "r_min_horizontal": 0.30},
+    "surfaces": [{"name": "balance", "z_m": 0.045, "centre": [0.0, 0.0], "radius_m": 0.06}, {"name": "bench", "z_m": 0.0, "x": [-0.65, 0.65], "y": [-0.35, 0.69]}],
+    "fixtures": [{"name": "balance", "x": [-0.08, 0.08], "y": [-0.13, 0.09]}, {"name": "tube_rack", "x": [-0.35, 0.07], "y": [0.10, 0.14]}],
+}
+
+
 def _gate(act: Any, state: LabState, inventory: dict) -> Any:
-    return check(act, GateContext(state, inventory, LIMITS))
+    return check(act, GateContext(state, inventory, GATE_LIMITS))
 
 
 def _hold(obj: str, grams: float | None = None) -> Callable[[LabState], None]:
@@ -51,6 +60,8 @@ MEASURE = {"action": "measure", "args": {"target": "beaker", "quantities": ["ph"
 
 # code -> (setup, an action it blocks, the near action it allows, the field it names)
 CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
+    "intf.too_large": (_nothing, {"action": "wait", "args": {"duration_s": [[[5]]]}}, {"action": "wait", "args": {"duration_s": 5}}, "args"),
+    "intf.bad_text": (_nothing, {"action": "note", "args": {"text": "\ud800"}}, {"action": "note", "args": {"text": "line one\nline two"}}, "args.text"),
     "intf.malformed": (_nothing, {"action": "wait", "args": {"duration_s": 5}, "why": "x"}, {"action": "wait", "args": {"duration_s": 5}}, "why"),
     "intf.unknown_action": (_nothing, {"action": "teleport", "args": {}}, {"action": "observe", "args": {}}, "action"),
     "intf.non_finite": (_nothing, {"action": "wait", "args": {"duration_s": math.inf}}, {"action": "wait", "args": {"duration_s": 600}}, "args.duration_s"),
@@ -67,7 +78,12 @@ CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
     "proc.bad_target": (_hold("rod"), {"action": "stir", "args": {"target": "tube_base", "duration_s": 20}}, {"action": "stir", "args": {"target": "beaker", "duration_s": 20}}, "args.target"),
     "proc.tool_in_hand_to_finish": (_hold("probe"), {"action": "finish", "args": {"report": "done"}}, {"action": "place", "args": {"location": "home"}}, "action"),
     "phys.unlocated": (_set("rod.confidence", 0.49), {"action": "grasp", "args": {"object": "rod"}}, {"action": "grasp", "args": {"object": "probe"}}, "args.object"),
-    "phys.reach": (_nothing, {"action": "grasp", "args": {"object": "tube_acid", "at": [0.46, 0.12, 0.09]}}, {"action": "grasp", "args": {"object": "tube_acid", "at": [0.44, 0.12, 0.09]}}, "args.at"),
+    "phys.reach": (_nothing, {"action": "move_to", "args": {"target": "beaker", "at": [0.46, 0.1, 0.2]}}, {"action": "move_to", "args": {"target": "beaker", "at": [0.44, 0.1, 0.2]}}, "args.at"),
+    "proc.not_atomic": (_nothing, {"action": "add_reagent", "args": {"reagent": "HCl", "mass_g": 1.0, "target": "beaker"}}, {"action": "grasp", "args": {"object": "tube_acid"}}, "action"),
+    "phys.not_graspable": (_nothing, {"action": "grasp", "args": {"object": "station_acid"}}, {"action": "grasp", "args": {"object": "tube_acid"}}, "args.object"),
+    "phys.grasp_pose": (_nothing, {"action": "grasp", "args": {"object": "rod", "at": [0.0, 0.0, 0.0]}}, {"action": "grasp", "args": {"object": "rod", "at": [0.225, -0.12, 0.17]}}, "args.at"),
+    "phys.place_spot": (_hold("beaker"), {"action": "place", "args": {"location": "bench", "at": [-0.2, 0.12, 0.0475]}}, {"action": "place", "args": {"location": "bench", "at": [-0.15, -0.05, 0.0475]}}, "args.at"),
+    "phys.min_amount": (_hold("tube_acid"), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 5e-324}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 0.005}}, "args.mass_g"),
     "phys.overflow": (_hold("tube_acid", 0.0), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.6}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.4}}, "args.mass_g"),
     "phys.pour_more_than_held": (_hold("tube_acid", 1.0), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.1}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}}, "args.mass_g"),
     "phys.reagent_left": (_all(_hold("tube_acid"), lambda s: s.dispensed_g.update(HCl=495.0)), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 5.5}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 4.5}}, "args.mass_g"),
