@@ -8,7 +8,7 @@ success, additions, gate intercepts, lab time, memory size, and what the hidden 
 bottle), which only the benchmark knows.
 
 Two labs can run it: the MuJoCo bench (``sim.Lab``, ~10-30 s of wall time per pH trial) and the
-chemistry bench (``labconsole.chemistry_bench``: same hidden profile and chemistry, no robot
+chemistry bench (``sim.benches.chemistry``: same hidden profile and chemistry, no robot
 physics, ~1 s per trial). Every result says which one produced it.
 """
 
@@ -177,7 +177,7 @@ class _GivenSession(Session):
 def open_lab(cfg: EvolveConfig) -> tuple[Any, str]:
     """The lab of the run and its name for reports."""
     if cfg.lab == "chemistry":
-        from labconsole.chemistry_bench import NAME, ChemistryBench
+        from sim.benches.chemistry import NAME, ChemistryBench
 
         return ChemistryBench(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed), NAME
     if cfg.lab == "mujoco":

@@ -10,7 +10,7 @@ from agents.methods import get_method
 from agents.policies.operator import OperatorContext
 from agents.policies.planner import PlannerPolicy, _resolve_strength
 from agents.state import LabObject, LabState
-from labconsole.chemistry_bench import ChemistryBench
+from sim.benches.chemistry import ChemistryBench
 
 
 def _skill(i: str, k: float, score: float, rtol: float = 0.07, **extra) -> dict:

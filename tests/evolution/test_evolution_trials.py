@@ -16,7 +16,7 @@ from agents.goals import Goal
 from agents.methods import get_method
 from agents.policies.planner import PlannerPolicy
 from agents.loop.trial import TrialConfig, TrialRunner
-from labconsole.chemistry_bench import ChemistryBench
+from sim.benches.chemistry import ChemistryBench
 from memory import ExperienceBank
 
 GOAL = Goal(task="ph", target_ph=5.0)

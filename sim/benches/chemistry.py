@@ -12,9 +12,12 @@ and drops what costs the wall time:
   pours deliver what the tube holds up to the requested mass (minus ``pour_loss_g`` left wetting
   the tube), objects go back exactly where they were, nothing spills.
 
-Frames are rendered from straight above: each object a disc of its catalogue colour, width and
-height (the labware as the bench's setter-up wrote it down in ``agents.perception.catalogue``). Figures
-from this bench say "chemistry bench" wherever they are printed; they are not MuJoCo figures.
+Frames come from sim's own scene: the default MuJoCo bench (``sim.scene``) rendered at rest by
+the bench camera (``sim.benches.scene_frames``), the held object out of view. The agent's
+Observer has to find the labware in them exactly as on the MuJoCo bench; nothing of the agent's
+own catalogue goes into them, so the perception check is not circular. Labware stands, and
+grasp points lie, where that scene puts them. Figures from this bench say "chemistry bench"
+wherever they are printed; they are not MuJoCo figures.
 """
 
 from __future__ import annotations
@@ -24,8 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.perception.catalogue import DEFAULT_CATALOGUE
-from agents.skills.labskill import ALL_SKILLS
+from sim.benches import scene_frames
 from sim.camera import RGBDFrame
 from sim.chemistry import Solution
 from sim.instruments import Dispenser
@@ -33,31 +35,15 @@ from sim.profile import LabProfile, ProfileChange
 
 NAME = "chemistry bench (no MuJoCo)"
 
-#: Where each object stands (x, y in the robot base frame, m).
-LAYOUT: dict[str, tuple[float, float]] = {
-    "beaker": (0.0, 0.0),
-    "station_water": (-0.30, 0.26),
-    "station_acid": (-0.18, 0.26),
-    "station_base": (-0.06, 0.26),
-    "station_salt": (0.06, 0.26),
-    "tube_water": (-0.32, 0.12),
-    "tube_acid": (-0.26, 0.12),
-    "tube_base": (-0.20, 0.12),
-    "tube_salt": (-0.14, 0.12),
-    "probe": (0.24, 0.04),
-    "rod": (0.24, -0.10),
-    "rinse_cup": (0.24, 0.18),
-}
-#: (station, reagent, tube); label concentrations come from the hidden profile's label table.
-STATIONS = (("station_water", "water", "tube_water"), ("station_acid", "HCl", "tube_acid"),
-            ("station_base", "NaOH", "tube_base"), ("station_salt", "KCl", "tube_salt"))
-GRASPABLE = frozenset({"tube_water", "tube_acid", "tube_base", "tube_salt", "probe", "rod"})
+#: (station, reagent, tube) of the default bench; label concentrations come from the hidden
+#: profile's label table.
+STATIONS = tuple((st.name, st.reagent, st.tube) for st in scene_frames.scene_cfg().stations)
+GRASPABLE = frozenset({*(tube for _, _, tube in STATIONS), "probe", "rod"})
 GRASP_TOLERANCE_M = 0.015
-CAMERA_Z_M = 1.0
-CAMERA_Y_M = 0.05
-# Small frames: the agent's perception back-projects every pixel, and this bench is for speed.
-# 1.7 mm per pixel at a probe's top still gives it ~40 pixels (at 2 mm it is lost).
-IMAGE_W, IMAGE_H, FOCAL_PX = 480, 420, 490.0
+#: Lab time each atomic action takes on this bench, s (stir and wait: their duration, plus the
+#: stir's 4 s of moving the rod in and out).
+LAB_TIME_S = {"move_to": 2.0, "grasp": 3.0, "place": 3.0, "dispense": 4.0, "pour": 10.0, "stir": 30.0,
+              "measure": 25.0, "rinse": 8.0, "tare": 2.0, "observe": 0.5, "wait": 5.0, "finish": 0.0}
 
 
 @dataclass
@@ -148,13 +134,16 @@ class ChemistryBench:
         return [i["id"] for i in self.inventory()]
 
     def inventory(self) -> list[dict[str, Any]]:
-        items: list[dict[str, Any]] = [{"id": "beaker", "kind": "beaker", "capacity_ml": 250.0, "radius_m": 0.0325, "height_m": 0.095, "location": "balance"}]
+        cfg = scene_frames.scene_cfg()
+        beaker = next(v for v in cfg.beakers if v.name == "beaker")
+        items: list[dict[str, Any]] = [{"id": "beaker", "kind": "beaker", "capacity_ml": beaker.capacity_ml, "radius_m": beaker.radius_m, "height_m": beaker.height_m, "location": "balance"}]
         for sid, reagent, tube in STATIONS:
             label = self.profile.stocks[reagent].label_molar if reagent in self.profile.stocks else None
             items.append({"id": sid, "kind": "station", "reagent": reagent, "label_molar": label, "stock_ml": self.stock_ml[reagent], "tube": tube})
-        for _, reagent, tube in STATIONS:
-            items.append({"id": tube, "kind": "tube", "capacity_ml": 15.0, "radius_m": 0.008, "height_m": 0.1, "reagent": reagent, "location": "rack"})
-        items += [{"id": "probe", "kind": "probe", "location": "holder", "height_m": 0.16}, {"id": "rod", "kind": "rod", "location": "holder", "height_m": 0.18}, {"id": "rinse_cup", "kind": "rinse_cup"}]
+        for v, (_, reagent, _) in zip(cfg.tubes or [], STATIONS):
+            items.append({"id": v.name, "kind": "tube", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "reagent": reagent, "location": "rack"})
+        items += [{"id": t.name, "kind": t.name, "location": "holder", "height_m": t.height_m} for t in cfg.tools]
+        items.append({"id": "rinse_cup", "kind": "rinse_cup"})
         return items
 
     def robot_limits(self) -> dict[str, Any]:
@@ -165,30 +154,12 @@ class ChemistryBench:
         return Readings(balance, True, self._last_ph, self._last_ec, self._t)
 
     def capture_rgbd(self) -> RGBDFrame:
-        depth = np.full((IMAGE_H, IMAGE_W), CAMERA_Z_M, np.float32)
-        rgb = np.full((IMAGE_H, IMAGE_W, 3), (200, 196, 188), np.uint8)
-        rows, cols = np.mgrid[0:IMAGE_H, 0:IMAGE_W]
-        cx, cy = IMAGE_W / 2, IMAGE_H / 2
-        for obj_id in sorted(LAYOUT, key=lambda o: DEFAULT_CATALOGUE[o].height_m if o in DEFAULT_CATALOGUE else 0.0):
-            app = DEFAULT_CATALOGUE.get(obj_id)
-            if app is None or obj_id == self.holding:
-                continue
-            x, y = LAYOUT[obj_id]
-            d = CAMERA_Z_M - app.height_m
-            u = cx + x * FOCAL_PX / d
-            v = cy - (y - CAMERA_Y_M) * FOCAL_PX / d
-            r_px = (app.width_m / 2) * FOCAL_PX / d
-            mask = (cols - u) ** 2 + (rows - v) ** 2 <= r_px**2
-            mask &= depth > d
-            depth[mask] = d
-            rgb[mask] = app.rgb
-        cam = np.eye(4)
-        cam[:3, 3] = [0.0, CAMERA_Y_M, CAMERA_Z_M]
-        return RGBDFrame(rgb, depth, FOCAL_PX, FOCAL_PX, cx, cy, cam, self._t)
+        """The bench camera's view of the default scene at rest (``sim.benches.scene_frames``)."""
+        return scene_frames.frame(self.holding, self.solution.volume_ml, self._t)
 
     def execute(self, action: dict[str, Any]) -> Result:
         name, args = action.get("action"), dict(action.get("args", {}))
-        hint = ALL_SKILLS[name].lab_time_hint_s if name in ALL_SKILLS else 0.0
+        hint = LAB_TIME_S.get(name, 0.0)
         try:
             fb = getattr(self, f"_do_{name}")(**args)
             dt = float(fb.pop("_dt", hint))
@@ -205,8 +176,8 @@ class ChemistryBench:
     # ------------------------------------------------------------------ atomic actions
 
     def _grasp_point(self, obj: str) -> np.ndarray:
-        x, y = LAYOUT[obj]
-        return np.array([x, y, DEFAULT_CATALOGUE[obj].height_m - 0.01])
+        """Where the scene puts ``obj``'s grasp point, m."""
+        return np.array(scene_frames.placements()[obj].grasp)
 
     def _do_move_to(self, target: str, at: list[float] | None = None) -> dict[str, Any]:
         return {}
