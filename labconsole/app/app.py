@@ -115,13 +115,9 @@ class LabConsoleApp(App):
         from memory import BankError, ExperienceBank
 
         run = self.run_screen
-        if run is not None and run.client is not None and run.client.alive and getattr(run.spec, "memory", None):
-            from labconsole.runtime.lab_client import RemoteBank
-
-            return RemoteBank(run.client)
-        session = run.session if run is not None else None
-        if session is not None and session.bank is not None:
-            return session.bank
+        bank = run.trials.bank(run.spec) if run is not None else None
+        if bank is not None:
+            return bank
         if self._memory_bank is None:
             if not self.memory_path:
                 raise BankError("no experience bank: start the console with --memory PATH (or set $LABCONSOLE_MEMORY)")

@@ -7,31 +7,13 @@ in a live run (it costs a few ms), and shrunk to a small thumbnail the widget sc
 
 from __future__ import annotations
 
-import base64
-from typing import Any
-
 import numpy as np
 from rich.color import Color
 from rich.segment import Segment
 from rich.style import Style
 
-#: Thumbnail kept per frame (pixels); the widget scales it to its own size.
-THUMB_W, THUMB_H = 160, 120
-
-
-def decode_thumbnail(camera_data: dict[str, Any], width: int = THUMB_W, height: int = THUMB_H) -> np.ndarray | None:
-    """RGB ``(height, width, 3)`` uint8 from a camera event's ``rgb_jpeg_b64``; None if absent."""
-    import cv2  # lazy: only the camera view needs it
-
-    b64 = camera_data.get("rgb_jpeg_b64")
-    if not b64:
-        return None
-    buf = np.frombuffer(base64.b64decode(b64), np.uint8)
-    bgr = cv2.imdecode(buf, cv2.IMREAD_COLOR)
-    if bgr is None:
-        return None
-    small = cv2.resize(bgr, (width, height), interpolation=cv2.INTER_AREA)
-    return cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+# Decoding lives with the trial runtime (it runs off the UI thread); re-exported for the views.
+from labconsole.runtime.thumbnail import THUMB_H, THUMB_W, decode_thumbnail  # noqa: F401
 
 
 def fit(rgb: np.ndarray, cells_w: int, cells_h: int) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""App-wide messages. The trial runs in a worker thread and reaches the UI only through these.
+"""App-wide messages. The trial runs in a worker thread (or the lab process) and reaches the UI
+only through these: :func:`message_for` turns each record of ``runtime/protocol.py`` into one.
 
 High-rate updates (sensor series, camera frames) are dataclass-like messages whose
 ``can_replace`` lets a newer one replace an older one still in the queue (as in Toolong), so a
@@ -13,8 +14,10 @@ from typing import Any
 import numpy as np
 from textual.message import Message
 
-from labconsole.runtime.preview import Prediction
+from labconsole.runtime import protocol
+from labconsole.runtime.protocol import Prediction
 from labconsole.runtime.series import SeriesSnapshot
+from labconsole.runtime.thumbnail import thumbnail_pixels
 
 
 class LabEvent(Message, bubble=False):
@@ -105,29 +108,25 @@ class TrialFinished(Message, bubble=False):
         self.error = error
 
 
-# ---------------------------------------------------------------------------------------- wire
+# ---------------------------------------------------------------------------------------- records
 
-def to_wire(message: Message) -> tuple[str, tuple[Any, ...]]:
-    """A trial's message as plain picklable data (the lab process sends these to the console)."""
-    if isinstance(message, LabEvent):
-        return "LabEvent", (message.event,)
-    if isinstance(message, SensorsUpdated):
-        return "SensorsUpdated", (message.snapshot.points, message.t_lab)
-    if isinstance(message, CameraFrame):
-        return "CameraFrame", (message.rgb, message.t_lab, message.seq)
-    if isinstance(message, ApprovalRequested):
-        return "ApprovalRequested", (message.action, message.context)
-    if isinstance(message, PreviewReady):
-        return "PreviewReady", (message.action_hash, message.prediction)
-    if isinstance(message, TrialFinished):
-        return "TrialFinished", (message.result, message.error)
-    raise TypeError(f"{type(message).__name__} does not travel between processes")
+def message_for(record: Any) -> Message:
+    """The Textual message of a trial's record: any of ``protocol.TO_CONSOLE`` but the lab
+    process's own ``TrialClosed`` and ``BankReply``.
 
-
-def from_wire(kind: str, args: tuple[Any, ...]) -> Message:
-    """The message :func:`to_wire` encoded."""
-    if kind == "SensorsUpdated":
-        points, t_lab = args
-        return SensorsUpdated(SeriesSnapshot(points), t_lab)
-    cls = {"LabEvent": LabEvent, "CameraFrame": CameraFrame, "ApprovalRequested": ApprovalRequested, "PreviewReady": PreviewReady, "TrialFinished": TrialFinished}[kind]
-    return cls(*args)
+    Raises:
+        TypeError: ``record`` is not something a trial shows.
+    """
+    if isinstance(record, protocol.TrialEvent):
+        return LabEvent(record.event)
+    if isinstance(record, protocol.SeriesUpdate):
+        return SensorsUpdated(SeriesSnapshot(record.points), record.t_lab)
+    if isinstance(record, protocol.CameraThumbnail):
+        return CameraFrame(thumbnail_pixels(record), record.t_lab, record.seq)
+    if isinstance(record, protocol.ApprovalRequest):
+        return ApprovalRequested(record.action, record.context)
+    if isinstance(record, protocol.PreviewResult):
+        return PreviewReady(record.action_hash, record.prediction)
+    if isinstance(record, protocol.TrialEnded):
+        return TrialFinished(record.result, record.error)
+    raise TypeError(f"{type(record).__name__} is not a record a trial shows")

@@ -11,11 +11,8 @@ from typing import Any
 from agents.goals import MAX_POUR_G, POUR_LIQUIDS, REACHABLE_EC_US_CM, REACHABLE_PH, TASKS, Goal
 from agents.methods import METHODS
 from labconsole.commands._errors import EXIT_GOAL_NOT_REACHED, EXIT_USAGE
-
-#: Default goal values when a flag is left out (shown in --help).
-DEFAULT_TARGET_PH = {"ph": 5.0, "phec": 6.0}
-DEFAULT_TARGET_EC = 300.0
-DEFAULT_MASS_G = 20.0
+# Default goal values when a flag is left out (shown in --help): the one goal builder's.
+from labconsole.session import DEFAULT_MASS_G, DEFAULT_TARGET_EC, DEFAULT_TARGET_PH, RunSpec, goal_for, llm_endpoint
 
 EXIT_CODES = """exit codes:
   0  the trial reached its goal (or the console was closed)
@@ -53,24 +50,16 @@ def goal_from_args(args: argparse.Namespace) -> Goal:
     """The goal the flags ask for; raises ValueError (GoalError) naming any value out of range."""
     from labconsole.commands._checks import check_goal
 
-    if args.task in DEFAULT_TARGET_PH:
-        target = DEFAULT_TARGET_PH[args.task] if args.target is None else args.target
-        if args.task == "ph":
-            goal = Goal(task="ph", target_ph=target, ph_tolerance=args.tolerance)
-        else:
-            goal = Goal(task="phec", target_ph=target, ph_tolerance=args.tolerance, target_ec_us_cm=DEFAULT_TARGET_EC if args.target_ec is None else args.target_ec, ec_tolerance_us_cm=args.ec_tolerance)
-    else:
-        goal = Goal(task="pour", liquid=args.liquid, target_mass_g=DEFAULT_MASS_G if args.mass is None else args.mass)
+    goal = goal_for(args.task, target=args.target, tolerance=args.tolerance, target_ec=args.target_ec, ec_tolerance=args.ec_tolerance,
+                    liquid=args.liquid, mass=args.mass)
     check_goal(goal)
     return goal
 
 
-def spec_from_args(args: argparse.Namespace, **overrides: Any):
-    from labconsole.session import RunSpec
-
+def spec_from_args(args: argparse.Namespace, **overrides: Any) -> RunSpec:
     llm = {}
     if args.policy == "llm":
-        llm = {"base_url": args.llm_base_url, "model": args.llm_model, "api_key": os.environ.get(args.llm_api_key_env, ""), "timeout_s": args.llm_timeout}
+        llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
     fields = dict(goal=goal_from_args(args), method=args.method, policy=args.policy, seed=args.seed, lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory, record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps)
     fields.update(overrides)
     return RunSpec(**fields)
@@ -110,11 +99,29 @@ def handle(args: argparse.Namespace) -> int:
         print("labconsole run: a headless trial has no one to ask; use --approval never (the default) or run it in a terminal without --headless/--json", file=sys.stderr)
         return EXIT_USAGE
     check_bank(spec.memory)  # not a bank, held by another process, damaged: say so before the lab starts
+    note = memory_note(spec.memory)
     if not headless:
         from labconsole.app import run_console
 
-        return run_console(spec, approval=args.approval or "risky")
+        rc = run_console(spec, approval=args.approval or "risky")
+        if note:
+            print(f"labconsole: {note}", file=sys.stderr)  # the console has cleared the screen by now
+        return rc
+    if note:
+        print(f"labconsole run: {note}", file=sys.stderr)
     return run_headless(spec, as_json=args.json)
+
+
+def memory_note(memory: str | None) -> str:
+    """What to tell a person about the bank the trial learns in ("" for one they named)."""
+    from labconsole.commands._checks import default_bank_path
+
+    if memory and memory == str(default_bank_path()):
+        return (f"memory: the default bank {memory} (the console's trials learn across runs there; "
+                "--memory PATH or $LABCONSOLE_MEMORY picks another)")
+    if not memory:
+        return "memory off: no --memory, so this trial neither retrieves nor keeps experience"
+    return ""
 
 
 def run_headless(spec: Any, as_json: bool) -> int:

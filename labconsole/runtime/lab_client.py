@@ -1,10 +1,11 @@
-"""The console's side of a lab in a child process (the default; lab_host.py is the other side).
+"""The lab-process trial backend: the console's side of a lab in a child process (the default;
+lab_host.py is the other side).
 
 :class:`LabClient` starts the child and keeps it for the console's life (the lab and the bank
-stay open across trials, as in one process). One reader thread receives everything the child
-sends: trial messages go to the run screen as the same Textual messages an in-process trial
-posts; replies to bank calls complete their waiting caller. :class:`LabProcessTrial` is one
-trial, with the surface of :class:`labconsole.runtime.live.LiveTrial` the run screen uses.
+stay open across trials, as in one process). One reader thread unpacks every frame the child
+sends (``runtime/protocol.py``): a trial's records go to the trial's sink, the same records an
+in-process trial hands over; replies to bank calls complete their waiting caller.
+:class:`LabProcessTrial` is one trial, a :class:`~labconsole.runtime.handle.TrialHandle`.
 """
 
 from __future__ import annotations
@@ -17,12 +18,14 @@ import sys
 import tempfile
 import threading
 from multiprocessing.connection import Connection
-from typing import Any, Callable
-
-from textual.message import Message
+from typing import TYPE_CHECKING, Any
 
 from agents.safety.approval import MODES, ApprovalPolicy, ApprovalRule
-from labconsole.app.messages import from_wire
+from labconsole.runtime import protocol as p
+from labconsole.runtime.handle import Sink, pause_signal
+
+if TYPE_CHECKING:
+    from memory import Experience
 
 #: Seconds a bank call waits for the lab process before giving up.
 CALL_TIMEOUT_S = 60.0
@@ -50,7 +53,7 @@ class LabClient:
         child_sock.close()
         self._conn = Connection(parent_sock.detach())
         self._send_lock = threading.Lock()
-        self._sink: Callable[[Message], Any] | None = None
+        self._sink: Sink | None = None
         self._done = threading.Event()
         self._calls: dict[int, tuple[threading.Event, list[Any]]] = {}
         self._ids = itertools.count(1)
@@ -58,42 +61,44 @@ class LabClient:
         self._reader = threading.Thread(target=self._read, name="lab-process-reader", daemon=True)
         self._reader.start()
 
-    def send(self, *message: Any) -> None:
+    def send(self, record: Any) -> None:
+        """Send one ``protocol.TO_LAB`` record; raises LabProcessError once the child is gone."""
+        frame = p.pack(record)
         with self._send_lock:
             if not self.alive:
                 raise LabProcessError(f"the lab process has ended (its log: {self.log_path})")
-            self._conn.send(message)
+            self._conn.send_bytes(frame)
 
     def _read(self) -> None:
         while True:
             try:
-                message = self._conn.recv()
+                record = p.unpack(self._conn.recv_bytes())
             except (EOFError, OSError):
                 break
-            kind = message[0]
-            if kind == "msg":
+            except p.ProtocolError as exc:  # a bug on one side: say so where it shows
+                record = p.TrialEnded(None, f"the lab process sent a frame the console cannot read: {exc}")
+            if isinstance(record, p.BankReply):
+                waiting = self._calls.pop(record.call_id, None)
+                if waiting is not None:
+                    waiting[1].extend([record.value, record.error])
+                    waiting[0].set()
+            elif isinstance(record, p.TrialClosed):
+                self._done.set()
+            else:
                 sink = self._sink
                 if sink is not None:
-                    sink(from_wire(message[1], message[2]))
-            elif kind == "reply":
-                _, call_id, value, error = message
-                waiting = self._calls.pop(call_id, None)
-                if waiting is not None:
-                    waiting[1].extend([value, error])
-                    waiting[0].set()
-            elif kind == "done":
-                self._done.set()
+                    sink(record)
         self.alive = False
         self._done.set()
         for event, box in list(self._calls.values()):
             box.extend([None, f"the lab process ended (its log: {self.log_path})"])
             event.set()
 
-    def run_trial(self, spec: Any, mode: str, rules: list[ApprovalRule], speed: float | None, sink: Callable[[Message], Any]) -> None:
+    def run_trial(self, spec: Any, mode: str, rules: list[ApprovalRule], speed: float | None, sink: Sink) -> None:
         """Run one trial in the child; returns when it has ended (call from a worker thread)."""
         self._done.clear()
         self._sink = sink
-        self.send("trial", spec.to_dict(), mode, [r.to_dict() for r in rules], speed)
+        self.send(p.StartTrial(spec.to_dict(), mode, [r.to_dict() for r in rules], speed))
         self._done.wait()
         if not self.alive:
             raise LabProcessError(f"the lab process ended during the trial; the end of its log ({self.log_path}):\n{self.log_tail()}")
@@ -113,7 +118,7 @@ class LabClient:
         event, box = threading.Event(), []
         self._calls[call_id] = (event, box)
         try:
-            self.send("call", call_id, method, args)
+            self.send(p.BankCall(call_id, method, list(args)))
         except LabProcessError as exc:
             self._calls.pop(call_id, None)
             raise BankError(str(exc)) from None
@@ -133,8 +138,8 @@ class LabClient:
         """
         if self.alive:
             try:
-                self.send("stop")
-                self.send("close")
+                self.send(p.Stop())
+                self.send(p.Close())
             except (LabProcessError, OSError):
                 pass
         try:
@@ -169,11 +174,11 @@ class RemoteBank:
 
 
 class LabProcessTrial:
-    """One trial in the lab process, seen from the console (the LiveTrial surface)."""
+    """One trial in the lab process, seen from the console (a TrialHandle)."""
 
-    def __init__(self, spec: Any, approval: str, speed: float | None, post: Callable[[Message], Any], client: LabClient, *, rules: list[ApprovalRule] | None = None) -> None:
+    def __init__(self, spec: Any, approval: str, speed: float | None, sink: Sink, client: LabClient, *, rules: list[ApprovalRule] | None = None) -> None:
         ApprovalPolicy(approval)  # fail here on a bad mode, as LiveTrial does
-        self.spec, self.client, self.post = spec, client, post
+        self.spec, self.client, self.sink = spec, client, sink
         self._mode = approval
         self._rules = list(rules) if rules is not None else list(ApprovalPolicy(approval).rules)
         self._speed = speed
@@ -181,36 +186,33 @@ class LabProcessTrial:
         self._pause = False
         self.paused = False
         self.finished = False
-        self.session = None  # the lab lives in the child
 
     # ------------------------------------------------------------------ the worker's body
 
     def run(self) -> None:
-        from labconsole.app.messages import LabEvent, TrialFinished
-
-        def sink(message: Message) -> None:
-            if isinstance(message, LabEvent) and message.event["type"] == "log":
-                name = (message.event.get("data") or {}).get("name")
-                if name == "trial.pause":
-                    self.paused = True
-                elif name == "trial.resume":
-                    self.paused, self._pause = False, False
-            if isinstance(message, TrialFinished):
+        def sink(record: Any) -> None:
+            if isinstance(record, p.TrialEvent):
+                paused = pause_signal(record.event)
+                if paused is not None:
+                    self.paused = paused
+                    if not paused:
+                        self._pause = False
+            if isinstance(record, p.TrialEnded):
                 self.finished = True
-            self.post(message)
+            self.sink(record)
 
         try:
             self.client.run_trial(self.spec, self._mode, self._rules, self._speed, sink)
         except Exception as exc:
-            self.post(TrialFinished(None, f"{type(exc).__name__}: {exc}"))
+            self.sink(p.TrialEnded(None, f"{type(exc).__name__}: {exc}"))
         finally:
             self.finished = True
 
     # ------------------------------------------------------------------ from the UI thread
 
-    def _send(self, *message: Any) -> None:
+    def _send(self, record: Any) -> None:
         try:
-            self.client.send(*message)
+            self.client.send(record)
         except LabProcessError:
             pass  # the trial's end (with the error) is on its way
 
@@ -229,7 +231,7 @@ class LabProcessTrial:
     @speed.setter
     def speed(self, value: float | None) -> None:
         self._speed = value
-        self._send("speed", value)
+        self._send(p.SetSpeed(value))
 
     @property
     def stop_requested(self) -> bool:
@@ -244,32 +246,32 @@ class LabProcessTrial:
         return self.client.alive
 
     def resolve(self, kind: str, action: dict[str, Any] | None = None, reason: str = "") -> None:
-        self._send("decision", kind, action, reason)
+        self._send(p.Decide(kind, action, reason))
 
     def preview(self, action: dict[str, Any], holding: Any, action_hash: str) -> None:
-        self._send("preview", action, holding, action_hash)
+        self._send(p.RequestPreview(action, holding, action_hash))
 
     def set_mode(self, mode: str) -> None:
         if mode not in MODES:
             raise ValueError(f"unknown approval mode {mode!r}")
         self._mode = mode
-        self._send("mode", mode)
+        self._send(p.SetMode(mode))
 
     def set_rules(self, rules: list[ApprovalRule]) -> None:
         self._rules = list(rules)
-        self._send("rules", [r.to_dict() for r in rules])
+        self._send(p.SetRules([r.to_dict() for r in rules]))
 
     def pause(self) -> None:
         self._pause = True
-        self._send("pause")
+        self._send(p.Pause())
 
     def resume(self) -> None:
         self._pause = False
-        self._send("resume")
+        self._send(p.Resume())
 
     def stop(self) -> None:
         self._stop, self._pause = True, False
-        self._send("stop")
+        self._send(p.Stop())
 
     def close_session_when_done(self) -> None:
         """Nothing to do here: the lab process closes its own session."""

@@ -5,16 +5,11 @@ takes half of the interpreter lock and every key waits for it. In a child proces
 has a core of its own and the UI keeps the other. The child holds the one Session (lab + bank)
 and runs trials in its main thread, through the same :class:`LiveTrial` the in-process mode
 uses; a reader thread takes the console's commands (decisions, previews, pause, stop, mode,
-rules, speed, SQL) while a trial runs.
+rules, speed, bank reads) while a trial runs.
 
-Wire protocol (tuples over a ``multiprocessing`` connection):
-
-- console -> lab: ``("trial", spec_dict, mode, rules, speed)``, ``("decision", kind, action,
-  reason)``, ``("preview", action, holding, hash)``, ``("pause",)``, ``("resume",)``,
-  ``("stop",)``, ``("mode", mode)``, ``("rules", rules)``, ``("speed", speed)``,
-  ``("call", id, method, args)`` (bank ``sql``/``get``/``history``), ``("close",)``.
-- lab -> console: ``("msg", kind, args)`` (a message, :func:`messages.to_wire`),
-  ``("reply", id, value, error)``, ``("done",)`` after each trial.
+Every frame either way is one record of ``runtime/protocol.py``, packed to JSON bytes: the
+console sends ``protocol.TO_LAB`` records, the child answers with ``protocol.TO_CONSOLE`` ones
+(the trial's records, a ``BankReply`` per ``BankCall``, ``TrialClosed`` after each trial).
 """
 
 from __future__ import annotations
@@ -24,23 +19,14 @@ import queue
 import sys
 import threading
 import traceback
-from dataclasses import asdict
 from typing import Any
 
 from agents.safety.approval import ApprovalRule
-from agents.goals import Goal
-
-
-def spec_from_dict(d: dict[str, Any]) -> Any:
-    """A RunSpec back from ``RunSpec.to_dict()``."""
-    from labconsole.session import RunSpec
-
-    fields = dict(d)
-    fields["goal"] = Goal(**fields["goal"])
-    return RunSpec(**fields)
+from labconsole.runtime import protocol as p
 
 
 def rules_from_dicts(rules: list[dict[str, Any]]) -> list[ApprovalRule]:
+    """Approval rules back from ``ApprovalRule.to_dict()``."""
     return [ApprovalRule(**{**r, "over": tuple(r.get("over", ()))}) for r in rules]
 
 
@@ -55,10 +41,11 @@ class LabHost:
         self.trial: Any = None  # the LiveTrial running now
         self._work: queue.Queue = queue.Queue()
 
-    def send(self, *message: Any) -> None:
+    def send(self, record: Any) -> None:
+        frame = p.pack(record)
         with self._send_lock:
             try:
-                self.conn.send(message)
+                self.conn.send_bytes(frame)
             except (OSError, EOFError, BrokenPipeError):
                 pass  # the console is gone; the reader will see it and stop us
 
@@ -72,7 +59,7 @@ class LabHost:
                 job = self._work.get()
                 if job is None:
                     break
-                self._run(*job)
+                self._run(job)
         finally:
             if self.session is not None:
                 self.session.close()
@@ -88,89 +75,88 @@ class LabHost:
         self.session, self._key = Session(lab_id=spec.lab_id, profile_seed=spec.profile_seed, memory=spec.memory), key
         return self.session
 
-    def _run(self, spec_dict: dict[str, Any], mode: str, rules: list[dict[str, Any]], speed: float | None) -> None:
+    def _run(self, start: p.StartTrial) -> None:
         from labconsole.runtime.live import LiveTrial
-        from labconsole.app.messages import TrialFinished, to_wire
-
-        def post(message: Any) -> None:
-            self.send("msg", *to_wire(message))
+        from labconsole.session import RunSpec
 
         try:
-            trial = LiveTrial(spec_from_dict(spec_dict), mode, speed, post, session_provider=self.session_for, rules=rules_from_dicts(rules))
+            trial = LiveTrial(RunSpec.from_dict(start.spec), start.mode, start.speed, self.send, session_provider=self.session_for, rules=rules_from_dicts(start.rules))
         except Exception as exc:  # a spec the child cannot build: say so, as the trial's end
-            post(TrialFinished(None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
-            self.send("done")
+            self.send(p.TrialEnded(None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+            self.send(p.TrialClosed())
             return
         self.trial = trial
         try:
-            trial.run()  # posts TrialFinished itself, never raises
+            trial.run()  # sends TrialEnded itself, never raises
         finally:
             self.trial = None
-            self.send("done")
+            self.send(p.TrialClosed())
 
     # ------------------------------------------------------------------ reader thread: commands
 
     def _read(self) -> None:
         while True:
             try:
-                message = self.conn.recv()
+                record = p.unpack(self.conn.recv_bytes())
             except (EOFError, OSError):
-                message = ("close",)  # the console went away: stop and leave
-            kind, args = message[0], message[1:]
-            if kind == "close":
+                record = p.Close()  # the console went away: stop and leave
+            except p.ProtocolError as exc:
+                print(f"lab process: dropped a frame: {exc}", file=sys.stderr, flush=True)
+                continue
+            if isinstance(record, p.Close):
                 if self.trial is not None:
                     self.trial.stop()
                 self._work.put(None)
                 return
-            if kind == "trial":
-                self._work.put(args)
-            elif kind == "call":
-                threading.Thread(target=self._call, args=args, daemon=True).start()
-            elif kind == "preview":
-                threading.Thread(target=self._preview, args=args, daemon=True).start()
+            if isinstance(record, p.StartTrial):
+                self._work.put(record)
+            elif isinstance(record, p.BankCall):
+                threading.Thread(target=self._call, args=(record,), daemon=True).start()
+            elif isinstance(record, p.RequestPreview):
+                threading.Thread(target=self._preview, args=(record,), daemon=True).start()
             else:
-                self._control(kind, args)
+                self._control(record)
 
-    def _control(self, kind: str, args: tuple[Any, ...]) -> None:
+    def _control(self, record: Any) -> None:
         trial = self.trial
         if trial is None:
             return
-        if kind == "decision":
-            trial.resolve(*args)
-        elif kind == "pause":
+        if isinstance(record, p.Decide):
+            trial.resolve(record.kind, action=record.action, reason=record.reason)
+        elif isinstance(record, p.Pause):
             trial.pause()
-        elif kind == "resume":
+        elif isinstance(record, p.Resume):
             trial.resume()
-        elif kind == "stop":
+        elif isinstance(record, p.Stop):
             trial.stop()
-        elif kind == "mode":
-            trial.set_mode(args[0])
-        elif kind == "rules":
-            trial.set_rules(rules_from_dicts(args[0]))
-        elif kind == "speed":
-            trial.speed = args[0]
+        elif isinstance(record, p.SetMode):
+            trial.set_mode(record.mode)
+        elif isinstance(record, p.SetRules):
+            trial.set_rules(rules_from_dicts(record.rules))
+        elif isinstance(record, p.SetSpeed):
+            trial.speed = record.speed
 
-    def _preview(self, action: dict[str, Any], holding: Any, action_hash: str) -> None:
+    def _preview(self, record: p.RequestPreview) -> None:
         trial = self.trial
         if trial is not None:
-            trial.preview(action, holding, action_hash)
+            trial.preview(record.action, record.holding, record.action_hash)
 
-    def _call(self, call_id: int, method: str, args: tuple[Any, ...]) -> None:
+    def _call(self, call: p.BankCall) -> None:
         try:
             bank = self.session.bank if self.session is not None else None
             if bank is None:
                 raise RuntimeError("no experience bank: start the console with --memory PATH (or set $LABCONSOLE_MEMORY)")
-            if method == "sql":
-                value: Any = bank.sql(*args)
-            elif method == "get":
-                value = asdict(bank.get(*args))
-            elif method == "history":
-                value = bank.history(*args)
+            if call.method == "sql":
+                value: Any = bank.sql(*call.args)
+            elif call.method == "get":
+                value = bank.get(*call.args).to_dict()
+            elif call.method == "history":
+                value = bank.history(*call.args)
             else:
-                raise ValueError(f"unknown bank call {method!r}")
-            self.send("reply", call_id, value, None)
+                raise ValueError(f"unknown bank call {call.method!r}")
+            self.send(p.BankReply(call.call_id, value, None))
         except Exception as exc:
-            self.send("reply", call_id, None, str(exc))
+            self.send(p.BankReply(call.call_id, None, str(exc)))
 
 
 def main(argv: list[str] | None = None) -> None:

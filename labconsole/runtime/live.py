@@ -1,8 +1,9 @@
-"""One trial run from the console: approver, control, pacing and the bridge to the UI.
+"""The in-process trial backend: one trial in a thread of this process (approver, control, pacing).
 
-No Textual widget is touched here. The trial runs in a worker thread (``run``); everything it
-wants to show goes through ``post`` (the run screen's ``post_message``, which is thread-safe),
-and everything a person decides comes back through the approver and the trial control.
+No Textual here. The trial runs in a worker thread (``run``); everything it wants to show goes
+to ``sink`` as the records of ``runtime/protocol.py``, and everything a person decides comes
+back through the approver and the trial control. The lab process (``lab_host.py``) runs its
+trials through this same class, with a sink that packs the records into frames.
 """
 
 from __future__ import annotations
@@ -11,31 +12,30 @@ import threading
 import traceback
 from typing import Any, Callable
 
-from textual.message import Message
-
 from agents.safety.approval import ApprovalPolicy, ApprovalRule, InteractiveApprover, evaluate_rules
 from agents.loop.trial import TrialControl
-from labconsole.app.camera import decode_thumbnail
-from labconsole.app.messages import ApprovalRequested, CameraFrame, LabEvent, PreviewReady, SensorsUpdated, TrialFinished
+from labconsole.runtime.handle import Sink, pause_signal
 from labconsole.runtime.pacing import LabPacer
 from labconsole.runtime.preview import clone_lab, predict
+from labconsole.runtime.protocol import ApprovalRequest, PreviewResult, SeriesUpdate, TrialEnded, TrialEvent
 from labconsole.runtime.series import SensorSeries
+from labconsole.runtime.thumbnail import thumbnail_record
 
 
 class LiveTrial:
-    """The console's side of one trial.
+    """One trial on a lab in this process (a :class:`~labconsole.runtime.handle.TrialHandle`).
 
     Args:
         spec: What to run (:class:`labconsole.session.RunSpec`).
         approval: Approval mode, ``always``, ``risky`` or ``never``.
         speed: Lab seconds per wall second (None: as fast as possible).
-        post: Delivers a message to the UI; called from the trial's thread.
+        sink: Takes the trial's records (``protocol.TO_CONSOLE``); called from the trial's thread.
         session_provider: Gives the :class:`labconsole.session.Session` for ``spec``; called in
             the trial's thread (a new one is made and closed when None).
         rules: Approval rules to start with (kept across trials of one console).
     """
 
-    def __init__(self, spec: Any, approval: str, speed: float | None, post: Callable[[Message], Any], *, session_provider: Callable[[Any], Any] | None = None, rules: list[ApprovalRule] | None = None) -> None:
+    def __init__(self, spec: Any, approval: str, speed: float | None, sink: Sink, *, session_provider: Callable[[Any], Any] | None = None, rules: list[ApprovalRule] | None = None) -> None:
         self.spec = spec
         policy = ApprovalPolicy(approval)
         if rules is not None:
@@ -45,7 +45,7 @@ class LiveTrial:
         self.control = TrialControl()
         self.pacer = LabPacer(speed, interrupt=self.control.stop)
         self.series = SensorSeries()
-        self.post = post
+        self.sink = sink
         self.session_provider = session_provider
         self.session: Any = None
         self._close_session = session_provider is None
@@ -65,9 +65,9 @@ class LiveTrial:
             s = self.spec
             self.session = self.session_provider(s) if self.session_provider else Session(lab_id=s.lab_id, profile_seed=s.profile_seed, memory=s.memory)
             result = run_trial(self.session, self.spec, approver=self.approver, subscribers=[self._on_event], control=self.control)
-            self.post(TrialFinished(result.to_dict()))
+            self.sink(TrialEnded(result.to_dict()))
         except Exception as exc:  # shown in the UI, not swallowed
-            self.post(TrialFinished(None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+            self.sink(TrialEnded(None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
         finally:
             with self._done_lock:
                 self.finished = True
@@ -91,26 +91,22 @@ class LiveTrial:
         t = event["type"]
         self.pacer.wait_for(float(event["t_lab"]))
         if self.series.observe(event):
-            self.post(SensorsUpdated(self.series.snapshot(), float(event["t_lab"])))
+            self.sink(SeriesUpdate(self.series.snapshot().points, float(event["t_lab"])))
         if t == "sensor":
             return  # drawn from the series only
         if t == "camera":
             # Decoding the JPEG costs milliseconds: do it here, not on the UI thread.
-            self.post(CameraFrame(decode_thumbnail(event["data"]), float(event["t_lab"]), int(event["seq"])))
+            self.sink(thumbnail_record(event))
             return
-        if t == "log":
-            name = (event.get("data") or {}).get("name")
-            if name == "trial.pause":
-                self.paused = True
-            elif name == "trial.resume":
-                self.paused = False
-        self.post(LabEvent(event))
+        paused = pause_signal(event)
+        if paused is not None:
+            self.paused = paused
+        self.sink(TrialEvent(event))
 
     def _on_request(self, action: dict[str, Any], context: dict[str, Any]) -> None:
-        self.post(ApprovalRequested(action, {k: v for k, v in context.items() if k != "state"}))
+        self.sink(ApprovalRequest(action, {k: v for k, v in context.items() if k != "state"}))
 
     # ------------------------------------------------------------------ from the UI thread
-    # LabProcessTrial (lab_client.py) offers the same surface for a lab in a child process.
 
     @property
     def pending(self) -> dict[str, Any] | None:
@@ -150,12 +146,12 @@ class LiveTrial:
             self.approver.resolve(kind, action=action, reason=reason)
 
     def preview(self, action: dict[str, Any], holding: Any, action_hash: str) -> None:
-        """Run ``action`` on a copy of the lab and post :class:`PreviewReady` (a worker's body)."""
+        """Run ``action`` on a copy of the lab; the sink gets a :class:`PreviewResult` (a worker's body)."""
         with self.lab_lock:
             if self.session is None or self.approver.pending is None:
                 return
             copy = clone_lab(self.session.lab)
-        self.post(PreviewReady(action_hash, predict(copy, action, holding)))
+        self.sink(PreviewResult(action_hash, predict(copy, action, holding)))
 
     def set_mode(self, mode: str) -> None:
         self.approver.policy.mode = mode

@@ -11,56 +11,17 @@ from __future__ import annotations
 import copyreg
 import time
 import types
-from dataclasses import dataclass, field
 from typing import Any
+
+from labconsole.runtime.protocol import Prediction
+
+__all__ = ["Prediction", "clone_lab", "predict"]
 
 # ``Lab.clone()`` deep-copies the dispensers, whose reagent records hold read-only
 # ``mappingproxy`` tables that ``copy.deepcopy`` cannot copy. Teaching copy (through the
 # public copyreg table) to copy a proxy as a proxy over a copied dict makes the clone work and
 # changes nothing else. Remove once sim's records copy themselves.
 copyreg.pickle(types.MappingProxyType, lambda proxy: (types.MappingProxyType, (dict(proxy),)))
-
-#: Readings compared before and after (name, unit).
-READINGS = (("balance_g", "g"), ("ph", ""), ("ec_us_cm", "uS/cm"))
-_SHOWN_ABOVE = frozenset({"balance_g", "balance_stable", "ph", "ec_us_cm", "holding", "gripper", "tool_pose", "joint_pos"})
-
-
-@dataclass(frozen=True)
-class Prediction:
-    """What the copy of the lab did with the action."""
-
-    action: dict[str, Any]
-    ok: bool
-    fault: str | None
-    message: str
-    lab_time_s: float
-    before: dict[str, Any]
-    after: dict[str, Any]
-    feedback: dict[str, Any] = field(default_factory=dict)
-    wall_s: float = 0.0
-    error: str | None = None  # the preview itself failed (not the action)
-
-    def lines(self) -> list[tuple[str, str]]:
-        """(label, text) rows for the Proposal pane."""
-        if self.error:
-            return [("preview", f"unavailable: {self.error}")]
-        rows = [("outcome", ("ok" if self.ok else f"FAULT {self.fault}: {self.message}") + f" after {self.lab_time_s:.1f} s lab time")]
-        for key, unit in READINGS:
-            b, a = self.before.get(key), self.after.get(key)
-            if b is None and a is None:
-                continue
-            if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-                rows.append((key, f"{b:.3f} -> {a:.3f} {unit} ({a - b:+.3f})".rstrip()))
-            else:
-                rows.append((key, f"{b} -> {a} {unit}".rstrip()))
-        if self.before.get("holding") != self.after.get("holding"):
-            rows.append(("holding", f"{self.before.get('holding')} -> {self.after.get('holding')}"))
-        for key, value in self.feedback.items():
-            # What the action itself reports (dispensed mass, poured mass, settled reading...);
-            # readings and the gripper are compared above.
-            if key not in _SHOWN_ABOVE:
-                rows.append((key, f"{value:.3f}" if isinstance(value, float) else str(value)))
-        return rows
 
 
 def _readings(lab: Any, holding: Any) -> dict[str, Any]:

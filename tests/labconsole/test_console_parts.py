@@ -286,13 +286,3 @@ def test_replay_of_a_missing_file_says_so_and_fails(capsys, tmp_path):
 
     assert main(["replay", str(tmp_path / "absent.mcap")]) == 2
     assert "no such file" in capsys.readouterr().err
-
-
-def test_a_trial_message_crosses_from_the_lab_process_unchanged(scripted_events):
-    from labconsole.app.messages import ApprovalRequested, from_wire, to_wire
-    from labconsole.runtime.series import SeriesSnapshot
-
-    for message in (LabEvent(scripted_events[3]), SensorsUpdated(SeriesSnapshot({"ph": [(1.0, 7.3)]}), 1.0), ApprovalRequested({"action": "wait", "args": {}}, {"step": 2})):
-        back = from_wire(*to_wire(message))
-        assert type(back) is type(message) and vars(back).keys() >= {k for k in vars(message) if not k.startswith("_")}
-    assert from_wire(*to_wire(LabEvent(scripted_events[3]))).event == scripted_events[3]

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import argparse
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from textual.app import ComposeResult
@@ -12,26 +11,29 @@ from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.widgets import Button, Input, Label, Select, Static
 
-from agents.goals import TASKS
+from agents.goals import POUR_LIQUIDS, TASKS, goal_problems
 from agents.methods import METHODS
-from labconsole.runtime.pacing import SPEEDS, parse_speed, speed_label
 from labconsole.app.screens.dialog import Dialog
+from labconsole.runtime.pacing import SPEEDS, parse_speed, speed_label
+from labconsole.session import RunSpec, goal_for, llm_endpoint
 
-LIQUIDS = ("water", "sucrose_50", "olive_oil")  # sim.lab.POUR_LIQUIDS, without importing the sim here
+LIQUIDS = POUR_LIQUIDS
 
 
 @dataclass(frozen=True)
 class NewTrial:
     """The dialog's answer."""
 
-    spec: Any  # labconsole.session.RunSpec
+    spec: RunSpec
     speed: float | None
 
 
-def build_spec(fields: dict[str, str], base: Any = None) -> Any:
-    """A RunSpec from the dialog's text fields, through the CLI's own builder (one way to make a
-    spec); ValueError names what to fix. ``base`` gives the lab, memory and recording to keep."""
-    from labconsole.commands.run import spec_from_args
+def build_spec(fields: dict[str, str], base: RunSpec | None = None) -> RunSpec:
+    """A RunSpec from the dialog's text fields; ValueError names what to fix.
+
+    The goal comes from :func:`labconsole.session.goal_for`, as the CLI's does; ``base`` (the
+    running trial's spec) gives the lab, bank and recording to keep.
+    """
 
     def number(name: str, label: str, cast: type = float) -> Any:
         text = fields.get(name, "").strip()
@@ -42,32 +44,23 @@ def build_spec(fields: dict[str, str], base: Any = None) -> Any:
         except ValueError:
             raise ValueError(f"{label}: {text!r} is not a {'whole ' if cast is int else ''}number") from None
 
-    seed = number("seed", "seed", int)
-    max_steps = number("max_steps", "max steps", int)
-    args = argparse.Namespace(
-        task=fields.get("task", "ph"),
-        target=number("target", "target pH"),
-        tolerance=number("tolerance", "pH tolerance") or 0.2,
-        target_ec=number("target_ec", "target EC"),
-        ec_tolerance=number("ec_tolerance", "EC tolerance") or 30.0,
-        liquid=fields.get("liquid") or "water",
-        mass=number("mass", "mass"),
-        method=fields.get("method", "labevolver"),
-        policy=fields.get("policy", "planner"),
-        seed=1 if seed is None else seed,
-        lab_id=getattr(base, "lab_id", "lab-1"),
-        profile_seed=getattr(base, "profile_seed", 0),
-        memory=getattr(base, "memory", None),
-        record=getattr(base, "record", None),
-        max_steps=120 if max_steps is None else max_steps,
-        llm_base_url=fields.get("llm_base_url") or os.environ.get("LABCONSOLE_LLM_BASE_URL", "http://127.0.0.1:8080/v1"),
-        llm_model=fields.get("llm_model") or os.environ.get("LABCONSOLE_LLM_MODEL", "default"),
-        llm_api_key_env="OPENAI_API_KEY",
-        llm_timeout=60.0,
-    )
-    if args.max_steps < 1:
+    seed, max_steps = number("seed", "seed", int), number("max_steps", "max steps", int)
+    if max_steps is not None and max_steps < 1:
         raise ValueError("max steps: at least 1")
-    return spec_from_args(args, camera_events=getattr(base, "camera_events", True))
+    tolerance, ec_tolerance = number("tolerance", "pH tolerance"), number("ec_tolerance", "EC tolerance")
+    goal = goal_for(fields.get("task", "ph"), target=number("target", "target pH"), tolerance=0.2 if tolerance is None else tolerance,
+                    target_ec=number("target_ec", "target EC"), ec_tolerance=30.0 if ec_tolerance is None else ec_tolerance,
+                    liquid=fields.get("liquid") or "water", mass=number("mass", "mass"))
+    if problems := goal_problems(goal):  # the same checks as the CLI's, before any trial starts
+        raise ValueError("; ".join(problems))
+    policy = fields.get("policy", "planner")
+    llm = {}
+    if policy == "llm":
+        llm = llm_endpoint(fields.get("llm_base_url") or os.environ.get("LABCONSOLE_LLM_BASE_URL", "http://127.0.0.1:8080/v1"),
+                           fields.get("llm_model") or os.environ.get("LABCONSOLE_LLM_MODEL", "default"))
+    chosen = dict(goal=goal, method=fields.get("method", "labevolver"), policy=policy, seed=1 if seed is None else seed,
+                  max_steps=120 if max_steps is None else max_steps, llm=llm)
+    return replace(base, **chosen) if base is not None else RunSpec(**chosen)
 
 
 class NewTrialScreen(Dialog[NewTrial | None]):

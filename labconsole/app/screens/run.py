@@ -12,8 +12,6 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header
 
 from agents.safety.approval import MODES, ApprovalRule, action_hash
-from labconsole.runtime.lab_client import LabClient, LabProcessTrial
-from labconsole.runtime.live import LiveTrial, suggest_rule
 from labconsole.app.messages import (
     ApprovalRequested,
     ApprovalResolved,
@@ -23,13 +21,17 @@ from labconsole.app.messages import (
     SensorsUpdated,
     TrialFinished,
     TrialStarted,
+    message_for,
 )
 from labconsole.app.model import TrialModel
-from labconsole.runtime.pacing import SPEEDS, speed_label
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.new_trial import NewTrial, NewTrialScreen
 from labconsole.app.screens.rule_editor import RuleEdit, RuleEditor
 from labconsole.app.screens.veto import VetoModal
+from labconsole.runtime.handle import TrialHandle
+from labconsole.runtime.launcher import TrialLauncher
+from labconsole.runtime.live import suggest_rule
+from labconsole.runtime.pacing import SPEEDS, speed_label
 from labconsole.runtime.series import SeriesSnapshot
 from labconsole.app.widgets.camera_view import CameraView
 from labconsole.app.widgets.gate_log import RulesTable
@@ -39,27 +41,6 @@ from labconsole.app.widgets.trial_view import TrialView
 
 #: Actions that need something waiting for approval.
 _NEEDS_PENDING = frozenset({"approve", "veto", "edit", "like", "preview"})
-
-
-class ScriptedTrial(LiveTrial):
-    """A LiveTrial fed from a list of events instead of the lab (snapshot tests, demos).
-
-    The events go through the same ``_on_event`` as a live trial's, without pacing; ``pending``
-    ends the feed with that action waiting for approval.
-    """
-
-    def __init__(self, events: list[dict[str, Any]], *args: Any, pending: tuple[dict[str, Any], dict[str, Any]] | None = None, **kw: Any) -> None:
-        super().__init__(*args, **kw)
-        self.events, self.pending_request = events, pending
-        self.pacer.speed = None
-
-    def run(self) -> None:
-        for e in self.events:
-            self._on_event(e)
-        if self.pending_request is not None:
-            action, context = self.pending_request
-            self.approver.pending = action
-            self._on_request(action, context)
 
 
 class RunScreen(Screen):
@@ -90,19 +71,14 @@ class RunScreen(Screen):
         self.spec = spec
         self.approval = approval
         self.speed = speed
-        self.session = session  # in-process mode: given (tests) or made by the first trial
-        # The lab runs in a child process unless a session is given (or lab_process=False):
-        # a CPU-bound trial in this process would take half the interpreter lock from the UI.
-        self.lab_process = lab_process and session is None
-        self.client: LabClient | None = None
-        self._session_key: tuple[Any, ...] | None = None
-        self._own_session = False
-        self.script, self.script_pending = script, script_pending
-        self.plot_refresh_s = 0.0 if script is not None else plot_refresh_s
-        self.view_refresh_s = 0.0 if script is not None else view_refresh_s
+        # Which backend runs the trials (a lab process, a thread here, a script) is its choice.
+        self.trials = TrialLauncher(session=session, lab_process=lab_process, script=script, script_pending=script_pending)
+        # A script draws everything at once: the screen must show it when the script returns.
+        self.plot_refresh_s = 0.0 if self.trials.inline else plot_refresh_s
+        self.view_refresh_s = 0.0 if self.trials.inline else view_refresh_s
         self._changed: set[str] = set()
         self.camera_visible = camera
-        self.live: LiveTrial | None = None
+        self.live: TrialHandle | None = None
         self.model = TrialModel()
         self.rules: list[ApprovalRule] | None = list(rules) if rules is not None else None  # kept across trials
         self.state_text = ""
@@ -111,7 +87,6 @@ class RunScreen(Screen):
         self._like_ids = itertools.count(1)
         self._series: SeriesSnapshot | None = None
         self._series_dirty = False
-        self._shut = False
 
     # ------------------------------------------------------------------ layout
 
@@ -148,51 +123,31 @@ class RunScreen(Screen):
             self.view.clear()
         self.spec, self.speed = spec, speed
         self.model, self.error, self._series, self._changed = TrialModel(), None, None, set()
-        post = self.post_message
+        post, token = self.post_message, id(spec)
 
-        def tagged(message: Any, token: int = id(spec)) -> bool:
-            message.trial_token = token
-            return post(message)
+        def sink(record: Any) -> None:
+            # Called from the trial's thread; post_message is thread-safe.
+            message = message_for(record)
+            message.trial_token = token  # type: ignore[attr-defined]
+            post(message)
 
-        if self.script is not None:
-            self.live = ScriptedTrial(self.script, spec, self.approval, speed, tagged, session_provider=self._session_for, rules=self.rules, pending=self.script_pending)
-        elif self.lab_process:
-            self.live = LabProcessTrial(spec, self.approval, speed, tagged, self._lab_client(), rules=self.rules)
-        else:
-            self.live = LiveTrial(spec, self.approval, speed, tagged, session_provider=self._session_for, rules=self.rules)
-        self.live.trial_token = id(spec)  # type: ignore[attr-defined]
+        self.live = self.trials.open(spec, self.approval, speed, sink, rules=self.rules)
+        self.live.trial_token = token  # type: ignore[attr-defined]
         self._show_rules()
         self.post_message(TrialStarted(spec))
-        if self.script is not None:
+        if self.trials.inline:
             self.live.run()
         else:
             self._run_worker(self.live)
         self._status()
 
-    def _lab_client(self) -> LabClient:
-        """The lab process (started with the first trial, kept for the console's life)."""
-        if self.client is None or not self.client.alive:
-            self.client = LabClient()
-        return self.client
-
-    def _session_for(self, spec: Any) -> Any:
-        """The console's one Session (lab + bank), reused while lab and bank stay the same.
-
-        Called in the trial's thread. Reusing it keeps the bank open for the Memory screen and
-        the lab's hidden profile the same across trials, as in a real lab.
-        """
-        from labconsole.session import Session
-
-        key = (spec.lab_id, spec.profile_seed, spec.memory)
-        if self.session is not None and (self._session_key is None or self._session_key == key):
-            return self.session
-        if self.session is not None and self._own_session:
-            self.session.close()
-        self.session, self._session_key, self._own_session = Session(lab_id=spec.lab_id, profile_seed=spec.profile_seed, memory=spec.memory), key, True
-        return self.session
+    @property
+    def session(self) -> Any:
+        """The Session trials of this process run on (None while the lab runs in its own process)."""
+        return self.trials.session
 
     @work(thread=True, exclusive=True, exit_on_error=False, group="trial", description="run the trial")
-    def _run_worker(self, live: LiveTrial) -> None:
+    def _run_worker(self, live: TrialHandle) -> None:
         live.run()
 
     def _current(self, message: Any) -> bool:
@@ -402,7 +357,7 @@ class RunScreen(Screen):
         pending = self.pending
         if pending is None or self.live is None:
             return
-        if self.script is not None or not self.live.can_preview:
+        if not self.live.can_preview:
             self.notify("preview needs the live lab", severity="warning")
             return
         holding = ((self.model.state or {}).get("A") or {}).get("holding")
@@ -410,7 +365,7 @@ class RunScreen(Screen):
         self._preview_worker(self.live, pending, holding)
 
     @work(thread=True, exclusive=True, exit_on_error=False, group="preview", description="preview the pending action on a copy of the lab")
-    def _preview_worker(self, live: LiveTrial, action: dict[str, Any], holding: Any) -> None:
+    def _preview_worker(self, live: TrialHandle, action: dict[str, Any], holding: Any) -> None:
         live.preview(action, holding, action_hash(action))
 
     def action_cycle_mode(self) -> None:
@@ -488,15 +443,4 @@ class RunScreen(Screen):
 
     def shutdown(self) -> None:
         """Stop the trial and let go of the lab and bank (the app is quitting); idempotent."""
-        if self._shut:
-            return
-        self._shut = True
-        if self.live is not None:
-            self.live.stop()
-        if self.session is not None and self._own_session:
-            if self.live is not None and not self.live.finished:
-                self.live.close_session_when_done()
-            else:
-                self.session.close()
-        if self.client is not None:
-            self.client.close()
+        self.trials.shutdown(self.live)
