@@ -7,7 +7,9 @@ JSON object (JSON mode, optionally schema-constrained). The reply is parsed stri
 to the model with the reason, at most ``max_retries`` times per step. What is still malformed
 after that is proposed as it is, and the gate blocks it (an intercept, on the record). Blocks,
 vetoes and faults of earlier steps come back to the model in the next prompt; after
-``max_blocks`` refusals in a row the policy stops the trial, empty-handed.
+``max_blocks`` refusals in a row (a digital tool call in between does not reset the count), or
+``2 * max_blocks + 2`` replies in a row that moved nothing in the lab, the policy stops the
+trial, empty-handed.
 
 A semantic skill the model picks (``add_reagent``) is expanded here into its atomic steps, each
 proposed, gated and dispatched on its own; a refusal of any step drops the rest and asks the
@@ -24,7 +26,7 @@ from typing import Any
 
 from agents.safety import gate as gate_mod
 from agents.goals import Goal
-from agents.skills.labskill import ALL_SKILLS, action, expand, tool_definitions
+from agents.skills.labskill import ALL_SKILLS, TOOLS, action, expand, tool_definitions
 from agents.methods import Method
 from agents.policies.operator import OperatorContext, Proposal
 from agents.policies import prompt
@@ -34,6 +36,7 @@ from agents.policies.wire import WireError, action_from_tool_call, parse_plan, p
 MODES = ("auto", "tools", "json")
 RESPONSE_FORMATS = ("json_object", "json_schema", "none")
 _TRANSIENT = ("llm.timeout", "llm.transport", "llm.http")
+_TOOL_NAMES = frozenset(s.name for s in TOOLS)
 
 
 def action_schema(names: list[str]) -> dict[str, Any]:
@@ -113,6 +116,7 @@ class LLMPolicy:
         self.goal, self.method = goal, method
         self.queue: deque[tuple[str, dict[str, Any]]] = deque()
         self.refusals = 0
+        self.idle = 0  # replies in a row that moved nothing in the lab (refusals, tool calls)
         self.planned = False
         self.last_raw = ""
         self.turns: list[dict[str, Any]] = []  # every request's attempts (for tests and the console)
@@ -121,12 +125,18 @@ class LLMPolicy:
         assert self.method is not None, "call reset() first"
         if ctx.last_exception is not None:
             self.refusals += 1
+            self.idle += 1
             if self.method.replans:
                 self.queue.clear()  # the rest of an expanded skill no longer fits
+        elif ctx.history and ctx.history[-1].get("action", {}).get("action") in _TOOL_NAMES:
+            # A digital tool (a note, a lookup) is no progress in the lab: it neither resets the
+            # refusals nor lets a model that interleaves notes with refused actions run on.
+            self.idle += 1
         else:
-            self.refusals = 0
-        if self.refusals > self.max_blocks:
-            return self._stop(ctx, f"stopped: {self.refusals} refusals in a row (last: {ctx.last_exception.get('code') if ctx.last_exception else '?'})")
+            self.refusals = self.idle = 0
+        if self.refusals > self.max_blocks or self.idle > 2 * self.max_blocks + 2:
+            last = ctx.last_exception.get("code") if ctx.last_exception else "tool calls only"
+            return self._stop(ctx, f"stopped: {self.refusals} refusals and {self.idle} replies without progress in the lab in a row (last: {last})")
         if self.queue:
             intent, act = self.queue.popleft()
             return self._proposal(intent, act, ctx)

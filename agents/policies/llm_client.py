@@ -5,16 +5,29 @@
 timeouts, 429 and 5xx are retried a bounded number of times; anything else is an ``LLMError``
 with a code the policy can act on. The reply is checked for the shape the policy reads (one
 choice with a message) and kept raw for the console.
+
+A reply is untrusted: one deadline covers a whole request (connect, every byte of the body, the
+retries), so a server that drips one byte a second cannot hold a step past ``timeout_s``; the body
+is at most ``MAX_REPLY_BYTES`` and nested at most ``MAX_REPLY_DEPTH`` deep (checked before any
+JSON parser sees it), and its text is normalised (``wire.clean``).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import httpx
+
+from agents.policies.wire import clean, clean_text, json_depth
+
+#: Largest reply body read, bytes (an action is a few hundred).
+MAX_REPLY_BYTES = 1_000_000
+#: Deepest JSON nesting of a reply body (the envelope is ~7 deep; wire bounds an action's own).
+MAX_REPLY_DEPTH = 32
 
 ENV_BASE_URL = "LABCONSOLE_LLM_BASE_URL"
 ENV_MODEL = "LABCONSOLE_LLM_MODEL"
@@ -105,36 +118,62 @@ class ChatClient:
         if response_format is not None:
             body["response_format"] = response_format
         last: LLMError | None = None
+        deadline = time.monotonic() + self.timeout_s
         for attempt in range(self.http_retries + 1):
             if attempt:
-                time.sleep(min(0.25 * 2**attempt, 2.0))
+                pause = min(0.25 * 2**attempt, 2.0)
+                if time.monotonic() + pause >= deadline:
+                    break
+                time.sleep(pause)
             t0 = time.perf_counter()
             try:
                 self.requests += 1
-                resp = self._http.post("/chat/completions", json=body)
+                status, raw = self._post(body, deadline)
             except httpx.TimeoutException as exc:
                 last = LLMError("llm.timeout", f"no reply from {self.base_url} within {self.timeout_s:g} s ({type(exc).__name__})")
                 continue
             except httpx.TransportError as exc:
-                last = LLMError("llm.transport", f"cannot reach {self.base_url}: {exc}")
+                last = LLMError("llm.transport", f"cannot reach {self.base_url}: {str(exc)[:200]}")
                 continue
-            if resp.status_code == 429 or resp.status_code >= 500:
-                last = LLMError("llm.http", f"{self.base_url} answered HTTP {resp.status_code}: {resp.text[:300]}", resp.status_code)
+            text = raw.decode("utf-8", errors="replace")
+            if status == 429 or status >= 500:
+                last = LLMError("llm.http", f"{self.base_url} answered HTTP {status}: {clean_text(text[:300])}", status)
                 continue
-            if resp.status_code >= 400:
-                text = resp.text[:500]
-                code = "llm.tools_unsupported" if tools and ("tool" in text.lower() or "function" in text.lower()) else "llm.http"
-                raise LLMError(code, f"{self.base_url} answered HTTP {resp.status_code}: {text}", resp.status_code)
-            return _parse_reply(resp, time.perf_counter() - t0)
-        assert last is not None
+            if status >= 400:
+                snippet = clean_text(text[:500])
+                code = "llm.tools_unsupported" if tools and ("tool" in snippet.lower() or "function" in snippet.lower()) else "llm.http"
+                raise LLMError(code, f"{self.base_url} answered HTTP {status}: {snippet}", status)
+            return _parse_reply(text, time.perf_counter() - t0)
+        if last is None:
+            last = LLMError("llm.timeout", f"no reply from {self.base_url} within {self.timeout_s:g} s")
         raise last
 
+    def _post(self, body: dict[str, Any], deadline: float) -> tuple[int, bytes]:
+        """POST the request and read the body by the request's one deadline and size bound."""
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise httpx.ReadTimeout("the request's deadline passed")
+        timeout = httpx.Timeout(remaining)
+        chunks: list[bytes] = []
+        size = 0
+        with self._http.stream("POST", "/chat/completions", json=body, timeout=timeout) as resp:
+            for chunk in resp.iter_bytes():
+                size += len(chunk)
+                if size > MAX_REPLY_BYTES:
+                    raise LLMError("llm.bad_response", f"the reply is larger than {MAX_REPLY_BYTES} bytes; refused unread")
+                chunks.append(chunk)
+                if time.monotonic() > deadline:
+                    raise httpx.ReadTimeout(f"the reply was still arriving after {self.timeout_s:g} s")
+            return resp.status_code, b"".join(chunks)
 
-def _parse_reply(resp: httpx.Response, elapsed_s: float) -> ChatReply:
+
+def _parse_reply(text: str, elapsed_s: float) -> ChatReply:
+    if json_depth(text) > MAX_REPLY_DEPTH:
+        raise LLMError("llm.bad_response", f"the endpoint's reply is nested more than {MAX_REPLY_DEPTH} deep; refused unparsed")
     try:
-        data = resp.json()
-    except ValueError:
-        raise LLMError("llm.bad_response", f"the endpoint's reply is not JSON: {resp.text[:200]!r}") from None
+        data = clean(json.loads(text))
+    except (ValueError, RecursionError):
+        raise LLMError("llm.bad_response", f"the endpoint's reply is not JSON: {clean_text(text[:200])!r}") from None
     try:
         choice = data["choices"][0]
         msg = choice["message"]
@@ -145,11 +184,15 @@ def _parse_reply(resp: httpx.Response, elapsed_s: float) -> ChatReply:
     content = msg.get("content")
     if content is not None and not isinstance(content, str):
         # Some servers send content parts: keep the text ones.
-        content = "".join(p.get("text", "") for p in content if isinstance(p, dict)) if isinstance(content, list) else str(content)
+        content = "".join(str(p.get("text", "")) for p in content if isinstance(p, dict)) if isinstance(content, list) else str(content)
     calls = []
-    for i, tc in enumerate(msg.get("tool_calls") or []):
+    tool_calls = msg.get("tool_calls") or []
+    if not isinstance(tool_calls, list):
+        raise LLMError("llm.bad_response", "choices[0].message.tool_calls is not a list")
+    for i, tc in enumerate(tool_calls):
         fn = tc.get("function") if isinstance(tc, dict) else None
         if not isinstance(fn, dict):
             raise LLMError("llm.bad_response", f"tool_calls[{i}] has no function")
-        calls.append(ToolCall(str(tc.get("id", f"call_{i}")), fn.get("name"), fn.get("arguments")))
-    return ChatReply(content, calls, choice.get("finish_reason"), data, elapsed_s)
+        calls.append(ToolCall(str(tc.get("id", f"call_{i}"))[:64], fn.get("name"), fn.get("arguments")))
+    finish = choice.get("finish_reason") if isinstance(choice, dict) else None
+    return ChatReply(content, calls, finish if isinstance(finish, str) or finish is None else str(finish), data, elapsed_s)

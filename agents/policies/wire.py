@@ -10,6 +10,12 @@ of the wire shape ``{"action": str, "args": {...}}`` (an ``intent`` string may r
 - no unknown fields, and arguments that match the skill's schema: a string is not a number, a
   boolean is not a number (the gate's interface layer, run here so the model can fix it).
 
+Before anything else touches it, a reply is bounded: JSON nested at most ``MAX_DEPTH`` deep
+(checked by a linear scan, so a 500-deep bomb never reaches a recursive parser or encoder), an
+action name of at most ``MAX_ACTION_NAME`` characters, and every string normalised
+(``clean_text``: lone surrogates and control characters become U+FFFD, so DuckDB and the
+recorder never refuse a row).
+
 Every refusal is a ``WireError`` with a code and a message written for the model: the policy
 sends it back and asks again.
 """
@@ -24,6 +30,11 @@ from typing import Any
 ENVELOPE_KEYS = frozenset({"action", "args", "intent"})
 # Integers beyond this have no physical meaning for any skill (and 10**400 is valid JSON).
 MAX_INT_DIGITS = 15
+#: Nesting a reply's action may have ({"action", "args": {"at": [..]}} is 3 deep).
+MAX_DEPTH = 8
+#: An action name is a skill's name, not a paragraph.
+MAX_ACTION_NAME = 64
+_REPLACEMENT = "\ufffd"
 _FENCE = re.compile(r"^```(?:json)?\s*\n?(.*?)\n?```$", re.S)
 
 
@@ -65,10 +76,71 @@ def _int(text: str) -> int:
     return int(text)
 
 
+def clean_text(text: str) -> str:
+    """``text`` with lone surrogates and control characters (but newline and tab) as U+FFFD."""
+    if text.isascii() and text.isprintable():
+        return text
+    out = []
+    for c in text:
+        o = ord(c)
+        bad = 0xD800 <= o <= 0xDFFF or (o < 0x20 and c not in "\n\t") or 0x7F <= o < 0xA0
+        out.append(_REPLACEMENT if bad else c)
+    return "".join(out)
+
+
+def clean(value: Any) -> Any:
+    """A JSON-like value with every string (keys too) passed through ``clean_text``."""
+    if isinstance(value, str):
+        return clean_text(value)
+    if isinstance(value, dict):
+        return {clean_text(k) if isinstance(k, str) else k: clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [clean(v) for v in value]
+    return value
+
+
+def json_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` in JSON text, strings skipped (linear, no recursion)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for c in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif c == "\\":
+                escaped = True
+            elif c == '"':
+                in_string = False
+        elif c == '"':
+            in_string = True
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth -= 1
+    return deepest
+
+
+def value_depth(value: Any) -> int:
+    """The nesting depth of a decoded JSON-like value (iterative)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, (dict, list)):
+            deepest = max(deepest, d)
+            if d > MAX_DEPTH:
+                break
+            stack.extend((x, d + 1) for x in (v.values() if isinstance(v, dict) else v))
+    return deepest
+
+
 def loads_strict(text: str) -> Any:
-    """``json.loads`` that refuses NaN/Infinity, duplicate keys and overflowing numbers."""
+    """``json.loads`` that refuses NaN/Infinity, duplicate keys, overflowing numbers and
+    nesting deeper than ``MAX_DEPTH``; strings come back normalised (``clean``)."""
+    if json_depth(text) > MAX_DEPTH:
+        raise WireError("parse.too_deep", f"the JSON is nested more than {MAX_DEPTH} deep; an action is {{\"action\": name, \"args\": {{...}}}} with flat arguments")
     try:
-        return json.loads(text, object_pairs_hook=_pairs, parse_constant=_constant, parse_float=_float, parse_int=_int)
+        return clean(json.loads(text, object_pairs_hook=_pairs, parse_constant=_constant, parse_float=_float, parse_int=_int))
     except WireError:
         raise
     except json.JSONDecodeError as exc:
@@ -100,6 +172,7 @@ def action_from_json(obj: Any) -> tuple[dict[str, Any], str]:
     name = obj.get("action")
     if not isinstance(name, str) or not name:
         raise WireError("parse.missing_action", "'action' must be a non-empty string naming a skill", "action")
+    _check_name(name)
     args = obj.get("args", {})
     if not isinstance(args, dict):
         raise WireError("parse.bad_args", "'args' must be a JSON object", "args")
@@ -114,9 +187,13 @@ def action_from_tool_call(name: Any, arguments: Any) -> dict[str, Any]:
     from servers that decode it)."""
     if not isinstance(name, str) or not name:
         raise WireError("parse.missing_action", "the tool call has no function name")
+    _check_name(name)
+    name = clean_text(name)
     if isinstance(arguments, str):
         args = loads_strict(arguments) if arguments.strip() else {}
     elif isinstance(arguments, dict) or arguments is None:
+        if value_depth(arguments) > MAX_DEPTH:
+            raise WireError("parse.too_deep", f"the tool call's arguments are nested more than {MAX_DEPTH} deep; give flat arguments")
         # Already decoded by the server: re-encode and parse strictly (duplicate keys are gone
         # by now, but NaN and overflow are not).
         args = loads_strict(json.dumps(arguments or {}, allow_nan=True))
@@ -125,6 +202,11 @@ def action_from_tool_call(name: Any, arguments: Any) -> dict[str, Any]:
     if not isinstance(args, dict):
         raise WireError("parse.bad_args", "tool call arguments must be a JSON object", "args")
     return {"action": name, "args": args}
+
+
+def _check_name(name: str) -> None:
+    if len(name) > MAX_ACTION_NAME:
+        raise WireError("parse.bad_action_name", f"the action name is {len(name)} characters; an action name is one skill name (at most {MAX_ACTION_NAME} characters)", "action")
 
 
 def parse_reply_content(content: str | None) -> tuple[dict[str, Any], str]:
