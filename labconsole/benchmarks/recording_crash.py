@@ -21,7 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--kills", type=int, default=50, help="number of killed recorder runs")
     parser.add_argument("--steps", type=int, default=12, help="trial steps per run")
     parser.add_argument("--seed", type=int, default=0, help="seed of the kill moments")
-    parser.add_argument("--durability", choices=["process", "power"], default="process")
+    parser.add_argument("--durability", choices=["process", "power"], default="process", help="process: each event handed to the OS (survives kill -9; default); power: also fsync-ed")
     parser.add_argument("--keep", metavar="DIR", help="keep the killed and recovered files here")
 
 

@@ -16,7 +16,7 @@ HELP = "wall time of a synthetic trial's event stream with vs without the MCAP r
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=12, help="trial steps (~130 events each)")
     parser.add_argument("--repeats", type=int, default=3, help="best of N runs")
-    parser.add_argument("--durability", choices=["process", "power"], default="process")
+    parser.add_argument("--durability", choices=["process", "power"], default="process", help="process: each event handed to the OS (survives kill -9; default); power: also fsync-ed")
     parser.add_argument("--width", type=int, default=320, help="camera width, px")
     parser.add_argument("--height", type=int, default=240, help="camera height, px")
 
