@@ -17,6 +17,7 @@ import argparse
 import shlex
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,7 @@ PAPER = {"additions": {"react_or_inner": 5.67, "labevolver": 2.33}, "lab_time_ch
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=int, default=100, help="trials per method (default 100)")
     parser.add_argument("--seed", type=int, default=1, help="run seed: goals, samples and trial seeds (default 1)")
+    parser.add_argument("--seeds", default=None, metavar="1-4", help="several run seeds (one stream per method and seed; figures are means over the seeds); runs through the executor")
     parser.add_argument("--lab", choices=["mujoco", "chemistry"], default="mujoco", help="mujoco (default) or chemistry (no robot physics, fast)")
     parser.add_argument("--methods", default="labevolver,inner", help="comma-separated methods (default labevolver,inner; add react)")
     parser.add_argument("--window", type=int, default=20, help="trials in the first/last windows (default 20)")
@@ -40,6 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--streams", metavar="DIR", default=None, help="write each method's per-trial rows and extracted experience to DIR/METHOD.jsonl as it runs")
     parser.add_argument("--jobs", type=int, default=1, help="run the methods in this many processes at once (default 1: one after another)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    from labconsole.cluster import add_cluster_argument
+
+    add_cluster_argument(parser)
+    parser.add_argument("--sweep-db", metavar="FILE", default=None, help="gather every stream's curve and bank into this new DuckDB file (labconsole sql)")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -60,7 +66,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             Path(args.streams).mkdir(parents=True, exist_ok=True)
             for cfg in cfgs.values():
                 Path(cfg.stream).unlink(missing_ok=True)
-        if args.jobs > 1:
+        if args.cluster != "local" or args.sweep_db or args.seeds:
+            from labconsole.benchmarks.methods import parse_seeds
+            from labconsole.cluster.sweep import by_method, run_streams
+
+            seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
+            streams = {(f"{m}-s{seed}" if len(seeds) > 1 else m): replace(cfg, seed=seed) for m, cfg in cfgs.items() for seed in seeds}
+            sweep = run_streams(streams, cluster=args.cluster, workdir=args.cluster_dir, progress=not args.quiet, sweep_db=args.sweep_db,
+                                tags={k: {"method": c.method, "seed": c.seed} for k, c in streams.items()})
+            runs = by_method(sweep, methods)
+            out.update(sweep.report(), seeds=seeds)
+        elif args.jobs > 1:
             # One process per method (each owns its lab and its bank); spawned, so no MuJoCo or
             # GL state is inherited from this process.
             import multiprocessing

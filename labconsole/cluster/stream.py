@@ -50,7 +50,7 @@ def run_stream(cfg: Any, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
     """Run (or resume) the stream ``cfg`` in ``workdir``; yields ``(trial, row)`` once committed.
 
     Rows already committed by an earlier attempt are yielded first (the executor reports each
-    trial once). ``cfg.memory`` is not used: the stream's bank lives in ``workdir``.
+    trial once). The stream's bank lives in ``workdir``; an existing ``cfg.memory`` is its starting bank.
     """
     from labconsole.experiments.continual import iter_evolution, open_bank, open_lab
 
@@ -71,6 +71,8 @@ def run_stream(cfg: Any, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
         p.unlink(missing_ok=True)
     if ckpt is not None:
         shutil.copyfile(ckpt, bank_path)
+    elif cfg.memory and cfg.memory != ":memory:" and Path(cfg.memory).exists():
+        shutil.copyfile(cfg.memory, bank_path)  # the stream goes on from a bank it was given
     run_cfg = replace(cfg, first_trial=cfg.first_trial + k, trials=cfg.trials - k, memory=str(bank_path))
     lab, _ = open_lab(run_cfg)
     bank = open_bank(run_cfg)
