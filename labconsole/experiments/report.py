@@ -1,0 +1,224 @@
+"""The reproduction's report: figures from the rows, the paper's beside them, and the plots."""
+
+from __future__ import annotations
+
+import statistics
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+#: What the paper reports and what this issue targets, per row of the report's table.
+PAPER = {
+    "pour": ("fixed PD 0.500 g / 21.0 s; adaptive PD 0.133 / 20.36; LabEvolver 0.083 / 11.18", "LabEvolver <= 0.05 g and <= 11 s, faster than both baselines at equal or better error"),
+    "transfer": ("95.3 % within +-0.2 g, MAE 0.081 g", ">= 98 %, MAE <= 0.06 g"),
+    "ph": ("additions 5.67 -> 2.33; 25.83 -> 13.37 min; intercepts 6.00 -> 0.67", "LabEvolver <= 2.0 additions, time <= 50 % of ReAct's"),
+    "ph_transfer": ("transfer to pH 3 .. 10.5", "100 % success, additions <= Inner-only's"),
+    "phec": ("additions 21 -> 11; 7947 -> 3574 s; intercepts 2 -> 0; 4/4, 8 additions", "4/4; full <= 50 % of none's additions and time"),
+    "memory": ("281 / 372 / 1177 records (with / without forgetting / store-all)", "<= 250 with success no worse than without"),
+}
+METHOD_NAMES = {"act": "Act", "react": "ReAct", "inner": "Inner-only", "labevolver": "LabEvolver"}
+
+
+def _mean(xs: list[Any]) -> float | None:
+    xs = [float(x) for x in xs if x is not None]
+    return round(statistics.fmean(xs), 3) if xs else None
+
+
+def _by(rows: list[dict[str, Any]], key: str) -> dict[Any, list[dict[str, Any]]]:
+    out: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        out[r.get(key)].append(r)
+    return dict(out)
+
+
+def _trial_stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"trials": len(rows), "success": sum(bool(r["success"]) for r in rows), "additions": _mean([r["additions"] for r in rows]),
+            "lab_time_s": _mean([r["lab_time_s"] for r in rows]), "gate_intercepts": _mean([r["gate_intercepts"] for r in rows])}
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per experiment, the figures of the report's tables."""
+    exp = _by(rows, "experiment")
+    out: dict[str, Any] = {}
+    if "pour" in exp:
+        out["pour"] = {}
+        for m, rs in _by(exp["pour"], "method").items():
+            later = [r for r in rs if r.get("trial", 1) > 1] or rs
+            out["pour"][m] = {"trials": len(rs), "mae_g": _mean([abs(r["error_g"]) for r in rs]), "pour_s": _mean([r["pour_s"] for r in rs]),
+                              "mae_g_after_first": _mean([abs(r["error_g"]) for r in later]), "pour_s_after_first": _mean([r["pour_s"] for r in later]),
+                              "within_0_2": sum(abs(r["error_g"]) <= 0.2 for r in rs)}
+    if "transfer" in exp:
+        rs = exp["transfer"]
+        per = {liq: {"pours": len(g), "mae_g": _mean([abs(r["error_g"]) for r in g]), "within": sum(abs(r["error_g"]) <= 0.2 for r in g)} for liq, g in _by([{**r, "liquid": r["goal"].get("liquid")} for r in rs], "liquid").items()}
+        out["transfer"] = {"pours": len(rs), "within_pct": round(100.0 * sum(abs(r["error_g"]) <= 0.2 for r in rs) / len(rs), 1),
+                           "mae_g": _mean([abs(r["error_g"]) for r in rs]), "per_liquid": per}
+    if "ph" in exp:
+        out["ph"] = {m: _trial_stats(rs) for m, rs in _by(exp["ph"], "method").items()}
+        lab = [r for r in exp["ph"] if r["method"] == "labevolver" and r.get("trial", 1) > 1]
+        if lab:
+            out["ph"]["labevolver_after_first"] = _trial_stats(lab)
+    if "ph_transfer" in exp:
+        out["ph_transfer"] = {m: {**_trial_stats(rs), "targets": {r["goal"]["target_ph"]: {"success": r["success"], "additions": r["additions"]} for r in rs}}
+                              for m, rs in _by(exp["ph_transfer"], "method").items()}
+    if "phec" in exp:
+        out["phec"] = {}
+        for c, rs in _by(exp["phec"], "condition").items():
+            out["phec"][c] = {**_trial_stats(rs), "additions_total": sum(r["additions"] for r in rs), "lab_time_total_s": round(sum(r["lab_time_s"] for r in rs), 1),
+                              "intercepts_total": sum(r["gate_intercepts"] for r in rs),
+                              "targets": [{"ph": r["goal"]["target_ph"], "ec": r["goal"]["target_ec_us_cm"], "success": r["success"], "final": r["final"]} for r in rs]}
+    if "memory" in exp:
+        out["memory"] = {v: {"trials": len(rs), "memory_size": rs[-1]["memory_size"], "success_rate": round(sum(r["success"] for r in rs) / len(rs), 3)}
+                         for v, rs in _by(exp["memory"], "variant").items()}
+    return out
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def plots(rows: list[dict[str, Any]], out: Path) -> list[str]:
+    """Learning curves, pour traces and pH/EC trajectories as PNGs in ``out``; their names."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    made: list[str] = []
+
+    def save(fig: Any, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        made.append(name)
+
+    exp = _by(rows, "experiment")
+    traced = [r for r in rows if r.get("trace")]
+    if traced:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        seen = set()
+        for r in traced:
+            key = (r["method"], r["goal"].get("liquid"))
+            if key in seen:
+                continue
+            seen.add(key)
+            t = [p[0] for p in r["trace"]]
+            m = [p[1] for p in r["trace"]]
+            ax.plot(t, m, label=f"{METHOD_NAMES.get(r['method'], r['method'])}, {key[1]} ({r['experiment']})")
+        ax.axhline(20.0, color="grey", lw=0.8, ls="--")
+        ax.set_xlabel("time since the pour started (s, lab)")
+        ax.set_ylabel("mass in the beaker (g)")
+        ax.set_title("pour traces: 20 g, per method and liquid")
+        ax.legend(fontsize=7)
+        save(fig, "pour_traces.png")
+    curves = [(k, rs) for k, rs in ((("ph", m), [r for r in exp.get("ph", []) if r["method"] == m]) for m in METHOD_NAMES) if rs]
+    if curves:
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+        for (_, m), rs in curves:
+            axes[0].plot(range(1, len(rs) + 1), [r["additions"] for r in rs], marker="o", label=METHOD_NAMES[m])
+            axes[1].plot(range(1, len(rs) + 1), [r["lab_time_s"] / 60 for r in rs], marker="o", label=METHOD_NAMES[m])
+        axes[0].set_ylabel("additions")
+        axes[1].set_ylabel("lab time (min)")
+        for ax in axes:
+            ax.set_xlabel("trial (pH 5)")
+        axes[0].legend(fontsize=7)
+        fig.suptitle("pH 5 learning curves")
+        save(fig, "ph_learning_curves.png")
+    if exp.get("memory"):
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        for v, rs in _by(exp["memory"], "variant").items():
+            ax.plot([r["trial"] for r in rs], [r["memory_size"] for r in rs], label=v)
+        ax.set_xlabel("trial (mixed stream)")
+        ax.set_ylabel("records in the bank")
+        ax.legend(fontsize=7)
+        save(fig, "memory_growth.png")
+    if exp.get("phec"):
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        for r in exp["phec"]:
+            rd = [x for x in r["readings"] if x.get("ph") is not None]
+            if not rd:
+                continue
+            lbl = f"{r['condition']} pH {r['goal']['target_ph']:g} / EC {r['goal']['target_ec_us_cm']:g}"
+            axes[0].plot([x["t_lab"] / 60 for x in rd], [x["ph"] for x in rd], marker=".", label=lbl)
+            axes[1].plot([x["t_lab"] / 60 for x in rd], [x["ec_us_cm"] for x in rd], marker=".", label=lbl)
+        axes[0].set_ylabel("pH")
+        axes[1].set_ylabel("EC (uS/cm)")
+        for ax in axes:
+            ax.set_xlabel("lab time (min)")
+        axes[1].legend(fontsize=6)
+        fig.suptitle("pH-EC trajectories (measured)")
+        save(fig, "phec_trajectories.png")
+    return made
+
+
+# --------------------------------------------------------------------------- markdown
+
+
+def _f(x: Any, fmt: str = "{:.3f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
+    s, cfg = doc["summary"], doc["config"]
+    lines = [f"# The paper's experiments, measured ({'quick' if cfg['quick'] else 'full'} run)", "",
+             f"Commit `{doc['commit']}`, lab `{cfg['lab_id']}` (profile seed {cfg['profile_seed']}), executor `{doc['cluster']}`, "
+             f"wall time {doc['wall_s']:.0f} s. Command: `{doc['command']}`.", "",
+             "Every figure below is measured by that command on the MuJoCo lab with the planner policy; the paper's figure and "
+             "the issue's target stand beside it. Lab time is the simulated lab's clock.", ""]
+    if doc.get("failed_units"):
+        lines += ["**Failed units:** " + "; ".join(f"{u['key']}: {u['error']}" for u in doc["failed_units"]), ""]
+    lines += ["## Summary", "", "| experiment | paper | target | measured here |", "|---|---|---|---|"]
+
+    def row(name: str, measured: str) -> None:
+        paper, target = PAPER[name]
+        lines.append(f"| {name} | {paper} | {target} | {measured} |")
+
+    if "pour" in s:
+        p = s["pour"]
+        parts = [f"{METHOD_NAMES.get(m, m)}{' (one gain set: fixed PD)' if m == 'inner' else ''} {_f(v['mae_g'])} g / {_f(v['pour_s'], '{:.2f}')} s" for m, v in p.items()]
+        row("pour", "; ".join(parts) + "; adaptive PD: not built")
+    if "transfer" in s:
+        t = s["transfer"]
+        row("transfer", f"{t['within_pct']:.1f} % within +-0.2 g of {t['pours']} pours, MAE {_f(t['mae_g'])} g")
+    if "ph" in s:
+        row("ph", "; ".join(f"{METHOD_NAMES.get(m, m)} {v['additions']} additions, {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} min, {v['gate_intercepts']} intercepts ({v['success']}/{v['trials']})"
+                            for m, v in s["ph"].items() if m in METHOD_NAMES))
+    if "ph_transfer" in s:
+        row("ph_transfer", "; ".join(f"{METHOD_NAMES.get(m, m)} {v['success']}/{v['trials']}, {v['additions']} additions" for m, v in s["ph_transfer"].items()))
+    if "phec" in s:
+        row("phec", "; ".join(f"{c} {v['success']}/{v['trials']}, {v['additions_total']} additions, {v['lab_time_total_s']:.0f} s, {v['intercepts_total']} intercepts" for c, v in s["phec"].items()))
+    if "memory" in s:
+        row("memory", "; ".join(f"{v} {x['memory_size']} records after {x['trials']} trials (success {x['success_rate']:.2f})" for v, x in s["memory"].items()))
+    lines += [""]
+    if "pour" in s:
+        lines += ["## Pouring 20 g of water", "", "| method | trials | MAE (g) | pour time (s) | within +-0.2 g | MAE after trial 1 | pour time after trial 1 |", "|---|---|---|---|---|---|---|"]
+        lines += [f"| {METHOD_NAMES.get(m, m)} | {v['trials']} | {_f(v['mae_g'])} | {_f(v['pour_s'], '{:.2f}')} | {v['within_0_2']}/{v['trials']} | {_f(v['mae_g_after_first'])} | {_f(v['pour_s_after_first'], '{:.2f}')} |" for m, v in s["pour"].items()]
+        lines += ["", "Inner-only pours with the planner's one gain set for every liquid (kp 0.02, kd 0.05): it stands for the paper's fixed-gain PD. "
+                  "LabEvolver adapts from its remembered pours. An adaptive-PD baseline is not built yet.", ""]
+    if "transfer" in s:
+        lines += ["## Liquid transfer (LabEvolver, bank carried over)", "", "| liquid | pours | within +-0.2 g | MAE (g) |", "|---|---|---|---|"]
+        lines += [f"| {liq} | {v['pours']} | {v['within']} | {_f(v['mae_g'])} |" for liq, v in s["transfer"]["per_liquid"].items()]
+        lines += [""]
+    if "ph" in s:
+        lines += ["## pH 5", "", "| method | trials | success | additions | lab time (min) | gate intercepts |", "|---|---|---|---|---|---|"]
+        for m, v in s["ph"].items():
+            name = METHOD_NAMES.get(m, "LabEvolver, trials 2..n" if m == "labevolver_after_first" else m)
+            lines.append(f"| {name} | {v['trials']} | {v['success']}/{v['trials']} | {v['additions']} | {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} | {v['gate_intercepts']} |")
+        lines += ["", "Gate intercepts are counted on the default lab: the lab variants that make an Operator without experience trip the gate are not built yet.", ""]
+    if "ph_transfer" in s:
+        lines += ["## pH transfer from pH-5 experience", "", "| method | target | success | additions |", "|---|---|---|---|"]
+        for m, v in s["ph_transfer"].items():
+            lines += [f"| {METHOD_NAMES.get(m, m)} | {t} | {x['success']} | {x['additions']} |" for t, x in v["targets"].items()]
+        lines += [""]
+    if "phec" in s:
+        lines += ["## pH-EC: none / partial / full experience", "", "| condition | target | success | final |", "|---|---|---|---|"]
+        for c, v in s["phec"].items():
+            lines += [f"| {c} | pH {t['ph']:g}, EC {t['ec']:g} | {t['success']} | {t['final']} |" for t in v["targets"]]
+        lines += ["", "none: an empty bank per target; partial: the bank after the pH-5 trials (pH experience only); full: that bank after one "
+                  "warm-up pass of LabEvolver over the four pH-EC targets.", ""]
+    if "memory" in s:
+        lines += ["## Memory after a mixed stream", "", "| bank | trials | records at the end | success rate |", "|---|---|---|---|"]
+        lines += [f"| {v} | {x['trials']} | {x['memory_size']} | {x['success_rate']:.2f} |" for v, x in s["memory"].items()]
+        lines += [""]
+    if plot_names:
+        lines += ["## Plots", ""] + [f"![{n}]({n})" for n in plot_names] + [""]
+    lines += ["Raw rows (one per trial, with its final measured values and every gate block) are in `results.json`.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,343 @@
+"""``labconsole reproduce``: the paper's experiments, run on the MuJoCo lab, one command.
+
+Each experiment is a stream of trials (a unit of ``labconsole.cluster``: in this process one
+after another by default, on Ray with ``--cluster``); every trial leaves one JSON row. The rows
+are summarised beside the paper's figures in ``report.md`` (``labconsole.experiments.report``).
+
+Experiments (the issue's table) and how each is posed here:
+
+* ``pour``: pour 20 g of water, per method (the planner's one gain set for every liquid stands
+  for fixed-gain PD; adaptive PD is not built yet); MAE and pour time (the pour skill's own
+  time, s of lab time).
+* ``transfer``: LabEvolver pours water, sucrose 50 % and olive oil x 10/20/30/40 g, its bank
+  carried over; share within +-0.2 g and MAE.
+* ``ph``: pH 5, Act / ReAct / Inner-only / LabEvolver over seeds: additions, lab time, gate
+  intercepts.
+* ``ph_transfer``: targets 3 to 10.5 from a bank of pH-5 experience (LabEvolver) against
+  Inner-only.
+* ``phec``: the four paper targets under none (empty bank) / partial (pH experience only) /
+  full (pH-EC experience from one warm-up pass over the targets).
+* ``memory``: a mixed stream (pour, pH, pH-EC) with forgetting, without forgetting, and
+  store-all (no forgetting, no bound): bank size at the end and success.
+
+Only this module (``labconsole``) reads the simulator's ground truth, for the figures.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import statistics
+import subprocess
+import time
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+from agents.goals import Goal
+
+#: Sizes of each experiment: (quick, full).
+SIZES: dict[str, tuple[int, int]] = {
+    "pour_trials": (3, 10),  # 20 g water trials per method
+    "transfer_rounds": (1, 4),  # passes over 3 liquids x 4 masses (4 passes: 48 pours)
+    "ph_seeds": (2, 5),
+    "memory_trials": (6, 30),  # per bank variant
+}
+PH_TRANSFER_TARGETS = {True: (3.0, 7.0, 10.5), False: (3.0, 4.0, 6.0, 7.0, 8.0, 9.0, 10.5)}
+PHEC_TARGETS = ((6.0, 200.0), (6.0, 300.0), (9.0, 200.0), (9.0, 300.0))
+POUR_MASSES = (10.0, 20.0, 30.0, 40.0)
+LIQUIDS = ("water", "sucrose_50", "olive_oil")
+PH_METHODS = ("act", "react", "inner", "labevolver")
+
+
+@dataclass(kw_only=True)
+class ReproduceConfig:
+    """One reproduction run (what ``labconsole reproduce`` parses its flags into)."""
+
+    out: str
+    quick: bool = False
+    lab_id: str = "lab-1"
+    profile_seed: int = 0
+    #: Scale every size down to this many trials at most (a test of the command); None: no cap.
+    max_trials: int | None = None
+    #: Only these experiments (None: all).
+    only: tuple[str, ...] | None = None
+
+    def size(self, name: str) -> int:
+        n = SIZES[name][0 if self.quick else 1]
+        return n if self.max_trials is None else max(1, min(n, self.max_trials))
+
+    def wants(self, name: str) -> bool:
+        return self.only is None or name in self.only
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+# --------------------------------------------------------------------------- one trial
+
+
+@contextmanager
+def pour_tap(traces: list[list[tuple[float, float, float]]]) -> Iterator[None]:
+    """Record each pour's trace (lab time since its start s, mass in the target g, tilt rad) from
+    the simulator's pour model, for the pour-trace plots (the benchmark's view, not the agent's)."""
+    from sim import pouring
+
+    original = pouring.PourModel.step
+
+    def step(self: Any, dt_s: float, tilt_rad: float, fall_m: float, into_target: bool, substeps: int = 4) -> float:
+        landed = original(self, dt_s, tilt_rad, fall_m, into_target, substeps)
+        trace = self.__dict__.setdefault("_trace", None)
+        if trace is None:
+            trace = self.__dict__["_trace"] = []
+            traces.append(trace)
+        t = trace[-1][0] + dt_s if trace else dt_s
+        trace.append((round(t, 3), round(self.ledger.poured_g, 3), round(tilt_rad, 3)))
+        return landed
+
+    pouring.PourModel.step = step  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        pouring.PourModel.step = original  # type: ignore[method-assign]
+
+
+class _Trial:
+    """Watches one trial's events: pours (time, delivered), pH/EC readings, gate blocks."""
+
+    def __init__(self) -> None:
+        self.pour_s = 0.0
+        self.pours = 0
+        self.readings: list[dict[str, Any]] = []
+        self.blocks: list[str] = []
+
+    def __call__(self, event: dict[str, Any]) -> None:
+        t, d = event["type"], event["data"]
+        if t == "dispatch":
+            act = d.get("action") or {}
+            fb = d.get("feedback") or {}
+            if act.get("action") == "pour":
+                self.pours += 1
+                self.pour_s += float(fb.get("pour_s") or 0.0)
+            if act.get("action") == "measure" and (fb.get("ph") is not None or fb.get("ec_us_cm") is not None):
+                self.readings.append({"t_lab": event.get("t_lab"), "ph": fb.get("ph"), "ec_us_cm": fb.get("ec_us_cm")})
+        elif t == "gate" and not d.get("allowed", True):
+            self.blocks.append(str(d.get("code")))
+
+
+def run_one(session: Any, goal: Goal, method: str, seed: int, *, traces: bool = False) -> dict[str, Any]:
+    """One trial on ``session``; its row (what the report needs)."""
+    from labconsole.session import RunSpec, run_trial
+
+    watch = _Trial()
+    caught: list[list[tuple[float, float, float]]] = []
+    spec = RunSpec(goal=goal, method=method, seed=seed, lab_id=session.lab.profile.lab_id, camera_events=False, max_steps=120)
+    if traces:
+        with pour_tap(caught):
+            r = run_trial(session, spec, subscribers=[watch])
+    else:
+        r = run_trial(session, spec, subscribers=[watch])
+    truth = session.lab.truth()["vessels"].get("beaker", {})
+    row: dict[str, Any] = {
+        "task": goal.task, "method": method, "seed": seed, "goal": goal.to_dict(), "success": r.success,
+        "additions": r.additions, "gate_intercepts": r.gate_intercepts, "blocks": watch.blocks, "lab_time_s": r.lab_time_s,
+        "wall_time_s": r.wall_time_s, "final": r.final, "report": r.report, "pours": watch.pours, "pour_s": round(watch.pour_s, 2),
+        "readings": watch.readings, "truth_liquid_g": round(float(truth.get("liquid_g", 0.0)), 3),
+    }
+    if goal.task == "pour":
+        row["error_g"] = round(row["truth_liquid_g"] - float(goal.target_mass_g or 0.0), 3)
+        if traces and caught:
+            row["trace"] = [p for p in caught[0] if p][:: max(1, len(caught[0]) // 300)]
+    return row
+
+
+def _session(cfg: ReproduceConfig, memory: str | None) -> Any:
+    from labconsole.session import Session
+
+    return Session(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, memory=memory, camera=True)
+
+
+def _bank_size(session: Any) -> int:
+    if session.bank is None:
+        return 0
+    return int(session.bank.sql("SELECT count(*) FROM experiences")[1][0][0])
+
+
+# --------------------------------------------------------------------------- the streams
+
+
+def stream_pour(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    """20 g of water, ``size('pour_trials')`` trials of one method (LabEvolver with its bank)."""
+    cfg = ReproduceConfig(**cfg_d)
+    memory = str(workdir / "pour.duckdb") if method == "labevolver" else None
+    session = _session(cfg, memory)
+    try:
+        for i in range(cfg.size("pour_trials")):
+            row = run_one(session, Goal(task="pour", liquid="water", target_mass_g=20.0), method, 1000 + i, traces=True)
+            yield i, {**row, "experiment": "pour", "trial": i + 1}
+    finally:
+        session.close()
+
+
+def stream_transfer(workdir: Path, cfg_d: dict[str, Any]) -> Iterator[tuple[int, dict[str, Any]]]:
+    """LabEvolver over the three liquids x four masses, rounds of all twelve, one bank."""
+    cfg = ReproduceConfig(**cfg_d)
+    session = _session(cfg, str(workdir / "transfer.duckdb"))
+    i = 0
+    try:
+        for rnd in range(cfg.size("transfer_rounds")):
+            for liquid in LIQUIDS:
+                for mass in POUR_MASSES:
+                    row = run_one(session, Goal(task="pour", liquid=liquid, target_mass_g=mass), "labevolver", 2000 + i, traces=rnd == 0 and mass == 20.0)
+                    yield i, {**row, "experiment": "transfer", "round": rnd + 1}
+                    i += 1
+                    if cfg.max_trials is not None and i >= cfg.max_trials:
+                        return
+    finally:
+        session.close()
+
+
+def stream_ph(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    """pH 5 over seeds for one method. LabEvolver then keeps going: transfer targets from its
+    pH-5 bank, and the pH-EC conditions partial (that bank) and full (after a pH-EC warm-up)."""
+    cfg = ReproduceConfig(**cfg_d)
+    memory = str(workdir / "ph.duckdb") if method == "labevolver" else None
+    session = _session(cfg, memory)
+    i = 0
+    try:
+        for s in range(cfg.size("ph_seeds")):
+            row = run_one(session, Goal(task="ph", target_ph=5.0), method, 1 + s)
+            yield i, {**row, "experiment": "ph", "trial": s + 1, "memory_size": _bank_size(session)}
+            i += 1
+        if method in ("inner", "labevolver") and (cfg.wants("ph_transfer") or cfg.wants("phec")):
+            ph_bank = _snapshot(session, workdir, "ph-experience")
+            for target in PH_TRANSFER_TARGETS[cfg.quick]:
+                row = run_one(session, Goal(task="ph", target_ph=target), method, 3000 + int(target * 10))
+                yield i, {**row, "experiment": "ph_transfer"}
+                i += 1
+            if method == "labevolver" and ph_bank is not None:
+                yield from _phec_conditions(cfg, workdir, ph_bank, start=i)
+    finally:
+        session.close()
+
+
+def _snapshot(session: Any, workdir: Path, name: str) -> Path | None:
+    """Copy the session's bank file (closed and reopened around the copy)."""
+    if session.bank is None:
+        return None
+    from memory import ExperienceBank
+
+    path = Path(session.bank.path)
+    session.bank.close()
+    dst = workdir / f"{name}.duckdb"
+    shutil.copy(path, dst)
+    session.bank = ExperienceBank(str(path))
+    return dst
+
+
+def _phec_conditions(cfg: ReproduceConfig, workdir: Path, ph_bank: Path, start: int) -> Iterator[tuple[int, dict[str, Any]]]:
+    i = start
+    targets = PHEC_TARGETS if cfg.max_trials is None else PHEC_TARGETS[: max(1, min(4, cfg.max_trials))]
+    for condition in ("none", "partial", "full"):
+        path = workdir / f"phec-{condition}.duckdb"
+        if condition != "none":
+            shutil.copy(ph_bank, path)
+        session = _session(cfg, str(path))
+        try:
+            if condition == "full":
+                for k, (ph, ec) in enumerate(targets):  # the warm-up pass that gathers pH-EC experience
+                    row = run_one(session, Goal(task="phec", target_ph=ph, target_ec_us_cm=ec), "labevolver", 4100 + k)
+                    yield i, {**row, "experiment": "phec_warmup", "condition": condition}
+                    i += 1
+            for k, (ph, ec) in enumerate(targets):
+                if condition == "none":  # no experience at all: a fresh bank per target
+                    session.close()
+                    path.unlink(missing_ok=True)
+                    session = _session(cfg, str(path))
+                row = run_one(session, Goal(task="phec", target_ph=ph, target_ec_us_cm=ec), "labevolver", 4000 + k)
+                yield i, {**row, "experiment": "phec", "condition": condition}
+                i += 1
+        finally:
+            session.close()
+
+
+def stream_memory(workdir: Path, cfg_d: dict[str, Any], variant: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    """A mixed stream (pour, pH, pH-EC) of LabEvolver; bank with forgetting, without, store-all."""
+    from labconsole.session import Session
+    from memory import ExperienceBank
+
+    cfg = ReproduceConfig(**cfg_d)
+    workdir.mkdir(parents=True, exist_ok=True)
+    kw = {"forgetting": {"forgetting": True}, "no_forgetting": {"forgetting": False}, "store_all": {"forgetting": False, "max_records": None}}[variant]
+    session = Session(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, camera=True)
+    session.bank = ExperienceBank(str(workdir / f"memory-{variant}.duckdb"), **kw)
+    goals = [Goal(task="pour", liquid="water", target_mass_g=20.0), Goal(task="ph", target_ph=5.0),
+             Goal(task="pour", liquid="olive_oil", target_mass_g=30.0), Goal(task="ph", target_ph=8.5),
+             Goal(task="phec", target_ph=6.0, target_ec_us_cm=300.0), Goal(task="pour", liquid="sucrose_50", target_mass_g=10.0)]
+    try:
+        for n in range(cfg.size("memory_trials")):
+            row = run_one(session, goals[n % len(goals)], "labevolver", 5000 + n)
+            yield n, {**row, "experiment": "memory", "variant": variant, "trial": n + 1, "memory_size": _bank_size(session)}
+    finally:
+        session.close()
+
+
+# --------------------------------------------------------------------------- running all
+
+
+def units(cfg: ReproduceConfig) -> list[Any]:
+    """The experiments as executor units."""
+    from labconsole.cluster import FnStreamUnit
+
+    d = cfg.to_dict()
+    out: list[Any] = []
+    if cfg.wants("pour"):
+        for m in ("inner", "labevolver"):
+            out.append(FnStreamUnit(f"pour-{m}", stream_pour, cfg.size("pour_trials"), (d, m)))
+    if cfg.wants("transfer"):
+        n = cfg.size("transfer_rounds") * 12 if cfg.max_trials is None else min(cfg.max_trials, 12)
+        out.append(FnStreamUnit("transfer", stream_transfer, n, (d,)))
+    if cfg.wants("ph") or cfg.wants("ph_transfer") or cfg.wants("phec"):
+        for m in PH_METHODS:
+            out.append(FnStreamUnit(f"ph-{m}", stream_ph, cfg.size("ph_seeds"), (d, m)))
+    if cfg.wants("memory"):
+        for v in ("forgetting", "no_forgetting", "store_all"):
+            out.append(FnStreamUnit(f"memory-{v}", stream_memory, cfg.size("memory_trials"), (d, v)))
+    return out
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str | None = None, progress: Any = None, argv: list[str] | None = None) -> dict[str, Any]:
+    """Run every experiment and write ``report.md``, the plots and ``results.json`` to ``cfg.out``."""
+    from labconsole.cluster import open_executor
+    from labconsole.experiments import report
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    executor = open_executor(cluster, workdir=cluster_dir or str(out / "work"))
+    results = executor.run(units(cfg), on_row=progress)
+    rows = [r for u in results for r in u.rows]
+    failed = [u.to_dict() for u in results if not u.ok]
+    wall = time.perf_counter() - t0
+    summary = report.summarise(rows)
+    doc = {"config": cfg.to_dict(), "commit": commit(), "cluster": cluster, "wall_s": round(wall, 1), "failed_units": failed,
+           "summary": summary, "rows": rows, "command": "labconsole " + " ".join(argv or [])}
+    (out / "results.json").write_text(json.dumps(doc, indent=1, default=str))
+    plots = report.plots(rows, out)
+    (out / "report.md").write_text(report.markdown(doc, plots))
+    if cluster_dir is None:
+        shutil.rmtree(out / "work", ignore_errors=True)
+    return doc
+
+
+def mean(xs: list[float]) -> float | None:
+    xs = [float(x) for x in xs if x is not None]
+    return round(statistics.fmean(xs), 3) if xs else None

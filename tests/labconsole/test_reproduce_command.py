@@ -1,0 +1,27 @@
+"""``labconsole reproduce`` on a few trials: a test of the command (its files), not its figures."""
+
+from __future__ import annotations
+
+import json
+
+from labconsole.cli import main
+
+
+def test_reproduce_writes_the_report_its_plots_and_the_rows(tmp_path, capsys):
+    out = tmp_path / "results"
+    rc = main(["reproduce", "--out", str(out), "--quick", "--max-trials", "1", "--only", "pour"])
+    assert rc == 0
+    doc = json.loads((out / "results.json").read_text())
+    rows = doc["rows"]
+    assert {r["method"] for r in rows} == {"inner", "labevolver"} and all(r["experiment"] == "pour" for r in rows)
+    assert all(r["trace"] and r["trace"][-1][1] > 0 for r in rows), "every pour leaves a trace of mass against time"
+    report = (out / "report.md").read_text()
+    assert doc["commit"] in report and "labconsole reproduce --out" in report
+    assert "| pour | fixed PD 0.500 g / 21.0 s" in report  # the paper's figure beside ours
+    assert (out / "pour_traces.png").stat().st_size > 5000
+    assert "wrote" in capsys.readouterr().err
+
+
+def test_reproduce_refuses_an_unknown_experiment(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--only", "pour,titration"]) == 2
+    assert "unknown experiment titration" in capsys.readouterr().err
