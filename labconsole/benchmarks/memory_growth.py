@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--new-bottle-every", type=int, default=25, metavar="K", help="drift: a new bottle every K trials (default 25; 0: never)")
     parser.add_argument("--every", type=int, default=50, help="report sizes every this many trials (default 50)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    from labconsole.cluster import add_cluster_argument
+
+    add_cluster_argument(parser)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -77,13 +80,27 @@ def run_trials(args: argparse.Namespace) -> dict[str, Any]:
 
     res: dict[str, Any] = {"trials": args.trials, "new_bottle_every": args.new_bottle_every}
     with tempfile.TemporaryDirectory(prefix="labconsole-bench-memory-") as tmp:
-        for key, forgetting in (("with_forgetting", True), ("without_forgetting", False)):
-            cfg = EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method="labevolver", lab=args.lab,
-                               memory=str(Path(tmp) / f"{key}.duckdb"), new_bottle_every=args.new_bottle_every,
-                               forgetting=forgetting, max_records=None, stream=args.stream if forgetting else None)
-            print(f"bench memory_growth: {key.replace('_', ' ')}", file=sys.stderr)
-            with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
-                r = run_evolution(cfg, on_trial=bar.update)
+        cfgs = {key: EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method="labevolver", lab=args.lab,
+                                  memory=str(Path(tmp) / f"{key}.duckdb"), new_bottle_every=args.new_bottle_every,
+                                  forgetting=forgetting, max_records=None, stream=args.stream if forgetting else None)
+                for key, forgetting in (("with_forgetting", True), ("without_forgetting", False))}
+        done = {}
+        if args.cluster != "local":
+            from labconsole.cluster.sweep import run_streams
+
+            sweep = run_streams(cfgs, cluster=args.cluster, workdir=args.cluster_dir, progress=not args.quiet)
+            if sweep.failed:
+                raise SystemExit(f"bench memory_growth: stream(s) failed on the cluster: {sweep.failed}")
+            done = sweep.runs
+            res["cluster"] = sweep.report()["cluster"]
+        for key, cfg in cfgs.items():
+            forgetting = cfg.forgetting
+            if key in done:
+                r = done[key]
+            else:
+                print(f"bench memory_growth: {key.replace('_', ' ')}", file=sys.stderr)
+                with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
+                    r = run_evolution(cfg, on_trial=bar.update)
             sizes = [row.memory_size for row in r.rows]
             n = len(r.rows)
             last = r.rows[-min(100, n):]

@@ -50,6 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=120, help="Operator steps per trial (default 120)")
     parser.add_argument("--profile-seed", type=int, default=0, help="hidden lab profile seed (default 0)")
     parser.add_argument("--trials", action="store_true", help="also list every trial")
+    from labconsole.cluster import add_cluster_argument
+
+    add_cluster_argument(parser)
 
 
 def goal_for(task: str, args: argparse.Namespace) -> Any:
@@ -138,9 +141,45 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
               f"{row['additions']} additions, {row['gate_intercepts']} intercepts, {row['lab_time_s']:.0f} s lab ({row['wall_time_s']:.1f} s wall) {row['report'][:80]}", file=sys.stderr)
 
     t0 = time.perf_counter()
-    rows = run_trials(tasks, methods, args.seeds, args, progress)
+    cluster = None
+    if args.cluster != "local":
+        rows, cluster = run_on_cluster(tasks, methods, args.seeds, args, progress)
+    else:
+        rows = run_trials(tasks, methods, args.seeds, args, progress)
     table = summarise(rows)
     out: dict[str, Any] = {"seeds": args.seeds, "policy": "planner", "table": table, "markdown": markdown(table), "wall_time_s": round(time.perf_counter() - t0, 1)}
+    if cluster is not None:
+        out.update(cluster)
     if args.trials:
         out["trials"] = rows
     return out
+
+
+def _one_trial(task: str, method: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    return run_trials([task], [method], [seed], args)[0]
+
+
+def _labevolver_seeds(workdir: Any, task: str, seeds: list[int], args: argparse.Namespace) -> Any:
+    # Its bank carries from seed to seed: one stream. A retry runs it again from a fresh bank,
+    # which gives the same rows (each trial is seeded), so nothing is repeated or lost.
+    yield from enumerate(run_trials([task], ["labevolver"], seeds, args))
+
+
+def run_on_cluster(tasks: list[str], methods: list[str], seeds: list[int], args: argparse.Namespace, progress: Any) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The same trials through the executor: one unit per trial, one stream per LabEvolver task."""
+    from labconsole.cluster import FnStreamUnit, TrialUnit, open_executor
+
+    plain = argparse.Namespace(**{k: v for k, v in vars(args).items() if k != "func"})
+    units: list[Any] = []
+    for task in tasks:
+        for method in methods:
+            if method == "labevolver":
+                units.append(FnStreamUnit(f"{task}-labevolver", _labevolver_seeds, len(seeds), (task, seeds, plain)))
+            else:
+                units += [TrialUnit(f"{task}-{method}-s{seed}", _one_trial, (task, method, seed, plain)) for seed in seeds]
+    with open_executor(args.cluster, workdir=args.cluster_dir) as ex:
+        info = ex.describe()
+        results = ex.run(units, on_row=lambda e: progress(e.row))
+    rows = [row for r in results for row in r.rows]
+    failed = {r.key: r.error for r in results if not r.ok}
+    return rows, {"cluster": info, **({"failed": failed} if failed else {})}

@@ -54,6 +54,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve with matplotlib into FILE.png (or .svg, .pdf); other names are refused")
     p.add_argument("--json", action="store_true", help="print the curve and summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from labconsole.cluster.cli import add_sweep_arguments
+
+    add_sweep_arguments(p)
     p.set_defaults(func=handle)
 
 
@@ -96,6 +99,10 @@ def handle(args: argparse.Namespace) -> int:
     from labconsole.commands._checks import check_bank
 
     check_bank(cfg.memory)
+    if args.seeds or args.cluster != "local":  # several streams, through the executor
+        from labconsole.cluster.cli import evolve_seeds
+
+        return evolve_seeds(args, cfg, window, format_curve)
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
     with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
