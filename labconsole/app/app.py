@@ -10,11 +10,15 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from labconsole.app.commands import ConsoleCommands
+from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.help import HelpScreen
 from labconsole.app.screens.memory import MemoryScreen
+from labconsole.app.screens.new_trial import NewTrialScreen
 from labconsole.app.screens.open_recording import OpenRecordingScreen
 from labconsole.app.screens.replay import ReplayScreen
+from labconsole.app.screens.rule_editor import RuleEditor
 from labconsole.app.screens.run import RunScreen
+from labconsole.app.screens.veto import VetoModal
 from labconsole.app.settings import ConsoleSettings, load_settings
 from labconsole.app.themes import THEMES
 
@@ -78,6 +82,15 @@ class LabConsoleApp(App):
         return RunScreen(self.spec, self.approval, self.speed, session=self.session, script=self.script, script_pending=self.script_pending,
                          plot_refresh_s=self.settings.plot_refresh_s, view_refresh_s=self.settings.view_refresh_s, camera=self.settings.camera, rules=self.approval_rules,
                          lab_process=self.settings.lab_process)
+
+    @classmethod
+    def binding_sources(cls) -> list[tuple[str, type]]:
+        """(scope, class) for each class that declares key bindings (help screen, docs, tests)."""
+        return [
+            ("everywhere", cls), ("run", RunScreen), ("memory", MemoryScreen), ("replay", ReplayScreen),
+            ("veto", VetoModal), ("edit", EditModal), ("rule", RuleEditor), ("new trial", NewTrialScreen),
+            ("open recording", OpenRecordingScreen), ("help", HelpScreen),
+        ]
 
     @property
     def run_screen(self) -> RunScreen | None:

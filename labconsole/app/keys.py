@@ -17,31 +17,12 @@ class KeyRow:
     tooltip: str
 
 
-def binding_sources() -> list[tuple[str, Any]]:
-    """(scope, class) for each class that declares BINDINGS."""
-    from labconsole.app.app import LabConsoleApp
-    from labconsole.app.screens.edit import EditModal
-    from labconsole.app.screens.help import HelpScreen
-    from labconsole.app.screens.memory import MemoryScreen
-    from labconsole.app.screens.new_trial import NewTrialScreen
-    from labconsole.app.screens.open_recording import OpenRecordingScreen
-    from labconsole.app.screens.replay import ReplayScreen
-    from labconsole.app.screens.rule_editor import RuleEditor
-    from labconsole.app.screens.run import RunScreen
-    from labconsole.app.screens.veto import VetoModal
-
-    return [
-        ("everywhere", LabConsoleApp), ("run", RunScreen), ("memory", MemoryScreen), ("replay", ReplayScreen),
-        ("veto", VetoModal), ("edit", EditModal), ("rule", RuleEditor), ("new trial", NewTrialScreen),
-        ("open recording", OpenRecordingScreen), ("help", HelpScreen),
-    ]
-
-
-def key_rows(keymap: dict[str, str] | None = None) -> list[KeyRow]:
-    """All bindings with an id, with ``keymap`` (binding id -> keys) applied."""
+def key_rows(sources: list[tuple[str, Any]], keymap: dict[str, str] | None = None) -> list[KeyRow]:
+    """All bindings with an id of ``sources`` ((scope, class) pairs, ``LabConsoleApp.binding_sources()``),
+    with ``keymap`` (binding id -> keys) applied."""
     keymap = keymap or {}
     rows = []
-    for scope, cls in binding_sources():
+    for scope, cls in sources:
         for b in cls.__dict__.get("BINDINGS", []):
             if not isinstance(b, Binding) or b.id is None:
                 continue

@@ -228,9 +228,10 @@ def test_a_broken_settings_file_is_named_in_the_error(tmp_path):
 
 
 def test_every_binding_has_a_unique_stable_id_and_a_tooltip():
+    from labconsole.app.app import LabConsoleApp
     from labconsole.app.keys import key_rows
 
-    rows = key_rows()
+    rows = key_rows(LabConsoleApp.binding_sources())
     ids = [r.id for r in rows]
     assert len(ids) == len(set(ids)), "binding ids must be unique"
     assert all(re.fullmatch(r"[a-z_]+\.[a-z_]+", i) for i in ids)
@@ -240,10 +241,11 @@ def test_every_binding_has_a_unique_stable_id_and_a_tooltip():
 
 
 def test_docs_list_every_binding_id():
+    from labconsole.app.app import LabConsoleApp
     from labconsole.app.keys import key_rows
 
     doc = (REPO / "docs" / "console.md").read_text()
-    missing = [r.id for r in key_rows() if f"`{r.id}`" not in doc]
+    missing = [r.id for r in key_rows(LabConsoleApp.binding_sources()) if f"`{r.id}`" not in doc]
     assert not missing, f"docs/console.md does not list: {missing}"
 
 

@@ -174,7 +174,7 @@ async def test_help_lists_every_binding_with_its_id_and_the_remapped_keys(script
         assert isinstance(app.screen, HelpScreen)
         table = app.screen.query_one("#help-keys")
         rows = [table.get_row_at(i) for i in range(table.row_count)]
-        assert {r[2] for r in rows} == {r.id for r in key_rows()}
+        assert {r[2] for r in rows} == {r.id for r in key_rows(LabConsoleApp.binding_sources())}
         assert next(r for r in rows if r[2] == "approval.veto")[1] == "n"
         await pilot.press("escape")
         assert not isinstance(app.screen, HelpScreen)

@@ -7,6 +7,7 @@ from textual.binding import Binding
 from textual.containers import Vertical
 from textual.widgets import DataTable, Label, Markdown
 
+from labconsole.app.keys import key_rows
 from labconsole.app.screens.dialog import Dialog
 
 INTRO = """\
@@ -30,11 +31,9 @@ class HelpScreen(Dialog[None]):
 
     def on_mount(self) -> None:
         super().on_mount()
-        from labconsole.app.keys import key_rows
-
         table = self.query_one(DataTable)
         table.add_columns("where", "keys", "binding id", "what it does")
-        for row in key_rows(getattr(self.app, "keymap", {})):
+        for row in key_rows(self.app.binding_sources(), getattr(self.app, "keymap", {})):
             table.add_row(row.scope, row.keys, row.id, row.tooltip or row.description)
         table.focus()
 
