@@ -51,6 +51,8 @@ class UnitResult:
     attempts: int = 1
     wall_s: float = 0.0
     workdir: str | None = None
+    #: CPU seconds of the process that ran the unit's last attempt, while it ran.
+    cpu_s: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -58,7 +60,7 @@ class UnitResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {"key": self.key, "status": self.status, "rows": len(self.rows), "error": self.error,
-                "attempts": self.attempts, "wall_s": round(self.wall_s, 3)}
+                "attempts": self.attempts, "wall_s": round(self.wall_s, 3), "cpu_s": round(self.cpu_s, 3)}
 
 
 class Executor:
@@ -84,7 +86,7 @@ class Executor:
         results = []
         try:
             for unit in units:
-                t0, rows, seen = time.perf_counter(), [], set()
+                t0, c0, rows, seen = time.perf_counter(), time.process_time(), [], set()
                 try:
                     for index, row in unit.run(self.unit_dir(unit)):
                         if index in seen:
@@ -96,7 +98,8 @@ class Executor:
                             bar.row(event)
                         if on_row is not None:
                             on_row(event)
-                    results.append(UnitResult(unit.key, "ok", rows, wall_s=time.perf_counter() - t0, workdir=str(self.unit_dir(unit))))
+                    results.append(UnitResult(unit.key, "ok", rows, wall_s=time.perf_counter() - t0, workdir=str(self.unit_dir(unit)),
+                                              cpu_s=time.process_time() - c0))
                 except Exception as exc:  # a failing unit is reported; the others run
                     error = f"{type(exc).__name__}: {exc}"
                     results.append(UnitResult(unit.key, "failed", rows, error, wall_s=time.perf_counter() - t0,

@@ -67,7 +67,7 @@ class RowSink:
 
 def _run_unit(unit: Unit, workdir: str, sink: Any, marker: str) -> dict[str, Any]:
     """The body of a unit's Ray task (module level, so workers import it rather than unpickle it)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     ray.get(sink.started.remote(unit.key, os.getpid(), ray.get_runtime_context().get_node_id()))
     wd = Path(workdir)
     shared = (wd.parent / marker).exists()
@@ -78,7 +78,7 @@ def _run_unit(unit: Unit, workdir: str, sink: Any, marker: str) -> dict[str, Any
     files = None
     if not shared:
         files = {p.name: p.read_bytes() for p in wd.iterdir() if p.is_file() and p.name not in _NOT_SHIPPED}
-    return {"wall_s": time.perf_counter() - t0, "files": files}
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "files": files}
 
 
 def connect(cluster: str, *, num_cpus: int | None = None, object_store_mb: int | None = None) -> dict[str, Any]:
@@ -160,7 +160,7 @@ class RayExecutor(Executor):
                         out = ray.get(ref)
                         if out["files"]:
                             self._unpack(unit, out["files"])
-                        ended[unit.key] = UnitResult(unit.key, "ok", wall_s=out["wall_s"], workdir=str(self.unit_dir(unit)))
+                        ended[unit.key] = UnitResult(unit.key, "ok", wall_s=out["wall_s"], workdir=str(self.unit_dir(unit)), cpu_s=out["cpu_s"])
                     except Exception as exc:  # the unit failed through all its retries
                         ended[unit.key] = UnitResult(unit.key, "failed", error=_error_text(exc), workdir=str(self.unit_dir(unit)))
                     if bar is not None:

@@ -107,6 +107,10 @@ class BankWriter:
         return {"calls": calls, "busy_s": round(busy, 3), "calls_per_busy_s": round(calls / busy, 1) if busy else None,
                 "alive_s": round(time.perf_counter() - self.started, 1), "by_method": per}
 
+    def reset_stats(self) -> None:
+        """Start counting calls afresh (after a warm-up call that built the retrieval index)."""
+        self.stats, self.started = {}, time.perf_counter()
+
     def close(self) -> None:
         self.bank.close()
 
