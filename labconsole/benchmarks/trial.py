@@ -1,0 +1,369 @@
+"""Where a headless trial's wall time goes, its real-time factor, and the physics-only limit.
+
+    labconsole bench trial --json                      # one headless pH trial, seed 3
+    labconsole bench trial --task phec --seed 1 --trials 3 --memory runs/b.duckdb --record runs/rec
+
+Each trial runs in a fresh process exactly as ``labconsole run --headless`` runs it (the same
+command-line entry point), so the start-up figure is what a person waits for: from starting the
+process to its first physics step. Inside that process the functions that do each kind of work
+are timed (exclusive time: a chemistry call made by the policy counts as chemistry, not as
+policy):
+
+- ``physics``: ``mujoco.mj_step`` / ``mj_forward``;
+- ``rendering``: RGB-D frames (``sim.camera``);
+- ``observer``: the agent's Observer (detection from frames, updates from feedback);
+- ``chemistry``: PHREEQC, the lab's truth (``sim.chemistry``) and the agent's model;
+- ``robot_ik``: IK and joint trajectories (``sim.robot``);
+- ``lab_control``: the rest of the lab's actions (instrument ticks, the pour controller's
+  outflow model, contact checks): ``Lab.execute`` less what is above;
+- ``gate_and_policy``: the safety gate and the policy's proposals;
+- ``bank``: the experience bank (retrieval, step log, maintenance) and the Strategist;
+- ``recording``: MCAP writing and camera-event encoding (JPEG);
+- ``other``: the trial loop itself (events, state copies, Supervisor).
+
+The limit is measured in the same run: every ``mj_step`` call of the trial (control and
+weld state) is replayed on bare MuJoCo from the state of the first one, so
+``raw_mj_step_ratio`` (the trial's physics wall time over the replay's) and
+``limit_realtime_factor`` (lab time over the replay's wall time) make figures from a shared or
+a different machine comparable. Benchmarks measure; they never assert.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+NAME = "trial"
+HELP = "headless trials: wall-time breakdown (physics, rendering, Observer, chemistry, gate and policy, bank, recording, start-up), real-time factor, raw mj_step limit"
+CATEGORIES = ("physics", "rendering", "observer", "chemistry", "robot_ik", "lab_control", "gate_and_policy", "bank", "recording", "other")
+TARGETS = {"realtime_factor": 150.0, "observer_refresh_ms": 30.0, "startup_to_first_step_s": 0.5}
+_MARK = "LABCONSOLE-BENCH-TRIAL "
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", choices=["ph", "phec", "pour"], default="ph", help="trial task (default ph)")
+    parser.add_argument("--seed", type=int, default=3, help="seed of the first trial (default 3; trial i uses seed + i)")
+    parser.add_argument("--trials", type=int, default=1, help="how many trials, each in a fresh process (default 1)")
+    parser.add_argument("--method", default="labevolver", help="method (default labevolver)")
+    parser.add_argument("--memory", metavar="PATH", default=None, help="experience bank the trials share (default: a fresh one in a temporary folder)")
+    parser.add_argument("--record", metavar="DIR", default=None, help="also record each trial to MCAP in DIR (default: no recording, as labconsole run --headless)")
+    parser.add_argument("--max-steps", type=int, default=120, help="Operator steps per trial (default 120; fewer for a quick look)")
+    parser.add_argument("--profile", metavar="FILE", default=None, help="also write cProfile statistics of the (last) trial process to FILE (slows it down)")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    if args.trials < 1:
+        raise SystemExit("labconsole bench trial: --trials must be at least 1")
+    if args.max_steps < 1:
+        raise SystemExit("labconsole bench trial: --max-steps must be at least 1")
+    with tempfile.TemporaryDirectory(prefix="bench-trial-") as tmp:
+        memory = args.memory or str(Path(tmp) / "bank.duckdb")
+        trials = [_run_child(args, args.seed + i, memory, last=i == args.trials - 1) for i in range(args.trials)]
+    return summarise(trials, args)
+
+
+def _run_child(args: argparse.Namespace, seed: int, memory: str, last: bool) -> dict[str, Any]:
+    argv = ["run", "--headless", "--json", "--task", args.task, "--seed", str(seed), "--method", args.method,
+            "--memory", memory, "--max-steps", str(args.max_steps)]
+    if args.record:
+        argv += ["--record", str(Path(args.record))]
+    env = dict(os.environ)
+    if args.profile and last:
+        env["LABCONSOLE_BENCH_PROFILE"] = str(Path(args.profile).resolve())
+    code = "import sys; from labconsole.benchmarks.trial import child_main; sys.exit(child_main(sys.argv[1:]))"
+    spawned = time.time()
+    out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, env=env)
+    figures = next((json.loads(line[len(_MARK):]) for line in out.stdout.splitlines() if line.startswith(_MARK)), None)
+    if figures is None:
+        tail = (out.stderr or out.stdout).strip().splitlines()[-5:]
+        raise SystemExit(f"labconsole bench trial: the trial process (seed {seed}) failed: " + " | ".join(tail))
+    figures["startup_to_first_step_s"] = round(figures.pop("first_step_unix") - spawned, 3) if figures.get("first_step_unix") else None
+    return figures
+
+
+def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[str, Any]:
+    """The benchmark's figures: totals over the trials, the breakdown and each trial's row."""
+    lab_s = sum(t["lab_time_s"] for t in trials)
+    wall_s = sum(t["trial_wall_s"] for t in trials)
+    cpu_s = sum(t["trial_cpu_s"] for t in trials)
+    breakdown = {c: round(sum(t["breakdown_s"][c] for t in trials), 3) for c in CATEGORIES}
+    startups = [t["startup_to_first_step_s"] for t in trials if t["startup_to_first_step_s"] is not None]
+    refreshes = [ms for t in trials for ms in t["observer_refresh_ms"]]
+    raw = sum(t["raw_replay_wall_s"] for t in trials)
+    physics = breakdown["physics"]
+    return {
+        "benchmark": NAME,
+        "command": "labconsole bench trial " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["bench", "trial"] else None,
+        "task": args.task, "trials": len(trials), "seeds": [t["seed"] for t in trials],
+        "successes": sum(bool(t["success"]) for t in trials),
+        "lab_time_s": round(lab_s, 2),
+        "trial_wall_s": round(wall_s, 3),
+        "realtime_factor": round(lab_s / wall_s, 1) if wall_s else None,
+        "realtime_factor_with_startup": round(lab_s / (wall_s + sum(startups)), 1) if wall_s else None,
+        # On a shared machine wall time includes waiting for a core; CPU time does not.
+        "trial_cpu_s": round(cpu_s, 3),
+        "realtime_factor_cpu": round(lab_s / cpu_s, 1) if cpu_s else None,
+        "startup_to_first_step_s": round(max(startups), 3) if startups else None,
+        "startup_cpu_s": round(max(t["startup_cpu_s"] or 0.0 for t in trials), 3),
+        "breakdown_s": breakdown,
+        "breakdown_share": {c: round(v / wall_s, 3) if wall_s else None for c, v in breakdown.items()},
+        "observer_refresh_ms": {"count": len(refreshes), "median": _median(refreshes), "max": round(max(refreshes), 1) if refreshes else None},
+        "physics": {
+            "mj_step_calls": sum(t["mj_step_calls"] for t in trials),
+            "stepped_sim_s": round(sum(t["stepped_sim_s"] for t in trials), 2),
+            "motion_lab_s": round(sum(t["motion_lab_s"] for t in trials), 2),
+            "raw_replay_wall_s": round(raw, 3),
+            "raw_mj_step_ratio": round(physics / raw, 2) if raw else None,
+            "limit_realtime_factor": round(lab_s / raw, 1) if raw else None,
+        },
+        "heavy_modules_loaded": sorted({m for t in trials for m in t["heavy_modules_loaded"]}),
+        "targets": TARGETS,
+        "per_trial": [{"seed": t["seed"], "success": t["success"], "lab_s": t["lab_time_s"], "wall_s": t["trial_wall_s"],
+                       "rtf": round(t["lab_time_s"] / t["trial_wall_s"], 1) if t["trial_wall_s"] else None,
+                       "startup_s": t["startup_to_first_step_s"]} for t in trials],
+    }
+
+
+def _median(values: list[float]) -> float | None:
+    if not values:
+        return None
+    s = sorted(values)
+    return round(s[len(s) // 2] if len(s) % 2 else (s[len(s) // 2 - 1] + s[len(s) // 2]) / 2, 1)
+
+
+# --------------------------------------------------------------------------- the trial process
+
+
+class _Clock:
+    """Exclusive wall time per category: nested timed calls are charged to the innermost one."""
+
+    def __init__(self) -> None:
+        self.total = {c: 0.0 for c in CATEGORIES}
+        self._stack: list[list[float]] = []  # [start, time spent in timed children]
+
+    def wrap(self, category: str, fn: Callable[..., Any], on_done: Callable[[float], None] | None = None) -> Callable[..., Any]:
+        @functools.wraps(fn)
+        def timed(*a: Any, **kw: Any) -> Any:
+            frame = [time.perf_counter(), 0.0]
+            self._stack.append(frame)
+            try:
+                return fn(*a, **kw)
+            finally:
+                self._stack.pop()
+                spent = time.perf_counter() - frame[0]
+                self.total[category] += spent - frame[1]
+                if self._stack:
+                    self._stack[-1][1] += spent
+                if on_done is not None:
+                    on_done(spent)
+
+        timed.__wrapped_for_bench__ = True  # type: ignore[attr-defined]
+        return timed
+
+    def patch(self, owner: Any, name: str, category: str, on_done: Callable[[float], None] | None = None) -> None:
+        fn = getattr(owner, name, None)
+        if fn is not None and not getattr(fn, "__wrapped_for_bench__", False):
+            setattr(owner, name, self.wrap(category, fn, on_done))
+
+
+class _Physics:
+    """Counts and records every mj_step call, so the same steps can be replayed on bare MuJoCo."""
+
+    def __init__(self, clock: _Clock) -> None:
+        import mujoco
+
+        self.mujoco, self.clock = mujoco, clock
+        self.first_step_unix: float | None = None
+        self.first_step_cpu_s: float | None = None  # CPU time of the process until then, s
+        self.calls: list[tuple[Any, Any, Any, int]] = []  # (ctrl, eq_active, qfrc_applied, nstep)
+        self.start: Any = None
+        self.model: Any = None
+        self.stepped_sim_s = 0.0
+        raw_step = mujoco.mj_step
+
+        def mj_step(m: Any, d: Any, nstep: int = 1) -> None:
+            if self.first_step_unix is None:
+                self.first_step_unix = time.time()
+                self.first_step_cpu_s = time.process_time()
+            if self.model is not m:
+                # A new scene (pour vs bench): replay what the last one stepped.
+                self.model, self.calls, self.start = m, [], self._snapshot(m, d)
+            self.calls.append((d.ctrl.copy(), d.eq_active.copy(), d.qfrc_applied.copy(), nstep))
+            self.stepped_sim_s += nstep * m.opt.timestep
+            raw_step(m, d, nstep=nstep)
+
+        self._raw_step = raw_step
+        mujoco.mj_step = clock.wrap("physics", mj_step)
+        mujoco.mj_forward = clock.wrap("physics", mujoco.mj_forward)
+
+    def _snapshot(self, m: Any, d: Any) -> Any:
+        snap = self.mujoco.MjData(m)
+        self.mujoco.mj_copyData(snap, m, d)
+        return snap
+
+    def replay_wall_s(self) -> float:
+        """Wall time of bare mj_step over the recorded calls (same controls, same welds)."""
+        if self.model is None:
+            return 0.0
+        d = self.start
+        step = self._raw_step
+        t0 = time.perf_counter()
+        for ctrl, eq, qfrc, nstep in self.calls:
+            d.ctrl[:] = ctrl
+            d.eq_active[:] = eq
+            d.qfrc_applied[:] = qfrc
+            step(self.model, d, nstep=nstep)
+        return time.perf_counter() - t0
+
+
+def _instrument(clock: _Clock, refresh_ms: list[float]) -> None:
+    """Time the parts of the trial (imports what the trial's runner imports anyway)."""
+    import agents.chemistry_model as agent_chem
+    import agents.loop.trial as loop_trial
+    import agents.perception.observer as observer
+    import agents.policies as policies
+    import agents.safety.gate as gate
+    import memory.bank as bank
+    import sim.chemistry as sim_chem
+    import sim.lab as lab
+    import sim.robot as robot
+
+    clock.patch(lab, "capture", "rendering")
+    clock.patch(lab, "offscreen_renderer", "rendering")
+    clock.patch(lab.Lab, "execute", "lab_control")
+    for name in ("solve", "line"):
+        clock.patch(robot.ArmKinematics, name, "robot_ik")
+    clock.patch(sim_chem, "_solve", "chemistry")
+    clock.patch(agent_chem, "_solve", "chemistry")
+    clock.patch(observer.Observer, "refresh", "observer", on_done=lambda s: refresh_ms.append(s * 1000.0))
+    for name in ("initial_state", "update"):
+        clock.patch(observer.Observer, name, "observer")
+    clock.patch(gate, "check", "gate_and_policy")
+    make_policy = policies.make_policy
+
+    def timed_policy(*a: Any, **kw: Any) -> Any:
+        policy = make_policy(*a, **kw)
+        policy.propose = clock.wrap("gate_and_policy", policy.propose)
+        return policy
+
+    policies.make_policy = timed_policy
+    for name in ("retrieve", "record_step", "record_trial", "finish_trial", "maintain", "feedback", "flush"):
+        clock.patch(bank.ExperienceBank, name, "bank")
+    try:
+        import agents.evolution.strategist as strategist
+
+        clock.patch(strategist.Strategist, "extract", "bank")
+    except ImportError:  # pragma: no cover - the Strategist moved
+        pass
+    clock.patch(loop_trial, "camera_payload", "recording")
+    try:
+        import recordings.writer as writer
+
+        for name in ("write", "close"):
+            clock.patch(writer.RecordingWriter, name, "recording")
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def child_main(argv: list[str]) -> int:
+    """Run ``labconsole run ARGV`` timed; print its figures on one marked line of stdout."""
+    clock = _Clock()
+    physics = _Physics(clock)  # mujoco is the first thing the lab imports anyway
+    refresh_ms: list[float] = []
+    timing: dict[str, float] = {}
+    import labconsole.session as session
+
+    runner = session.Session.runner
+    trial = session.run_trial
+
+    def instrumented_runner(self: Any, *a: Any, **kw: Any) -> Any:
+        _instrument(clock, refresh_ms)
+        return runner(self, *a, **kw)
+
+    def timed_trial(*a: Any, **kw: Any) -> Any:
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            return trial(*a, **kw)
+        finally:
+            timing["trial_wall_s"] = time.perf_counter() - t0
+            timing["trial_cpu_s"] = time.process_time() - c0
+
+    session.Session.runner = instrumented_runner
+    session.run_trial = timed_trial
+    motion = _count_motion()
+    from labconsole import cli
+
+    profile_to = os.environ.get("LABCONSOLE_BENCH_PROFILE")
+    captured = _CapturedStdout()
+    with captured:
+        if profile_to:
+            import cProfile
+
+            prof = cProfile.Profile()
+            rc = prof.runcall(cli.main, argv)
+            prof.dump_stats(profile_to)
+        else:
+            rc = cli.main(argv)
+    if rc not in (0, 3) or "trial_wall_s" not in timing:
+        sys.stderr.write(captured.text)
+        return rc or 1
+    result = json.loads(captured.text.strip().splitlines()[-1])
+    wall = timing["trial_wall_s"]
+    timed = sum(clock.total.values())
+    clock.total["other"] += max(0.0, wall - timed)
+    heavy = sorted(m for m in ("textual", "rerun", "matplotlib", "ray", "scipy", "torch") if m in sys.modules)
+    figures = {
+        "seed": result.get("seed"), "success": result.get("success"), "lab_time_s": result.get("lab_time_s"),
+        "trial_wall_s": round(wall, 4), "trial_cpu_s": round(timing["trial_cpu_s"], 4),
+        "first_step_unix": physics.first_step_unix, "startup_cpu_s": physics.first_step_cpu_s,
+        "breakdown_s": {c: round(v, 4) for c, v in clock.total.items()},
+        "observer_refresh_ms": [round(ms, 1) for ms in refresh_ms],
+        "mj_step_calls": sum(1 for _ in physics.calls), "stepped_sim_s": round(physics.stepped_sim_s, 3),
+        "motion_lab_s": round(motion["physics_s"], 3),
+        "raw_replay_wall_s": round(physics.replay_wall_s(), 4),
+        "heavy_modules_loaded": heavy,
+    }
+    print(_MARK + json.dumps(figures))
+    return 0
+
+
+def _count_motion() -> dict[str, float]:
+    """Lab seconds the lab advanced with physics on (what the limit's mj_step has to cover)."""
+    out = {"physics_s": 0.0}
+    import sim.physics as ph
+
+    advance = ph.BenchPhysics.advance
+
+    def counted(self: Any, duration_s: float, *, physics: bool = True, on_tick: Any = None) -> None:
+        t0 = self.t_lab
+        try:
+            advance(self, duration_s, physics=physics, on_tick=on_tick)
+        finally:
+            if physics:
+                out["physics_s"] += self.t_lab - t0
+
+    ph.BenchPhysics.advance = counted
+    return out
+
+
+class _CapturedStdout:
+    """The trial's own JSON goes to a buffer; the benchmark prints its one marked line."""
+
+    def __enter__(self) -> "_CapturedStdout":
+        import io
+
+        self._old, self._buf = sys.stdout, io.StringIO()
+        sys.stdout = self._buf
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        sys.stdout = self._old
+        self.text = self._buf.getvalue()

@@ -1,0 +1,56 @@
+"""``labconsole bench trial``: the command runs a real headless trial in its own process and
+prints the breakdown (a test of the command and its report, not of its figures)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from labconsole.benchmarks import trial as bench_trial
+
+QUICK = ["--max-steps", "3", "--seed", "3"]
+
+
+def _bench(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "labconsole.cli", "bench", "trial", *args], capture_output=True, text=True, timeout=280)
+
+
+@pytest.fixture(scope="module")
+def figures() -> dict:
+    out = _bench("--json", *QUICK)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def test_json_has_the_breakdown_the_realtime_factor_and_the_limit(figures: dict) -> None:
+    assert figures["benchmark"] == "trial" and figures["trials"] == 1 and figures["seeds"] == [3]
+    breakdown = figures["breakdown_s"]
+    assert set(breakdown) == set(bench_trial.CATEGORIES)
+    assert all(v >= 0.0 for v in breakdown.values())
+    # Exclusive times: together they are the trial's wall time (other is the remainder).
+    assert sum(breakdown.values()) == pytest.approx(figures["trial_wall_s"], rel=0.02, abs=0.01)
+    assert breakdown["physics"] > 0 and breakdown["observer"] > 0
+    assert figures["lab_time_s"] > 0 and figures["realtime_factor"] == pytest.approx(figures["lab_time_s"] / figures["trial_wall_s"], rel=0.01)
+    assert figures["startup_to_first_step_s"] > 0
+    physics = figures["physics"]
+    assert physics["mj_step_calls"] > 0 and physics["raw_replay_wall_s"] > 0
+    assert physics["raw_mj_step_ratio"] == pytest.approx(breakdown["physics"] / physics["raw_replay_wall_s"], rel=0.02)
+    assert figures["observer_refresh_ms"]["count"] >= 1
+    # A headless trial loads no TUI and no Rerun.
+    assert "textual" not in figures["heavy_modules_loaded"] and "rerun" not in figures["heavy_modules_loaded"]
+
+
+def test_table_names_every_figure() -> None:
+    out = _bench(*QUICK)
+    assert out.returncode == 0, out.stderr
+    for word in ("realtime_factor", "startup_to_first_step_s", "breakdown_s", "physics", "observer", "limit_realtime_factor"):
+        assert word in out.stdout
+
+
+def test_bad_counts_are_refused_without_a_traceback() -> None:
+    out = _bench("--trials", "0")
+    assert out.returncode != 0
+    assert "--trials must be at least 1" in out.stderr and "Traceback" not in out.stderr
