@@ -1,0 +1,223 @@
+"""Continual ALFWorld streams: the household agent on shuffled games, its bank carried over.
+
+`run_stream` plays `tasks` games of a split in a seeded shuffled order (the same order for
+every method), one `HouseholdEpisode` each, and reports the cumulative Success@20 curve and the
+memory size along it. `run_eval` plays games with the bank frozen (retrieval only: nothing is
+written). This module is the only place that wires the text world (sim), the agent, the bank
+and the recorder together for ALFWorld.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from agents.household.episode import EpisodeResult, HouseholdEpisode, PlannerPolicy
+from agents.household.methods import HouseholdMethod, get_household_method
+
+CHECKPOINTS = (100, 250, 500)
+
+
+@dataclass(kw_only=True)
+class StreamConfig:
+    split: str = "train"
+    tasks: int = 500
+    seed: int = 1
+    method: str = "labevolver"
+    policy: str = "planner"
+    memory: str | None = None
+    max_steps: int = 20
+    record: str | None = None
+    llm: dict[str, Any] = field(default_factory=dict)
+    frozen: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["llm"] = {k: v for k, v in self.llm.items() if k != "api_key"}
+        return d
+
+
+@dataclass
+class TaskRow:
+    task: int
+    game: str
+    task_type: str
+    obj: str
+    won: bool
+    steps: int
+    gate_intercepts: int
+    parse_retries: int
+    used: int
+    memory_size: int
+    cumulative_success: float
+    search_order: list[str]
+    wall_s: float
+
+
+@dataclass
+class StreamRun:
+    config: StreamConfig
+    rows: list[TaskRow] = field(default_factory=list)
+    agent_ms: list[float] = field(default_factory=list)
+    overhead_ms: list[float] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def success_at(self, n: int | None = None) -> float | None:
+        rows = self.rows if n is None else self.rows[:n]
+        return round(100.0 * sum(r.won for r in rows) / len(rows), 2) if rows else None
+
+    def memory_at(self, n: int) -> int | None:
+        return self.rows[n - 1].memory_size if len(self.rows) >= n else None
+
+    def summary(self) -> dict[str, Any]:
+        by_type: dict[str, list[bool]] = {}
+        for r in self.rows:
+            by_type.setdefault(r.task_type, []).append(r.won)
+        ms = np.asarray(self.agent_ms) if self.agent_ms else np.zeros(1)
+        ov = np.asarray(self.overhead_ms) if self.overhead_ms else np.zeros(1)
+        return {
+            "tasks": len(self.rows),
+            "success_at_20_pct": self.success_at(),
+            "memory_size": self.rows[-1].memory_size if self.rows else 0,
+            "memory_at": {str(n): self.memory_at(n) for n in CHECKPOINTS if self.memory_at(n) is not None},
+            "success_by_type_pct": {t: round(100.0 * sum(v) / len(v), 1) for t, v in sorted(by_type.items())},
+            "steps_mean": round(float(np.mean([r.steps for r in self.rows])), 2) if self.rows else None,
+            "gate_intercepts": sum(r.gate_intercepts for r in self.rows),
+            "parse_retries": sum(r.parse_retries for r in self.rows),
+            "agent_step_ms_p50": round(float(np.percentile(ms, 50)), 3),
+            "agent_step_ms_p95": round(float(np.percentile(ms, 95)), 3),
+            "episode_overhead_ms_p50": round(float(np.percentile(ov, 50)), 3),
+            "episode_overhead_ms_p95": round(float(np.percentile(ov, 95)), 3),
+            "wall_s": round(self.wall_s, 1),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"config": self.config.to_dict(), "summary": self.summary(), "curve": [asdict(r) for r in self.rows]}
+
+
+def open_world(split: str) -> Any:
+    """The ALFWorld text world of `split` (raises `AlfworldDataError` with advice if absent)."""
+    from sim.alfworld import ensure_data, open_world as _open
+
+    return _open(split, ensure_data())
+
+
+def task_order(ids: list[str], tasks: int, seed: int) -> list[str]:
+    """`tasks` game ids in the seeded shuffled order (prefixes agree across `tasks`)."""
+    order = list(ids)
+    random.Random(seed).shuffle(order)
+    if tasks > len(order):
+        raise ValueError(f"--tasks {tasks} is more than the {len(order)} games of this split")
+    return order[:tasks]
+
+
+def open_bank(path: str | None, method: HouseholdMethod, frozen: bool = False) -> Any:
+    from memory import ExperienceBank
+
+    if frozen and path:
+        if not Path(path).exists():
+            raise FileNotFoundError(f"no bank at {path}: run `labconsole alfworld stream --memory {path}` first")
+        return ExperienceBank(path, read_only=True)
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+    # MemP keeps everything; the LabEvolver bank is bounded by forgetting, not by a record cap.
+    return ExperienceBank(path or ":memory:", forgetting=method.forgetting, max_records=None)
+
+
+def make_policy(cfg: StreamConfig) -> Any:
+    if cfg.policy == "planner":
+        return PlannerPolicy()
+    if cfg.policy == "llm":
+        from agents.household.llm import HouseholdLLMPolicy
+
+        return HouseholdLLMPolicy(**cfg.llm)
+    raise ValueError(f"unknown policy {cfg.policy!r}; choose planner or llm")
+
+
+def _recorder(cfg: StreamConfig, episode: HouseholdEpisode, trial_id: str, game: str) -> Any:
+    from labconsole.session import recording_path
+    from recordings import RecordingWriter
+
+    path = recording_path(cfg.record, trial_id) if cfg.record else None
+    writer = RecordingWriter(path, metadata={"trial_id": trial_id, "task": "alfworld", "method": cfg.method, "policy": cfg.policy,
+                                             "seed": str(cfg.seed), "split": cfg.split, "game": game},
+                             attachments={"run_config.json": ("application/json", json.dumps(cfg.to_dict(), indent=2).encode())})
+    writer.path = path  # type: ignore[attr-defined]
+    return writer
+
+
+def memory_size(bank: Any) -> int:
+    if bank is None:
+        return 0
+    return int(bank.sql("SELECT count(*) FROM experiences")[1][0][0])
+
+
+def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games: list[str] | None = None,
+               on_task: Callable[[TaskRow], None] | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None) -> StreamRun:
+    """Play the stream; `world`/`bank` may be passed in (tests, benchmarks), else opened here."""
+    method = get_household_method(cfg.method)
+    own_world = world is None
+    world = world or open_world(cfg.split)
+    own_bank = bank is None and method.learns
+    if own_bank:
+        bank = open_bank(cfg.memory, method, cfg.frozen)
+    policy = make_policy(cfg)
+    order = games if games is not None else task_order(world.game_ids(), cfg.tasks, cfg.seed)
+    run = StreamRun(cfg)
+    t0 = time.perf_counter()
+    wins = 0
+    try:
+        for i, game in enumerate(order, start=1):
+            from agents.household.episode import new_trial_id
+
+            trial_id = new_trial_id(game)
+            episode = HouseholdEpisode(world, policy, method, bank=bank, max_steps=cfg.max_steps, seed=cfg.seed,
+                                       frozen=cfg.frozen, subscribers=subscribers or [], trial_id=trial_id)
+            writer = _recorder(cfg, episode, trial_id, game) if cfg.record else None
+            if writer is not None:
+                episode.subscribers.append(writer.write)
+            try:
+                res: EpisodeResult = episode.run(game)
+            finally:
+                if writer is not None:
+                    writer.close()
+            wins += res.won
+            row = TaskRow(i, game, res.goal["task_type"], res.goal["object"], res.won, res.steps, res.gate_intercepts,
+                          res.parse_retries, len(res.used), memory_size(bank), round(100.0 * wins / i, 2), res.search_order,
+                          round(res.wall_s, 3))
+            run.rows.append(row)
+            run.agent_ms.extend(res.agent_ms)
+            run.overhead_ms.append(res.overhead_ms)
+            if on_task is not None:
+                on_task(row)
+    finally:
+        run.wall_s = time.perf_counter() - t0
+        if own_bank and bank is not None:
+            bank.close()
+        if own_world:
+            world.close()
+        close = getattr(policy, "close", None)
+        if close is not None:
+            close()
+    return run
+
+
+def run_eval(cfg: StreamConfig, *, games_limit: int | None = None, world: Any = None, bank: Any = None,
+             on_task: Callable[[TaskRow], None] | None = None) -> StreamRun:
+    """Success@20 on a split with the bank frozen (every game of it, or the first `games_limit`)."""
+    cfg.frozen = True
+    world_ = world or open_world(cfg.split)
+    try:
+        ids = world_.game_ids()
+        # A capped evaluation takes a seeded sample: the sorted ids group games by task type.
+        games = task_order(ids, games_limit, cfg.seed) if games_limit and games_limit < len(ids) else ids
+        return run_stream(cfg, world=world_, bank=bank, games=games, on_task=on_task)
+    finally:
+        if world is None:
+            world_.close()
