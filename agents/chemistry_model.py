@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 from phreeqc import Phreeqc
 
+from agents.state import Addition, Reading, doses
+
 _local = threading.local()
 
 # Reagent -> components it brings (mol per mol of reagent), and the sign of its pH move.
@@ -169,7 +171,7 @@ class SampleModel:
         return k
 
 
-def fit_to_measurements(additions: list[dict], readings: list[dict], label_molar: dict[str, float], water_g: float = 50.0) -> tuple[SampleModel, dict[str, float], str]:
+def fit_to_measurements(additions: list[Addition], readings: list[Reading], label_molar: dict[str, float], water_g: float = 50.0) -> tuple[SampleModel, dict[str, float], str]:
     """The sample model refitted from scratch to a trial's own record.
 
     The buffer from the first reading (pH and EC); then, for every later reading taken after
@@ -178,35 +180,29 @@ def fit_to_measurements(additions: list[dict], readings: list[dict], label_molar
     reagent) and a one-line account of what the fit rests on.
     """
     model = SampleModel(water_g=water_g)
-    readings = [r for r in readings if r.get("ph") is not None]
+    readings = [r for r in readings if r.ph is not None]
     if not readings:
         model.fit_buffer(7.0, 150.0)
         return model, {}, "no reading yet: a typical sample (pH 7.0, 150 uS/cm) is assumed"
     first = readings[0]
-    model.fit_buffer(float(first["ph"]), float(first.get("ec_us_cm") or 100.0))
+    model.fit_buffer(float(first.ph), float(first.ec_us_cm or 100.0))
     fitted: list[str] = []
-    seen = int(first.get("after_additions") or 0)
+    seen = first.after_additions
     for r in readings[1:]:
-        n = int(r.get("after_additions") or 0)
+        n = r.after_additions
         if n <= seen or n > len(additions):
             continue
         seen = n
-        doses: dict[str, float] = {}
-        for a in additions[:n]:
-            doses[a["reagent"]] = doses.get(a["reagent"], 0.0) + float(a["mass_g"])
-        last = additions[n - 1]["reagent"]
+        last = additions[n - 1].reagent
         if last in ("HCl", "NaOH"):
-            model.fit_strength(last, doses, float(r["ph"]), label_molar)
+            model.fit_strength(last, doses(additions[:n]), float(r.ph), label_molar)
             fitted.append(last)
-        elif last == "KCl" and r.get("ec_us_cm") is not None:
-            model.fit_ec_strength(last, doses, float(r["ec_us_cm"]), label_molar)
+        elif last == "KCl" and r.ec_us_cm is not None:
+            model.fit_ec_strength(last, doses(additions[:n]), float(r.ec_us_cm), label_molar)
             fitted.append(last)
-    doses = {}
-    for a in additions:
-        doses[a["reagent"]] = doses.get(a["reagent"], 0.0) + float(a["mass_g"])
-    basis = f"buffer from the first reading (pH {float(first['ph']):.2f})"
+    basis = f"buffer from the first reading (pH {float(first.ph):.2f})"
     if fitted:
         basis += "; strength of " + ", ".join(sorted(set(fitted))) + " from later readings"
     else:
         basis += "; reagents at their label strength"
-    return model, doses, basis
+    return model, doses(additions), basis

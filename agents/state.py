@@ -7,7 +7,9 @@ agent has not measured are None, never guessed silently.
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass, field
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 
@@ -57,6 +59,60 @@ class Observations:
     frame_t_lab: float | None = None
 
 
+@dataclass(frozen=True)
+class Reading:
+    """One measurement of a vessel, and how many additions it came after.
+
+    ``after_additions`` is what tells a reading of the current solution from a stale one: a
+    reading is current while no addition arrived after it (``is_current``).
+    """
+
+    ph: float | None = None
+    ec_us_cm: float | None = None  # uS/cm
+    after_additions: int = 0
+    target: str | None = None
+    settled: bool | None = None
+    t_lab: float = 0.0  # s
+
+    def is_current(self, additions: int) -> bool:
+        """Whether this reading was taken after the last of ``additions`` additions."""
+        return self.after_additions == additions
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"target": self.target, "ph": self.ph, "ec_us_cm": self.ec_us_cm, "settled": self.settled, "t_lab": self.t_lab, "after_additions": self.after_additions}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Reading":
+        return cls(ph=d.get("ph"), ec_us_cm=d.get("ec_us_cm"), after_additions=int(d.get("after_additions") or 0), target=d.get("target"),
+                   settled=d.get("settled"), t_lab=float(d.get("t_lab") or 0.0))
+
+
+@dataclass(frozen=True)
+class Addition:
+    """Reagent that arrived in the sample, by the balance (``mass_g``), and what was asked."""
+
+    reagent: str
+    mass_g: float  # g that arrived
+    requested_g: float | None = None  # g the pour asked for
+    t_lab: float = 0.0  # s
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"reagent": self.reagent, "mass_g": self.mass_g, "requested_g": self.requested_g, "t_lab": self.t_lab}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Addition":
+        req = d.get("requested_g")
+        return cls(reagent=str(d["reagent"]), mass_g=float(d["mass_g"]), requested_g=None if req is None else float(req), t_lab=float(d.get("t_lab") or 0.0))
+
+
+def doses(additions: list[Addition]) -> dict[str, float]:
+    """Cumulative grams per reagent that arrived in ``additions``."""
+    out: dict[str, float] = {}
+    for a in additions:
+        out[a.reagent] = out.get(a.reagent, 0.0) + float(a.mass_g)
+    return out
+
+
 @dataclass
 class LabState:
     """s_t. Copied, never mutated in place by the update rule (see Observer.update)."""
@@ -67,8 +123,8 @@ class LabState:
     t_lab: float = 0.0
     # Progress the agent keeps about its own work: additions that arrived (by the balance),
     # every pour tried (requested vs delivered), readings taken.
-    additions: list[dict[str, Any]] = field(default_factory=list)
-    readings: list[dict[str, Any]] = field(default_factory=list)
+    additions: list[Addition] = field(default_factory=list)
+    readings: list[Reading] = field(default_factory=list)
     pours: list[dict[str, Any]] = field(default_factory=list)
     dispensed_g: dict[str, float] = field(default_factory=dict)  # per reagent, from its bottle
 
@@ -78,54 +134,68 @@ class LabState:
     def obj(self, object_id: str) -> LabObject | None:
         return self.E.get(object_id)
 
+    def current_reading(self) -> Reading | None:
+        """The last reading, if no addition arrived after it."""
+        if self.readings and self.readings[-1].is_current(len(self.additions)):
+            return self.readings[-1]
+        return None
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "A": asdict(self.A),
             "E": {k: v.to_dict() for k, v in self.E.items()},
             "O": asdict(self.O),
             "t_lab": self.t_lab,
-            "additions": list(self.additions),
-            "readings": list(self.readings),
-            "pours": list(self.pours),
+            "additions": [a.to_dict() for a in self.additions],
+            "readings": [r.to_dict() for r in self.readings],
+            "pours": [dict(p) for p in self.pours],
             "dispensed_g": dict(self.dispensed_g),
         }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "LabState":
+        """The inverse of ``to_dict`` (a recorded ``state`` event back into a state)."""
+        obj_fields = {f.name for f in fields(LabObject)}
+        return cls(
+            A=Embodiment(**d.get("A", {})),
+            E={k: LabObject(**{f: v for f, v in o.items() if f in obj_fields}) for k, o in d.get("E", {}).items()},
+            O=Observations(**d.get("O", {})),
+            t_lab=float(d.get("t_lab", 0.0)),
+            additions=[Addition.from_dict(a) for a in d.get("additions", [])],
+            readings=[Reading.from_dict(r) for r in d.get("readings", [])],
+            pours=[dict(p) for p in d.get("pours", [])],
+            dispensed_g={k: float(v) for k, v in d.get("dispensed_g", {}).items()},
+        )
 
     def features(self) -> dict[str, float | str]:
         """State features for state-paired retrieval (what the agent measured, nothing else)."""
         feats: dict[str, float | str] = {}
         if self.readings:
             first = self.readings[0]
-            if first.get("ph") is not None:
-                feats["initial_ph"] = float(first["ph"])
-            if first.get("ec_us_cm") is not None:
-                feats["initial_ec_us_cm"] = float(first["ec_us_cm"])
+            if first.ph is not None:
+                feats["initial_ph"] = float(first.ph)
+            if first.ec_us_cm is not None:
+                feats["initial_ec_us_cm"] = float(first.ec_us_cm)
             last = self.readings[-1]
-            if last.get("ph") is not None:
-                feats["current_ph"] = float(last["ph"])
+            if last.ph is not None:
+                feats["current_ph"] = float(last.ph)
         return feats
 
 
 def state_fingerprint(state: LabState) -> str:
-    """A short hash of what the safety gate reasons on (gripper, objects, progress, balance).
+    """A short hash of everything the safety gate reads (arm, objects, progress, balance).
 
-    Two states with the same fingerprint get the same verdict for any action; noise below what
-    the gate can tell apart (sub-mm pose jitter, 0.1 g of balance noise) does not change it.
+    Two states with the same fingerprint get the same verdict for any action. The values go in
+    exactly, unrounded: the gate compares them with thresholds (a confidence of 0.5, a mass held
+    + 0.05 g, the balance's capacity), and any rounding would merge two states on either side of
+    one (0.504 and 0.496 rounded to 0.50: located and not located). A state that moved at all
+    is therefore gated again before dispatch, which costs one gate check.
     """
-    import hashlib
-    import json
-
-    def r(v: Any, nd: int) -> Any:
-        return None if v is None else round(float(v), nd)
-
-    objs = {
-        k: [None if o.pose is None else [r(x, 3) for x in o.pose[:3]], r(o.confidence, 2), r(o.liquid_mass_g, 2), o.stirred_since_addition, o.clean, o.last_in, o.location]
-        for k, o in sorted(state.E.items())
-    }
     key = {
-        "A": [state.A.holding, state.A.gripper],
-        "E": objs,
+        "A": [state.A.holding, state.A.gripper, state.A.interacting_with, state.A.tool_pose],
+        "E": {k: o.to_dict() for k, o in sorted(state.E.items())},
         "n": [len(state.additions), len(state.readings), len(state.pours)],
-        "dispensed": {k: r(v, 3) for k, v in sorted(state.dispensed_g.items())},
-        "balance": r(state.O.balance_g, 1),
+        "dispensed": dict(sorted(state.dispensed_g.items())),
+        "balance": [state.O.balance_g, state.O.balance_stable],
     }
-    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+    return hashlib.sha256(json.dumps(key, sort_keys=True, default=repr).encode()).hexdigest()[:16]

@@ -17,7 +17,7 @@ import numpy as np
 from agents.perception.catalogue import catalogue_for
 from agents.lab_interface import RGBDFrame, SensorReadings
 from agents.perception.detect import Appearance, detect
-from agents.state import LabObject, LabState
+from agents.state import Addition, LabObject, LabState, Reading
 
 # Below this a pour "delivered nothing": the balance's noise and readability, g.
 ARRIVAL_THRESHOLD_G = 0.02
@@ -194,7 +194,7 @@ class Observer:
             target.last_ec_us_cm = fb.get("ec_us_cm", target.last_ec_us_cm)
             if probe is not None:
                 probe.clean, probe.last_in = False, args["target"]
-            new.readings.append({"target": args["target"], "ph": fb.get("ph"), "ec_us_cm": fb.get("ec_us_cm"), "settled": fb.get("settled"), "t_lab": fb.get("t_lab", new.t_lab), "after_additions": len(new.additions)})
+            new.readings.append(Reading(target=args["target"], ph=fb.get("ph"), ec_us_cm=fb.get("ec_us_cm"), settled=fb.get("settled"), t_lab=fb.get("t_lab", new.t_lab), after_additions=len(new.additions)))
         elif name == "rinse":
             probe = new.E.get("probe")
             if probe is not None:
@@ -242,4 +242,4 @@ class Observer:
         if target.kind == "beaker":
             target.stirred_since_addition = False
         reagent = src.reagent if src.kind == "tube" else (self.inventory.get(src.id, {}).get("liquid") or src.id)
-        new.additions.append({"reagent": reagent, "mass_g": round(delivered, 3), "requested_g": float(args["mass_g"]), "t_lab": new.t_lab})
+        new.additions.append(Addition(reagent=reagent, mass_g=round(delivered, 3), requested_g=float(args["mass_g"]), t_lab=new.t_lab))

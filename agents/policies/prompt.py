@@ -73,9 +73,9 @@ def state_summary(ctx: OperatorContext) -> dict[str, Any]:
         objects[k] = entry
     out: dict[str, Any] = {"holding": s.A.holding, "objects": objects}
     if s.readings:
-        out["readings"] = [{"ph": r.get("ph"), "ec_us_cm": r.get("ec_us_cm"), "after_additions": r.get("after_additions")} for r in s.readings[-3:]]
+        out["readings"] = [{"ph": r.ph, "ec_us_cm": r.ec_us_cm, "after_additions": r.after_additions} for r in s.readings[-3:]]
     if s.additions:
-        out["additions"] = [f"{a['mass_g']:.3f} g {a['reagent']}" for a in s.additions]
+        out["additions"] = [f"{a.mass_g:.3f} g {a.reagent}" for a in s.additions]
     if s.O.balance_g is not None:
         out["balance_g"] = round(s.O.balance_g, 2)
     return out

@@ -80,9 +80,9 @@ class ToolBox:
 
     def _tool_records(self, args: dict[str, Any], state: LabState) -> dict[str, Any]:
         return {
-            "additions": [{k: a[k] for k in ("reagent", "mass_g", "requested_g") if k in a} for a in state.additions],
+            "additions": [{k: v for k, v in a.to_dict().items() if k in ("reagent", "mass_g", "requested_g") and v is not None} for a in state.additions],
             "pours": [{k: p[k] for k in ("source", "target", "requested_g", "delivered_g") if k in p} for p in state.pours],
-            "readings": [{k: r.get(k) for k in ("ph", "ec_us_cm", "after_additions")} for r in state.readings],
+            "readings": [{"ph": r.ph, "ec_us_cm": r.ec_us_cm, "after_additions": r.after_additions} for r in state.readings],
             "notes": [n["text"] for n in self.notes],
         }
 

@@ -126,7 +126,7 @@ def test_a_faulted_pour_with_nothing_on_the_balance_adds_nothing(state):
 def test_a_pour_stopped_half_way_records_what_the_balance_measured(state):
     _holding(state, "tube_acid", 1.0)
     new = _observer().update(state, {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}}, False, {"holding": "tube_acid", "balance_g": 0.4}, "motion.collision", _Readings(0.4))
-    assert [a["mass_g"] for a in new.additions] == [0.4]
+    assert [a.mass_g for a in new.additions] == [0.4]
     assert new.E["tube_acid"].liquid_mass_g == pytest.approx(0.6)
 
 
@@ -141,7 +141,7 @@ def test_a_pour_that_delivered_nothing_is_no_addition_and_the_tube_keeps_its_liq
 def test_a_pour_records_what_arrived_not_what_was_asked(state):
     _holding(state, "tube_acid", 1.0)
     new = _observer().update(state, {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}}, True, {"holding": "tube_acid", "balance_g": 0.93}, None, _Readings(0.93))
-    assert new.additions[-1]["mass_g"] == pytest.approx(0.93) and new.additions[-1]["requested_g"] == 1.0
+    assert new.additions[-1].mass_g == pytest.approx(0.93) and new.additions[-1].requested_g == 1.0
     assert new.E["beaker"].liquid_mass_g == pytest.approx(50.93) and not new.E["beaker"].stirred_since_addition
 
 

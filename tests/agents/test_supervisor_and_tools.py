@@ -10,6 +10,7 @@ from agents.methods import get_method
 from agents.loop.supervisor import Supervisor
 from agents.skills.toolbox import ToolBox, ToolError
 from agents.loop.trial import TrialConfig, TrialRunner
+from agents.state import Addition, Reading
 from tests.agents.helpers import FakeBank, ScriptedPolicy, events_of
 
 PH = Goal(task="ph", target_ph=5.0)
@@ -23,8 +24,8 @@ def test_a_checkpoint_is_due_every_n_steps_and_on_key_events():
 
 
 def test_a_checkpoint_says_what_was_done_learned_and_remains(state):
-    state.additions = [{"reagent": "HCl", "mass_g": 2.0, "requested_g": 2.0}]
-    state.readings = [{"ph": 7.3, "ec_us_cm": 226.0, "after_additions": 0}, {"ph": 6.3, "ec_us_cm": 220.0, "after_additions": 1}]
+    state.additions = [Addition("HCl", 2.0, requested_g=2.0)]
+    state.readings = [Reading(ph=7.3, ec_us_cm=226.0, after_additions=0), Reading(ph=6.3, ec_us_cm=220.0, after_additions=1)]
     cp = Supervisor(PH).checkpoint(state, 12, 1, block_codes=["phys.unlocated"], faults=["grasp.missed"])
     assert cp["step"] == 12 and cp["done"] == ["2.000 g HCl"]
     assert any("-0.50 per g" in line for line in cp["learned"])
@@ -34,13 +35,13 @@ def test_a_checkpoint_says_what_was_done_learned_and_remains(state):
 
 
 def test_a_checkpoint_after_an_addition_asks_for_a_new_reading(state):
-    state.readings = [{"ph": 7.3, "ec_us_cm": 226.0, "after_additions": 0}]
-    state.additions = [{"reagent": "HCl", "mass_g": 1.0, "requested_g": 1.0}]
+    state.readings = [Reading(ph=7.3, ec_us_cm=226.0, after_additions=0)]
+    state.additions = [Addition("HCl", 1.0, requested_g=1.0)]
     assert Supervisor(PH).checkpoint(state, 5, 0)["remaining"].startswith("measure again")
 
 
 def test_phec_and_pour_checkpoints_track_their_own_targets(state):
-    state.readings = [{"ph": 7.3, "ec_us_cm": 226.0, "after_additions": 0}]
+    state.readings = [Reading(ph=7.3, ec_us_cm=226.0, after_additions=0)]
     phec = Supervisor(Goal(task="phec", target_ph=6.0, target_ec_us_cm=300.0)).checkpoint(state, 3, 0)
     assert "EC 226 -> 300" in phec["remaining"]
     state.O.balance_g = 15.0
@@ -75,14 +76,14 @@ def _box(inventory):
 
 
 def test_the_dose_calculator_answers_from_the_agents_own_fitted_model(state, inventory):
-    state.readings = [{"ph": 7.31, "ec_us_cm": 226.0, "after_additions": 0}]
+    state.readings = [Reading(ph=7.31, ec_us_cm=226.0, after_additions=0)]
     first = _box(inventory).call("dose_calculator", {"reagent": "HCl", "target_ph": 5.0}, state)
     assert first["mass_g"] > 0 and first["predicted_ph"] == pytest.approx(5.0, abs=0.05)
     assert first["strength_factor"] == 1.0 and "label strength" in first["basis"]
     # The acid moved the pH less than the label promised: the refit strength is lower and the
     # next answer asks for more.
-    state.additions = [{"reagent": "HCl", "mass_g": first["mass_g"], "requested_g": first["mass_g"]}]
-    state.readings.append({"ph": 6.0, "ec_us_cm": 222.0, "after_additions": 1})
+    state.additions = [Addition("HCl", first["mass_g"], requested_g=first["mass_g"])]
+    state.readings.append(Reading(ph=6.0, ec_us_cm=222.0, after_additions=1))
     second = _box(inventory).call("dose_calculator", {"reagent": "HCl", "target_ph": 5.0}, state)
     assert second["strength_factor"] < 1.0 and second["mass_g"] > 0 and "from later readings" in second["basis"]
 
@@ -99,7 +100,7 @@ def test_the_dose_calculator_refuses_what_its_model_cannot_answer(state, invento
 
 def test_records_and_notes_keep_this_trials_account(state, inventory):
     box = _box(inventory)
-    state.additions = [{"reagent": "HCl", "mass_g": 0.5, "requested_g": 0.5}]
+    state.additions = [Addition("HCl", 0.5, requested_g=0.5)]
     assert box.call("note", {"text": "acid looks weak"}, state) == {"noted": 1}
     rec = box.call("records", {}, state)
     assert rec["additions"] == [{"reagent": "HCl", "mass_g": 0.5, "requested_g": 0.5}] and rec["notes"] == ["acid looks weak"]
