@@ -10,6 +10,29 @@ from agents.skills.labskill import SkillSpec
 from agents.state import LabState
 
 
+@dataclass(frozen=True)
+class RetrievedExperience:
+    """An experience record as retrieval handed it to the Operator.
+
+    Two different scores: ``retrieval_score`` is how well the record matched this query (goal
+    and state), ``record_score`` is the bank's own score of the record (reinforcements minus
+    decay and contradictions). Policies weigh evidence by ``record_score``.
+    """
+
+    id: str
+    kind: str  # skill | strategy | safety
+    text: str
+    payload: dict[str, Any]
+    condition: dict[str, Any]
+    retrieval_score: float
+    record_score: float
+
+    def to_event(self) -> dict[str, Any]:
+        """The record as the ``retrieval`` event carries it (``score`` is the retrieval score)."""
+        return {"id": self.id, "kind": self.kind, "score": self.retrieval_score, "record_score": self.record_score, "text": self.text,
+                "payload": self.payload, "condition": self.condition}
+
+
 @dataclass
 class OperatorContext:
     """c_t = (g, s_t, I_LS) plus retrieved experience, the last checkpoint and gate exception."""
@@ -18,7 +41,7 @@ class OperatorContext:
     state: LabState
     inventory: dict[str, dict[str, Any]]
     skills: list[SkillSpec]
-    experience: list[dict[str, Any]] = field(default_factory=list)
+    experience: list[RetrievedExperience] = field(default_factory=list)
     checkpoint: dict[str, Any] | None = None
     last_exception: dict[str, Any] | None = None
     history: list[dict[str, Any]] = field(default_factory=list)  # raw (action, result) pairs

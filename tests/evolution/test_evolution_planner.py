@@ -7,15 +7,17 @@ import pytest
 from agents.goals import Goal
 from agents.skills.labskill import ALL_SKILLS
 from agents.methods import get_method
-from agents.policies.operator import OperatorContext
-from agents.policies.planner import PlannerPolicy, _resolve_strength
-from agents.state import LabObject, LabState
+from agents.policies.operator import OperatorContext, RetrievedExperience
+from agents.policies.planner import PlannerPolicy
+from agents.policies.planner.experience import resolve_strength as _resolve_strength
+from agents.state import LabObject, LabState, Reading
 from sim.benches.chemistry import ChemistryBench
 
 
-def _skill(i: str, k: float, score: float, rtol: float = 0.07, **extra) -> dict:
-    return {"id": i, "kind": "skill", "score": score, "payload": {"reagent": "HCl", "k": k, "_rtol": rtol, **extra},
-            "condition": {"task": "ph", "lab_id": "lab-1", "reagent": "HCl"}, "text": ""}
+def _skill(i: str, k: float, score: float, rtol: float = 0.07, **extra) -> RetrievedExperience:
+    # The retrieval score differs from the record's score: the planner weighs by the record's.
+    return RetrievedExperience(id=i, kind="skill", text="", payload={"reagent": "HCl", "k": k, "_rtol": rtol, **extra},
+                               condition={"task": "ph", "lab_id": "lab-1", "reagent": "HCl"}, retrieval_score=0.5, record_score=score)
 
 
 def test_agreeing_strengths_give_their_score_weighted_mean() -> None:
@@ -39,7 +41,7 @@ def test_disagreeing_strengths_without_provenance_take_the_best_supported() -> N
     assert "disagreeing" in why
 
 
-def _context(bench: ChemistryBench, experience: list[dict], tube_confidence: float) -> OperatorContext:
+def _context(bench: ChemistryBench, experience: list[RetrievedExperience], tube_confidence: float) -> OperatorContext:
     inventory = {i["id"]: i for i in bench.inventory()}
     state = LabState()
     for item in inventory.values():
@@ -50,14 +52,14 @@ def _context(bench: ChemistryBench, experience: list[dict], tube_confidence: flo
         state.E[obj_id].confidence = 0.9
     state.E["tube_acid"].confidence = tube_confidence
     state.E["beaker"].liquid_mass_g = 50.0
-    state.readings.append({"target": "beaker", "ph": 7.3, "ec_us_cm": 220.0, "after_additions": 0})
+    state.readings.append(Reading(target="beaker", ph=7.3, ec_us_cm=220.0, after_additions=0))
     return OperatorContext(goal=Goal(task="ph", target_ph=5.0), state=state, inventory=inventory, skills=list(ALL_SKILLS.values()),
                            experience=experience, step=9)
 
 
-UNLOCATED_RULE = {"id": "exp-rule", "kind": "safety", "score": 2.0, "text": "Before grasp: check located",
-                  "payload": {"code": "phys.unlocated", "action": "grasp", "rule": {"before": "grasp", "check": "located", "remedy": "observe"}},
-                  "condition": {"task": "ph", "lab_id": "lab-1", "action": "grasp", "code": "phys.unlocated"}}
+UNLOCATED_RULE = RetrievedExperience(id="exp-rule", kind="safety", text="Before grasp: check located",
+                                     payload={"code": "phys.unlocated", "action": "grasp", "rule": {"before": "grasp", "check": "located", "remedy": "observe"}},
+                                     condition={"task": "ph", "lab_id": "lab-1", "action": "grasp", "code": "phys.unlocated"}, retrieval_score=0.9, record_score=2.0)
 
 
 def test_known_block_is_pre_empted_by_observing_before_the_grasp() -> None:

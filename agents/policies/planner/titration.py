@@ -1,0 +1,129 @@
+"""Titration (ph, phec): measure, dose from the sample model, re-measure, until the target.
+
+``TitrationSteps`` is the planner's part for the titration tasks (a mixin of ``PlannerPolicy``).
+Methods with structured state dose from the agent's PHREEQC sample model, refitted to every
+reading; ReAct steps on the raw readings (``agents.policies.planner.react``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from agents.policies.operator import OperatorContext, Proposal
+from agents.policies.planner.react import latest_raw_reading, react_dose
+from agents.skills.labskill import action
+from agents.state import Reading, doses
+
+MAX_ADDITIONS = 8
+# Pours that delivered nothing (by the balance) in a row before the planner stops trying.
+MAX_LOST_POURS = 3
+MEASURE_AFTER = "measure after the addition"
+MIN_DOSE_G = 0.01
+MAX_DOSE_G = 10.0
+# Without experience the bottle's true strength is unknown (labels are off by up to ~20 %):
+# aim a little short of the target on the first dose rather than overshoot and back-titrate.
+FIRST_DOSE_HEDGE = 0.85
+
+
+def measure_skill() -> dict[str, Any]:
+    """The semantic skill that stirs, rinses and measures pH and EC (a fresh dict each time)."""
+    return {"action": "measure_solution", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}
+
+
+def pours_that_did_not_arrive(pours: list[dict[str, Any]]) -> int:
+    """How many of the last pours in a row delivered nothing (by the balance)."""
+    n = 0
+    for p in reversed(pours):
+        if p.get("delivered_g", 0.0) >= 0.02:
+            break
+        n += 1
+    return n
+
+
+class TitrationSteps:
+    """The planner's titration tasks; mixed into ``PlannerPolicy``."""
+
+    def _latest_reading(self, ctx: OperatorContext) -> Reading | None:
+        reading = ctx.state.current_reading()
+        return reading if reading is not None and reading.ph is not None else None
+
+    def _titrate(self, ctx: OperatorContext) -> Proposal:
+        reading = self._latest_reading(ctx) if self.method.structured_state else latest_raw_reading(ctx.history)
+        if reading is None:
+            self._enqueue("measure the sample", measure_skill(), ctx)
+            intent, act = self.queue.popleft()
+            return self._proposal(intent, act, ctx, {"why": "no reading since the last addition"})
+        ph, ec = float(reading.ph), reading.ec_us_cm
+        done = self._titration_done(ctx, ph, ec)
+        if done is not None:
+            return done
+        if self.method.structured_state:
+            reagent, grams, why = self._model_dose(ctx, ph, ec)
+        else:
+            reagent, grams, why = react_dose(self.goal, ctx.history, ph, ec)
+        grams = round(min(max(grams, MIN_DOSE_G), MAX_DOSE_G), 3)
+        self._enqueue(f"add {grams:.3f} g {reagent}", {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": grams, "target": "beaker"}}, ctx)
+        self._enqueue(MEASURE_AFTER, measure_skill(), ctx)
+        intent, act = self.queue.popleft()
+        return self._proposal(intent, act, ctx, why)
+
+    def _titration_done(self, ctx: OperatorContext, ph: float, ec: float | None) -> Proposal | None:
+        """The ``finish`` proposal when the target is reached or no more dosing helps, else None."""
+        goal = self.goal
+        ph_ok = abs(ph - goal.target_ph) <= goal.ph_tolerance * 0.75
+        ec_ok = goal.task != "phec" or (ec is not None and abs(ec - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm * 0.75)
+        # EC only goes up with what the shelf offers (salt, acid, base): past it, stop honestly.
+        ec_past = goal.task == "phec" and ec is not None and ec > goal.target_ec_us_cm + goal.ec_tolerance_us_cm
+        n_add = len(ctx.state.additions) if self.method.structured_state else sum(1 for h in ctx.history if h.get("ok") and h["action"].get("action") == "pour")
+        lost = pours_that_did_not_arrive(ctx.state.pours) if self.method.structured_state else 0
+        if not ((ph_ok and ec_ok) or n_add >= MAX_ADDITIONS or (ph_ok and ec_past) or lost >= MAX_LOST_POURS):
+            return None
+        report = f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {n_add} additions"
+        if ph_ok and ec_past and not ec_ok:
+            report += "; EC is above its target and no reagent on the shelf lowers it"
+        if lost >= MAX_LOST_POURS:
+            report += f"; stopped: the last {lost} pours delivered nothing (by the balance)"
+        return self._proposal("report the result", action("finish", report=report), ctx, {"ph": ph, "ec": ec, "done": ph_ok and ec_ok})
+
+    def _model_dose(self, ctx: OperatorContext, ph: float, ec: float | None) -> tuple[str, float, dict[str, Any]]:
+        goal, labels = self.goal, self._label_molar(ctx)
+        dosed = doses(ctx.state.additions)
+        if self.method.experience:
+            self._apply_experience(ctx)
+        self._refit(ctx, ph, ec, dosed, labels)
+        why: dict[str, Any] = {"ph": ph, "ec": ec, "k": {r: round(v, 3) for r, v in self.model.k.items()}, "buffer_mol": self.model.phosphate_mol}
+        if goal.task == "phec" and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75 and "KCl" in labels:
+            grams = self.model.dose_for_ec("KCl", goal.target_ec_us_cm, dosed, labels)
+            why["dose_for"] = "ec"
+            return "KCl", grams, why
+        reagent = "HCl" if ph > goal.target_ph else "NaOH"
+        grams = self.model.dose_for(reagent, goal.target_ph, dosed, labels)
+        knows_strength = any(u for u in self.used) or reagent in {a.reagent for a in ctx.state.additions}
+        if not knows_strength:
+            grams *= FIRST_DOSE_HEDGE
+            why["hedged"] = FIRST_DOSE_HEDGE
+        why["dose_for"] = "ph"
+        return reagent, grams, why
+
+    def _refit(self, ctx: OperatorContext, ph: float, ec: float | None, dosed: dict[str, float], labels: dict[str, float]) -> None:
+        """Fit the buffer to the first reading, then the last reagent's strength to each new one."""
+        n_add = len(ctx.state.additions)
+        if not self.model.fitted:
+            first = ctx.state.readings[0]
+            self.model.fit_buffer(float(first.ph), float(first.ec_us_cm or 100.0))
+        elif self.fitted_after != n_add and ctx.state.additions:
+            last = ctx.state.additions[-1].reagent
+            if last == "KCl" and ec is not None:
+                self.model.fit_ec_strength("KCl", dosed, float(ec), labels)
+            elif last in ("HCl", "NaOH"):
+                self.model.fit_strength(last, dosed, ph, labels)
+        self.fitted_after = n_add
+
+    def _next_reagent(self, ctx: OperatorContext) -> str:
+        """The reagent ``_model_dose`` is about to dose (same rule)."""
+        goal = self.goal
+        reading = self._latest_reading(ctx) or (ctx.state.readings[-1] if ctx.state.readings else None)
+        ph, ec = (reading.ph, reading.ec_us_cm) if reading is not None else (None, None)
+        if goal.task == "phec" and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75 and "KCl" in self._label_molar(ctx):
+            return "KCl"
+        return "HCl" if ph is not None and ph > goal.target_ph else "NaOH"
