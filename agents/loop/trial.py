@@ -1,8 +1,10 @@
-"""The trial loop: observe, retrieve, propose, gate, decide, dispatch, update, checkpoint; then
-extract experience and maintain the bank.
+"""The trial loop: observe, retrieve, then step (propose, gate, decide, dispatch, update,
+checkpoint) until the policy finishes or the trial is stopped; then the outer loop.
 
 Everything that happens is an event on the trial's ``EventStream``. The loop talks to the lab
-only through ``LabInterface`` and to memory only through the bank's public API.
+only through ``LabInterface`` and to memory only through the bank's public API. Its
+collaborators (policy, approver, bank, Strategist) come in through the constructor. What a step
+comes to is one of the types in ``agents.loop.outcomes``, handled in one place (``_settle``).
 """
 
 from __future__ import annotations
@@ -13,20 +15,26 @@ import uuid
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from agents.safety import gate as gate_mod
-from agents.evolution import strategist
-from agents.safety.approval import AutoApprover, Approver, action_hash
-from agents.perception.camera import camera_payload
-from agents.loop.events import EventStream
+from agents.evolution.outer import OuterLoop
+from agents.evolution.strategist import Strategist
 from agents.goals import Goal
 from agents.lab_interface import LabInterface
-from agents.skills.labskill import ALL_SKILLS, ATOMIC_NAMES, TOOLS
-from agents.methods import Method
-from agents.perception.observer import Observer
-from agents.policies.operator import OperatorContext, Policy
-from agents.state import LabState, state_fingerprint
+from agents.loop.binding import FrozenAction
+from agents.loop.decide import Approved, decide
+from agents.loop.dispatch import Dispatcher
+from agents.loop.events import EventStream
+from agents.loop.outcomes import Blocked, Dispatched, Finished, Outcome, Refused, Stopped, Vetoed
 from agents.loop.supervisor import Supervisor
-from agents.skills.toolbox import ToolBox, ToolError
+from agents.loop.trajectory import Block, Trajectory
+from agents.methods import Method
+from agents.perception.camera import camera_payload
+from agents.perception.observer import Observer
+from agents.policies.operator import OperatorContext, Policy, Proposal, RetrievedExperience
+from agents.safety import gate as gate_mod
+from agents.safety.approval import Approver, AutoApprover
+from agents.skills.labskill import ALL_SKILLS
+from agents.skills.toolbox import ToolBox
+from agents.state import LabState, state_fingerprint
 
 
 @dataclass(kw_only=True)
@@ -85,7 +93,13 @@ def new_trial_id(task: str, seed: int) -> str:
     return f"{task}-s{seed}-{uuid.uuid4().hex[:6]}"
 
 
+#: An approver that is not a person and vetoes more often than this in one trial stops it.
+MAX_RULE_VETOES = 3
+
+
 class TrialRunner:
+    """One trial: ``run()`` once. ``step()`` is one turn of the inner loop."""
+
     def __init__(
         self,
         lab: LabInterface,
@@ -93,12 +107,14 @@ class TrialRunner:
         cfg: TrialConfig,
         *,
         bank: Any = None,
+        strategist: Strategist | None = None,
         approver: Approver | None = None,
         subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
         control: TrialControl | None = None,
     ):
         self.lab, self.policy, self.cfg = lab, policy, cfg
         self.bank = bank if cfg.method.experience else None
+        self.outer = OuterLoop(strategist or Strategist(), self.bank) if self.bank is not None else None
         self.approver = approver or AutoApprover()
         self.control = control or TrialControl()
         self.trial_id = cfg.trial_id or new_trial_id(cfg.goal.task, cfg.seed)
@@ -106,8 +122,214 @@ class TrialRunner:
         for fn in subscribers or []:
             self.stream.subscribe(fn)
         self.state: LabState | None = None
+        self._records_bank: Any = None
+        self._last_verdict: dict[str, Any] = {}
 
-    # ------------------------------------------------------------------ helpers
+    def attach_records(self, bank: Any) -> None:
+        """Every method records trials and steps for SQL analysis when a bank is given."""
+        self._records_bank = bank
+
+    # ------------------------------------------------------------------ the loop
+
+    def run(self) -> TrialResult:
+        wall0 = time.perf_counter()
+        self._start()
+        end: Finished | Stopped | None = None
+        while self.step_no < self.cfg.max_steps and not self.control.stop.is_set():
+            outcome = self.step()
+            if isinstance(outcome, (Finished, Stopped)):
+                end = outcome
+                break
+        report = end.report if end is not None else ""
+        if self.control.stop.is_set() and not report:
+            report = f"stopped from the console after step {self.step_no}"
+        return self._end(isinstance(end, Finished), report, wall0)
+
+    def step(self) -> Outcome:
+        """Propose, gate, decide, dispatch; the outcome settled (recorded, fed back)."""
+        self.step_no += 1
+        self.stream.step = self.step_no
+        proposal = self.policy.propose(self._context())
+        self.trajectory.used.update(proposal.used_experience)
+        self._emit("proposal", proposal.to_dict())
+        state = self.state
+        frozen = FrozenAction.of(proposal.action)
+        verdict = self._gate(frozen.thaw() if frozen is not None else proposal.action, state)
+        if not verdict.allowed:
+            outcome: Outcome = Blocked(Block.of(verdict.to_dict(), proposal.action, self.step_no), proposal.action)
+        elif frozen is None:
+            outcome = Refused("approval.not_json", "the proposed action is not plain JSON: it cannot be bound to an approval", "propose a JSON object", proposal.action)
+        else:
+            outcome = self._approve_and_dispatch(proposal, frozen, verdict, state)
+        return self._settle(outcome, proposal)
+
+    def _approve_and_dispatch(self, proposal: Proposal, frozen: FrozenAction, verdict: gate_mod.GateVerdict, state: LabState) -> Outcome:
+        decided = decide(self, proposal, frozen, verdict, state)
+        if not isinstance(decided, Approved):
+            return decided
+        # The state may have moved on while a person decided (the console refreshed it from
+        # the camera): what was approved is gated again against the state it will meet.
+        if state_fingerprint(self.state) != state_fingerprint(state):
+            again = self._gate(decided.action.thaw(), self.state)
+            if not again.allowed:
+                return Blocked(Block.of(again.to_dict(), decided.action.thaw(), self.step_no), decided.action.thaw(), {"regated": True})
+        return self.dispatcher.dispatch(decided.action.thaw(), proposal.used_experience)
+
+    def _settle(self, outcome: Outcome, proposal: Proposal) -> Outcome:
+        """Record the outcome, feed it back to the policy and the bank; the one place that does."""
+        self.last_exception = outcome.exception() if not isinstance(outcome, (Finished, Stopped)) else None
+        if isinstance(outcome, Blocked):
+            self.trajectory.blocks.append(outcome.block)
+            self._record_step(outcome.action, {"dispatched": False, **outcome.flags})
+        elif isinstance(outcome, Vetoed):
+            return self._vetoed(outcome, proposal)
+        elif isinstance(outcome, Refused):
+            self._record_step(outcome.action, {"dispatched": False, "refused": outcome.code})
+        elif isinstance(outcome, Dispatched):
+            if outcome.action.get("action") == "finish" and outcome.ok:
+                return Finished(outcome.action["args"].get("report", ""))
+            self._after_dispatch(outcome)
+        return outcome
+
+    def _vetoed(self, outcome: Vetoed, proposal: Proposal) -> Outcome:
+        veto = outcome.veto
+        self.trajectory.vetoes.append(veto)
+        if outcome.downvote:
+            self._downvote(proposal, f"human veto: {veto.reason}")
+        self._record_step(outcome.action, {"dispatched": False, "vetoed": True})
+        if veto.by != "human" and sum(1 for v in self.trajectory.vetoes if v.by == veto.by) > MAX_RULE_VETOES:
+            return Stopped(f"stopped: {veto.by} keeps vetoing ({veto.reason})")
+        return outcome
+
+    def _after_dispatch(self, outcome: Dispatched) -> None:
+        """A Supervisor checkpoint when one is due (and a retrieval refresh), or a pause."""
+        if self.supervisor is None:
+            # Act and ReAct take no checkpoints: a pause takes effect after the step.
+            self._pause_if_asked()
+            return
+        if not self.supervisor.due(outcome.action.get("action", ""), outcome.ok):
+            return
+        faults = [str(a.feedback.get("fault")) for a in self.trajectory.actions if not a.ok and a.feedback.get("fault")]
+        blocks = self.trajectory.blocks
+        self.checkpoint = self.supervisor.checkpoint(self.state, self.step_no, len(blocks), block_codes=[str(b.code) for b in blocks], faults=faults)
+        self._emit("checkpoint", self.checkpoint)
+        if self.bank is not None:
+            self.experience = self._retrieve(self.state, self.step_no)
+        self._pause_if_asked()
+
+    # ------------------------------------------------------------------ start and end
+
+    def _start(self) -> None:
+        cfg, goal = self.cfg, self.cfg.goal
+        self.lab.reset(seed=cfg.seed, scenario=goal.scenario)
+        inventory_list = self.lab.inventory()
+        self.inventory = {i["id"]: i for i in inventory_list}
+        self.limits = self.lab.robot_limits()
+        self._emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": cfg.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
+        if self._records_bank is not None:
+            self._records_bank.record_trial(self.trial_id, goal.task, cfg.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict())
+        observer = Observer(inventory_list, sample_ml=goal.sample_ml, fiducials=cfg.fiducials)
+        self.toolbox = ToolBox(self.inventory, sample_ml=goal.sample_ml)
+        frame = self.lab.capture_rgbd()
+        self._camera(frame)
+        readings = self.lab.read_sensors()
+        self.state = observer.initial_state(frame, readings)
+        self._emit("state", self.state.to_dict())
+        self._sensor(readings)
+        labels = {i["reagent"]: i["label_molar"] for i in inventory_list if i.get("kind") == "station" and i.get("label_molar")}
+        self.trajectory = Trajectory(self.trial_id, labels=labels)
+        self.dispatcher = Dispatcher(self, observer)
+        self.experience = self._retrieve(self.state, 0)
+        self.policy.reset(goal, cfg.method)
+        self.supervisor = Supervisor(goal, every_steps=cfg.supervisor_every) if cfg.method.supervisor else None
+        self.checkpoint: dict[str, Any] | None = None
+        self.last_exception: dict[str, Any] | None = None
+        self.step_no = 0
+
+    def _end(self, finished: bool, report: str, wall0: float) -> TrialResult:
+        cfg, goal, state = self.cfg, self.cfg.goal, self.state
+        final = self._final(state)
+        if goal.task == "pour" and final.get("balance_g") is not None:
+            # The receiving beaker stands on the balance, tared empty at the start.
+            final["mass_g"] = final["balance_g"]
+        success = finished and goal.reached(final)
+        tau = self.trajectory
+        tau.state, tau.success, tau.steps, tau.notes = state, bool(success), self.step_no, list(self.toolbox.notes)
+        changes = self.outer.after_trial(tau, goal, cfg.lab_id) if self.outer is not None else []
+        self._memory_events(changes)
+        result = TrialResult(
+            trial_id=self.trial_id, task=goal.task, method=cfg.method.name, policy=self.policy.name, seed=cfg.seed, success=bool(success),
+            additions=len(state.additions), gate_intercepts=len(tau.blocks), lab_time_s=round(self.lab.clock(), 2),
+            wall_time_s=round(time.perf_counter() - wall0, 3), final=final, steps=self.step_no, vetoes=len(tau.vetoes),
+            memory_changes=len(changes), lab_profile_id=cfg.lab_profile_id, report=report,
+        )
+        if self._records_bank is not None:
+            self._records_bank.finish_trial(self.trial_id, result.success, {k: v for k, v in result.to_dict().items() if k not in ("final",)} | {"final": final}, ended_lab_s=result.lab_time_s)
+        self._emit("trial.end", result.to_dict())
+        return result
+
+    @staticmethod
+    def _final(state: LabState) -> dict[str, Any]:
+        """Final measured values: the last reading, if nothing was added after it."""
+        final: dict[str, Any] = {}
+        last = state.current_reading()
+        if last is not None:
+            if last.ph is not None:
+                final["ph"] = last.ph
+            if last.ec_us_cm is not None:
+                final["ec_us_cm"] = last.ec_us_cm
+        if state.O.balance_g is not None:
+            final["balance_g"] = state.O.balance_g
+        return final
+
+    # ------------------------------------------------------------------ parts of a step
+
+    def _context(self) -> OperatorContext:
+        cfg = self.cfg
+        return OperatorContext(goal=cfg.goal, state=self.state, inventory=self.inventory, skills=[*ALL_SKILLS.values()], experience=self.experience,
+                               checkpoint=self.checkpoint, last_exception=self.last_exception, history=self.trajectory.history(), step=self.step_no,
+                               structured_state=cfg.method.structured_state)
+
+    def _gate(self, act: Any, state: LabState) -> gate_mod.GateVerdict:
+        verdict = gate_mod.check(act, gate_mod.GateContext(state, self.inventory, self.limits))
+        self._last_verdict = verdict.to_dict()
+        self._emit("gate", self._last_verdict)
+        return verdict
+
+    def _retrieve(self, state: LabState, step: int) -> list[RetrievedExperience]:
+        if self.bank is None:
+            return []
+        goal = self.cfg.goal
+        features: dict[str, float | str] = {"task": goal.task, "lab_id": self.cfg.lab_id, **state.features()}
+        if goal.target_ph is not None:
+            features["target_ph"] = goal.target_ph
+        hits = self.bank.retrieve(goal.task, goal.text(), features, k=self.cfg.retrieve_k, trial_id=self.trial_id, step=step)
+        out = [RetrievedExperience(id=h.experience.id, kind=h.experience.kind, text=h.experience.text, payload=h.experience.payload, condition=h.experience.condition,
+                                   retrieval_score=round(float(h.score), 4), record_score=h.experience.score) for h in hits]
+        self._emit("retrieval", {"query": {"goal": goal.text(), "features": features}, "ids": [o.id for o in out], "scores": [o.retrieval_score for o in out],
+                                 "texts": [o.text for o in out], "experience": [o.to_event() for o in out]})
+        return out
+
+    def _downvote(self, proposal: Proposal, reason: str) -> None:
+        """The experience behind a vetoed or corrected action was not good enough as it stands."""
+        if self.bank is not None and proposal.used_experience:
+            self._memory_events(self.bank.feedback(proposal.used_experience, vote=-1, reason=reason, trial_id=self.trial_id, step=self.step_no))
+
+    def _pause_if_asked(self) -> None:
+        """Wait here for ``control.resume`` when a pause was asked for (the console's pause)."""
+        if not self.control.pause_at_checkpoint.is_set():
+            return
+        self._emit("log", {"level": "info", "message": f"paused after step {self.step_no}; waiting to be resumed", "name": "trial.pause"})
+        # Resumed by ``resume``, by withdrawing the pause request, or by a stop.
+        while not self.control.resume.wait(0.1):
+            if self.control.stop.is_set() or not self.control.pause_at_checkpoint.is_set():
+                break
+        self.control.resume.clear()
+        self.control.pause_at_checkpoint.clear()
+        if not self.control.stop.is_set():
+            self._emit("log", {"level": "info", "message": "resumed", "name": "trial.resume"})
+
+    # ------------------------------------------------------------------ events and records
 
     def _emit(self, type_: str, data: dict[str, Any]) -> None:
         self.stream.emit(type_, data)
@@ -119,261 +341,14 @@ class TrialRunner:
         if self.cfg.camera_events:
             self._emit("camera", camera_payload(frame))
 
-    def _retrieve(self, state: LabState, step: int) -> list[dict[str, Any]]:
-        if self.bank is None:
-            return []
-        goal = self.cfg.goal
-        features: dict[str, float | str] = {"task": goal.task, "lab_id": self.cfg.lab_id, **state.features()}
-        if goal.target_ph is not None:
-            features["target_ph"] = goal.target_ph
-        hits = self.bank.retrieve(goal.task, goal.text(), features, k=self.cfg.retrieve_k, trial_id=self.trial_id, step=step)
-        out = [{"id": h.experience.id, "kind": h.experience.kind, "score": round(float(h.score), 4), "record_score": h.experience.score, "text": h.experience.text, "payload": h.experience.payload, "condition": h.experience.condition} for h in hits]
-        self._emit("retrieval", {"query": {"goal": goal.text(), "features": features}, "ids": [o["id"] for o in out], "scores": [o["score"] for o in out], "texts": [o["text"] for o in out], "experience": out})
-        return [{**o, "score": o["record_score"]} for o in out]
-
-    # ------------------------------------------------------------------ the loop
-
-    def run(self) -> TrialResult:
-        cfg, goal = self.cfg, self.cfg.goal
-        wall0 = time.perf_counter()
-        self.lab.reset(seed=cfg.seed, scenario=goal.scenario)
-        inventory_list = self.lab.inventory()
-        inventory = {i["id"]: i for i in inventory_list}
-        limits = self.lab.robot_limits()
-        self._emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": cfg.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
-        if self._bank_for_records() is not None:
-            self._bank_for_records().record_trial(self.trial_id, goal.task, cfg.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict())
-
-        observer = Observer(inventory_list, sample_ml=goal.sample_ml, fiducials=cfg.fiducials)
-        self.toolbox = ToolBox(inventory, sample_ml=goal.sample_ml)
-        frame = self.lab.capture_rgbd()
-        self._camera(frame)
-        readings = self.lab.read_sensors()
-        state = observer.initial_state(frame, readings)
-        self.state = state
-        self._emit("state", state.to_dict())
-        self._sensor(readings)
-
-        experience = self._retrieve(state, 0)
-        used_ids: set[str] = set()
-        self.policy.reset(goal, cfg.method)
-        supervisor = Supervisor(goal, every_steps=cfg.supervisor_every) if cfg.method.supervisor else None
-        checkpoint: dict[str, Any] | None = None
-        last_exception: dict[str, Any] | None = None
-        history: list[dict[str, Any]] = []
-        blocks: list[dict[str, Any]] = []
-        vetoes: list[dict[str, Any]] = []
-        report = ""
-        step = 0
-        finished = False
-        skills = [*ALL_SKILLS.values()]
-
-        while step < cfg.max_steps and not self.control.stop.is_set():
-            step += 1
-            self.stream.step = step
-            ctx = OperatorContext(goal=goal, state=state, inventory=inventory, skills=skills, experience=experience, checkpoint=checkpoint, last_exception=last_exception, history=history, step=step, structured_state=cfg.method.structured_state)
-            proposal = self.policy.propose(ctx)
-            used_ids.update(proposal.used_experience)
-            act = proposal.action
-            self._emit("proposal", proposal.to_dict())
-
-            verdict = self._gate(act, state, inventory, limits)
-            if not verdict.allowed:
-                blocks.append({**verdict.to_dict(), "action": act.get("action") if isinstance(act, dict) else None, "step": step})
-                last_exception = {"source": "gate", **verdict.to_dict()}
-                self._record_step(step, act, verdict.to_dict(), {"dispatched": False})
-                continue
-
-            decision = self.approver.decide(act, {"step": step, "intent": proposal.intent, "verdict": verdict.to_dict(), "state": state})
-            if self.control.stop.is_set():
-                # Stopped while a person was being asked: the cancelled request is no veto
-                # (it must not downvote experience or become a safety rule), and nothing runs.
-                report = report or "stopped from the console"
-                break
-            if decision.kind == "edit":
-                # An edited action is a new action: it must pass the gate on its own.
-                act = decision.action
-                if self.bank is not None and proposal.used_experience and decision.by == "human":
-                    # A person corrected an action that experience informed: that experience
-                    # was not good enough as it stands.
-                    self._memory_events(self.bank.feedback(proposal.used_experience, vote=-1, reason=f"human edit: {decision.reason or 'action edited'}", trial_id=self.trial_id, step=step))
-                verdict = self._gate(act, state, inventory, limits)
-                self._emit("decision", {**decision.to_dict(), "regated": verdict.to_dict()})
-                if not verdict.allowed:
-                    blocks.append({**verdict.to_dict(), "action": act.get("action"), "step": step})
-                    last_exception = {"source": "gate", **verdict.to_dict()}
-                    self._record_step(step, act, verdict.to_dict(), {"dispatched": False, "edited": True})
-                    continue
-            else:
-                self._emit("decision", decision.to_dict())
-            if decision.kind == "veto":
-                vetoes.append({"action": act.get("action"), "reason": decision.reason, "step": step, "by": decision.by})
-                last_exception = {"source": "human", "layer": "human", "code": "human.veto", "message": decision.reason or "vetoed", "remedy": "propose something else"}
-                if self.bank is not None and proposal.used_experience:
-                    changes = self.bank.feedback(proposal.used_experience, vote=-1, reason=f"human veto: {decision.reason}", trial_id=self.trial_id, step=step)
-                    self._memory_events(changes)
-                self._record_step(step, act, verdict.to_dict(), {"dispatched": False, "vetoed": True})
-                if decision.by != "human" and sum(1 for v in vetoes if v["by"] == decision.by) > 3:
-                    report = f"stopped: {decision.by} keeps vetoing ({decision.reason})"
-                    break
-                continue
-            if action_hash(act) != decision.action_hash:
-                raise RuntimeError("dispatch refused: the action differs from the approved one")
-            # The state may have moved on while a person decided (the console refreshed it from
-            # the camera): what was approved is gated again against the state it will meet.
-            current = self.state if self.state is not None else state
-            if state_fingerprint(current) != state_fingerprint(state):
-                state = current
-                verdict = self._gate(act, state, inventory, limits)
-                if not verdict.allowed:
-                    blocks.append({**verdict.to_dict(), "action": act.get("action"), "step": step})
-                    last_exception = {"source": "gate", **verdict.to_dict()}
-                    self._record_step(step, act, verdict.to_dict(), {"dispatched": False, "regated": True})
-                    continue
-
-            state, ok, fb = self._dispatch(act, state, observer)
-            history.append({"step": step, "action": act, "ok": ok, "feedback": fb})
-            last_exception = None if ok else {"source": "dispatch", "layer": "dispatch", "code": fb.get("fault"), "message": fb.get("message"), "remedy": "replan from the fault"}
-            if act.get("action") == "finish" and ok:
-                report = act["args"].get("report", "")
-                finished = True
-                break
-            if supervisor is not None and supervisor.due(act.get("action", ""), ok):
-                faults = [str(h["feedback"].get("fault")) for h in history if not h["ok"] and h["feedback"].get("fault")]
-                checkpoint = supervisor.checkpoint(state, step, len(blocks), block_codes=[str(b.get("code")) for b in blocks], faults=faults)
-                self._emit("checkpoint", checkpoint)
-                if self.bank is not None:
-                    experience = self._retrieve(state, step)
-                self._pause_if_asked(step)
-            elif supervisor is None:
-                # Act and ReAct take no checkpoints: a pause takes effect after the step.
-                self._pause_if_asked(step)
-
-        if self.control.stop.is_set() and not report:
-            report = f"stopped from the console after step {step}"
-        final = self._final(state)
-        if goal.task == "pour" and final.get("balance_g") is not None:
-            # The receiving beaker stands on the balance, tared empty at the start.
-            final["mass_g"] = final["balance_g"]
-        success = finished and goal.reached(final)
-        changes_n = 0
-        trajectory = {"trial_id": self.trial_id, "state": state.to_dict(), "blocks": blocks, "vetoes": vetoes, "success": success, "steps": step, "actions": history, "notes": list(self.toolbox.notes), "labels": {i["reagent"]: i["label_molar"] for i in inventory_list if i.get("kind") == "station" and i.get("label_molar")}}
-        if self.bank is not None:
-            new = strategist.extract(trajectory, goal, cfg.lab_id)
-            changes = self.bank.maintain(new, sorted(used_ids), success, self.trial_id)
-            changes_n = len(changes)
-            self._memory_events(changes)
-        result = TrialResult(
-            trial_id=self.trial_id,
-            task=goal.task,
-            method=cfg.method.name,
-            policy=self.policy.name,
-            seed=cfg.seed,
-            success=bool(success),
-            additions=len(state.additions),
-            gate_intercepts=len(blocks),
-            lab_time_s=round(self.lab.clock(), 2),
-            wall_time_s=round(time.perf_counter() - wall0, 3),
-            final=final,
-            steps=step,
-            vetoes=len(vetoes),
-            memory_changes=changes_n,
-            lab_profile_id=cfg.lab_profile_id,
-            report=report,
-        )
-        if self._bank_for_records() is not None:
-            self._bank_for_records().finish_trial(self.trial_id, result.success, {k: v for k, v in result.to_dict().items() if k not in ("final",)} | {"final": final}, ended_lab_s=result.lab_time_s)
-        self._emit("trial.end", result.to_dict())
-        return result
-
-    # ------------------------------------------------------------------ parts of a step
-
-    def _pause_if_asked(self, step: int) -> None:
-        """Wait here for ``control.resume`` when a pause was asked for (the console's pause)."""
-        if not self.control.pause_at_checkpoint.is_set():
+    def _record_step(self, act: Any, result: dict[str, Any], verdict: dict[str, Any] | None = None) -> None:
+        """One row of the step log; ``verdict`` None: the step's last gate verdict."""
+        bank = self._records_bank
+        if bank is None:
             return
-        self._emit("log", {"level": "info", "message": f"paused after step {step}; waiting to be resumed", "name": "trial.pause"})
-        # Resumed by ``resume``, by withdrawing the pause request, or by a stop.
-        while not self.control.resume.wait(0.1):
-            if self.control.stop.is_set() or not self.control.pause_at_checkpoint.is_set():
-                break
-        self.control.resume.clear()
-        self.control.pause_at_checkpoint.clear()
-        if not self.control.stop.is_set():
-            self._emit("log", {"level": "info", "message": "resumed", "name": "trial.resume"})
-
-    def _bank_for_records(self) -> Any:
-        """Every method records trials and steps for SQL analysis when a bank is given."""
-        return getattr(self, "_records_bank", None)
-
-    def attach_records(self, bank: Any) -> None:
-        self._records_bank = bank
-
-    def _record_step(self, step: int, act: Any, verdict: dict[str, Any], result: dict[str, Any]) -> None:
-        bank = self._bank_for_records()
-        if bank is not None:
-            bank.record_step(self.trial_id, step, act if isinstance(act, dict) else {"raw": repr(act)}, verdict, result, t_lab=self.lab.clock())
-
-    def _gate(self, act: Any, state: LabState, inventory: dict[str, Any], limits: dict[str, Any]) -> gate_mod.GateVerdict:
-        verdict = gate_mod.check(act, gate_mod.GateContext(state, inventory, limits))
-        self._emit("gate", verdict.to_dict())
-        return verdict
-
-    def _dispatch(self, act: dict[str, Any], state: LabState, observer: Observer) -> tuple[LabState, bool, dict[str, Any]]:
-        name = act["action"]
-        if name in {t.name for t in TOOLS}:
-            # Digital tools are answered on the agent's side: no lab time, no lab state.
-            try:
-                fb = {"tool": name, **self.toolbox.call(name, act.get("args", {}), state)}
-                ok, fault, message = True, None, "ok"
-            except ToolError as exc:
-                fb = {"tool": name}
-                ok, fault, message = False, exc.code, str(exc)
-            self._emit("dispatch", {"action": act, "ok": ok, "fault": fault, "message": message, "feedback": fb, "lab_time_s": 0.0})
-            self._record_step(self.stream.step, act, {"allowed": True}, {"ok": ok, "fault": fault, "feedback": fb})
-            if not ok:
-                fb = {**fb, "fault": fault, "message": message}
-            return state, ok, fb
-        if name not in ATOMIC_NAMES:
-            fb = {"fault": "dispatch.not_atomic", "message": f"{name} is a semantic skill: expand it into atomic actions"}
-            self._emit("dispatch", {"action": act, "ok": False, **fb, "feedback": {}, "lab_time_s": 0.0})
-            return state, False, fb
-        result = self.lab.execute(act)
-        readings = self.lab.read_sensors()
-        new_state = observer.update(state, act, result.ok, result.feedback, result.fault, readings)
-        # Re-observe after anything was put down: an off-centre grasp moves an object a few mm
-        # every time it is placed, and only the camera can tell where it ended up.
-        if result.ok and name in ("observe", "place"):
-            frame = self.lab.capture_rgbd()
-            observer.refresh(new_state, frame)
-            self._camera(frame)
-        fb = dict(result.feedback)
-        if name == "pour" and len(new_state.pours) > len(state.pours):
-            # What arrived, by the balance (the Observer's account), for the policy and the Strategist.
-            fb["delivered_g"] = new_state.pours[-1]["delivered_g"]
-        if not result.ok:
-            fb.update(fault=result.fault, message=result.message)
-        self._emit("dispatch", {"action": act, "ok": result.ok, "fault": result.fault, "message": result.message, "feedback": result.feedback, "lab_time_s": round(result.lab_time_s, 3)})
-        self._record_step(self.stream.step, act, {"allowed": True}, {"ok": result.ok, "fault": result.fault, "feedback": {k: v for k, v in result.feedback.items() if k != "tool_pose"}})
-        self._sensor(readings)
-        self._emit("state", new_state.to_dict())
-        self.state = new_state
-        return new_state, result.ok, fb
+        verdict = self._last_verdict if verdict is None else verdict
+        bank.record_step(self.trial_id, self.step_no, act if isinstance(act, dict) else {"raw": repr(act)}, verdict, result, t_lab=self.lab.clock())
 
     def _memory_events(self, changes: list[Any]) -> None:
         for ch in changes:
             self._emit("memory", ch.to_dict() if hasattr(ch, "to_dict") else dict(ch.__dict__))
-
-    @staticmethod
-    def _final(state: LabState) -> dict[str, Any]:
-        """Final measured values: the last reading, if nothing was added after it."""
-        final: dict[str, Any] = {}
-        if state.readings and state.readings[-1].get("after_additions") == len(state.additions):
-            last = state.readings[-1]
-            if last.get("ph") is not None:
-                final["ph"] = last["ph"]
-            if last.get("ec_us_cm") is not None:
-                final["ec_us_cm"] = last["ec_us_cm"]
-        if state.O.balance_g is not None:
-            final["balance_g"] = state.O.balance_g
-        return final

@@ -102,11 +102,11 @@ def test_what_is_dispatched_is_exactly_the_approved_edit(sim_lab):
 def test_an_approval_for_another_action_is_never_dispatched(sim_lab):
     other = {"action": "wait", "args": {"duration_s": 99.0}}
     approver = ScriptedApprover(lambda act, ctx: Decision("approve", "human", other, action_hash(other)))
-    events: list[dict] = []
-    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=1, camera_events=False)
-    with pytest.raises(RuntimeError, match="differs from the approved"):
-        TrialRunner(sim_lab, ScriptedPolicy([WAIT]), cfg, approver=approver, subscribers=[events.append]).run()
+    runner, result, events = _run(sim_lab, [WAIT, WAIT], approver, max_steps=2)
     assert not events_of(events, "dispatch")
+    # Refused with a reason the policy sees, not a crash; neither a veto nor a gate block.
+    assert runner.policy.contexts[1].last_exception["code"] == "approval.mismatch"
+    assert result.vetoes == 0 and result.gate_intercepts == 0
 
 
 def test_a_state_that_changed_while_a_person_decided_is_gated_again(sim_lab):

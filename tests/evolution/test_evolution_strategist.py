@@ -9,9 +9,15 @@ from __future__ import annotations
 
 import pytest
 
-from agents.evolution import strategist
-from agents.goals import Goal
 from agents.chemistry_model import SampleModel
+from agents.evolution import llm_strategist
+from agents.evolution.llm_strategist import LLMStrategist
+from agents.evolution.strategist import Strategist
+from agents.goals import Goal
+from agents.loop.trajectory import ActionRecord, Block, Trajectory, Veto
+from agents.state import Addition, LabState, Reading
+
+STRATEGIST = Strategist()
 
 LABELS = {"HCl": 0.01, "NaOH": 0.01, "KCl": 0.05}
 PH0, EC0 = 7.30, 220.0
@@ -25,18 +31,22 @@ def _truth() -> SampleModel:
     return m
 
 
-def _trajectory(requested: list[float], *, blocks=(), vetoes=(), loss_g: float = 0.01, trial_id: str = "ph-s1-abc") -> dict:
+def _trajectory(requested: list[float], *, blocks=(), vetoes=(), used: tuple[str, ...] = (), loss_g: float = 0.01, trial_id: str = "ph-s1-abc") -> Trajectory:
+    """A trial that poured ``requested`` g of HCl; the first pour's proposal cited ``used``."""
     truth = _truth()
-    additions, readings = [], [{"ph": PH0, "ec_us_cm": EC0, "after_additions": 0}]
+    state = LabState(readings=[Reading(ph=PH0, ec_us_cm=EC0, after_additions=0)])
+    actions = []
     total = 0.0
     for i, req in enumerate(requested, start=1):
         delivered = round(req - loss_g, 3)
         total += delivered
-        additions.append({"reagent": "HCl", "mass_g": delivered, "requested_g": req})
+        state.additions.append(Addition("HCl", delivered, requested_g=req))
+        actions.append(ActionRecord(step=4 * i, action={"action": "pour", "args": {"target": "beaker", "mass_g": req}}, ok=True,
+                                    feedback={"delivered_g": delivered}, used_experience=used, additions=i))
         ph, ec = truth.predict({"HCl": total}, LABELS)
-        readings.append({"ph": round(ph, 2), "ec_us_cm": round(ec), "after_additions": i})
-    return {"trial_id": trial_id, "state": {"additions": additions, "readings": readings}, "blocks": list(blocks),
-            "vetoes": list(vetoes), "success": True, "steps": 40, "labels": LABELS}
+        state.readings.append(Reading(ph=round(ph, 2), ec_us_cm=round(ec), after_additions=i))
+    return Trajectory(trial_id, labels=LABELS, actions=actions, blocks=list(blocks), vetoes=list(vetoes), used=set(used), state=state,
+                      success=True, steps=40)
 
 
 def _dose_for(k: float, target: float) -> float:
@@ -53,21 +63,21 @@ def _by_kind(records, kind):
 
 
 def test_skill_record_recovers_the_hidden_strength_with_its_condition() -> None:
-    records = strategist.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
+    records = STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
     (skill,) = _by_kind(records, "skill")
     assert skill.condition == {"task": "ph", "lab_id": "lab-7", "liquid": "sample", "reagent": "HCl"}
     assert skill.payload["k"] == pytest.approx(K_TRUE, rel=0.03)
     assert skill.payload["label_molar"] == 0.01
     assert 0.06 <= skill.payload["_rtol"] <= 0.25
     assert skill.payload["_pour_loss_g"] == pytest.approx(0.01, abs=1e-6)
-    first_reading = _trajectory([3.5, 0.8])["state"]["readings"][1]["ph"]
+    first_reading = _trajectory([3.5, 0.8]).state.readings[1].ph
     assert skill.payload["_first_dose_error_ph"] == pytest.approx(first_reading - 5.0, abs=1e-6)
     assert skill.trial_id == "ph-s1-abc" and skill.step_last == 40
     assert "lab-7" in skill.text and "HCl" in skill.text
 
 
 def test_strategy_record_is_a_dose_response_pair_that_reaches_the_target() -> None:
-    (strategy,) = _by_kind(strategist.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7"), "strategy")
+    (strategy,) = _by_kind(STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7"), "strategy")
     cond, payload = strategy.condition, strategy.payload
     assert cond["initial_ph"] == PH0 and cond["target_ph"] == 5.0 and cond["initial_ec_us_cm"] == EC0 and cond["reagent"] == "HCl"
     truth = _truth()
@@ -76,26 +86,40 @@ def test_strategy_record_is_a_dose_response_pair_that_reaches_the_target() -> No
 
 
 def test_first_dose_that_trusted_an_old_strength_and_missed_names_it() -> None:
-    # The planner dosed as if HCl were k = 1.25 (the old bottle); the new one is 0.9.
+    # The planner dosed as if HCl were k = 1.25 (the old bottle, from experience); the new one is 0.9.
     stale_dose = _dose_for(1.25, 5.0)
-    (skill,) = _by_kind(strategist.extract(_trajectory([stale_dose, 1.0]), GOAL, "lab-7"), "skill")
+    (skill,) = _by_kind(STRATEGIST.extract(_trajectory([stale_dose, 1.0], used=("exp-k",)), GOAL, "lab-7"), "skill")
     assert skill.payload["_replaces_k"] == pytest.approx(1.25, rel=0.03)
     assert "not 1.2" in skill.text
 
 
+def test_the_same_miss_without_experience_behind_it_replaces_nothing() -> None:
+    # A dose no experience informed says nothing about a remembered strength, whatever its size.
+    (skill,) = _by_kind(STRATEGIST.extract(_trajectory([_dose_for(1.25, 5.0), 1.0]), GOAL, "lab-7"), "skill")
+    assert "_replaces_k" not in skill.payload
+
+
 def test_hedged_first_dose_without_experience_replaces_nothing() -> None:
     hedged = 0.85 * _dose_for(1.0, 5.0)
-    (skill,) = _by_kind(strategist.extract(_trajectory([hedged, 1.0]), GOAL, "lab-7"), "skill")
+    (skill,) = _by_kind(STRATEGIST.extract(_trajectory([hedged, 1.0]), GOAL, "lab-7"), "skill")
     assert "_replaces_k" not in skill.payload
+
+
+def test_a_remembered_strength_that_looks_like_the_hedge_is_still_named() -> None:
+    # The remembered strength was 1/0.85 (what a hedged label-strength dose implies): the
+    # trajectory says experience informed the dose, so the stale strength is named.
+    remembered = _dose_for(1 / 0.85, 5.0)
+    (skill,) = _by_kind(STRATEGIST.extract(_trajectory([remembered, 1.0], used=("exp-k",)), GOAL, "lab-7"), "skill")
+    assert skill.payload["_replaces_k"] == pytest.approx(1 / 0.85, rel=0.03)
 
 
 def test_blocks_become_one_precondition_rule_per_code_and_action() -> None:
     blocks = [
-        {"layer": "physical", "code": "phys.unlocated", "field": "args.object", "message": "tube_acid is not located", "remedy": "observe {} to refresh", "action": "grasp", "step": 9},
-        {"layer": "physical", "code": "phys.unlocated", "field": "args.object", "message": "tube_acid is not located", "remedy": "observe {} to refresh", "action": "grasp", "step": 11},
-        {"layer": "physical", "code": "phys.overflow", "field": "args.mass_g", "message": "beaker would hold 230 mL", "remedy": "add at most 12.5 g", "action": "pour", "step": 20},
+        Block(layer="physical", code="phys.unlocated", field="args.object", message="tube_acid is not located", remedy="observe {} to refresh", action="grasp", step=9),
+        Block(layer="physical", code="phys.unlocated", field="args.object", message="tube_acid is not located", remedy="observe {} to refresh", action="grasp", step=11),
+        Block(layer="physical", code="phys.overflow", field="args.mass_g", message="beaker would hold 230 mL", remedy="add at most 12.5 g", action="pour", step=20),
     ]
-    safety = _by_kind(strategist.extract(_trajectory([3.5], blocks=blocks), GOAL, "lab-7"), "safety")
+    safety = _by_kind(STRATEGIST.extract(_trajectory([3.5], blocks=blocks), GOAL, "lab-7"), "safety")
     by_code = {r.payload["code"]: r for r in safety}
     assert set(by_code) == {"phys.unlocated", "phys.overflow"}
     unlocated = by_code["phys.unlocated"]
@@ -106,8 +130,8 @@ def test_blocks_become_one_precondition_rule_per_code_and_action() -> None:
 
 
 def test_a_veto_becomes_safety_experience_keyed_by_its_reason() -> None:
-    vetoes = [{"action": "pour", "reason": "Too much acid at once", "step": 7, "by": "human"}]
-    (veto,) = [r for r in _by_kind(strategist.extract(_trajectory([3.5], vetoes=vetoes), GOAL, "lab-7"), "safety") if r.payload["code"] == "human.veto"]
+    vetoes = [Veto(action="pour", reason="Too much acid at once", step=7, by="human")]
+    (veto,) = [r for r in _by_kind(STRATEGIST.extract(_trajectory([3.5], vetoes=vetoes), GOAL, "lab-7"), "safety") if r.payload["code"] == "human.veto"]
     assert veto.condition["reason"] == "too much acid at once"
     assert veto.payload["_reason"] == "Too much acid at once"
     assert "Too much acid at once" in veto.text and veto.step_first == 7
@@ -115,27 +139,24 @@ def test_a_veto_becomes_safety_experience_keyed_by_its_reason() -> None:
 
 def test_no_reading_no_titration_experience() -> None:
     traj = _trajectory([])
-    traj["state"]["readings"] = []
-    assert [r for r in strategist.extract(traj, GOAL, "lab-7") if r.kind != "safety"] == []
+    traj.state.readings = []
+    assert [r for r in STRATEGIST.extract(traj, GOAL, "lab-7") if r.kind != "safety"] == []
 
 
 def test_llm_strategist_rewrites_texts_but_not_payloads(monkeypatch: pytest.MonkeyPatch) -> None:
-    det = strategist.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
-    monkeypatch.setattr(strategist, "chat_completion", lambda *a, **k: '{"texts": [' + ", ".join(f'"note {i}"' for i in range(len(det))) + "]}")
-    llm = strategist.LLMStrategist(base_url="http://unused")
-    with strategist.using(llm):
-        out = strategist.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
+    det = STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
+    monkeypatch.setattr(llm_strategist, "chat_completion", lambda *a, **k: '{"texts": [' + ", ".join(f'"note {i}"' for i in range(len(det))) + "]}")
+    out = LLMStrategist(base_url="http://unused").extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
     assert [r.text for r in out] == [f"note {i}" for i in range(len(det))]
     undated = lambda p: {k: v for k, v in p.items() if k != "_noted_at"}  # noqa: E731 - a clock reading
     assert [undated(r.payload) for r in out] == [undated(r.payload) for r in det]
-    assert strategist.current().name == "deterministic"
 
 
 def test_llm_strategist_keeps_deterministic_texts_when_the_endpoint_fails(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*a, **k):
         raise ConnectionError("connection refused")
 
-    monkeypatch.setattr(strategist, "chat_completion", refuse)
-    det = strategist.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
-    out = strategist.LLMStrategist().extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
+    monkeypatch.setattr(llm_strategist, "chat_completion", refuse)
+    det = STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
+    out = LLMStrategist().extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
     assert [r.text for r in out] == [r.text for r in det]

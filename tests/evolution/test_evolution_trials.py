@@ -44,8 +44,8 @@ class Trial:
 
     @property
     def first_dose_error(self) -> float:
-        after = next(r for r in self.runner.state.readings if r["after_additions"] == 1)
-        return after["ph"] - GOAL.target_ph
+        after = next(r for r in self.runner.state.readings if r.after_additions == 1)
+        return after.ph - GOAL.target_ph
 
     def memory(self, op: str) -> list[dict[str, Any]]:
         return [m for m in self.of("memory") if m["op"] == op]
