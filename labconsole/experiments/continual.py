@@ -17,15 +17,17 @@ from __future__ import annotations
 import json
 import statistics
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from agents.evolution import strategist
+from agents.evolution.llm_strategist import LLMStrategist
+from agents.evolution.strategist import Strategist
+from agents.loop.trajectory import Trajectory
 from agents.goals import Goal
-from labconsole.session import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, goal_for, run_trial
 
 LABS = ("mujoco", "chemistry")
 #: Targets a pH trial draws from (acid for the first three, base for the last).
@@ -35,45 +37,96 @@ DEFAULT_TARGETS = (4.5, 5.0, 5.5, 8.5)
 BASIC_FRACTION_RANGE = (0.1, 0.85)
 
 
-@dataclass(kw_only=True)
-class EvolveConfig:
-    """One continual run (what ``labconsole evolve`` parses its flags into)."""
+#: Flat names a caller may give for parts of ``EvolveConfig.spec`` (and ``dataclasses.replace``
+#: may pass): each sets the one value of the spec it names, there is no second copy.
+RUN_PARTS = ("seed", "method", "policy", "lab_id", "profile_seed", "memory", "record", "llm", "max_steps")
+GOAL_PARTS = ("task", "target", "tolerance", "target_ec")
 
-    task: str = "ph"
+
+@dataclass(init=False)
+class EvolveConfig:
+    """One continual run (what ``labconsole evolve`` parses its flags into).
+
+    ``spec`` is what every trial runs: method, policy, lab id and hidden profile, bank file,
+    recording, LLM endpoint, max steps, and the goal template (task, tolerances, EC target).
+    ``spec.seed`` is the run seed: each trial's own seed and goal target follow from it and the
+    trial number (:func:`trial_spec`). The other fields are the plan of the run.
+
+    The spec's parts may also be given by their flat names (``seed=``, ``method=``, ``task=``,
+    ``target=`` ...: :data:`RUN_PARTS`, :data:`GOAL_PARTS`); they set the spec, and read back as
+    properties. ``target=`` fixes the target pH of every trial (None: drawn from ``targets``).
+    """
+
+    spec: RunSpec
     trials: int = 20
     #: Number of the first trial: a method without memory run on trials 81..100 sees exactly
     #: what a full run's last 20 trials see (with no drift); a method with memory does not.
     first_trial: int = 1
-    seed: int = 1
-    method: str = "labevolver"
-    policy: str = "planner"
     lab: str = "mujoco"
-    lab_id: str = "lab-1"
-    profile_seed: int = 0
-    memory: str | None = None
     #: A new bottle every K trials (0: never); which bottle is the hidden profile's choice.
     new_bottle_every: int = 0
-    #: Fixed target pH (None: drawn per trial from ``targets``).
-    target: float | None = None
+    #: Target pH values a trial draws from.
     targets: tuple[float, ...] = DEFAULT_TARGETS
-    tolerance: float = 0.2
-    target_ec: float | None = None
+    #: Every trial at the spec's goal target pH (``--target``) instead of one drawn from ``targets``.
+    fixed_target: bool = False
     #: Draw the sample's buffer ratio per trial (varying starting pH); off: the lab's own sample.
     vary_sample: bool = True
-    max_steps: int = 120
     forgetting: bool = True
     max_records: int | None = 5000
-    record: str | None = None
     strategist: str = "deterministic"
-    llm: dict[str, Any] = field(default_factory=dict)
     #: Where to write the extracted-experience stream (JSON lines) for replays.
     stream: str | None = None
 
+    def __init__(self, *, spec: RunSpec | None = None, trials: int = 20, first_trial: int = 1, lab: str = "mujoco", new_bottle_every: int = 0,
+                 targets: tuple[float, ...] = DEFAULT_TARGETS, fixed_target: bool = False, vary_sample: bool = True, forgetting: bool = True,
+                 max_records: int | None = 5000, strategist: str = "deterministic", stream: str | None = None, **parts: Any) -> None:
+        unknown = set(parts) - set(RUN_PARTS) - set(GOAL_PARTS)
+        if unknown:
+            raise TypeError(f"EvolveConfig has no {', '.join(sorted(unknown))}; its parts are {', '.join(f.name for f in fields(self))}, {', '.join(RUN_PARTS + GOAL_PARTS)}")
+        spec = spec if spec is not None else RunSpec(goal=goal_for("ph"), camera_events=False)
+        goal_parts = {k: parts[k] for k in GOAL_PARTS if k in parts}
+        if goal_parts:
+            spec = replace(spec, goal=_goal_with(spec.goal, goal_parts))
+            if "target" in goal_parts:
+                fixed_target = goal_parts["target"] is not None
+        run_parts = {k: parts[k] for k in RUN_PARTS if k in parts}
+        self.spec = replace(spec, **run_parts) if run_parts else spec
+        self.trials, self.first_trial, self.lab, self.new_bottle_every = trials, first_trial, lab, new_bottle_every
+        self.targets, self.fixed_target, self.vary_sample = tuple(targets), fixed_target, vary_sample
+        self.forgetting, self.max_records, self.strategist, self.stream = forgetting, max_records, strategist, stream
+
+    # The spec's parts, read where the plan or a report needs them.
+    task = property(lambda self: self.spec.goal.task)
+    seed = property(lambda self: self.spec.seed, doc="The run seed.")
+    method = property(lambda self: self.spec.method)
+    policy = property(lambda self: self.spec.policy)
+    lab_id = property(lambda self: self.spec.lab_id)
+    profile_seed = property(lambda self: self.spec.profile_seed)
+    memory = property(lambda self: self.spec.memory)
+    record = property(lambda self: self.spec.record)
+    llm = property(lambda self: self.spec.llm)
+    max_steps = property(lambda self: self.spec.max_steps)
+    tolerance = property(lambda self: self.spec.goal.ph_tolerance)
+    target_ec = property(lambda self: self.spec.goal.target_ec_us_cm)
+    target = property(lambda self: self.spec.goal.target_ph if self.fixed_target else None, doc="The fixed target pH, or None (drawn).")
+
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["targets"] = list(self.targets)
-        d.pop("llm")
-        return d
+        """The run's configuration as ``labconsole evolve --json`` reports it (no LLM key)."""
+        return {"task": self.task, "trials": self.trials, "first_trial": self.first_trial, "seed": self.seed, "method": self.method,
+                "policy": self.policy, "lab": self.lab, "lab_id": self.lab_id, "profile_seed": self.profile_seed, "memory": self.memory,
+                "new_bottle_every": self.new_bottle_every, "target": self.target, "targets": list(self.targets), "tolerance": self.tolerance,
+                "target_ec": self.target_ec, "vary_sample": self.vary_sample, "max_steps": self.max_steps, "forgetting": self.forgetting,
+                "max_records": self.max_records, "record": self.record, "strategist": self.strategist, "stream": self.stream}
+
+
+def _goal_with(goal: Goal, parts: dict[str, Any]) -> Goal:
+    """``goal`` with the flat goal parts given (a new task starts from that task's defaults)."""
+    task = parts.get("task", goal.task)
+    same = task == goal.task
+    return goal_for(task, target=parts["target"] if "target" in parts else (goal.target_ph if same else None),
+                    tolerance=parts.get("tolerance", goal.ph_tolerance),
+                    target_ec=parts["target_ec"] if "target_ec" in parts else (goal.target_ec_us_cm if same else None),
+                    ec_tolerance=goal.ec_tolerance_us_cm, liquid=goal.liquid, mass=goal.target_mass_g if same else None)
 
 
 @dataclass
@@ -141,12 +194,15 @@ def window_means(rows: list[TrialRow]) -> dict[str, Any]:
 def trial_goal(cfg: EvolveConfig, n: int) -> Goal:
     """The goal of trial ``n`` (1-based): the same for every method given the run seed."""
     rng = np.random.default_rng([cfg.seed, n, 1])
-    target = cfg.target if cfg.target is not None else float(rng.choice(cfg.targets))
-    if cfg.task == "phec":
-        return Goal(task="phec", target_ph=target, ph_tolerance=cfg.tolerance, target_ec_us_cm=cfg.target_ec or 300.0)
-    if cfg.task != "ph":
+    if cfg.task not in ("ph", "phec"):
         raise ValueError(f"evolve runs the ph and phec tasks (its trial plan draws pH goals), not {cfg.task!r}")
-    return Goal(task="ph", target_ph=target, ph_tolerance=cfg.tolerance)
+    target = cfg.spec.goal.target_ph if cfg.fixed_target else float(rng.choice(cfg.targets))
+    return replace(cfg.spec.goal, target_ph=target)
+
+
+def trial_spec(cfg: EvolveConfig, n: int) -> RunSpec:
+    """What trial ``n`` runs: the run's spec with the trial's goal and seed (no camera frames)."""
+    return replace(cfg.spec, goal=trial_goal(cfg, n), seed=trial_seed(cfg, n), camera_events=False)
 
 
 def trial_sample(cfg: EvolveConfig, base: Any, n: int) -> Any:
@@ -196,22 +252,22 @@ def open_bank(cfg: EvolveConfig) -> Any:
     return ExperienceBank(path, max_records=cfg.max_records, forgetting=cfg.forgetting)
 
 
-def make_strategist(cfg: EvolveConfig) -> strategist.Strategist:
+def make_strategist(cfg: EvolveConfig) -> Strategist:
     if cfg.strategist == "llm":
-        return strategist.LLMStrategist(**{k: v for k, v in cfg.llm.items() if k in ("base_url", "model", "api_key", "timeout_s")})
+        return LLMStrategist(**{k: v for k, v in cfg.llm.items() if k in ("base_url", "model", "api_key", "timeout_s")})
     if cfg.strategist != "deterministic":
         raise ValueError(f"unknown strategist {cfg.strategist!r}; use deterministic or llm")
-    return strategist.Strategist()
+    return Strategist()
 
 
-class _Capture(strategist.Strategist):
+class _Capture(Strategist):
     """Wraps the strategist in use and keeps what it extracted from the last trial."""
 
-    def __init__(self, inner: strategist.Strategist):
+    def __init__(self, inner: Strategist):
         self.inner, self.last = inner, []
         self.name = inner.name
 
-    def extract(self, trajectory: dict[str, Any], goal: Goal, lab_id: str) -> list[Any]:
+    def extract(self, trajectory: Trajectory, goal: Goal, lab_id: str) -> list[Any]:
         self.last = self.inner.extract(trajectory, goal, lab_id)
         return self.last
 
@@ -236,23 +292,22 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Any = None, bank: Any = None) -> I
     capture = _Capture(make_strategist(cfg))
     stream = open(cfg.stream, "a") if cfg.stream else None
     try:
-        with strategist.using(capture):
-            for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
-                drift = _advance_profile(lab, n) if cfg.new_bottle_every else []
-                lab.profile.sample = trial_sample(cfg, base_sample, n)
-                goal = trial_goal(cfg, n)
-                spec = RunSpec(goal=goal, method=cfg.method, policy=cfg.policy, seed=trial_seed(cfg, n), lab_id=cfg.lab_id,
-                               profile_seed=cfg.profile_seed, record=cfg.record, camera_events=False, llm=cfg.llm, max_steps=cfg.max_steps)
-                capture.last = []
-                events = _TrialEvents()
-                result = run_trial(session, spec, subscribers=[events])
-                row = events.row(n, result, goal, capture.last if result.method == "labevolver" else [], drift, _bank_size(bank))
-                if stream is not None:
-                    stream.write(json.dumps({"trial": n, "trial_id": result.trial_id, "success": result.success, "used": events.used,
-                                             "new": [e.to_dict() for e in capture.last] if result.method == "labevolver" else [],
-                                             "row": row.to_dict()}, default=str) + "\n")
-                    stream.flush()
-                yield row
+        for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
+            drift = _advance_profile(lab, n) if cfg.new_bottle_every else []
+            lab.profile.sample = trial_sample(cfg, base_sample, n)
+            goal = trial_goal(cfg, n)
+            spec = RunSpec(goal=goal, method=cfg.method, policy=cfg.policy, seed=trial_seed(cfg, n), lab_id=cfg.lab_id,
+                           profile_seed=cfg.profile_seed, record=cfg.record, camera_events=False, llm=cfg.llm, max_steps=cfg.max_steps)
+            capture.last = []
+            events = _TrialEvents()
+            result = run_trial(session, spec, subscribers=[events], strategist=capture)
+            row = events.row(n, result, goal, capture.last if result.method == "labevolver" else [], drift, _bank_size(bank))
+            if stream is not None:
+                stream.write(json.dumps({"trial": n, "trial_id": result.trial_id, "success": result.success, "used": events.used,
+                                         "new": [e.to_dict() for e in capture.last] if result.method == "labevolver" else [],
+                                         "row": row.to_dict()}, default=str) + "\n")
+                stream.flush()
+            yield row
     finally:
         lab.profile.sample = base_sample
         if stream is not None:
