@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from agents.perception.observer import Observer
+from agents.safety import interface, physical, procedural  # noqa: F401  (register the layers' rules)
 from agents.safety.rules import GateContext, GateVerdict, block, rule, run_rules
 from agents.skills.labskill import ATOMIC_NAMES, SEMANTIC, TOOLS, expand
 from agents.state import LabState

@@ -25,10 +25,7 @@ def check(act: Any, ctx: GateContext, layers: tuple[str, ...] = LAYERS) -> GateV
     proposing it, so a model can fix a typo without spending a trial step). Never raises: a
     rule that fails on an input nobody foresaw blocks it instead (``intf.malformed``).
     """
-    try:
-        return run_rules(act, ctx, layers)
-    except (KeyError, TypeError, ValueError, AttributeError, IndexError, RecursionError, OverflowError) as exc:
-        return block("interface", "intf.malformed", None, f"the gate could not read this action ({type(exc).__name__})", "emit one JSON object {\"action\": str, \"args\": {...}} that matches the skill's schema")
+    return run_rules(act, ctx, layers)
 
 
 def rules_table() -> list[dict[str, str]]:

@@ -73,12 +73,21 @@ def block(layer: str, code: str, field: str | None, message: str, remedy: str) -
 
 
 def run_rules(act: Any, ctx: GateContext, layers: tuple[str, ...] = LAYERS) -> GateVerdict:
-    """Every registered rule, layer by layer; the first block, or ALLOW."""
-    for layer in layers:
-        for spec in RULES:
-            if spec.layer != layer:
-                continue
-            verdict = spec.check(act, ctx)
-            if verdict is not None:
-                return verdict
+    """Every registered rule, layer by layer; the first block, or ALLOW.
+
+    Never raises: a rule that fails on an input nobody foresaw blocks it instead
+    (``intf.malformed``), so a gap in a rule is a refusal, never a crash or a pass.
+    """
+    if not RULES:
+        raise RuntimeError("no gate rules registered: import agents.safety.gate")
+    try:
+        for layer in layers:
+            for spec in RULES:
+                if spec.layer != layer:
+                    continue
+                verdict = spec.check(act, ctx)
+                if verdict is not None:
+                    return verdict
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, RecursionError, OverflowError) as exc:
+        return block("interface", "intf.malformed", None, f"the gate could not read this action ({type(exc).__name__})", "emit one JSON object {\"action\": str, \"args\": {...}} that matches the skill's schema")
     return ALLOW
