@@ -175,7 +175,7 @@ class LabActions:
 
     # ------------------------------------------------------------------ pouring
 
-    def do_pour(self, target: str, mass_g: float, kp: float = 2.0, kd: float = 0.2, pre_stop_g: float = 0.0) -> dict[str, Any]:
+    def do_pour(self, target: str, mass_g: float, kp: float = 2.0, kd: float = 0.2, pre_stop_g: float = 0.0, approach_tilt_rad: float = 0.0) -> dict[str, Any]:
         """Closed-loop pour on the balance: PD on wrist tilt velocity, tilt back at the target.
 
         ``omega = kp * e + kd * de/dt`` with ``e = mass_g - pre_stop_g - (balance - start)`` in g
@@ -191,7 +191,7 @@ class LabActions:
             raise ActionError("pour.bad_target", f"{target} cannot receive liquid; pour into a beaker")
         if not (math.isfinite(mass_g) and mass_g > 0):
             raise ActionError("action.bad_args", f"pour mass_g must be > 0 g, got {mass_g!r}")
-        return PourController(self.motion, held, target, mass_g, kp, kd, pre_stop_g).run()
+        return PourController(self.motion, held, target, mass_g, kp, kd, pre_stop_g, approach_tilt_rad).run()
 
     # ------------------------------------------------------------------ tools and instruments
 

@@ -52,10 +52,11 @@ def tilt_speed_limit(dq_dtheta: np.ndarray) -> float:
 class PourController:
     """One pour; :meth:`run` returns the action's feedback or raises ``ActionError``."""
 
-    def __init__(self, motion: Motion, held: str, target: str, mass_g: float, kp: float, kd: float, pre_stop_g: float) -> None:
+    def __init__(self, motion: Motion, held: str, target: str, mass_g: float, kp: float, kd: float, pre_stop_g: float, approach_tilt_rad: float = 0.0) -> None:
         self.motion, self.lab = motion, motion.physics
         self.held, self.target = held, target
         self.mass_g, self.kp, self.kd, self.pre_stop_g = float(mass_g), float(kp), float(kd), float(pre_stop_g)
+        self.approach_tilt_rad = max(0.0, float(approach_tilt_rad))
         self.src = self.lab.vessels[held]
         self.dst = self.lab.vessels[target]
 
@@ -136,7 +137,8 @@ class PourController:
         model = PourModel(height_m=self.src.cfg.height_m, radius_m=self.src.cfg.radius_m, liquid=lab.liquid_of(self.src), contents_g=self.src.liquid_g, wet_lip=wet)
         lab.balance.set_filter_mode("dosing")
         b0 = lab.balance.reading.value_g or 0.0
-        st: dict[str, Any] = dict(theta=0.0, t=0.0, rate=0.0, prev=0.0, phase="pour", stop=None, onset=None, dry_s=0.0, hold_s=0.0, tilt_max=0.0, hit=None, tapped=False, tap_s=0.0)
+        st: dict[str, Any] = dict(theta=0.0, t=0.0, rate=0.0, prev=0.0, phase="pour", stop=None, onset=None, dry_s=0.0, hold_s=0.0, tilt_max=0.0, hit=None, tapped=False, tap_s=0.0,
+                                  flow_peak=0.0, at_stop=None, t_stop=None)
         source_before = model.ledger.source_g + model.ledger.film_g
         template = self.src.solution.copy() if self.src.solution is not None else None
 
@@ -159,6 +161,7 @@ class PourController:
             st["prev"] = reading
             if st["onset"] is None and reading > 0.05:
                 st["onset"] = st["theta"]
+            st["flow_peak"] = max(st["flow_peak"], st["rate"])
             q_now, dq = q_at(st["theta"])
             w_lim = tilt_speed_limit(dq)
             if st["phase"] == "pour":
@@ -180,10 +183,16 @@ class PourController:
                 if st["phase"] == "tap":
                     pass
                 elif st["stop"] is None:
-                    omega = float(np.clip(self.kp * err - self.kd * st["rate"], -w_lim, w_lim))
+                    if st["theta"] < self.approach_tilt_rad and st["onset"] is None:
+                        # Below the tilt at which the liquid is known to start (experience):
+                        # nothing flows yet, so tilt there at full speed.
+                        omega = w_lim
+                    else:
+                        omega = float(np.clip(self.kp * err - self.kd * st["rate"], -w_lim, w_lim))
                     st["theta"] = float(np.clip(st["theta"] + omega * dt, 0.0, theta_reach))
                 else:
                     st["phase"] = "back"
+                    st["at_stop"], st["t_stop"] = reading, st["t"]
                     onset = st["onset"] if st["onset"] is not None else critical_tilt_rad(model.ledger.source_g / model.liquid.density_g_ml * 1e-6, model.height_m, model.radius_m)
                     st["hold"] = max(DRIP_MIN_TILT_RAD + 0.1, min(onset - 0.15, st["theta"]))
             elif st["phase"] == "tap":
@@ -258,6 +267,14 @@ class PourController:
             "tilt_max_rad": round(st["tilt_max"], 3),
             "tilt_reach_rad": round(theta_reach, 3),
             "pour_s": round(st["t"], 2),
+            # What the balance measured of the flow (the robot's own sensing): the tilt at
+            # which it first saw liquid arrive, the peak flow, and what still arrived after
+            # the wrist began to turn back (in flight, on the lip, the balance's lag).
+            "onset_tilt_rad": None if st["onset"] is None else round(st["onset"], 3),
+            "flow_peak_g_s": round(st["flow_peak"], 3),
+            "stop_reading_g": None if st["at_stop"] is None else round(st["at_stop"], 3),
+            "overrun_g": None if st["at_stop"] is None else round(st["prev"] - st["at_stop"], 3),
+            "stop_s": None if st["t_stop"] is None else round(st["t_stop"], 2),
         }
 
 

@@ -60,6 +60,9 @@ ATOMIC: tuple[SkillSpec, ...] = (
                 "kp": {"type": "number", "minimum": 0, "maximum": 50},
                 "kd": {"type": "number", "minimum": 0, "maximum": 50},
                 "pre_stop_g": {"type": "number", "minimum": 0, "maximum": 50},
+                # Tilt reached at full speed before the PD takes over (below the tilt at which
+                # the liquid was seen to start flowing), rad.
+                "approach_tilt_rad": {"type": "number", "minimum": 0, "maximum": 2.0},
             },
             ["target", "mass_g"],
         ),

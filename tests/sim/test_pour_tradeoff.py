@@ -1,0 +1,60 @@
+"""Pouring speed against overshoot is a real trade-off: gains, an approach tilt and what the
+balance measured of the flow (the pour's feedback) are what a method can learn from."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim import Lab, LabCfg
+
+
+@pytest.fixture(scope="module")
+def lab():
+    lab = Lab(LabCfg(camera=False), scenario="pour:water")
+    yield lab
+    lab.close()
+
+
+_done: dict = {}
+
+
+def _pour(lab, liquid, **gains):
+    key = (liquid, tuple(sorted(gains.items())))
+    if key not in _done:
+        _done[key] = _pour_once(lab, liquid, **gains)
+    return _done[key]
+
+
+def _pour_once(lab, liquid, **gains):
+    lab.reset(seed=1, scenario=f"pour:{liquid}")
+    assert lab.execute({"action": "grasp", "args": {"object": "source_beaker", "at": lab.site_pos("source_beaker_grasp").tolist()}}).ok
+    r = lab.execute({"action": "pour", "args": {"target": "beaker", "mass_g": 20.0, **gains}})
+    assert r.ok, r.message
+    lab.execute({"action": "place", "args": {"location": "home"}})
+    lab.execute({"action": "wait", "args": {"duration_s": 3.0}})
+    return lab.truth()["vessels"]["beaker"]["liquid_g"] - 20.0, r.feedback
+
+
+def test_gentle_gains_are_accurate_but_slow_and_fast_gains_overshoot(lab):
+    err_slow, fb_slow = _pour(lab, "water", kp=0.02, kd=0.05)
+    err_fast, fb_fast = _pour(lab, "water", kp=0.03, kd=0.02)
+    assert abs(err_slow) < 0.1 and fb_slow["pour_s"] > 15.0
+    assert err_fast > 1.0 and fb_fast["pour_s"] < 6.0
+    assert fb_fast["flow_peak_g_s"] > fb_slow["flow_peak_g_s"]
+    assert fb_fast["overrun_g"] > 1.0, "the balance saw what arrived after the wrist turned back"
+
+
+def test_an_approach_tilt_below_the_measured_onset_pours_faster_at_the_same_accuracy(lab):
+    _, fb = _pour(lab, "water", kp=0.02, kd=0.05)
+    onset = fb["onset_tilt_rad"]
+    assert 0.9 < onset < 1.5
+    err, fb_fast = _pour(lab, "water", kp=0.01, kd=0.02, approach_tilt_rad=round(onset - 0.15, 2))
+    assert abs(err) < 0.1 and fb_fast["pour_s"] < fb["pour_s"] - 4.0
+
+
+@pytest.mark.slow
+def test_liquids_pour_differently(lab):
+    runs = {liq: _pour(lab, liq, kp=0.02, kd=0.02) for liq in ("water", "olive_oil")}
+    (e_w, fb_w), (e_o, fb_o) = runs["water"], runs["olive_oil"]
+    assert fb_w["flow_peak_g_s"] != pytest.approx(fb_o["flow_peak_g_s"], rel=0.05)
+    assert (e_w, fb_w["pour_s"]) != pytest.approx((e_o, fb_o["pour_s"]), rel=0.05)
