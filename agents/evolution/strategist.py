@@ -42,6 +42,7 @@ from agents.evolution.titration_fit import (
 )
 from agents.goals import Goal
 from agents.loop.trajectory import Trajectory
+from agents.safety.sanitize import action_name, summary
 from memory import Experience
 
 #: A counter-reagent (base after an acid overshoot) is remembered only if it moved the pH this far.
@@ -205,7 +206,8 @@ class Strategist:
         out: list[Experience] = []
         seen: dict[tuple[str, str], Experience] = {}
         for block in traj.blocks:
-            code, act = str(block.code or "unknown"), str(block.action or "")
+            # A code and a short sanitised summary, never a reply's raw text (issue 14).
+            code, act = summary(block.code or "unknown", 40), action_name(block.action)
             key = (code, act)
             step = block.step
             if key in seen:
@@ -219,7 +221,7 @@ class Strategist:
                 rule["limit_g"] = limit
             payload = {"code": code, "layer": block.layer, "action": act, "rule": rule, "_count": 1,
                        "_field": block.field, "_remedy": block.remedy}
-            text = f"Before {rule['before']}: check {rule['check']} (the gate blocked {act}: {block.message}). Remedy: {block.remedy}."
+            text = f"Before {rule['before']}: check {rule['check']} (the gate blocked {act}: {summary(block.message)}). Remedy: {summary(block.remedy, 160)}."
             rec = Experience(kind="safety", task=goal.task, condition={"task": goal.task, "lab_id": lab_id, "action": act, "code": code},
                              payload=payload, text=text, trial_id=traj.trial_id, step_first=step, step_last=step, goal_text=goal.text())
             seen[key] = rec
