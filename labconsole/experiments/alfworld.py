@@ -159,8 +159,12 @@ def memory_size(bank: Any) -> int:
 
 
 def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games: list[str] | None = None,
-               on_task: Callable[[TaskRow], None] | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None) -> StreamRun:
-    """Play the stream; `world`/`bank` may be passed in (tests, benchmarks), else opened here."""
+               on_task: Callable[[TaskRow], None] | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
+               on_start: Callable[[StreamRun], None] | None = None, time_limit_s: float | None = None) -> StreamRun:
+    """Play the stream; `world`/`bank` may be passed in (tests, benchmarks), else opened here.
+
+    `time_limit_s`: stop after the game that passes it (the run reports the games played).
+    """
     method = get_household_method(cfg.method)
     own_world = world is None
     world = world or open_world(cfg.split)
@@ -170,6 +174,8 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
     policy = make_policy(cfg)
     order = games if games is not None else task_order(world.game_ids(), cfg.tasks, cfg.seed)
     run = StreamRun(cfg)
+    if on_start is not None:
+        on_start(run)
     t0 = time.perf_counter()
     wins = 0
     try:
@@ -194,8 +200,11 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
             run.rows.append(row)
             run.agent_ms.extend(res.agent_ms)
             run.overhead_ms.append(res.overhead_ms)
+            run.wall_s = time.perf_counter() - t0
             if on_task is not None:
                 on_task(row)
+            if time_limit_s is not None and run.wall_s >= time_limit_s:
+                break
     finally:
         run.wall_s = time.perf_counter() - t0
         if own_bank and bank is not None:
@@ -209,7 +218,7 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
 
 
 def run_eval(cfg: StreamConfig, *, games_limit: int | None = None, world: Any = None, bank: Any = None,
-             on_task: Callable[[TaskRow], None] | None = None) -> StreamRun:
+             on_task: Callable[[TaskRow], None] | None = None, on_start: Callable[[StreamRun], None] | None = None) -> StreamRun:
     """Success@20 on a split with the bank frozen (every game of it, or the first `games_limit`)."""
     cfg.frozen = True
     world_ = world or open_world(cfg.split)
@@ -217,7 +226,7 @@ def run_eval(cfg: StreamConfig, *, games_limit: int | None = None, world: Any = 
         ids = world_.game_ids()
         # A capped evaluation takes a seeded sample: the sorted ids group games by task type.
         games = task_order(ids, games_limit, cfg.seed) if games_limit and games_limit < len(ids) else ids
-        return run_stream(cfg, world=world_, bank=bank, games=games, on_task=on_task)
+        return run_stream(cfg, world=world_, bank=bank, games=games, on_task=on_task, on_start=on_start)
     finally:
         if world is None:
             world_.close()

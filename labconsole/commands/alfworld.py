@@ -1,0 +1,233 @@
+"""``labconsole alfworld``: the household agent on ALFWorld text games.
+
+    labconsole alfworld setup                       verify and unpack the games (once)
+    labconsole alfworld stream --tasks 500 --split train --seed 1 --method labevolver \\
+        --policy planner --memory runs/alf.duckdb --json --plot curve.png
+    labconsole alfworld eval --split valid_unseen --games 134 --memory runs/alf.duckdb --json
+
+``stream`` plays shuffled games with the bank carried over (cumulative Success@20 and memory
+size per task); ``eval`` plays a split with the bank frozen. Progress goes to stderr, the
+figures to stdout (a table, or JSON with ``--json``). See docs/alfworld.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Any
+
+from labconsole.commands._errors import guarded, usage
+
+
+def _data_error() -> type[BaseException]:
+    from sim.alfworld import AlfworldDataError
+
+    return AlfworldDataError
+
+
+def _bank_error() -> type[BaseException]:
+    from memory import BankError
+
+    return BankError
+
+
+def _llm_error() -> type[BaseException]:
+    from agents.policies.llm_client import LLMError
+
+    return LLMError
+
+
+errors = guarded(_data_error, _bank_error, _llm_error)
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("alfworld", help="the household agent on ALFWorld text games: setup, stream, eval",
+                              description="The same outer loop on ALFWorld (alfworld 0.4.2 text games): continual streams and frozen-bank evaluation.")
+    sub = p.add_subparsers(dest="alfworld_command", metavar="COMMAND")
+    s = sub.add_parser("setup", help="verify the game archive's SHA256SUMS and unpack it under the user's cache folder")
+    s.add_argument("--archive-dir", default=None, help="folder with the archive and SHA256SUMS (default: ../shared/alfworld beside the repository)")
+    s.set_defaults(func=handle_setup)
+    st = sub.add_parser("stream", help="play N shuffled games with the bank carried over; cumulative Success@20 and memory size")
+    _common(st)
+    st.add_argument("--tasks", type=int, default=500, help="games to play (default 500)")
+    st.add_argument("--split", default="train", help="split to draw the games from (default train)")
+    st.add_argument("--method", default="labevolver", help="act, react, memp, labevolver (default) or labevolver_no_forgetting")
+    st.add_argument("--no-forgetting", action="store_true", help="labevolver without the bank's decay (same as --method labevolver_no_forgetting)")
+    st.add_argument("--time-limit-s", type=float, default=None, help="stop after the game that passes this many seconds (report what ran)")
+    st.add_argument("--plot", metavar="FILE", default=None, help="PNG of the cumulative Success@20 and the memory size (matplotlib)")
+    st.set_defaults(func=handle_stream)
+    ev = sub.add_parser("eval", help="play a split with the bank frozen; Success@20")
+    _common(ev)
+    ev.add_argument("--split", default="valid_unseen", help="split (default valid_unseen: the 134 out-of-distribution games)")
+    ev.add_argument("--games", type=int, default=None, help="play a seeded sample of this many games (default all)")
+    ev.add_argument("--method", default="labevolver", help="method whose retrieval reads the bank (default labevolver)")
+    ev.set_defaults(func=handle_eval)
+    p.set_defaults(func=lambda args: usage(p))
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, default=1, help="shuffle seed (default 1): every method gets the same order")
+    p.add_argument("--policy", choices=["planner", "llm"], default="planner", help="planner (offline player, default) or llm")
+    p.add_argument("--memory", default=None, metavar="FILE", help="DuckDB experience bank (default: in memory for this run)")
+    p.add_argument("--max-steps", type=int, default=20, help="commands per game (Success@N; default 20)")
+    p.add_argument("--record", default=None, metavar="DIR", help="MCAP recording of each game into DIR")
+    p.add_argument("--out", default=None, metavar="FILE", help="also write the JSON figures to FILE (after every game)")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    llm = p.add_argument_group("LLM policy (any OpenAI-compatible chat-completions endpoint)")
+    llm.add_argument("--llm-base-url", default=os.environ.get("LABCONSOLE_LLM_BASE_URL", "http://127.0.0.1:8080/v1"), help="base URL (default $LABCONSOLE_LLM_BASE_URL)")
+    llm.add_argument("--llm-model", default=os.environ.get("LABCONSOLE_LLM_MODEL", "default"), help="model name (default $LABCONSOLE_LLM_MODEL)")
+    llm.add_argument("--llm-api-key-env", default="OPENAI_API_KEY", help="environment variable that holds the API key (default OPENAI_API_KEY)")
+    llm.add_argument("--llm-timeout", type=float, default=60.0, help="seconds per request (default 60)")
+    llm.add_argument("--llm-mode", choices=["auto", "tools", "json"], default="auto", help="act tool call, JSON mode, or tools then JSON (default)")
+
+
+def _config(args: argparse.Namespace, split: str, tasks: int, method: str) -> Any:
+    from agents.household.methods import get_household_method
+    from labconsole.experiments.alfworld import StreamConfig
+
+    get_household_method(method)
+    llm: dict[str, Any] = {}
+    if args.policy == "llm":
+        llm = {"base_url": args.llm_base_url, "model": args.llm_model, "api_key": os.environ.get(args.llm_api_key_env, ""),
+               "timeout_s": args.llm_timeout, "mode": args.llm_mode}
+    return StreamConfig(split=split, tasks=tasks, seed=args.seed, method=method, policy=args.policy, memory=args.memory,
+                        max_steps=args.max_steps, record=args.record, llm=llm)
+
+
+@errors
+def handle_setup(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sim.alfworld import ensure_data
+
+    root = ensure_data(Path(args.archive_dir) if args.archive_dir else None)
+    print(f"ALFWorld games at {root} (export ALFWORLD_DATA={root} to point other tools at them)")
+    return 0
+
+
+class Progress:
+    """A rich progress bar on stderr with the running Success@20 and memory size."""
+
+    def __init__(self, total: int, label: str, disabled: bool, out: str | None, run_ref: list[Any]):
+        self.total, self.label, self.disabled, self.out, self.run_ref = total, label, disabled, out, run_ref
+
+    def __enter__(self) -> "Progress":
+        if not self.disabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            self._bar = Bar(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
+                            TextColumn("{task.fields[info]}"), console=Console(stderr=True))
+            self._bar.__enter__()
+            self._task = self._bar.add_task("games", total=self.total, info="")
+        return self
+
+    def update(self, row: Any) -> None:
+        if not self.disabled:
+            self._bar.update(self._task, advance=1, info=f"S@20 {row.cumulative_success:.1f}%  mem {row.memory_size}  last: {row.task_type} {'won' if row.won else 'lost'} in {row.steps}")
+        if self.out and self.run_ref:
+            _write(self.out, self.run_ref[0].to_dict())
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.disabled:
+            self._bar.__exit__(*exc)
+
+
+def _write(path: str, data: dict[str, Any]) -> None:
+    from pathlib import Path
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str))
+    tmp.replace(p)
+
+
+def _print(args: argparse.Namespace, run: Any, extra: dict[str, Any] | None = None) -> None:
+    out = run.to_dict()
+    out.update(extra or {})
+    if args.out:
+        _write(args.out, out)
+    if args.json:
+        print(json.dumps(out, indent=2, default=str))
+        return
+    s = out["summary"]
+    c = out["config"]
+    print(f"{c['method']} on {c['split']} ({c['policy']}), seed {c['seed']}: {s['tasks']} games, Success@{c['max_steps']} {s['success_at_20_pct']}%")
+    print("  by type: " + ", ".join(f"{k} {v}%" for k, v in s["success_by_type_pct"].items()))
+    print(f"  memory size {s['memory_size']}" + (f" (at tasks {s['memory_at']})" if s["memory_at"] else ""))
+    print(f"  agent step cost p50 {s['agent_step_ms_p50']} ms, p95 {s['agent_step_ms_p95']} ms; per-episode retrieval+maintenance p50 {s['episode_overhead_ms_p50']} ms")
+    print(f"  gate intercepts {s['gate_intercepts']}, parse retries {s['parse_retries']}, wall {s['wall_s']} s")
+    if "plot" in out:
+        print(f"  plot: {out['plot']}")
+
+
+@errors
+def handle_stream(args: argparse.Namespace) -> int:
+    from labconsole.experiments.alfworld import run_stream
+
+    if args.tasks < 1:
+        print("labconsole alfworld stream: --tasks must be at least 1", file=sys.stderr)
+        return 2
+    method = "labevolver_no_forgetting" if args.no_forgetting else args.method
+    try:
+        cfg = _config(args, args.split, args.tasks, method)
+    except ValueError as exc:
+        print(f"labconsole alfworld stream: {exc}", file=sys.stderr)
+        return 2
+    if cfg.memory is None and method not in ("act", "react"):
+        print("labconsole alfworld stream: no --memory given: the bank lives in memory for this run only", file=sys.stderr)
+    ref: list[Any] = []
+    with Progress(cfg.tasks, f"{method}", args.quiet, args.out, ref) as bar:
+        try:
+            run = run_stream(cfg, on_task=bar.update, on_start=ref.append, time_limit_s=args.time_limit_s)
+        except ValueError as exc:
+            print(f"labconsole alfworld stream: {exc}", file=sys.stderr)
+            return 2
+    extra = {}
+    if args.plot:
+        extra["plot"] = plot_stream(run, args.plot)
+    _print(args, run, extra)
+    return 0
+
+
+@errors
+def handle_eval(args: argparse.Namespace) -> int:
+    from labconsole.experiments.alfworld import run_eval
+
+    try:
+        cfg = _config(args, args.split, args.games or 0, args.method)
+    except ValueError as exc:
+        print(f"labconsole alfworld eval: {exc}", file=sys.stderr)
+        return 2
+    if cfg.memory is None and args.method not in ("act", "react"):
+        print("labconsole alfworld eval: no --memory given: the frozen bank is empty", file=sys.stderr)
+    ref: list[Any] = []
+    with Progress(args.games or 134, f"eval {args.method}", args.quiet, args.out, ref) as bar:
+        run = run_eval(cfg, games_limit=args.games, on_task=bar.update, on_start=ref.append)
+    _print(args, run)
+    return 0
+
+
+def plot_stream(run: Any, path: str) -> str:
+    """Cumulative Success@20 and memory size per task, as a PNG (matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xs = [r.task for r in run.rows]
+    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    ax[0].plot(xs, [r.cumulative_success for r in run.rows])
+    ax[0].set_ylabel("cumulative Success@20 (%)")
+    ax[0].set_title(f"{run.config.method} on {run.config.split}, seed {run.config.seed}")
+    ax[1].plot(xs, [r.memory_size for r in run.rows])
+    ax[1].set_ylabel("memory size")
+    ax[1].set_xlabel("task")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
