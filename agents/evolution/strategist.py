@@ -42,7 +42,7 @@ from agents.evolution.titration_fit import (
 )
 from agents.goals import Goal
 from agents.loop.trajectory import Trajectory
-from agents.safety.sanitize import action_name, summary
+from agents.safety.sanitize import action_name, block_summary, summary
 from memory import Experience
 
 #: A counter-reagent (base after an acid overshoot) is remembered only if it moved the pH this far.
@@ -221,7 +221,7 @@ class Strategist:
                 rule["limit_g"] = limit
             payload = {"code": code, "layer": block.layer, "action": act, "rule": rule, "_count": 1,
                        "_field": block.field, "_remedy": block.remedy}
-            text = f"Before {rule['before']}: check {rule['check']} (the gate blocked {act}: {summary(block.message)}). Remedy: {summary(block.remedy, 160)}."
+            text = f"Before {rule['before']}: check {rule['check']} (the gate blocked {act}: {block_summary(block.layer, code, block.message)}). Remedy: {summary(block.remedy, 160)}."
             rec = Experience(kind="safety", task=goal.task, condition={"task": goal.task, "lab_id": lab_id, "action": act, "code": code},
                              payload=payload, text=text, trial_id=traj.trial_id, step_first=step, step_last=step, goal_text=goal.text())
             seen[key] = rec

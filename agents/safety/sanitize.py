@@ -33,3 +33,11 @@ def summary(text: Any, limit: int = SUMMARY_CHARS) -> str:
 def action_name(name: Any) -> str:
     """The skill's name if ``name`` is a LabSkill; else a fixed placeholder, never the text."""
     return name if isinstance(name, str) and name in ALL_SKILLS else "an unknown action"
+
+
+def block_summary(layer: Any, code: Any, message: Any) -> str:
+    """What a stored safety rule says about a block. An interface block's message quotes the
+    model's own input (an unknown name, a bad value), so only its code is kept."""
+    if layer == "interface" or str(code or "").startswith(("intf.", "parse.")):
+        return f"the call was malformed ({summary(code or 'unknown', 40)})"
+    return summary(message)
