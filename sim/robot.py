@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mink
 import mujoco
 import numpy as np
 
@@ -144,15 +143,26 @@ class ArmKinematics:
         attach_arm(spec, cfg)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
-        self._cfg = mink.Configuration(self.model)
-        self._task = mink.FrameTask(TCP_SITE, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
-        self._posture = mink.PostureTask(self.model, cost=1e-4)
-        self._limits = [mink.ConfigurationLimit(self.model)]
+        self._ik: tuple | None = None  # mink's configuration and tasks, built on first use
         self._qadr = np.array([self.model.joint(j).qposadr[0] for j in JOINTS])
         self.lower = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS], 0].copy()
         self.upper = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS], 1].copy()
         self._tcp = self.model.site(TCP_SITE).id
         self.base = np.array(cfg.base_pos) + np.array([0.0, 0.0, 0.333])  # shoulder, m
+
+    def _mink(self) -> tuple:
+        """mink (and its QP solvers and scipy, ~1.4 s of imports) loads at the first IK solve,
+        not when the lab starts: a process reaches its first physics step without it."""
+        import mink
+
+        if self._ik is None:
+            self._ik = (
+                mink.Configuration(self.model),
+                mink.FrameTask(TCP_SITE, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3),
+                mink.PostureTask(self.model, cost=1e-4),
+                [mink.ConfigurationLimit(self.model)],
+            )
+        return (mink, *self._ik)
 
     def natural_yaw(self, point: np.ndarray) -> float:
         """Yaw of a tool-down grasp that keeps the wrist near mid-range: the base's azimuth."""
@@ -171,8 +181,9 @@ class ArmKinematics:
         Tries ``seed`` first, then the ready posture. Raises ``Unreachable`` if neither
         converges within joint limits.
         """
+        mink, cfg, task, posture, limits = self._mink()
         target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(np.asarray(rot)), np.asarray(pos, dtype=float))
-        self._task.set_target(target)
+        task.set_target(target)
         last_err = None
         # Seeds: the caller's (continuity), then the ready posture turned toward the target.
         facing = READY_Q.copy()
@@ -181,14 +192,14 @@ class ArmKinematics:
         for start in (np.asarray(seed, dtype=float), facing, READY_Q):
             q = self.model.qpos0.copy()
             q[self._qadr] = np.clip(start, self.lower + 1e-4, self.upper - 1e-4)
-            self._cfg.update(q)
-            self._posture.set_target(q)
+            cfg.update(q)
+            posture.set_target(q)
             for _ in range(iters):
-                err = self._task.compute_error(self._cfg)
+                err = task.compute_error(cfg)
                 if np.linalg.norm(err[:3]) < tol_m and np.linalg.norm(err[3:]) < tol_rad:
-                    return self._cfg.q[self._qadr].copy()
-                vel = mink.solve_ik(self._cfg, [self._task, self._posture], 1.0, "daqp", damping=1e-5, limits=self._limits)
-                self._cfg.integrate_inplace(vel, 1.0)
+                    return cfg.q[self._qadr].copy()
+                vel = mink.solve_ik(cfg, [task, posture], 1.0, "daqp", damping=1e-5, limits=limits)
+                cfg.integrate_inplace(vel, 1.0)
             last_err = err
         assert last_err is not None
         raise Unreachable(f"tcp pose at {np.round(pos, 3).tolist()} m is out of reach ({np.linalg.norm(last_err[:3]) * 1000:.0f} mm short)")
@@ -210,6 +221,7 @@ class ArmKinematics:
         IK at Cartesian waypoints every ``step_m``, each seeded by the last, so the arm does not
         swing through an unexpected posture between them; orientation interpolates on SO(3).
         """
+        mink = self._mink()[0]
         p0, r0 = self.fk(q_start)
         dist = float(np.linalg.norm(goal - p0))
         rot_delta = mink.SO3.from_matrix(rot_goal) @ mink.SO3.from_matrix(r0).inverse()

@@ -141,6 +141,25 @@ def back_project(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float
     return pts, np.stack([rows * stride, cols * stride], axis=1)
 
 
+def _bench_points(depth_m: np.ndarray, fx: float, fy: float, cx: float, cy: float, camera_to_base: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``back_project`` of the trustworthy pixels, kept where an object on the bench can be.
+
+    The same points as back-projecting every pixel and filtering, computed in two passes: the
+    height of every pixel first (one channel), the full point only for the few percent of pixels
+    at labware height (most of a frame is table and wall).
+    """
+    h, w = depth_m.shape
+    rays = _rays(h, w, fx, fy, cx, cy, camera_to_base[:3, :3], 1)
+    d = depth_m.astype(np.float64)
+    z = rays[..., 2] * d + camera_to_base[2, 3]
+    cand = (depth_m > 0.05) & (depth_m < 5.0) & mask & (z > _MIN_HEIGHT_M) & (z < _MAX_HEIGHT_M)
+    flat = np.flatnonzero(cand)
+    pts = rays.reshape(-1, 3)[flat] * d.reshape(-1)[flat][:, None] + camera_to_base[:3, 3]
+    keep = (np.abs(pts[:, 0]) < 0.7) & (pts[:, 1] > -0.45) & (pts[:, 1] < 0.5)
+    flat = flat[keep]
+    return pts[keep], np.stack([flat // w, flat % w], axis=1)
+
+
 def _view_axes(camera_to_base: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors in the bench plane: along the line of sight to ``xy`` and across it."""
     along = np.asarray(xy, dtype=float) - camera_to_base[:2, 3]
@@ -171,7 +190,7 @@ def _fit_circle(points: np.ndarray, top_m: float, radius_m: float, along: np.nda
         if ok.sum() < 3:
             break
         jac = -d[ok] / dist[ok, None]
-        step, *_ = np.linalg.lstsq(jac, -(dist[ok] - radius_m), rcond=None)
+        step = _least_squares_2(jac, -(dist[ok] - radius_m))
         centre = centre + np.clip(step, -0.01, 0.01)
         if float(np.linalg.norm(step)) < 1e-5:
             break
@@ -179,6 +198,19 @@ def _fit_circle(points: np.ndarray, top_m: float, radius_m: float, along: np.nda
     # Only the near half of a cylinder is visible: points behind the axis mean it is no cylinder.
     behind = np.clip((s - centre) @ along, 0.0, None)
     return centre, float(np.sqrt(np.mean(res**2) + np.mean(behind**2)))
+
+
+def _least_squares_2(jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Least-squares step of a two-parameter fit from its 2x2 normal equations (what
+    ``np.linalg.lstsq`` returns, at a tenth of its cost for a few hundred rows)."""
+    a, b = jac[:, 0], jac[:, 1]
+    saa, sab, sbb = float(a @ a), float(a @ b), float(b @ b)
+    ra, rb = float(a @ rhs), float(b @ rhs)
+    det = saa * sbb - sab * sab
+    if abs(det) < 1e-12 * max(saa * sbb, 1e-30):
+        step, *_ = np.linalg.lstsq(jac, rhs, rcond=None)  # degenerate: points on a line
+        return step
+    return np.array([(sbb * ra - sab * rb) / det, (saa * rb - sab * ra) / det])
 
 
 def _face_centre(points: np.ndarray, top_m: float, radius_m: float, along: np.ndarray) -> np.ndarray:
@@ -228,10 +260,7 @@ def clusters(rgb: np.ndarray, depth_m: np.ndarray, fx: float, fy: float, cx: flo
     object (a tube cut in two by a cable in front of it).
     """
     h, w = depth_m.shape
-    mask = flying_pixel_mask(depth_m)
-    pts, pix = back_project(depth_m, fx, fy, cx, cy, camera_to_base, stride=1, mask=mask)
-    keep = (pts[:, 2] > _MIN_HEIGHT_M) & (pts[:, 2] < _MAX_HEIGHT_M) & (np.abs(pts[:, 0]) < 0.7) & (pts[:, 1] > -0.45) & (pts[:, 1] < 0.5)
-    pts, pix = pts[keep], pix[keep]
+    pts, pix = _bench_points(depth_m, fx, fy, cx, cy, camera_to_base, flying_pixel_mask(depth_m))
     if len(pts) == 0:
         return []
     image = np.zeros((h, w), np.uint8)
@@ -324,14 +353,20 @@ def illuminant_gain(found: list[Cluster], catalogue: dict[str, Appearance]) -> n
     the gain near 1. A warm lamp or a dim room moves every colour the same way; one odd object
     does not, so the gain follows the room.
     """
+    gain = estimate_illuminant(found, catalogue)
+    return np.ones(3) if gain is None else gain
+
+
+def estimate_illuminant(found: list[Cluster], catalogue: dict[str, Appearance]) -> np.ndarray | None:
+    """``illuminant_gain``, or None when fewer than three clusters look like labware by shape."""
     if len(found) < 3:
-        return np.ones(3)
+        return None
     apps = list(catalogue.values())
     shape = np.array([[_shape_loglik(c, a) for a in apps] for c in found])  # (N, M)
     # Only clusters that some entry explains by shape vote on the colour of the light.
     votes = shape.max(axis=1) > -0.5 * 2.0**2
     if votes.sum() < 3:
-        return np.ones(3)
+        return None
     meas = np.array([c.rgb for c in found])[votes]
     refs = np.array([a.rgb for a in apps], dtype=float)
     g = np.stack(np.meshgrid(_GAIN_STEPS, _GAIN_STEPS, _GAIN_STEPS, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -351,7 +386,9 @@ def identify(found: list[Cluster], catalogue: dict[str, Appearance], gain: np.nd
     if not found or not catalogue:
         return []
     ids = list(catalogue)
-    ll = np.array([[log_likelihood(c, catalogue[i], gain) for i in ids] for c in found])
+    rgb = np.array([c.rgb * (1.0 if gain is None else gain) for c in found])
+    colour = _colour_loglik(rgb, np.asarray([catalogue[i].rgb for i in ids], dtype=float))  # (N, M) at once
+    ll = np.array([[_shape_loglik(c, catalogue[i]) for i in ids] for c in found]) + colour
     full = np.concatenate([ll, np.full((len(found), 1), _UNKNOWN_LOGLIK)], axis=1)
     post = np.exp(full - full.max(axis=1, keepdims=True))
     post /= post.sum(axis=1, keepdims=True)
@@ -383,14 +420,30 @@ def detect(
     *,
     fiducials: bool = False,
     tag_map: dict[int, str] | None = None,
+    gain: np.ndarray | None = None,
 ) -> list[Detection]:
     """Detect and identify the catalogue's objects; at most one detection per object id.
 
     With ``fiducials`` a decoded tag names its cluster outright (``agents.perception.fiducials``); the
-    remaining clusters are identified by appearance.
+    remaining clusters are identified by appearance. ``gain`` is the room light's colour gain
+    when it is known already (``illuminant_gain`` of an earlier frame of the same room).
     """
     found = clusters(rgb, depth_m, fx, fy, cx, cy, camera_to_base)
-    gain = illuminant_gain(found, catalogue)
+    if gain is None:
+        gain = illuminant_gain(found, catalogue)
+    return detections(rgb, found, catalogue, gain, fiducials=fiducials, tag_map=tag_map)
+
+
+def detections(
+    rgb: np.ndarray,
+    found: list[Cluster],
+    catalogue: dict[str, Appearance],
+    gain: np.ndarray,
+    *,
+    fiducials: bool = False,
+    tag_map: dict[int, str] | None = None,
+) -> list[Detection]:
+    """The catalogue's objects among the frame's ``clusters``, identified under colour ``gain``."""
     assigned: list[tuple[Cluster, str, float, str]] = []
     rest, rest_cat = found, catalogue
     if fiducials:

@@ -16,7 +16,7 @@ import numpy as np
 
 from agents.perception.catalogue import catalogue_for
 from agents.lab_interface import RGBDFrame, SensorReadings
-from agents.perception.detect import Appearance, detect
+from agents.perception.detect import Appearance, clusters, detections, estimate_illuminant
 from agents.state import Addition, LabObject, LabState, Reading
 
 # Below this a pour "delivered nothing": the balance's noise and readability, g.
@@ -43,6 +43,7 @@ class Observer:
         self.fiducials = fiducials
         # Where each object stood when first seen: its rack slot or holder ("home").
         self.home_pose: dict[str, list[float]] = {}
+        self._gain: np.ndarray | None = None  # the room light's colour gain, once estimated
 
     # ------------------------------------------------------------------ s_0 from the camera
 
@@ -97,7 +98,14 @@ class Observer:
         should not stay certain. The held object is not looked for: it moves with the hand.
         """
         wanted = {k: v for k, v in self.catalogue.items() if k in state.E and k != state.A.holding}
-        found = detect(frame.rgb, frame.depth_m, frame.fx, frame.fy, frame.cx, frame.cy, frame.camera_to_base, wanted, fiducials=self.fiducials)
+        segments = clusters(frame.rgb, frame.depth_m, frame.fx, frame.fy, frame.cx, frame.cy, frame.camera_to_base)
+        if self._gain is None:
+            # The room's light is estimated once per trial, from the first frame that shows
+            # enough labware (a grid search over colour gains: the costliest part of a
+            # refresh); it does not change within a trial.
+            self._gain = estimate_illuminant(segments, wanted)
+        gain = self._gain if self._gain is not None else np.ones(3)
+        found = detections(frame.rgb, segments, wanted, gain, fiducials=self.fiducials)
         seen = set()
         for det in found:
             obj = state.E[det.id]

@@ -15,9 +15,10 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from memory import Experience, ExperienceBank
+if TYPE_CHECKING:  # imported where used: `labconsole bench` lists every benchmark at start-up
+    from memory import Experience
 
 NAME = "retrieval"
 HELP = "p50/p99 latency of a top-K experience query at N records (default 10k and 100k)"
@@ -44,6 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def synthetic_record(rng: random.Random, i: int) -> Experience:
     """One plausible experience record (deterministic given `rng`)."""
+    from memory import Experience
+
     task = rng.choice(("ph", "ph", "pour", "ec", "dilute"))
     kind = rng.choice(("skill", "strategy", "safety"))
     lab = f"lab-{rng.randint(1, 8)}"
@@ -96,6 +99,8 @@ def measure(n: int, queries: int, sql_queries: int, k: int, seed: int, workdir: 
     """Fill a bank with `n` records and time queries; returns the figures for that size."""
     rng = random.Random(seed)
     records = [synthetic_record(rng, i) for i in range(n)]
+    from memory import ExperienceBank
+
     bank = ExperienceBank(workdir / f"bench-{n}.duckdb", max_records=None)
     try:
         t0 = time.perf_counter()
