@@ -72,8 +72,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
             seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
             streams = {(f"{m}-s{seed}" if len(seeds) > 1 else m): replace(cfg, seed=seed) for m, cfg in cfgs.items() for seed in seeds}
-            sweep = run_streams(streams, cluster=args.cluster, workdir=args.cluster_dir, progress=not args.quiet, sweep_db=args.sweep_db,
-                                tags={k: {"method": c.method, "seed": c.seed} for k, c in streams.items()})
+            from labconsole.cluster import ClusterError
+
+            try:
+                sweep = run_streams(streams, cluster=args.cluster, workdir=args.cluster_dir, progress=not args.quiet, sweep_db=args.sweep_db,
+                                    tags={k: {"method": c.method, "seed": c.seed} for k, c in streams.items()})
+            except (ClusterError, FileExistsError) as exc:
+                raise SystemExit(f"bench evolve: {exc}") from None
             runs = by_method(sweep, methods)
             out.update(sweep.report(), seeds=seeds)
         elif args.jobs > 1:

@@ -88,7 +88,12 @@ def run_trials(args: argparse.Namespace) -> dict[str, Any]:
         if args.cluster != "local":
             from labconsole.cluster.sweep import run_streams
 
-            sweep = run_streams(cfgs, cluster=args.cluster, workdir=args.cluster_dir, progress=not args.quiet)
+            from labconsole.cluster import ClusterError
+
+            try:
+                sweep = run_streams(cfgs, cluster=args.cluster, workdir=args.cluster_dir, progress=not args.quiet)
+            except ClusterError as exc:
+                raise SystemExit(f"bench memory_growth: {exc}") from None
             if sweep.failed:
                 raise SystemExit(f"bench memory_growth: stream(s) failed on the cluster: {sweep.failed}")
             done = sweep.runs

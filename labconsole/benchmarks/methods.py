@@ -167,7 +167,7 @@ def _labevolver_seeds(workdir: Any, task: str, seeds: list[int], args: argparse.
 
 def run_on_cluster(tasks: list[str], methods: list[str], seeds: list[int], args: argparse.Namespace, progress: Any) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """The same trials through the executor: one unit per trial, one stream per LabEvolver task."""
-    from labconsole.cluster import FnStreamUnit, TrialUnit, open_executor
+    from labconsole.cluster import ClusterError, FnStreamUnit, TrialUnit, open_executor
 
     plain = argparse.Namespace(**{k: v for k, v in vars(args).items() if k != "func"})
     units: list[Any] = []
@@ -177,7 +177,11 @@ def run_on_cluster(tasks: list[str], methods: list[str], seeds: list[int], args:
                 units.append(FnStreamUnit(f"{task}-labevolver", _labevolver_seeds, len(seeds), (task, seeds, plain)))
             else:
                 units += [TrialUnit(f"{task}-{method}-s{seed}", _one_trial, (task, method, seed, plain)) for seed in seeds]
-    with open_executor(args.cluster, workdir=args.cluster_dir) as ex:
+    try:
+        ex = open_executor(args.cluster, workdir=args.cluster_dir)
+    except ClusterError as exc:
+        raise SystemExit(f"bench methods: {exc}") from None
+    with ex:
         info = ex.describe()
         results = ex.run(units, on_row=lambda e: progress(e.row))
     rows = [row for r in results for row in r.rows]

@@ -61,6 +61,13 @@ class RowSink:
         out, self.new = self.new, []
         return out
 
+    def sync(self) -> bool:
+        """Answered after every earlier call of the same caller (Ray runs them in order)."""
+        return True
+
+    def reset(self) -> None:
+        self.__init__()
+
     def attempts_of(self) -> dict[str, int]:
         return dict(self.attempts)
 
@@ -68,13 +75,17 @@ class RowSink:
 def _run_unit(unit: Unit, workdir: str, sink: Any, marker: str) -> dict[str, Any]:
     """The body of a unit's Ray task (module level, so workers import it rather than unpickle it)."""
     t0, c0 = time.perf_counter(), time.process_time()
-    ray.get(sink.started.remote(unit.key, os.getpid(), ray.get_runtime_context().get_node_id()))
+    # Calls to the sink are not waited for: Ray delivers one caller's calls in order, and a row
+    # lost with a dying worker is sent again by the retry (a resumed unit yields its committed
+    # rows first). One call is waited for at the end, so the rows are in before the result.
+    sink.started.remote(unit.key, os.getpid(), ray.get_runtime_context().get_node_id())
     wd = Path(workdir)
     shared = (wd.parent / marker).exists()
     if not shared:
         wd = Path(tempfile.gettempdir()) / "labconsole-cluster" / marker.lstrip(".") / unit.key
     for index, row in unit.run(wd):
-        ray.get(sink.put.remote(unit.key, index, row))
+        sink.put.remote(unit.key, index, row)
+    ray.get(sink.sync.remote())
     files = None
     if not shared:
         files = {p.name: p.read_bytes() for p in wd.iterdir() if p.is_file() and p.name not in _NOT_SHIPPED}
@@ -121,6 +132,7 @@ class RayExecutor(Executor):
         super().__init__(workdir)
         self.cluster, self.retries, self.cpus_per_unit = cluster, retries, cpus_per_unit
         self.connection = connect(cluster, num_cpus=num_cpus, object_store_mb=object_store_mb)
+        self._sink: Any = None
 
     def describe(self) -> dict[str, Any]:
         nodes = [n for n in ray.nodes() if n.get("Alive")]
@@ -134,7 +146,11 @@ class RayExecutor(Executor):
         bar = _progress(progress, units)
         marker = f".driver-{uuid.uuid4().hex[:12]}"
         (self.workdir / marker).touch()
-        sink = RowSink.remote()
+        if self._sink is None:  # one per executor: an actor costs a worker process to start
+            self._sink = RowSink.remote()
+        else:
+            ray.get(self._sink.reset.remote())
+        sink = self._sink
         task = ray.remote(_run_unit).options(max_retries=self.retries, retry_exceptions=True, num_cpus=self.cpus_per_unit)
         refs = {task.remote(unit, str(self.unit_dir(unit)), sink, marker): unit for unit in units}
         rows: dict[str, dict[int, Any]] = {u.key: {} for u in units}
@@ -152,7 +168,8 @@ class RayExecutor(Executor):
         pending = list(refs)
         try:
             while pending:
-                done, pending = ray.wait(pending, num_returns=1, timeout=POLL_S)
+                # Everything that finished within the poll interval, then one drain of the rows.
+                done, pending = ray.wait(pending, num_returns=len(pending), timeout=POLL_S)
                 drain()
                 for ref in done:
                     unit = refs[ref]
@@ -168,7 +185,6 @@ class RayExecutor(Executor):
             drain()
             attempts = ray.get(sink.attempts_of.remote())
         finally:
-            ray.kill(sink)
             (self.workdir / marker).unlink(missing_ok=True)
             if bar is not None:
                 bar.close()
@@ -187,6 +203,9 @@ class RayExecutor(Executor):
             (wd / name).write_bytes(data)
 
     def close(self) -> None:
+        if self._sink is not None and ray.is_initialized():
+            ray.kill(self._sink)
+            self._sink = None
         if self.connection.get("owned") and ray.is_initialized():
             ray.shutdown()
         super().close()

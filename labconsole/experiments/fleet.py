@@ -134,11 +134,13 @@ class FleetRun:
 
 
 def means(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Means of success, additions, gate intercepts and lab time over ``rows``."""
+    """Means of success, additions, gate intercepts, lab time and |first-dose error| over ``rows``."""
     out: dict[str, Any] = {"trials": len(rows)}
     for key in ("success", "additions", "gate_intercepts", "lab_time_s"):
         xs = [float(r[key]) for r in rows if r.get(key) is not None]
         out[key] = round(statistics.fmean(xs), 3) if xs else None
+    errs = [abs(float(r["first_dose_error_ph"])) for r in rows if r.get("first_dose_error_ph") is not None]
+    out["first_dose_abs_error_ph"] = round(statistics.fmean(errs), 3) if errs else None
     return out
 
 
