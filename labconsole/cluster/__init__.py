@@ -6,7 +6,8 @@ over; :class:`StreamUnit`) or an independent trial (:class:`TrialUnit`); any obj
 :class:`Unit` surface runs too. See docs/cluster.md.
 """
 
-from labconsole.cluster.executor import MODES, ClusterError, Executor, LocalExecutor, RowEvent, UnitResult, add_cluster_argument, check_cluster, open_executor
+from labconsole.cluster.executor import ClusterError, Executor, LocalExecutor, RowEvent, UnitResult
+from labconsole.cluster.flags import MODES, add_cluster_argument, check_cluster, open_executor
 from labconsole.cluster.units import FnStreamUnit, Row, StreamUnit, TrialUnit, Unit
 
 __all__ = ["open_executor", "Executor", "LocalExecutor", "RowEvent", "UnitResult", "ClusterError", "MODES", "check_cluster",

@@ -12,7 +12,7 @@ from typing import Any, Callable
 
 def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     """``--seeds``, ``--cluster``, ``--cluster-dir`` and ``--sweep-db`` for ``labconsole evolve``."""
-    from labconsole.cluster.executor import add_cluster_argument
+    from labconsole.cluster.flags import add_cluster_argument
 
     parser.add_argument("--seeds", default=None, metavar="1-8",
                         help="run one stream per seed (e.g. 1-8 or 1,3,7), at once on a --cluster; --memory PATH then keeps "
@@ -30,7 +30,8 @@ def seed_path(path: str | None, seed: int, several: bool) -> str | None:
     return str(p.with_name(f"{p.stem}.seed{seed}{p.suffix}"))
 
 
-def evolve_seeds(args: argparse.Namespace, cfg: Any, window: int, format_curve: Callable[[dict[str, Any]], str]) -> int:
+def evolve_seeds(args: argparse.Namespace, cfg: Any, window: int, format_curve: Callable[[dict[str, Any]], str],
+                 plot_curve: Callable[[Any, str], str]) -> int:
     """Run ``cfg`` once per seed on ``args.cluster``; print each curve (or one JSON object)."""
     from labconsole.benchmarks.methods import parse_seeds
     from labconsole.cluster.executor import ClusterError
@@ -60,8 +61,6 @@ def evolve_seeds(args: argparse.Namespace, cfg: Any, window: int, format_curve: 
     runs = [sweep.runs[k] for k in cfgs if k in sweep.runs]
     out: dict[str, Any] = {"runs": [r.to_dict(window=window) for r in runs], **sweep.report()}
     if args.plot and runs:
-        from labconsole.commands.evolve import plot_curve
-
         out["plot"] = plot_curve(runs[0], args.plot)
     if args.json:
         print(json.dumps(out, indent=2, default=str))

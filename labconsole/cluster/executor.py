@@ -20,10 +20,6 @@ from typing import Any, Callable, Iterable, Sequence
 
 from labconsole.cluster.units import Row, Unit
 
-#: ``--cluster`` values besides an address.
-MODES = ("local", "ray")
-
-
 class ClusterError(RuntimeError):
     """The cluster could not be reached or used (the message says what to do)."""
 
@@ -128,43 +124,6 @@ class Executor:
 
 
 LocalExecutor = Executor
-
-
-def open_executor(cluster: str = "local", *, workdir: str | Path | None = None, retries: int = 2, **ray_options: Any) -> Executor:
-    """The executor for ``--cluster``: ``local``, ``ray`` (start or join a Ray instance on this
-    machine) or an existing cluster's address (``ray://HOST:PORT`` for Ray Client, ``HOST:PORT``
-    from a node of the cluster).
-
-    ``workdir`` holds each unit's folder (its checkpoints); for resuming a unit on another node
-    it must be storage every node sees. ``retries``: Ray retries of a unit that failed or whose
-    worker was lost, before it is reported failed.
-    """
-    cluster = (cluster or "local").strip()
-    if cluster == "local":
-        return Executor(workdir)
-    from labconsole.cluster.ray_executor import RayExecutor
-
-    return RayExecutor(cluster, workdir=workdir, retries=retries, **ray_options)
-
-
-def check_cluster(value: str) -> str:
-    """argparse type for ``--cluster``: local, ray, ray://HOST:PORT or HOST:PORT."""
-    import argparse
-
-    v = value.strip()
-    if v in MODES or v.startswith("ray://") or (":" in v and v.rsplit(":", 1)[1].isdigit()):
-        return v
-    raise argparse.ArgumentTypeError(f"--cluster {value!r}: use local, ray, ray://HOST:PORT (Ray Client) or HOST:PORT (a cluster's GCS address)")
-
-
-def add_cluster_argument(parser: Any) -> None:
-    """The shared ``--cluster`` flag (and ``--cluster-dir``) of the long-run commands."""
-    parser.add_argument("--cluster", type=check_cluster, default="local", metavar="local|ray|ray://HOST:PORT",
-                        help="where the streams run: local (default, in this process, one after another), ray (start or "
-                             "join a Ray instance on this machine), or an existing Ray cluster's address (docs/cluster.md)")
-    parser.add_argument("--cluster-dir", metavar="DIR", default=None,
-                        help="work folder of the streams' checkpoints (default: a temporary one); on a multi-node cluster, "
-                             "storage every node sees, so a lost stream resumes on any node")
 
 
 def _check_keys(units: Iterable[Unit]) -> None:

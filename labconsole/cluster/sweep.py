@@ -13,7 +13,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from labconsole.cluster.executor import UnitResult, open_executor
+from labconsole.cluster.executor import UnitResult
+from labconsole.cluster.flags import open_executor
 from labconsole.cluster.units import StreamUnit
 
 

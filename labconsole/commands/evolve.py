@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from typing import Any
 
@@ -61,17 +60,19 @@ def register(subparsers: Any) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> Any:
+    """The run's config: the trial flags make its RunSpec exactly as ``run``'s do (the goal is
+    the template every trial's drawn target goes into), the rest is the plan."""
+    from labconsole.commands.run import spec_from_args
     from labconsole.experiments.continual import DEFAULT_TARGETS, EvolveConfig
+    from labconsole.session import llm_endpoint
 
     llm = {}
     if args.policy == "llm" or args.strategist == "llm":
-        llm = {"base_url": args.llm_base_url, "model": args.llm_model, "api_key": os.environ.get(args.llm_api_key_env, ""), "timeout_s": args.llm_timeout}
+        llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
     targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
-    return EvolveConfig(task=args.task, trials=args.trials, first_trial=args.start, seed=args.seed, method=args.method, policy=args.policy, lab=args.lab,
-                        lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory, new_bottle_every=args.new_bottle_every,
-                        target=args.target, targets=targets, tolerance=args.tolerance, target_ec=args.target_ec,
-                        vary_sample=not args.fixed_sample, max_steps=args.max_steps, forgetting=not args.no_forgetting,
-                        record=args.record, strategist=args.strategist, llm=llm, stream=args.stream)
+    return EvolveConfig(spec=spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start, lab=args.lab,
+                        new_bottle_every=args.new_bottle_every, targets=targets, fixed_target=args.target is not None,
+                        vary_sample=not args.fixed_sample, forgetting=not args.no_forgetting, strategist=args.strategist, stream=args.stream)
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -102,7 +103,7 @@ def handle(args: argparse.Namespace) -> int:
     if args.seeds or args.cluster != "local":  # several streams, through the executor
         from labconsole.cluster.cli import evolve_seeds
 
-        return evolve_seeds(args, cfg, window, format_curve)
+        return evolve_seeds(args, cfg, window, format_curve, plot_curve)
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
     with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
