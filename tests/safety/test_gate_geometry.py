@@ -116,3 +116,14 @@ def test_the_trial_gate_blocks_a_semantic_skill_with_the_verdict_validate_gives(
     assert DryRun(Observer(list(inventory.values())), s0, inventory, limits).step(good).allowed
     v = _gate(good, bench)  # validate expands it; the trial loop dispatches atomic steps only
     assert (v.allowed, v.code) == (False, "proc.not_atomic") and "grasp" in v.remedy
+
+
+def test_validate_in_a_fresh_process_runs_every_rule() -> None:
+    # The dry run registers the layers' rules itself: a process that imports only the dry run
+    # (as `labconsole validate` does) must not gate with an empty rule list.
+    import subprocess
+    import sys
+
+    code = "import agents.safety.dryrun; from agents.safety.rules import RULES; print(len(RULES) > 20)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True"
