@@ -21,6 +21,7 @@ from labconsole.app.screens.run import RunScreen
 from labconsole.app.screens.veto import VetoModal
 from labconsole.app.settings import ConsoleSettings, load_settings
 from labconsole.app.themes import THEMES
+from labconsole.app.widgets.key_footer import COMPACT_WIDTH
 
 
 class LabConsoleApp(App):
@@ -44,6 +45,8 @@ class LabConsoleApp(App):
 
     TITLE = "LabEvolver lab console"
     CSS_PATH = ["global.tcss", "app.tcss"]
+    # Below COMPACT_WIDTH columns every screen gets the class -compact (the compact layout, app.tcss).
+    HORIZONTAL_BREAKPOINTS = [(0, "-compact"), (COMPACT_WIDTH, "-wide")]
     COMMANDS = App.COMMANDS | {ConsoleCommands}
     BINDINGS = [
         Binding("q", "quit", "Quit", id="app.quit", tooltip="Stop the trial and leave the console"),

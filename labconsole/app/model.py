@@ -118,22 +118,7 @@ def _level(event: dict[str, Any]) -> str:
 
 
 def summarise(event: dict[str, Any]) -> str:
-    """One line for the event log."""
-    t, data = event["type"], event.get("data") or {}
-    if t == "dispatch":
-        act = data.get("action") or {}
-        fb = {k: v for k, v in (data.get("feedback") or {}).items() if k not in ("tool_pose", "joint_pos")}
-        status = "ok" if data.get("ok") else f"FAULT {data.get('fault')}: {data.get('message')}"
-        return f"{act.get('action')} {act.get('args', {})} -> {status} {fb} ({data.get('lab_time_s')} s)"
-    if t == "checkpoint":
-        return str(data.get("summary", ""))
-    if t == "memory":
-        return f"{data.get('op')} {data.get('experience_id')} {data.get('reason', '')}".rstrip()
-    if t == "trial.start":
-        return f"{data.get('goal_text')} ({data.get('method')}/{data.get('policy')}, seed {data.get('seed')})"
-    if t == "trial.end":
-        verdict = "SUCCESS" if data.get("success") else "goal not reached"
-        return f"{verdict}: {data.get('additions')} additions, {data.get('gate_intercepts')} gate intercepts, {data.get('lab_time_s')} s lab time"
-    if t == "log":
-        return f"{data.get('name', '')}: {data.get('message', '')}"
-    return ""
+    """One readable line for the event log (see :mod:`labconsole.app.event_text`)."""
+    from labconsole.app.event_text import summarise as readable
+
+    return readable(event)

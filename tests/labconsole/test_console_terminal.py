@@ -136,7 +136,7 @@ def test_approve_veto_edit_and_quit_in_a_real_terminal(terminal):
             break
     t.keys("C-s")
     screen = t.wait_for(r"EDIT by human[\s\S]*edit re-gated: PASS")
-    screen = t.wait_for(r"dispatch wait \{'duration_s': 3\} -> ok")
+    screen = t.wait_for(r"dispatch wait 3 s -> ok")
 
     # quit
     t.keys("q")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
@@ -32,9 +33,17 @@ class HelpScreen(Dialog[None]):
     def on_mount(self) -> None:
         super().on_mount()
         table = self.query_one(DataTable)
-        table.add_columns("where", "keys", "binding id", "what it does")
-        for row in key_rows(self.app.binding_sources(), getattr(self.app, "keymap", {})):
-            table.add_row(row.scope, row.keys, row.id, row.tooltip or row.description)
+        rows = key_rows(self.app.binding_sources(), getattr(self.app, "keymap", {}))
+        # Fixed widths, and the description wraps in what is left: nothing runs off the dialog,
+        # whatever the terminal's width (the dialog is 95 % of it, at most 180 columns).
+        widths = [max(len(h), *(len(getattr(r, a)) for r in rows)) for h, a in (("where", "scope"), ("keys", "keys"), ("binding id", "id"))]
+        dialog = self.app.size.width if self.app.size.width < 140 else min(180, int(self.app.size.width * 0.95))
+        rest = max(24, dialog - sum(widths) - 2 * 4 - 10)  # cell padding, dialog border and padding, scrollbar
+        for (label, width) in zip(("where", "keys", "binding id"), widths):
+            table.add_column(label, width=width)
+        table.add_column("what it does", width=rest)
+        for row in rows:
+            table.add_row(row.scope, row.keys, row.id, Text(row.tooltip or row.description), height=None)
         table.focus()
 
     def action_close(self) -> None:

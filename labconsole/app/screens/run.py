@@ -9,7 +9,7 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header
+from textual.widgets import DataTable, Header
 
 from agents.safety.approval import MODES, ApprovalRule, action_hash
 from labconsole.app.messages import (
@@ -36,6 +36,8 @@ from labconsole.runtime.series import SeriesSnapshot
 from labconsole.app.widgets.camera_view import CameraView
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.proposal import ProposalPane
+from labconsole.app.event_text import memory_label, outcome_text
+from labconsole.app.widgets.key_footer import KeyFooter
 from labconsole.app.widgets.status_bar import StatusBar
 from labconsole.app.widgets.trial_view import TrialView
 
@@ -94,7 +96,7 @@ class RunScreen(Screen):
         yield Header(icon="⚗")
         yield TrialView(id="trial-view")
         yield StatusBar(id="status")
-        yield Footer()
+        yield KeyFooter()
 
     def on_mount(self) -> None:
         self.query_one(CameraView).display = self.camera_visible
@@ -262,9 +264,11 @@ class RunScreen(Screen):
         mode = self.live.mode if self.live else self.approval
         fields = [("task", s.goal.task), ("", s.goal.text()), ("method", s.method), ("policy", s.policy), ("seed", s.seed),
                   ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step), ("speed", speed_label(self.live.speed if self.live else self.speed)),
-                  ("approval", mode)]
+                  ("approval", mode), ("memory", memory_label(s.memory))]
         self.state_text = self.trial_state()
-        self.query_one(StatusBar).show(fields, self.state_text)
+        ended = self.live is not None and (self.error is not None or self.model.result is not None)
+        outcome = outcome_text(self.model.result, (self.model.start or {}).get("goal"), error=self.error, stopped=self.live.stop_requested) if ended else ""
+        self.query_one(StatusBar).show(fields, self.state_text, outcome)
 
     # ------------------------------------------------------------------ approval
 

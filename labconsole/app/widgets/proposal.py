@@ -40,6 +40,8 @@ class ProposalPane(VerticalScroll):
         self.routed_by = ""
         self.prediction: Prediction | None = None
         self.preview_running = False
+        self.edited: dict[str, Any] | None = None  # what a person's edit put in the proposal's place
+        self.edited_by = ""
 
     def compose(self):
         yield Static("waiting for the Operator...", id="proposal-body")
@@ -50,7 +52,14 @@ class ProposalPane(VerticalScroll):
         self.refresh_body()
 
     def show(self, proposal: dict[str, Any] | None, step: int) -> None:
+        if (proposal, step) != (self.proposal, self.step):
+            self.edited, self.edited_by = None, ""
         self.proposal, self.step = proposal, step
+        self.refresh_body()
+
+    def set_edited(self, action: dict[str, Any] | None, by: str = "") -> None:
+        """The action a person's edit sent instead of the proposal (shown as what was dispatched)."""
+        self.edited, self.edited_by = action, by
         self.refresh_body()
 
     def set_pending(self, action: dict[str, Any] | None, routed_by: str = "") -> None:
@@ -74,11 +83,22 @@ class ProposalPane(VerticalScroll):
         text.append(str(p.get("intent", "")) + "\n", "bold")
         act = p.get("action") if isinstance(p.get("action"), dict) else {"action": repr(p.get("action"))}
         shown = self.pending if self.pending is not None else act
+        edited = self.edited if self.pending is None and isinstance(self.edited, dict) else None
+        if edited is not None:
+            shown = edited
+            text.append("EDITED", self.get_component_rich_style("proposal--pending"))
+            text.append(f" by {self.edited_by or 'a person'}: this is what was sent\n", key)
         text.append("action ", key)
         text.append(str(shown.get("action", "?")) + "\n", self.get_component_rich_style("proposal--action"))
+        proposed_args = (act.get("args") or {}) if isinstance(act.get("args"), dict) else {}
         for k, v in (shown.get("args") or {}).items():
             text.append(f"  {k} = ", key)
-            text.append(json.dumps(v) + "\n")
+            text.append(json.dumps(v))
+            if edited is not None and proposed_args.get(k) != v:
+                text.append(f"  (proposed {json.dumps(proposed_args.get(k))})", key)
+            text.append("\n")
+        if edited is not None and edited.get("action") != act.get("action"):
+            text.append(f"  (proposed {act.get('action')})\n", key)
         if p.get("used_experience"):
             text.append(f"uses experience {', '.join(p['used_experience'])}\n", self.get_component_rich_style("proposal--experience"))
         if self.pending is not None:

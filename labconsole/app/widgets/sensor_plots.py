@@ -9,6 +9,8 @@ from textual_plotext import PlotextPlot
 
 from labconsole.runtime.series import SeriesSnapshot
 
+#: Plots fewer rows high than this leave out their title and x label (compact layout).
+SHORT_ROWS = 14
 #: (quantity, title, y label)
 PLOTS = (("ph", "pH", "pH"), ("ec_us_cm", "EC", "uS/cm"), ("balance_g", "Balance", "g"))
 
@@ -39,7 +41,12 @@ class QuantityPlot(PlotextPlot):
         plt = self.plt
         plt.clear_data()
         plt.clear_figure()
-        plt.xlabel("lab time (s)")
+        # A short plot (the compact layout) spends no rows on a title or an axis label: the
+        # latest value goes in the border, the x axis is lab time in s as the border says.
+        short = 0 < self.size.height < SHORT_ROWS
+        if not short:
+            plt.xlabel("lab time (s)")
+        self.border_subtitle = "lab time (s)" if short else ""
         if self._points:
             xs = [p[0] for p in self._points]
             ys = [p[1] for p in self._points]
@@ -48,11 +55,22 @@ class QuantityPlot(PlotextPlot):
                 plt.hline(centre + tol, "green")
                 plt.hline(centre - tol, "green")
             plt.plot(xs, ys, marker="braille")
-            plt.title(f"{self.title} {ys[-1]:.2f} {self.unit}".rstrip())
+            latest = f"{self.title} {ys[-1]:.2f} {self.unit}".rstrip()
+            if short:
+                self.border_title = latest
+            else:
+                self.border_title = self.title
+                plt.title(latest)
         else:
-            plt.title(f"{self.title}: no reading yet")
+            self.border_title = self.title
+            if not short:
+                plt.title(f"{self.title}: no reading yet")
         self._version += 1
         self.refresh()
+
+    def on_resize(self) -> None:
+        if (0 < self.size.height < SHORT_ROWS) != (self.border_subtitle == "lab time (s)"):
+            self._draw()
 
     def render(self):
         # Plotext builds the whole figure in Python (milliseconds per plot): build it when the

@@ -49,6 +49,9 @@ class TrialView(Container):
             log = self.query_one(GateLog)
             for entry in model.gate[self.gate_shown :]:
                 log.entry(entry)
+                if entry.kind == "decision" and entry.data.get("kind") == "edit" and entry.step == model.proposal_step:
+                    # The Proposal pane shows what was dispatched, not what was proposed.
+                    self.query_one(ProposalPane).set_edited(entry.data.get("action"), str(entry.data.get("by", "")))
             self.gate_shown = len(model.gate)
         if "experience" in changed:
             self.query_one(ExperiencePane).show(model.experience, model.retrieval_step)
@@ -74,6 +77,8 @@ class TrialView(Container):
         proposal = self.query_one(ProposalPane)
         proposal.set_pending(None)
         proposal.show(model.proposal, model.proposal_step)
+        edits = [g for g in model.gate if g.kind == "decision" and g.data.get("kind") == "edit" and g.step == model.proposal_step]
+        proposal.set_edited(edits[-1].data.get("action") if edits else None, str(edits[-1].data.get("by", "")) if edits else "")
         self.query_one(GateLog).replace_all(model.gate)
         self.query_one(ExperiencePane).show(model.experience, model.retrieval_step)
         self.query_one(EventLog).replace_all(model.log)

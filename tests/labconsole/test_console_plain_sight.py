@@ -1,0 +1,122 @@
+"""The outcome and the state in plain sight: the status bar's result, readable Events lines, the
+Proposal pane after an edit, a compact layout at 100x30 (Pilot tests and SVG snapshots)."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+from console_snapshot_apps import run_screen_app
+
+from labconsole.app.event_text import outcome_text, summarise
+from labconsole.app.widgets.event_log import EventLog
+from labconsole.app.widgets.key_footer import KeyFooter
+from labconsole.app.widgets.proposal import ProposalPane
+from labconsole.app.widgets.status_bar import StatusBar
+
+COMPACT = (100, 30)
+
+
+def _end(events: list[dict[str, Any]], success: bool, ph: float) -> list[dict[str, Any]]:
+    last = events[-1]
+    end = {"type": "trial.end", "trial_id": last["trial_id"], "seq": last["seq"] + 1, "step": last["step"], "t_lab": last["t_lab"] + 1, "t_wall": last["t_wall"] + 1,
+           "data": {"trial_id": last["trial_id"], "task": "ph", "method": "labevolver", "policy": "planner", "seed": 2, "success": success, "additions": 4,
+                    "gate_intercepts": 0, "lab_time_s": 612.0, "wall_time_s": 9.0, "final": {"ph": ph, "ec_us_cm": 230.0}, "steps": 41, "vetoes": 0,
+                    "memory_changes": 2, "lab_profile_id": "lab-1:0:t0", "recording": None, "report": ""}}
+    return [*events, end]
+
+
+async def _settle(pilot) -> None:
+    await pilot.pause(0.3)
+    await pilot.app.workers.wait_for_complete()
+    await pilot.pause(0.1)
+
+
+async def test_the_status_bar_shows_success_with_the_final_ph_and_additions(scripted_events):
+    app = run_screen_app(_end(scripted_events, True, 5.04), pending=False)
+    async with app.run_test(size=(160, 45)) as pilot:
+        await _settle(pilot)
+        shown = app.screen.query_one(StatusBar).shown
+        assert shown.startswith(" SUCCESS pH 5.04 in 4 additions "), shown
+
+
+async def test_the_status_bar_says_why_a_trial_failed(scripted_events):
+    app = run_screen_app(_end(scripted_events, False, 6.21), pending=False)
+    async with app.run_test(size=(160, 45)) as pilot:
+        await _settle(pilot)
+        shown = app.screen.query_one(StatusBar).shown
+        assert shown.startswith(" FAILED: pH 6.21, wanted pH 5.00 +- 0.20 after 41 steps "), shown
+
+
+def test_outcome_of_an_error_is_its_first_line():
+    assert outcome_text(None, error="BankError: b.duckdb is damaged\nTraceback ...") == "FAILED: BankError: b.duckdb is damaged"
+
+
+def test_events_are_readable_lines_not_python_dicts(scripted_events):
+    lines = [summarise(e) for e in scripted_events if e["type"] == "dispatch"]
+    assert lines and not any("{" in line or "'" in line for line in lines), lines
+    assert "measure beaker (ph, ec) -> ok: pH 7.32, EC 227 uS/cm (30.2 s)" in lines
+    assert "grasp tube_acid -> ok: holding tube_acid (4.8 s)" in lines
+
+
+async def test_after_an_edit_the_proposal_pane_shows_what_was_dispatched(scripted_events):
+    prop = [e for e in scripted_events if e["type"] == "proposal"][-1]
+    edited = copy.deepcopy(prop["data"]["action"])
+    edited["args"]["mass_g"] = 12.0
+    decision = {**prop, "type": "decision", "seq": scripted_events[-1]["seq"] + 1,
+                "data": {"kind": "edit", "by": "human", "action": edited, "action_hash": "x", "reason": ""}}
+    app = run_screen_app([*scripted_events, decision], pending=False)
+    async with app.run_test(size=(160, 45)) as pilot:
+        await _settle(pilot)
+        body = str(app.screen.query_one("#proposal-body").render())
+        assert "EDITED by human: this is what was sent" in body
+        assert "mass_g = 12.0  (proposed 0.469)" in body, body
+
+
+async def test_at_100x30_status_bar_and_footer_are_whole_words(scripted_events):
+    app = run_screen_app(scripted_events)
+    async with app.run_test(size=COMPACT) as pilot:
+        await _settle(pilot)
+        assert app.screen.has_class("-compact")
+        shown = app.screen.query_one(StatusBar).shown
+        assert len(shown) <= COMPACT[0] - 2 and shown.rstrip().endswith("approval risky"), shown
+        footer = app.screen.query_one(KeyFooter)
+        keys = [k.description for k in footer.query("FooterKey")]
+        assert {"Approve", "Veto", "Edit", "Preview", "Help", "Quit"} <= set(keys), keys
+        assert sum(len(k) + 4 for k in keys) <= COMPACT[0]
+        plot = app.screen.query_one("#plot-ph")
+        assert plot.size.width >= 30 and plot.size.height >= 7  # a third of the width, not a tenth
+
+
+async def test_event_lines_rewrap_to_the_pane_width(scripted_events):
+    app = run_screen_app(scripted_events)
+    async with app.run_test(size=COMPACT) as pilot:
+        await _settle(pilot)
+        log = app.screen.query_one(EventLog)
+        texts = ["".join(seg.text for seg in line._segments) for line in log.lines]
+        assert any(t.rstrip().endswith("dispatch grasp tube_acid -> ok: holding tube_acid (4.8 s)") for t in texts), texts[-4:]
+
+
+def test_the_new_trial_dialog_refuses_goal_values_like_the_cli():
+    import pytest
+
+    from labconsole.app.screens.new_trial import build_spec
+
+    for fields, says in (({"task": "ph", "target": "15"}, "is not a pH"), ({"task": "ph", "tolerance": "-1"}, "pH tolerance -1.0"),
+                         ({"task": "pour", "mass": "-5"}, "target mass -5.0 g"), ({"task": "pour", "liquid": "mercury"}, "mercury")):
+        with pytest.raises(ValueError, match=says):
+            build_spec(fields)
+
+
+class TestCompactLayout:
+    def test_run_screen_at_100x30(self, snap_compare, scripted_events):
+        assert snap_compare(run_screen_app(scripted_events), terminal_size=COMPACT, run_before=_settle)
+
+    def test_help_at_100x30(self, snap_compare, scripted_events):
+        assert snap_compare(run_screen_app(scripted_events, pending=False), press=["f1"], terminal_size=COMPACT, run_before=_settle)
+
+    def test_help_at_200x50(self, snap_compare, scripted_events):
+        assert snap_compare(run_screen_app(scripted_events, pending=False), press=["f1"], terminal_size=(200, 50), run_before=_settle)
+
+    def test_a_finished_trial_at_100x30(self, snap_compare, scripted_events):
+        assert snap_compare(run_screen_app(_end(scripted_events, True, 5.04), pending=False), terminal_size=COMPACT, run_before=_settle)
