@@ -23,6 +23,9 @@ say() { printf '\033[1m[bootstrap]\033[0m %s\n' "$*" >&2; }
 # --- Debian packages ---------------------------------------------------------------------------
 # Mesa EGL for headless MuJoCo rendering; tmux drives the console in a real terminal in the tests.
 debs=(libegl1 libegl-mesa0 libgl1-mesa-dri libgles2)
+# A C/C++ tool chain: alfworld's textworld[pddl] builds fast-downward-textworld (C++, CMake) and
+# jericho (C) from sdist on install.
+debs+=(build-essential cmake)
 if [ "$mode" = test ]; then debs+=(tmux); fi
 missing=()
 if command -v dpkg-query >/dev/null 2>&1; then
@@ -74,6 +77,18 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
 fi
 
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
+
+# --- ALFWorld games -------------------------------------------------------------------------------
+# Verified against SHA256SUMS and unpacked once under the user's cache folder (never into the
+# repository); ALFWORLD_DATA points the program at them. Without the archive the ALFWorld tests
+# skip and say why.
+if [ -z "${ALFWORLD_DATA:-}" ] && [ -f ../shared/alfworld/SHA256SUMS ]; then
+  if alf_root="$("$venv_py" -c 'from sim.alfworld import ensure_data; print(ensure_data())' 2>/dev/null)"; then
+    export ALFWORLD_DATA="$alf_root"
+  else
+    say "ALFWorld games could not be unpacked (labconsole alfworld setup says why); their tests will skip"
+  fi
+fi
 
 if [ "$mode" = console ]; then
   exec "$root/.venv/bin/labconsole" "$@"
