@@ -224,7 +224,7 @@ def trial_seed(cfg: EvolveConfig, n: int) -> int:
 
 class _GivenSession(Session):
     """A Session over a lab and a bank built here (so the chemistry bench, the bank's forgetting
-    switch and its bound can be chosen); everything else is ``wiring.Session``."""
+    switch and its bound can be chosen); everything else is ``session.Session``."""
 
     def __init__(self, lab: Any, bank: Any):  # noqa: D107 - no super().__init__: both are given
         self.lab, self.bank = lab, bank
@@ -295,9 +295,8 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Any = None, bank: Any = None) -> I
         for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
             drift = _advance_profile(lab, n) if cfg.new_bottle_every else []
             lab.profile.sample = trial_sample(cfg, base_sample, n)
-            goal = trial_goal(cfg, n)
-            spec = RunSpec(goal=goal, method=cfg.method, policy=cfg.policy, seed=trial_seed(cfg, n), lab_id=cfg.lab_id,
-                           profile_seed=cfg.profile_seed, record=cfg.record, camera_events=False, llm=cfg.llm, max_steps=cfg.max_steps)
+            spec = trial_spec(cfg, n)
+            goal = spec.goal
             capture.last = []
             events = _TrialEvents()
             result = run_trial(session, spec, subscribers=[events], strategist=capture)

@@ -1,0 +1,103 @@
+"""One spec for a trial run: the CLI, the New-trial dialog and a continual run all make a
+``RunSpec``, and their goals all come from ``session.goal_for``."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+import pytest
+
+from agents.goals import Goal
+from labconsole.experiments.continual import DEFAULT_TARGETS, EvolveConfig, trial_goal, trial_spec
+from labconsole.session import RunSpec, goal_for
+
+
+def _run_args(*argv: str) -> argparse.Namespace:
+    from labconsole.commands.run import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers(dest="command"))
+    return parser.parse_args(["run", *argv])
+
+
+def _evolve_args(*argv: str) -> argparse.Namespace:
+    from labconsole.commands.evolve import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers(dest="command"))
+    return parser.parse_args(["evolve", *argv])
+
+
+@pytest.mark.parametrize(("task", "goal"), [
+    ("ph", Goal(task="ph", target_ph=5.0)),
+    ("phec", Goal(task="phec", target_ph=6.0, target_ec_us_cm=300.0)),
+    ("pour", Goal(task="pour", liquid="water", target_mass_g=20.0)),
+])
+def test_a_task_without_values_gets_the_default_goal(task, goal):
+    assert goal_for(task) == goal
+
+
+def test_the_cli_and_the_dialog_make_the_same_spec_from_the_same_values():
+    from labconsole.app.screens.new_trial import build_spec
+    from labconsole.commands.run import spec_from_args
+
+    cli = spec_from_args(_run_args("--task", "phec", "--target", "6.5", "--target-ec", "320", "--method", "inner", "--seed", "4", "--max-steps", "30"))
+    dialog = build_spec({"task": "phec", "target": "6.5", "target_ec": "320", "method": "inner", "policy": "planner", "seed": "4", "max_steps": "30"})
+    assert dialog == cli
+
+
+def test_the_dialog_keeps_the_lab_bank_and_recording_of_the_running_trial():
+    from labconsole.app.screens.new_trial import build_spec
+
+    base = RunSpec(goal=goal_for("ph"), lab_id="lab-7", profile_seed=3, memory="bank.duckdb", record="runs/", camera_events=False)
+    spec = build_spec({"task": "pour", "mass": "12", "seed": "2"}, base)
+    assert (spec.lab_id, spec.profile_seed, spec.memory, spec.record, spec.camera_events) == ("lab-7", 3, "bank.duckdb", "runs/", False)
+    assert spec.goal == Goal(task="pour", liquid="water", target_mass_g=12.0) and spec.seed == 2
+
+
+def test_the_dialog_refuses_a_goal_the_cli_refuses():
+    from labconsole.app.screens.new_trial import build_spec
+
+    with pytest.raises(ValueError, match="target pH 15"):
+        build_spec({"task": "ph", "target": "15"})
+
+
+def test_a_spec_crosses_to_the_lab_process_and_back_unchanged():
+    spec = RunSpec(goal=goal_for("phec", target=6.4), method="react", seed=9, memory="m.duckdb", llm={"model": "m"})
+    assert RunSpec.from_dict(spec.to_dict()) == spec
+
+
+def test_the_continual_config_holds_the_spec_the_evolve_flags_make():
+    from labconsole.commands.evolve import config_from_args
+    from labconsole.commands.run import spec_from_args
+
+    args = _evolve_args("--trials", "5", "--seed", "3", "--method", "inner", "--memory", "b.duckdb", "--max-steps", "40")
+    cfg = config_from_args(args)
+    assert cfg.spec == spec_from_args(args, llm={}, camera_events=False)
+    assert (cfg.seed, cfg.method, cfg.memory, cfg.max_steps, cfg.target) == (3, "inner", "b.duckdb", 40, None)
+    assert config_from_args(_evolve_args("--target", "5.5")).target == 5.5
+
+
+def test_each_trial_runs_the_run_spec_with_its_own_goal_and_seed():
+    cfg = EvolveConfig(spec=RunSpec(goal=goal_for("ph", tolerance=0.1), method="inner", memory="b.duckdb", max_steps=50), trials=4)
+    spec = trial_spec(cfg, 2)
+    assert spec == replace(cfg.spec, goal=Goal(task="ph", target_ph=spec.goal.target_ph, ph_tolerance=0.1), seed=cfg.seed * 100_000 + 2, camera_events=False)
+    assert spec.goal.target_ph in DEFAULT_TARGETS
+    fixed = EvolveConfig(spec=cfg.spec, fixed_target=True)
+    assert {trial_goal(fixed, n).target_ph for n in range(1, 9)} == {5.0}
+
+
+def test_flat_names_set_the_one_spec_and_replace_keeps_working():
+    cfg = EvolveConfig(task="phec", trials=3, seed=2, method="inner", target_ec=320.0, lab="chemistry")
+    assert cfg.spec.goal == Goal(task="phec", target_ph=6.0, target_ec_us_cm=320.0) and cfg.spec.seed == 2 and cfg.spec.method == "inner"
+    moved = replace(cfg, seed=5, first_trial=2, memory="x.duckdb")
+    assert (moved.spec.seed, moved.first_trial, moved.spec.memory, moved.spec.goal, moved.lab) == (5, 2, "x.duckdb", cfg.spec.goal, "chemistry")
+    with pytest.raises(TypeError, match="no colour"):
+        EvolveConfig(colour="red")
+
+
+def test_the_evolve_json_config_keeps_its_keys():
+    assert list(EvolveConfig().to_dict()) == ["task", "trials", "first_trial", "seed", "method", "policy", "lab", "lab_id", "profile_seed", "memory",
+                                              "new_bottle_every", "target", "targets", "tolerance", "target_ec", "vary_sample", "max_steps",
+                                              "forgetting", "max_records", "record", "strategist", "stream"]
