@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
-from textual.app import App
+from textual.app import App, SystemCommand
 from textual.binding import Binding
 from textual.screen import Screen
 
-from labconsole.app.commands import ConsoleCommands
+from labconsole.app.commands import ConsoleCommands, take_screenshot
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.help import HelpScreen
 from labconsole.app.screens.memory import MemoryScreen
@@ -78,6 +78,15 @@ class LabConsoleApp(App):
         self.theme = self.settings.theme if self.settings.theme in self.available_themes else "labevolver"
         if self.keymap:
             self.set_keymap(self.keymap)
+
+    def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
+        # Textual's Screenshot saves into ~/Downloads and says nothing when that folder is
+        # missing: ours says where it saved, or why it could not.
+        for command in super().get_system_commands(screen):
+            if command.title != "Screenshot":
+                yield command
+        yield SystemCommand("Screenshot", "Save an SVG screenshot of the screen (~/Downloads, else this folder) and say where",
+                            lambda: self.set_timer(0.1, lambda: take_screenshot(self)))
 
     def get_default_screen(self) -> Screen:
         if self.replay_path is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import partial
+from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from textual.binding import Binding
@@ -51,3 +52,24 @@ class ConsoleCommands(Provider):
             score = matcher.match(text)
             if score > 0:
                 yield Hit(score, matcher.highlight(text), callback, text=text, help=help_text)
+
+
+def screenshot_folder() -> tuple[Path, str]:
+    """Where the palette's Screenshot saves: ``~/Downloads`` when it exists, else the current
+    folder; with a note saying why when it is not Downloads."""
+    downloads = Path.home() / "Downloads"
+    if downloads.is_dir():
+        return downloads, ""
+    return Path.cwd(), f" (there is no {downloads} folder)"
+
+
+def take_screenshot(app: Any, folder: Path | None = None) -> Path | None:
+    """Save an SVG of the screen and tell the person where it went, or why it did not."""
+    where, note = (folder, "") if folder is not None else screenshot_folder()
+    try:
+        path = Path(app.save_screenshot(path=str(where)))
+    except OSError as exc:
+        app.notify(f"could not save the screenshot in {where}: {exc.strerror or exc}", title="Screenshot", severity="error")
+        return None
+    app.notify(f"saved {path}{note}", title="Screenshot")
+    return path

@@ -120,3 +120,61 @@ class TestCompactLayout:
 
     def test_a_finished_trial_at_100x30(self, snap_compare, scripted_events):
         assert snap_compare(run_screen_app(_end(scripted_events, True, 5.04), pending=False), terminal_size=COMPACT, run_before=_settle)
+
+
+def test_a_sql_syntax_error_is_reported_as_a_syntax_error():
+    from labconsole.app.sql_errors import sql_error_text
+    from memory import BankError
+    from memory.readonly import check_query
+
+    import pytest
+
+    with pytest.raises(BankError) as exc:
+        check_query("SELEC * FROM experiences")
+    text = sql_error_text(str(exc.value))
+    assert text.startswith('syntax error at or near "SELEC" (line 1)') and "only reads" not in text
+    with pytest.raises(BankError) as exc:
+        check_query("DELETE FROM experiences")
+    assert sql_error_text(str(exc.value)).startswith("the Memory screen only reads: DELETE is not a query")
+
+
+async def test_the_memory_screen_shows_a_syntax_error_as_one(memory_bank):
+    from textual.widgets import TextArea
+
+    from console_snapshot_apps import memory_app
+
+    app = memory_app(memory_bank)
+    async with app.run_test(size=(160, 45)) as pilot:
+        await pilot.press("f2")
+        await pilot.pause(0.5)
+        app.screen.query_one(TextArea).text = "SELECT * FRM experiences"
+        await pilot.press("ctrl+r")
+        await pilot.pause(0.5)
+        status = str(app.screen.query_one("#memory-status").render())
+        assert "syntax error at or near" in status and "only reads" not in status, status
+
+
+async def test_screenshot_says_where_it_saved_when_downloads_is_missing(scripted_events, tmp_path, monkeypatch):
+    from labconsole.app.commands import take_screenshot
+
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))  # a home without ~/Downloads
+    monkeypatch.chdir(tmp_path)
+    app = run_screen_app(scripted_events, pending=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await _settle(pilot)
+        path = take_screenshot(app)
+        await pilot.pause(0.1)
+        assert path is not None and path.parent == tmp_path and path.read_text().startswith("<svg")
+        notes = [n.message for n in app._notifications]
+        assert any(f"saved {path}" in m and "there is no" in m and "Downloads folder" in m for m in notes), notes
+        assert take_screenshot(app, tmp_path / "nodir") is None
+        await pilot.pause(0.1)
+        assert any("could not save the screenshot" in n.message for n in app._notifications)
+
+
+async def test_the_palette_screenshot_is_ours(scripted_events):
+    app = run_screen_app(scripted_events, pending=False)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await _settle(pilot)
+        shots = [c for c in app.get_system_commands(app.screen) if c.title == "Screenshot"]
+        assert len(shots) == 1 and "say where" in shots[0].help

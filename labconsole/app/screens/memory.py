@@ -18,6 +18,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Header, OptionList, Static, TextArea
 
 from labconsole.app.example_queries import EXAMPLE_QUERIES
+from labconsole.app.sql_errors import sql_error_text
 from memory import BankError
 from memory.readonly import check_query
 
@@ -97,7 +98,7 @@ class MemoryScreen(Screen):
             # external access off (memory/readonly.py), so this check is for a clear message.
             check_query(query)
         except BankError as exc:
-            self._show_status(Text(f"the Memory screen only reads: {exc}", style="bold red"))
+            self._show_status(Text(sql_error_text(str(exc)), style="bold red"))
             return
         self._show_status(Text("running..."))
         self._run(query)
@@ -117,7 +118,7 @@ class MemoryScreen(Screen):
         table = self.query_one("#results", DataTable)
         table.clear(columns=True)
         if message.error:
-            self._show_status(Text(message.error, style="bold red"))
+            self._show_status(Text(sql_error_text(message.error), style="bold red"))
             return
         table.add_columns(*message.columns)
         for i, row in enumerate(message.rows):
