@@ -50,7 +50,8 @@ def test_trial_recording_reads_back_with_the_mcap_reader(session, tmp_path):
 def test_cli_headless_json_summary_has_the_contract_keys(tmp_path):
     cmd = [sys.executable, "-m", "labconsole.cli", "run", "--task", "ph", "--target", "5.0", "--seed", "1", "--memory", str(tmp_path / "m.duckdb"), "--record", str(tmp_path / "t.mcap"), "--headless", "--json", "--max-steps", "12"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
+    # 12 steps do not reach the goal: `labconsole run` exits 3 (goal not reached), still with its summary.
+    assert out.returncode == 3, out.stderr[-2000:]
     lines = [line for line in out.stdout.splitlines() if line.strip()]
     assert len(lines) == 1, "stdout must hold exactly one JSON object; progress goes to stderr"
     summary = json.loads(lines[0])

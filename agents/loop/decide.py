@@ -43,7 +43,7 @@ def decide(runner: "TrialRunner", proposal: Proposal, frozen: FrozenAction, verd
         return Stopped("stopped from the console")
     if decision.kind == "edit":
         return _edited(runner, proposal, decision, state)
-    runner._emit("decision", decision_event(decision))
+    runner.emit("decision", decision_event(decision))
     if decision.kind == "veto":
         return Vetoed(Veto(runner.step_no, frozen.name, decision.reason, decision.by), proposal.action)
     if decision.kind != "approve":
@@ -58,14 +58,14 @@ def _edited(runner: "TrialRunner", proposal: Proposal, decision: Decision, state
     if edited is None:
         refused = Refused("approval.bad_edit", "the edit is not a JSON object: nothing was dispatched",
                           'edit it into one object {"action": "...", "args": {...}}', decision.action)
-        runner._emit("decision", {**decision_event(decision), "refused": refused.to_dict()})
+        runner.emit("decision", {**decision_event(decision), "refused": refused.to_dict()})
         return refused
     if decision.by == "human":
         # A person corrected an action that experience informed: that experience was not good
         # enough as it stands.
-        runner._downvote(proposal, f"human edit: {decision.reason or 'action edited'}")
-    verdict = runner._gate(edited.thaw(), state)
-    runner._emit("decision", {**decision_event(decision), "regated": verdict.to_dict()})
+        runner.downvote(proposal, f"human edit: {decision.reason or 'action edited'}")
+    verdict = runner.gate(edited.thaw(), state)
+    runner.emit("decision", {**decision_event(decision), "regated": verdict.to_dict()})
     if not verdict.allowed:
         return Blocked(Block.of(verdict.to_dict(), edited.thaw(), runner.step_no), edited.thaw(), {"edited": True})
     rules = rules_of(runner.approver)
@@ -73,7 +73,7 @@ def _edited(runner: "TrialRunner", proposal: Proposal, decision: Decision, state
         effect, by = rules.route(edited.thaw())
         if effect == "deny":
             veto = Veto(runner.step_no, edited.name, f"the edited action is denied by {by}", by)
-            runner._emit("decision", {"kind": "veto", "by": by, "action": edited.thaw(), "action_hash": edited.hash, "reason": veto.reason})
+            runner.emit("decision", {"kind": "veto", "by": by, "action": edited.thaw(), "action_hash": edited.hash, "reason": veto.reason})
             # The rule refuses the person's edit, not what experience proposed: no downvote.
             return Vetoed(veto, edited.thaw(), downvote=False)
         if effect == "ask" and decision.by != "human":

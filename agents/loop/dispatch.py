@@ -32,7 +32,7 @@ class Dispatcher:
             ok, fb = self._tool(act)
         elif name not in ATOMIC_NAMES:
             ok, fb = False, {"fault": "dispatch.not_atomic", "message": f"{name} is a semantic skill: expand it into atomic actions"}
-            self.runner._emit("dispatch", {"action": act, "ok": False, **fb, "feedback": {}, "lab_time_s": 0.0})
+            self.runner.emit("dispatch", {"action": act, "ok": False, **fb, "feedback": {}, "lab_time_s": 0.0})
         else:
             ok, fb = self._atomic(act)
         r = self.runner
@@ -48,8 +48,8 @@ class Dispatcher:
         except ToolError as exc:
             fb = {"tool": name}
             ok, fault, message = False, exc.code, str(exc)
-        r._emit("dispatch", {"action": act, "ok": ok, "fault": fault, "message": message, "feedback": fb, "lab_time_s": 0.0})
-        r._record_step(act, {"ok": ok, "fault": fault, "feedback": fb}, verdict={"allowed": True})
+        r.emit("dispatch", {"action": act, "ok": ok, "fault": fault, "message": message, "feedback": fb, "lab_time_s": 0.0})
+        r.record_step(act, {"ok": ok, "fault": fault, "feedback": fb}, verdict={"allowed": True})
         if not ok:
             fb = {**fb, "fault": fault, "message": message}
         return ok, fb
@@ -65,16 +65,16 @@ class Dispatcher:
         if result.ok and name in ("observe", "place"):
             frame = r.lab.capture_rgbd()
             self.observer.refresh(new_state, frame)
-            r._camera(frame)
+            r.camera(frame)
         fb = dict(result.feedback)
         if name == "pour" and len(new_state.pours) > len(state.pours):
             # What arrived, by the balance (the Observer's account), for the policy and the Strategist.
             fb["delivered_g"] = new_state.pours[-1]["delivered_g"]
         if not result.ok:
             fb.update(fault=result.fault, message=result.message)
-        r._emit("dispatch", {"action": act, "ok": result.ok, "fault": result.fault, "message": result.message, "feedback": result.feedback, "lab_time_s": round(result.lab_time_s, 3)})
-        r._record_step(act, {"ok": result.ok, "fault": result.fault, "feedback": {k: v for k, v in result.feedback.items() if k != "tool_pose"}}, verdict={"allowed": True})
-        r._sensor(readings)
-        r._emit("state", new_state.to_dict())
+        r.emit("dispatch", {"action": act, "ok": result.ok, "fault": result.fault, "message": result.message, "feedback": result.feedback, "lab_time_s": round(result.lab_time_s, 3)})
+        r.record_step(act, {"ok": result.ok, "fault": result.fault, "feedback": {k: v for k, v in result.feedback.items() if k != "tool_pose"}}, verdict={"allowed": True})
+        r.sensor(readings)
+        r.emit("state", new_state.to_dict())
         r.state = new_state
         return result.ok, fb

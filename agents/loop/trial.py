@@ -151,10 +151,10 @@ class TrialRunner:
         self.stream.step = self.step_no
         proposal = self.policy.propose(self._context())
         self.trajectory.used.update(proposal.used_experience)
-        self._emit("proposal", proposal.to_dict())
+        self.emit("proposal", proposal.to_dict())
         state = self.state
         frozen = FrozenAction.of(proposal.action)
-        verdict = self._gate(frozen.thaw() if frozen is not None else proposal.action, state)
+        verdict = self.gate(frozen.thaw() if frozen is not None else proposal.action, state)
         if not verdict.allowed:
             outcome: Outcome = Blocked(Block.of(verdict.to_dict(), proposal.action, self.step_no), proposal.action)
         elif frozen is None:
@@ -170,7 +170,7 @@ class TrialRunner:
         # The state may have moved on while a person decided (the console refreshed it from
         # the camera): what was approved is gated again against the state it will meet.
         if state_fingerprint(self.state) != state_fingerprint(state):
-            again = self._gate(decided.action.thaw(), self.state)
+            again = self.gate(decided.action.thaw(), self.state)
             if not again.allowed:
                 return Blocked(Block.of(again.to_dict(), decided.action.thaw(), self.step_no), decided.action.thaw(), {"regated": True})
         return self.dispatcher.dispatch(decided.action.thaw(), proposal.used_experience)
@@ -180,11 +180,11 @@ class TrialRunner:
         self.last_exception = outcome.exception() if not isinstance(outcome, (Finished, Stopped)) else None
         if isinstance(outcome, Blocked):
             self.trajectory.blocks.append(outcome.block)
-            self._record_step(outcome.action, {"dispatched": False, **outcome.flags})
+            self.record_step(outcome.action, {"dispatched": False, **outcome.flags})
         elif isinstance(outcome, Vetoed):
             return self._vetoed(outcome, proposal)
         elif isinstance(outcome, Refused):
-            self._record_step(outcome.action, {"dispatched": False, "refused": outcome.code})
+            self.record_step(outcome.action, {"dispatched": False, "refused": outcome.code})
         elif isinstance(outcome, Dispatched):
             if outcome.action.get("action") == "finish" and outcome.ok:
                 return Finished(outcome.action["args"].get("report", ""))
@@ -195,8 +195,8 @@ class TrialRunner:
         veto = outcome.veto
         self.trajectory.vetoes.append(veto)
         if outcome.downvote:
-            self._downvote(proposal, f"human veto: {veto.reason}")
-        self._record_step(outcome.action, {"dispatched": False, "vetoed": True})
+            self.downvote(proposal, f"human veto: {veto.reason}")
+        self.record_step(outcome.action, {"dispatched": False, "vetoed": True})
         if veto.by != "human" and sum(1 for v in self.trajectory.vetoes if v.by == veto.by) > MAX_RULE_VETOES:
             return Stopped(f"stopped: {veto.by} keeps vetoing ({veto.reason})")
         return outcome
@@ -212,7 +212,7 @@ class TrialRunner:
         faults = [str(a.feedback.get("fault")) for a in self.trajectory.actions if not a.ok and a.feedback.get("fault")]
         blocks = self.trajectory.blocks
         self.checkpoint = self.supervisor.checkpoint(self.state, self.step_no, len(blocks), block_codes=[str(b.code) for b in blocks], faults=faults)
-        self._emit("checkpoint", self.checkpoint)
+        self.emit("checkpoint", self.checkpoint)
         if self.bank is not None:
             self.experience = self._retrieve(self.state, self.step_no)
         self._pause_if_asked()
@@ -225,17 +225,17 @@ class TrialRunner:
         inventory_list = self.lab.inventory()
         self.inventory = {i["id"]: i for i in inventory_list}
         self.limits = self.lab.robot_limits()
-        self._emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": cfg.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
+        self.emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": cfg.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
         if self._records_bank is not None:
             self._records_bank.record_trial(self.trial_id, goal.task, cfg.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict())
         observer = Observer(inventory_list, sample_ml=goal.sample_ml, fiducials=cfg.fiducials)
         self.toolbox = ToolBox(self.inventory, sample_ml=goal.sample_ml)
         frame = self.lab.capture_rgbd()
-        self._camera(frame)
+        self.camera(frame)
         readings = self.lab.read_sensors()
         self.state = observer.initial_state(frame, readings)
-        self._emit("state", self.state.to_dict())
-        self._sensor(readings)
+        self.emit("state", self.state.to_dict())
+        self.sensor(readings)
         labels = {i["reagent"]: i["label_molar"] for i in inventory_list if i.get("kind") == "station" and i.get("label_molar")}
         self.trajectory = Trajectory(self.trial_id, labels=labels)
         self.dispatcher = Dispatcher(self, observer)
@@ -265,7 +265,7 @@ class TrialRunner:
         )
         if self._records_bank is not None:
             self._records_bank.finish_trial(self.trial_id, result.success, {k: v for k, v in result.to_dict().items() if k not in ("final",)} | {"final": final}, ended_lab_s=result.lab_time_s)
-        self._emit("trial.end", result.to_dict())
+        self.emit("trial.end", result.to_dict())
         return result
 
     @staticmethod
@@ -290,10 +290,11 @@ class TrialRunner:
                                checkpoint=self.checkpoint, last_exception=self.last_exception, history=self.trajectory.history(), step=self.step_no,
                                structured_state=cfg.method.structured_state)
 
-    def _gate(self, act: Any, state: LabState) -> gate_mod.GateVerdict:
+    def gate(self, act: Any, state: LabState) -> gate_mod.GateVerdict:
+        """Gamma(s_t, a_t) against ``state``; the verdict goes on the stream."""
         verdict = gate_mod.check(act, gate_mod.GateContext(state, self.inventory, self.limits))
         self._last_verdict = verdict.to_dict()
-        self._emit("gate", self._last_verdict)
+        self.emit("gate", self._last_verdict)
         return verdict
 
     def _retrieve(self, state: LabState, step: int) -> list[RetrievedExperience]:
@@ -306,11 +307,11 @@ class TrialRunner:
         hits = self.bank.retrieve(goal.task, goal.text(), features, k=self.cfg.retrieve_k, trial_id=self.trial_id, step=step)
         out = [RetrievedExperience(id=h.experience.id, kind=h.experience.kind, text=h.experience.text, payload=h.experience.payload, condition=h.experience.condition,
                                    retrieval_score=round(float(h.score), 4), record_score=h.experience.score) for h in hits]
-        self._emit("retrieval", {"query": {"goal": goal.text(), "features": features}, "ids": [o.id for o in out], "scores": [o.retrieval_score for o in out],
+        self.emit("retrieval", {"query": {"goal": goal.text(), "features": features}, "ids": [o.id for o in out], "scores": [o.retrieval_score for o in out],
                                  "texts": [o.text for o in out], "experience": [o.to_event() for o in out]})
         return out
 
-    def _downvote(self, proposal: Proposal, reason: str) -> None:
+    def downvote(self, proposal: Proposal, reason: str) -> None:
         """The experience behind a vetoed or corrected action was not good enough as it stands."""
         if self.bank is not None and proposal.used_experience:
             self._memory_events(self.bank.feedback(proposal.used_experience, vote=-1, reason=reason, trial_id=self.trial_id, step=self.step_no))
@@ -319,7 +320,7 @@ class TrialRunner:
         """Wait here for ``control.resume`` when a pause was asked for (the console's pause)."""
         if not self.control.pause_at_checkpoint.is_set():
             return
-        self._emit("log", {"level": "info", "message": f"paused after step {self.step_no}; waiting to be resumed", "name": "trial.pause"})
+        self.emit("log", {"level": "info", "message": f"paused after step {self.step_no}; waiting to be resumed", "name": "trial.pause"})
         # Resumed by ``resume``, by withdrawing the pause request, or by a stop.
         while not self.control.resume.wait(0.1):
             if self.control.stop.is_set() or not self.control.pause_at_checkpoint.is_set():
@@ -327,21 +328,25 @@ class TrialRunner:
         self.control.resume.clear()
         self.control.pause_at_checkpoint.clear()
         if not self.control.stop.is_set():
-            self._emit("log", {"level": "info", "message": "resumed", "name": "trial.resume"})
+            self.emit("log", {"level": "info", "message": "resumed", "name": "trial.resume"})
 
     # ------------------------------------------------------------------ events and records
+    # (public: the approval step and the dispatcher, agents.loop.decide and .dispatch, use them)
 
-    def _emit(self, type_: str, data: dict[str, Any]) -> None:
+    def emit(self, type_: str, data: dict[str, Any]) -> None:
+        """One event on the trial's stream (the step number is the stream's)."""
         self.stream.emit(type_, data)
 
-    def _sensor(self, readings: Any) -> None:
-        self._emit("sensor", {"balance_g": readings.balance_g, "balance_stable": readings.balance_stable, "ph": readings.ph, "ec_us_cm": readings.ec_us_cm})
+    def sensor(self, readings: Any) -> None:
+        """A ``sensor`` event: balance (g), pH, EC (uS/cm)."""
+        self.emit("sensor", {"balance_g": readings.balance_g, "balance_stable": readings.balance_stable, "ph": readings.ph, "ec_us_cm": readings.ec_us_cm})
 
-    def _camera(self, frame: Any) -> None:
+    def camera(self, frame: Any) -> None:
+        """A ``camera`` event (when the trial sends them)."""
         if self.cfg.camera_events:
-            self._emit("camera", camera_payload(frame))
+            self.emit("camera", camera_payload(frame))
 
-    def _record_step(self, act: Any, result: dict[str, Any], verdict: dict[str, Any] | None = None) -> None:
+    def record_step(self, act: Any, result: dict[str, Any], verdict: dict[str, Any] | None = None) -> None:
         """One row of the step log; ``verdict`` None: the step's last gate verdict."""
         bank = self._records_bank
         if bank is None:
@@ -351,4 +356,4 @@ class TrialRunner:
 
     def _memory_events(self, changes: list[Any]) -> None:
         for ch in changes:
-            self._emit("memory", ch.to_dict() if hasattr(ch, "to_dict") else dict(ch.__dict__))
+            self.emit("memory", ch.to_dict() if hasattr(ch, "to_dict") else dict(ch.__dict__))
