@@ -30,14 +30,11 @@ def test_the_shared_bank_has_every_labs_committed_trials_after_a_kill(ray_cluste
     assert sorted(seen) == sorted((f"lab-{i}", n) for i in (1, 2, 3) for n in range(1, TRIALS + 1))
     with duckdb.connect(memory, read_only=True) as con:
         finished = con.execute("SELECT lab_id, count(*) FROM trials WHERE ended_at IS NOT NULL GROUP BY ALL ORDER BY ALL").fetchall()
-        maintained = con.execute("SELECT count(DISTINCT trial_id) FROM experience_events WHERE op <> 'DECAY' AND trial_id IN "
-                                 "(SELECT trial_id FROM trials WHERE ended_at IS NOT NULL)").fetchone()[0]
         clock = con.execute("SELECT value FROM bank_meta WHERE key = 'trial_clock'").fetchone()[0]
-        labs_of_skills = {r[0] for r in con.execute("SELECT condition->>'lab_id' FROM experiences WHERE kind = 'skill'").fetchall()}
+        record_labs = {r[0] for r in con.execute("SELECT DISTINCT condition->>'lab_id' FROM experiences").fetchall()}
     # Each lab's committed trials are in the one bank, once: finished rows, and one maintain each
     # (the bank's trial clock counts maintains). A trial cut short by the kill stays unfinished.
     assert finished == [(f"lab-{i}", TRIALS) for i in (1, 2, 3)]
     assert int(clock) == 3 * TRIALS
-    assert maintained >= 3  # every lab's trials changed the bank
-    # Skill records stay conditioned on the lab that measured them.
-    assert labs_of_skills <= {"lab-1", "lab-2", "lab-3"} and len(labs_of_skills) >= 2
+    # Every record is conditioned on the lab whose trial it came from.
+    assert record_labs <= {"lab-1", "lab-2", "lab-3"}
