@@ -21,6 +21,10 @@ policy):
 - ``recording``: MCAP writing and camera-event encoding (JPEG);
 - ``other``: the trial loop itself (events, state copies, Supervisor).
 
+Each category is also given in CPU time of the trial's thread (``breakdown_cpu_s``,
+``realtime_factor_cpu``): on a machine shared with others, wall time includes waiting for a
+core and CPU time does not.
+
 The limit is measured in the same run: every ``mj_step`` call of the trial (control and
 weld state) is replayed on bare MuJoCo from the state of the first one, so
 ``raw_mj_step_ratio`` (the trial's physics wall time over the replay's) and
@@ -95,6 +99,8 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
     wall_s = sum(t["trial_wall_s"] for t in trials)
     cpu_s = sum(t["trial_cpu_s"] for t in trials)
     breakdown = {c: round(sum(t["breakdown_s"][c] for t in trials), 3) for c in CATEGORIES}
+    breakdown_cpu = {c: round(sum(t["breakdown_cpu_s"][c] for t in trials), 3) for c in CATEGORIES}
+    refresh_cpu = [ms for t in trials for ms in t["observer_refresh_cpu_ms"]]
     startups = [t["startup_to_first_step_s"] for t in trials if t["startup_to_first_step_s"] is not None]
     refreshes = [ms for t in trials for ms in t["observer_refresh_ms"]]
     raw = sum(t["raw_replay_wall_s"] for t in trials)
@@ -115,7 +121,9 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
         "startup_cpu_s": round(max(t["startup_cpu_s"] or 0.0 for t in trials), 3),
         "breakdown_s": breakdown,
         "breakdown_share": {c: round(v / wall_s, 3) if wall_s else None for c, v in breakdown.items()},
-        "observer_refresh_ms": {"count": len(refreshes), "median": _median(refreshes), "max": round(max(refreshes), 1) if refreshes else None},
+        "breakdown_cpu_s": breakdown_cpu,
+        "observer_refresh_ms": {"count": len(refreshes), "median": _median(refreshes), "max": round(max(refreshes), 1) if refreshes else None,
+                                "median_cpu": _median(refresh_cpu)},
         "physics": {
             "mj_step_calls": sum(t["mj_step_calls"] for t in trials),
             "stepped_sim_s": round(sum(t["stepped_sim_s"] for t in trials), 2),
@@ -147,28 +155,32 @@ class _Clock:
 
     def __init__(self) -> None:
         self.total = {c: 0.0 for c in CATEGORIES}
-        self._stack: list[list[float]] = []  # [start, time spent in timed children]
+        self.cpu = {c: 0.0 for c in CATEGORIES}  # the same in this thread's CPU time
+        self._stack: list[list[float]] = []  # [start, children's time, cpu start, children's cpu]
 
-    def wrap(self, category: str, fn: Callable[..., Any], on_done: Callable[[float], None] | None = None) -> Callable[..., Any]:
+    def wrap(self, category: str, fn: Callable[..., Any], on_done: Callable[[float, float], None] | None = None) -> Callable[..., Any]:
         @functools.wraps(fn)
         def timed(*a: Any, **kw: Any) -> Any:
-            frame = [time.perf_counter(), 0.0]
+            frame = [time.perf_counter(), 0.0, time.thread_time(), 0.0]
             self._stack.append(frame)
             try:
                 return fn(*a, **kw)
             finally:
                 self._stack.pop()
                 spent = time.perf_counter() - frame[0]
+                spent_cpu = time.thread_time() - frame[2]
                 self.total[category] += spent - frame[1]
+                self.cpu[category] += spent_cpu - frame[3]
                 if self._stack:
                     self._stack[-1][1] += spent
+                    self._stack[-1][3] += spent_cpu
                 if on_done is not None:
-                    on_done(spent)
+                    on_done(spent, spent_cpu)
 
         timed.__wrapped_for_bench__ = True  # type: ignore[attr-defined]
         return timed
 
-    def patch(self, owner: Any, name: str, category: str, on_done: Callable[[float], None] | None = None) -> None:
+    def patch(self, owner: Any, name: str, category: str, on_done: Callable[[float, float], None] | None = None) -> None:
         fn = getattr(owner, name, None)
         if fn is not None and not getattr(fn, "__wrapped_for_bench__", False):
             setattr(owner, name, self.wrap(category, fn, on_done))
@@ -224,7 +236,7 @@ class _Physics:
         return time.perf_counter() - t0
 
 
-def _instrument(clock: _Clock, refresh_ms: list[float]) -> None:
+def _instrument(clock: _Clock, refresh_ms: list[tuple[float, float]]) -> None:
     """Time the parts of the trial (imports what the trial's runner imports anyway)."""
     import agents.chemistry_model as agent_chem
     import agents.loop.trial as loop_trial
@@ -243,7 +255,7 @@ def _instrument(clock: _Clock, refresh_ms: list[float]) -> None:
         clock.patch(robot.ArmKinematics, name, "robot_ik")
     clock.patch(sim_chem, "_solve", "chemistry")
     clock.patch(agent_chem, "_solve", "chemistry")
-    clock.patch(observer.Observer, "refresh", "observer", on_done=lambda s: refresh_ms.append(s * 1000.0))
+    clock.patch(observer.Observer, "refresh", "observer", on_done=lambda s, c: refresh_ms.append((s * 1000.0, c * 1000.0)))
     for name in ("initial_state", "update"):
         clock.patch(observer.Observer, name, "observer")
     clock.patch(gate, "check", "gate_and_policy")
@@ -277,7 +289,7 @@ def child_main(argv: list[str]) -> int:
     """Run ``labconsole run ARGV`` timed; print its figures on one marked line of stdout."""
     clock = _Clock()
     physics = _Physics(clock)  # mujoco is the first thing the lab imports anyway
-    refresh_ms: list[float] = []
+    refresh_ms: list[tuple[float, float]] = []
     timing: dict[str, float] = {}
     import labconsole.session as session
 
@@ -319,13 +331,16 @@ def child_main(argv: list[str]) -> int:
     wall = timing["trial_wall_s"]
     timed = sum(clock.total.values())
     clock.total["other"] += max(0.0, wall - timed)
+    clock.cpu["other"] += max(0.0, timing["trial_cpu_s"] - sum(clock.cpu.values()))
     heavy = sorted(m for m in ("textual", "rerun", "matplotlib", "ray", "scipy", "torch") if m in sys.modules)
     figures = {
         "seed": result.get("seed"), "success": result.get("success"), "lab_time_s": result.get("lab_time_s"),
         "trial_wall_s": round(wall, 4), "trial_cpu_s": round(timing["trial_cpu_s"], 4),
         "first_step_unix": physics.first_step_unix, "startup_cpu_s": physics.first_step_cpu_s,
         "breakdown_s": {c: round(v, 4) for c, v in clock.total.items()},
-        "observer_refresh_ms": [round(ms, 1) for ms in refresh_ms],
+        "breakdown_cpu_s": {c: round(v, 4) for c, v in clock.cpu.items()},
+        "observer_refresh_ms": [round(ms, 1) for ms, _ in refresh_ms],
+        "observer_refresh_cpu_ms": [round(ms, 1) for _, ms in refresh_ms],
         "mj_step_calls": sum(1 for _ in physics.calls), "stepped_sim_s": round(physics.stepped_sim_s, 3),
         "motion_lab_s": round(motion["physics_s"], 3),
         "raw_replay_wall_s": round(physics.replay_wall_s(), 4),

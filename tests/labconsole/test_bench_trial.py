@@ -28,7 +28,7 @@ def figures() -> dict:
 def test_json_has_the_breakdown_the_realtime_factor_and_the_limit(figures: dict) -> None:
     assert figures["benchmark"] == "trial" and figures["trials"] == 1 and figures["seeds"] == [3]
     breakdown = figures["breakdown_s"]
-    assert set(breakdown) == set(bench_trial.CATEGORIES)
+    assert set(breakdown) == set(bench_trial.CATEGORIES) == set(figures["breakdown_cpu_s"])
     assert all(v >= 0.0 for v in breakdown.values())
     # Exclusive times: together they are the trial's wall time (other is the remainder).
     assert sum(breakdown.values()) == pytest.approx(figures["trial_wall_s"], rel=0.02, abs=0.01)
@@ -38,7 +38,8 @@ def test_json_has_the_breakdown_the_realtime_factor_and_the_limit(figures: dict)
     physics = figures["physics"]
     assert physics["mj_step_calls"] > 0 and physics["raw_replay_wall_s"] > 0
     assert physics["raw_mj_step_ratio"] == pytest.approx(breakdown["physics"] / physics["raw_replay_wall_s"], rel=0.02)
-    assert figures["observer_refresh_ms"]["count"] >= 1
+    assert figures["observer_refresh_ms"]["count"] >= 1 and figures["observer_refresh_ms"]["median_cpu"] > 0
+    assert figures["realtime_factor_cpu"] >= figures["realtime_factor"] * 0.9
     # A headless trial loads no TUI and no Rerun.
     assert "textual" not in figures["heavy_modules_loaded"] and "rerun" not in figures["heavy_modules_loaded"]
 
