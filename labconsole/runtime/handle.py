@@ -86,3 +86,29 @@ def pause_signal(event: dict[str, Any]) -> bool | None:
         return None
     name = (event.get("data") or {}).get("name")
     return True if name == "trial.pause" else False if name == "trial.resume" else None
+
+
+def trial_state(live: TrialHandle | None, *, error: str | None = None, ended: bool = False, waiting: bool = False) -> str:
+    """What the status bar says the trial is doing: ``RUNNING``, ``WAITING FOR YOU``, ``PAUSED``...
+
+    Args:
+        live: The trial's handle (None: no trial yet).
+        error: The error the trial ended with, if any.
+        ended: Its result has arrived.
+        waiting: An action waits for a person's decision.
+    """
+    if live is None:
+        return "NO TRIAL"
+    if error:
+        return "ERROR"
+    if live.finished or ended:
+        return "STOPPED" if live.stop_requested else "FINISHED"
+    if waiting:
+        return "WAITING FOR YOU"
+    if live.paused:
+        return "PAUSED"
+    if live.pause_requested:
+        return "PAUSING AT NEXT CHECKPOINT"
+    if live.stop_requested:
+        return "STOPPING"
+    return "RUNNING"

@@ -28,7 +28,7 @@ from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.new_trial import NewTrial, NewTrialScreen
 from labconsole.app.screens.rule_editor import RuleEdit, RuleEditor
 from labconsole.app.screens.veto import VetoModal
-from labconsole.runtime.handle import TrialHandle
+from labconsole.runtime.handle import TrialHandle, trial_state
 from labconsole.runtime.launcher import TrialLauncher
 from labconsole.runtime.live import suggest_rule
 from labconsole.runtime.pacing import SPEEDS, speed_label
@@ -216,6 +216,16 @@ class RunScreen(Screen):
         pane = self.query_one(ProposalPane)
         if self._current(message) and pane.pending is not None and action_hash(pane.pending) == message.action_hash:
             pane.set_prediction(message.prediction)
+        elif isinstance(self.app.screen, EditModal) and self.app.screen.preview_hash == message.action_hash:
+            self.app.screen.show_prediction(message.prediction)  # the preview of an edit, in its dialog
+
+    def preview_edit(self, action: dict[str, Any]) -> bool | None:
+        """Preview an edited action (the edit dialog's F5) while its proposal waits; None if it cannot."""
+        if self.pending is None or self.live is None or not self.live.can_preview:
+            return None
+        holding = ((self.model.state or {}).get("A") or {}).get("holding")
+        self._preview_worker(self.live, action, holding)
+        return True
 
     def on_trial_finished(self, message: TrialFinished) -> None:
         if not self._current(message):
@@ -239,22 +249,7 @@ class RunScreen(Screen):
     # ------------------------------------------------------------------ status
 
     def trial_state(self) -> str:
-        live = self.live
-        if live is None:
-            return "NO TRIAL"
-        if self.error:
-            return "ERROR"
-        if live.finished or self.model.result is not None:
-            return "STOPPED" if live.stop_requested else "FINISHED"
-        if self.query_one(ProposalPane).pending is not None:
-            return "WAITING FOR YOU"
-        if live.paused:
-            return "PAUSED"
-        if live.pause_requested:
-            return "PAUSING AT NEXT CHECKPOINT"
-        if live.stop_requested:
-            return "STOPPING"
-        return "RUNNING"
+        return trial_state(self.live, error=self.error, ended=self.model.result is not None, waiting=self.query_one(ProposalPane).pending is not None)
 
     def _status(self) -> None:
         s = self.spec
