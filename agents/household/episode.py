@@ -78,7 +78,8 @@ class EpisodeResult:
     parse_retries: int
     used: list[str]
     memory_changes: int
-    agent_ms: list[float] = field(default_factory=list)  # per step, without the world's step
+    agent_ms: list[float] = field(default_factory=list)  # per step, wall time, without the world's step
+    agent_cpu_ms: list[float] = field(default_factory=list)  # the same in this thread's CPU time (robust to a busy machine)
     overhead_ms: float = 0.0  # retrieval before + maintenance after the episode
     search_order: list[str] = field(default_factory=list)  # receptacle types advised for the object
     wall_s: float = 0.0
@@ -131,9 +132,10 @@ class HouseholdEpisode:
         intercepts = retries = 0
         blocks: list[str] = []
         agent_ms: list[float] = []
+        agent_cpu_ms: list[float] = []
         won = bool(view.won)
         while not won and step_no < self.max_steps:
-            t_step = time.perf_counter()
+            t_step, c_step = time.perf_counter(), time.thread_time()
             step_no += 1
             stream.step = step_no
             stream.emit("state", state.to_dict())
@@ -165,9 +167,9 @@ class HouseholdEpisode:
                     command = "look"
             stream.emit("decision", {"decision": decision, "by": "human" if self.approve else "gate", "reason": reason,
                                      "command": command})
-            t_world = time.perf_counter()
+            t_world, c_world = time.perf_counter(), time.thread_time()
             view = self.world.step(command)
-            world_s = time.perf_counter() - t_world
+            world_s, world_cpu_s = time.perf_counter() - t_world, time.thread_time() - c_world
             state.update(command, view.text, tuple(view.admissible), tuple(view.inventory))
             won = bool(view.won)
             ok = not view.text.startswith("Nothing happens")
@@ -181,6 +183,7 @@ class HouseholdEpisode:
                 checkpoint = supervisor.checkpoint(state, step_no, blocks)
                 stream.emit("checkpoint", checkpoint)
             agent_ms.append((time.perf_counter() - t_step - world_s) * 1000.0)
+            agent_cpu_ms.append((time.thread_time() - c_step - world_cpu_s) * 1000.0)
         record.won = won
         t_after = time.perf_counter()
         changes = self._learn(record, advice, won, trial_id) if self.bank is not None and not self.frozen else []
@@ -190,7 +193,7 @@ class HouseholdEpisode:
             self.bank.finish_trial(trial_id, won, {"steps": step_no, "gate_intercepts": intercepts}, float(step_no))
         overhead_ms += (time.perf_counter() - t_after) * 1000.0
         result = EpisodeResult(trial_id, game, goal.to_dict(), won, step_no, intercepts, retries, advice.used_ids(), len(changes),
-                               agent_ms, overhead_ms, advice.ranked(goal.obj), time.perf_counter() - t_start)
+                               agent_ms, agent_cpu_ms, overhead_ms, advice.ranked(goal.obj), time.perf_counter() - t_start)
         stream.emit("trial.end", {"trial_id": trial_id, "success": won, "steps": step_no, "gate_intercepts": intercepts,
                                   "parse_retries": retries, "used": result.used, "memory_changes": len(changes),
                                   "additions": 0, "lab_time_s": float(step_no), "wall_s": round(result.wall_s, 3)})

@@ -45,6 +45,7 @@ def _method_figures(stream: Any, evaluation: Any | None) -> dict[str, Any]:
     out = {"train_tasks": s["tasks"], "train_success_at_20_pct": s["success_at_20_pct"], "memory_size": s["memory_size"],
            "memory_at": s["memory_at"], "train_by_type_pct": s["success_by_type_pct"],
            "agent_step_ms_p50": s["agent_step_ms_p50"], "agent_step_ms_p95": s["agent_step_ms_p95"],
+           "agent_step_cpu_ms_p50": s["agent_step_cpu_ms_p50"], "agent_step_cpu_ms_p95": s["agent_step_cpu_ms_p95"],
            "episode_overhead_ms_p50": s["episode_overhead_ms_p50"], "episode_overhead_ms_p95": s["episode_overhead_ms_p95"],
            "train_wall_s": s["wall_s"], "curve": [[r.task, r.won, r.memory_size] for r in stream.rows]}
     if evaluation is not None:
@@ -54,6 +55,26 @@ def _method_figures(stream: Any, evaluation: Any | None) -> dict[str, Any]:
     return out
 
 
+def _merge_cli_run(merged: dict[str, Any], data: dict[str, Any]) -> None:
+    cfg, s = data["config"], data["summary"]
+    m = merged["methods"].setdefault(cfg["method"], {})
+    if cfg.get("frozen") or cfg["split"] != "train":
+        m.update({"valid_unseen_games": s["tasks"], "valid_unseen_success_at_20_pct": s["success_at_20_pct"],
+                  "valid_unseen_by_type_pct": s["success_by_type_pct"], "eval_wall_s": s["wall_s"], "eval_split": cfg["split"]})
+        return
+    m.update({"train_tasks": s["tasks"], "train_success_at_20_pct": s["success_at_20_pct"], "memory_size": s["memory_size"],
+              "memory_at": s["memory_at"], "train_by_type_pct": s["success_by_type_pct"],
+              "agent_step_ms_p50": s["agent_step_ms_p50"], "agent_step_ms_p95": s["agent_step_ms_p95"],
+              "agent_step_cpu_ms_p50": s.get("agent_step_cpu_ms_p50"), "agent_step_cpu_ms_p95": s.get("agent_step_cpu_ms_p95"),
+              "episode_overhead_ms_p50": s["episode_overhead_ms_p50"], "episode_overhead_ms_p95": s["episode_overhead_ms_p95"],
+              "train_wall_s": s["wall_s"], "seed": cfg["seed"]})
+    for n in (25, 50, 100, 250):
+        rows = data["curve"][:n]
+        if len(rows) == n:
+            m.setdefault("success_at_task_pct", {})[str(n)] = rows[-1]["cumulative_success"]
+            m.setdefault("memory_at_task", {})[str(n)] = rows[-1]["memory_size"]
+
+
 def table(figures: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     for name, m in figures.get("methods", {}).items():
@@ -61,7 +82,8 @@ def table(figures: dict[str, Any]) -> list[dict[str, Any]]:
         rows.append({"method": name, "tasks": m.get("train_tasks"), "S@20_train": m.get("train_success_at_20_pct"),
                      "mem@100": at.get("100"), "mem@250": at.get("250"), "mem@500": at.get("500"), "mem_end": m.get("memory_size"),
                      "S@20_unseen": m.get("valid_unseen_success_at_20_pct"), "games": m.get("valid_unseen_games"),
-                     "step_p50_ms": m.get("agent_step_ms_p50"), "step_p95_ms": m.get("agent_step_ms_p95")})
+                     "step_p50_ms": m.get("agent_step_ms_p50"), "step_p95_ms": m.get("agent_step_ms_p95"),
+                     "cpu_p95_ms": m.get("agent_step_cpu_ms_p95")})
     return rows
 
 
@@ -70,6 +92,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         merged: dict[str, Any] = {"methods": {}}
         for f in args.merge:
             data = json.loads(Path(f).read_text())
+            if "summary" in data:  # the --out file of `labconsole alfworld stream` or `eval`
+                _merge_cli_run(merged, data)
+                continue
             merged.setdefault("config", data.get("config"))
             merged["methods"].update(data.get("methods", {}))
         merged["table"] = table(merged)

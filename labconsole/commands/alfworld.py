@@ -159,7 +159,8 @@ def _print(args: argparse.Namespace, run: Any, extra: dict[str, Any] | None = No
     print(f"{c['method']} on {c['split']} ({c['policy']}), seed {c['seed']}: {s['tasks']} games, Success@{c['max_steps']} {s['success_at_20_pct']}%")
     print("  by type: " + ", ".join(f"{k} {v}%" for k, v in s["success_by_type_pct"].items()))
     print(f"  memory size {s['memory_size']}" + (f" (at tasks {s['memory_at']})" if s["memory_at"] else ""))
-    print(f"  agent step cost p50 {s['agent_step_ms_p50']} ms, p95 {s['agent_step_ms_p95']} ms; per-episode retrieval+maintenance p50 {s['episode_overhead_ms_p50']} ms")
+    print(f"  agent step cost p50 {s['agent_step_ms_p50']} ms, p95 {s['agent_step_ms_p95']} ms wall "
+          f"({s['agent_step_cpu_ms_p50']} / {s['agent_step_cpu_ms_p95']} ms CPU); per-episode retrieval+maintenance p50 {s['episode_overhead_ms_p50']} ms")
     print(f"  gate intercepts {s['gate_intercepts']}, parse retries {s['parse_retries']}, wall {s['wall_s']} s")
     if "plot" in out:
         print(f"  plot: {out['plot']}")

@@ -65,6 +65,7 @@ class StreamRun:
     config: StreamConfig
     rows: list[TaskRow] = field(default_factory=list)
     agent_ms: list[float] = field(default_factory=list)
+    agent_cpu_ms: list[float] = field(default_factory=list)
     overhead_ms: list[float] = field(default_factory=list)
     wall_s: float = 0.0
 
@@ -81,6 +82,7 @@ class StreamRun:
             by_type.setdefault(r.task_type, []).append(r.won)
         ms = np.asarray(self.agent_ms) if self.agent_ms else np.zeros(1)
         ov = np.asarray(self.overhead_ms) if self.overhead_ms else np.zeros(1)
+        cpu = np.asarray(self.agent_cpu_ms) if self.agent_cpu_ms else np.zeros(1)
         return {
             "tasks": len(self.rows),
             "success_at_20_pct": self.success_at(),
@@ -92,6 +94,8 @@ class StreamRun:
             "parse_retries": sum(r.parse_retries for r in self.rows),
             "agent_step_ms_p50": round(float(np.percentile(ms, 50)), 3),
             "agent_step_ms_p95": round(float(np.percentile(ms, 95)), 3),
+            "agent_step_cpu_ms_p50": round(float(np.percentile(cpu, 50)), 3),
+            "agent_step_cpu_ms_p95": round(float(np.percentile(cpu, 95)), 3),
             "episode_overhead_ms_p50": round(float(np.percentile(ov, 50)), 3),
             "episode_overhead_ms_p95": round(float(np.percentile(ov, 95)), 3),
             "wall_s": round(self.wall_s, 1),
@@ -199,6 +203,7 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
                           round(res.wall_s, 3))
             run.rows.append(row)
             run.agent_ms.extend(res.agent_ms)
+            run.agent_cpu_ms.extend(res.agent_cpu_ms)
             run.overhead_ms.append(res.overhead_ms)
             run.wall_s = time.perf_counter() - t0
             if on_task is not None:
