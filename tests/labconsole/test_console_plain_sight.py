@@ -4,6 +4,7 @@ Proposal pane after an edit, a compact layout at 100x30 (Pilot tests and SVG sna
 from __future__ import annotations
 
 import copy
+import json
 from typing import Any
 
 from console_snapshot_apps import run_screen_app
@@ -178,3 +179,70 @@ async def test_the_palette_screenshot_is_ours(scripted_events):
         await _settle(pilot)
         shots = [c for c in app.get_system_commands(app.screen) if c.title == "Screenshot"]
         assert len(shots) == 1 and "say where" in shots[0].help
+
+
+def test_the_chemistry_model_flags_an_edit_far_past_the_goal_and_not_a_small_one(scripted_events):
+    from labconsole.app.edit_check import edit_warning
+
+    state = [e for e in scripted_events if e["type"] == "state"][-1]["data"]
+    goal = scripted_events[0]["data"]["goal"]
+    proposed = [e for e in scripted_events if e["type"] == "proposal"][-1]["data"]["action"]
+    grams = proposed["args"]["mass_g"]
+    edit = lambda g: {"action": "dispense", "args": {"reagent": "HCl", "mass_g": g}}  # noqa: E731
+    assert edit_warning(proposed, edit(grams), state, goal) is None
+    assert edit_warning(proposed, edit(grams * 1.2), state, goal) is None
+    warning = edit_warning(proposed, edit(12.0), state, goal)
+    assert warning and "12 g HCl takes pH 7.32 to about" in warning and "the goal is pH 5.00" in warning
+
+
+async def test_the_edit_dialog_flags_a_far_edit_before_it_is_sent(scripted_events):
+    from textual.widgets import TextArea
+
+    from labconsole.app.screens.edit import EditModal
+
+    app = run_screen_app(scripted_events)
+    async with app.run_test(size=(160, 45)) as pilot:
+        await _settle(pilot)
+        await pilot.press("e")
+        await pilot.pause(0.2)
+        modal = app.screen
+        assert isinstance(modal, EditModal)
+        modal.query_one(TextArea).text = '{"action": "dispense", "args": {"reagent": "HCl", "mass_g": 12.0}}'
+        await pilot.pause(0.3)
+        assert "far beyond what the agent's chemistry model expects" in str(modal.query_one("#edit-check").render())
+        await pilot.press("ctrl+s")
+        await pilot.pause(0.2)
+        assert app.screen is modal and "ctrl+s again sends it anyway" in str(modal.query_one("#edit-error").render())
+        await pilot.press("f5")  # a scripted trial has no lab to copy
+        await pilot.pause(0.2)
+        assert "preview needs the live lab" in str(modal.query_one("#edit-preview").render())
+        await pilot.press("ctrl+s")
+        await pilot.pause(0.3)
+        assert not isinstance(app.screen, EditModal)
+
+
+async def test_preview_works_on_an_edited_action(lab_session):
+    from textual.widgets import TextArea
+
+    from console_testkit import Posted, ph_spec, wait_until
+    from labconsole.app.app import LabConsoleApp
+    from labconsole.app.messages import ApprovalRequested, PreviewReady
+    from labconsole.app.screens.edit import EditModal
+    from agents.safety.approval import action_hash
+
+    posted = Posted()
+    app = LabConsoleApp(ph_spec(max_steps=12), approval="always", session=lab_session, cursor_blink=False)
+    async with app.run_test(size=(160, 45), message_hook=posted) as pilot:
+        await wait_until(pilot, lambda: posted.of(ApprovalRequested), what="an approval request")
+        await pilot.press("e")
+        await pilot.pause(0.2)
+        edited = {"action": "wait", "args": {"duration_s": 2}}
+        app.screen.query_one(TextArea).text = json.dumps(edited)
+        await pilot.press("f5")
+        ready = (await wait_until(pilot, lambda: posted.of(PreviewReady), what="the preview"))[0]
+        assert ready.action_hash == action_hash(edited) and ready.prediction.action == edited
+        await pilot.pause(0.2)
+        assert isinstance(app.screen, EditModal)
+        assert "predicted on a copy of the lab" in str(app.screen.query_one("#edit-preview").render())
+        await pilot.press("escape")
+        await pilot.press("q")
