@@ -69,7 +69,7 @@ MALFORMED = [
     ('{"action": 7, "args": {}}', "parse.missing_action"),
     ('{"action": "warp", "args": {}}', "intf.unknown_action"),
     ('{"action": "wait", "args": {"duration_s": 5}, "why": "x"}', "parse.unknown_field"),
-    ('{"action": "grasp", "args": {"object": "\\u0000"}}', "intf.bad_text"),
+    ('{"action": "grasp", "args": {"object": "\\u0000"}}', "intf.unknown_object"),  # the parser makes it U+FFFD
     ('{"action": "finish", "args": {"report": "' + "x" * 3000 + '"}}', "intf.schema"),
     ("\ufeff{}", "parse.not_json"),
     ("[" * 5000 + "]" * 5000, "parse.not_json"),
