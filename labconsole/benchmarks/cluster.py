@@ -74,7 +74,27 @@ def speedup(args: argparse.Namespace, ex: Any, tmp: Path) -> dict[str, Any]:
     out["speedup"] = round(out["local_serial"]["wall_s"] / out["ray"]["wall_s"], 2)
     out["rows_identical"] = all(a.ok and b.ok and _stable(a.rows) == _stable(b.rows) for a, b in zip(lr, rr))
     out["wall_s_per_stream"] = round(out["local_serial"]["wall_s"] / 4, 2)
+    out["cpu_s_per_trial"] = round(out["local_serial"]["cpu_s"] / (4 * args.trials), 3)
+    out["checkpoint"] = checkpoint_cost(tmp / "local" / "labevolver-s1")
     return out
+
+
+def checkpoint_cost(workdir: Path) -> dict[str, Any]:
+    """What a stream's commit costs after a trial: copying its bank (file and log), best of 5."""
+    import shutil
+
+    from labconsole.cluster.stream import final_bank
+
+    bank = final_bank(workdir)
+    if bank is None:
+        return {}
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        shutil.copyfile(bank, workdir / "probe.duckdb")
+        times.append(time.perf_counter() - t0)
+    (workdir / "probe.duckdb").unlink()
+    return {"bank_mb": round(bank.stat().st_size / 1e6, 2), "copy_ms": round(1000 * min(times), 2)}
 
 
 def overhead(args: argparse.Namespace, ex: Any) -> dict[str, Any]:

@@ -13,6 +13,7 @@ the per-stream banks' ``trials``, ``steps``, ``experiences`` (without the embedd
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -31,6 +32,7 @@ def gather(path: str | Path, units: Sequence[Any], results: Sequence[Any]) -> Pa
         raise FileExistsError(f"{target} exists; the sweep file is written once: choose a new name or remove it")
     target.parent.mkdir(parents=True, exist_ok=True)
     by_key = {r.key: r for r in results}
+    temps: list[Path] = []
     con = duckdb.connect(str(target))
     try:
         streams = []
@@ -55,7 +57,15 @@ def gather(path: str | Path, units: Sequence[Any], results: Sequence[Any]) -> Pa
             bank = final_bank(Path(by_key[u.key].workdir)) if by_key[u.key].workdir else None
             if bank is None or not bank.exists():
                 continue
-            con.execute(f"ATTACH '{_sql_str(str(bank))}' AS s (READ_ONLY)")
+            if Path(str(bank) + ".wal").exists():
+                # A stream that did not finish: attach a private copy that may replay its log.
+                tmp = target.with_name(f".{target.name}.{u.key}.duckdb")
+                shutil.copyfile(bank, tmp)
+                shutil.copyfile(str(bank) + ".wal", str(tmp) + ".wal")
+                temps.append(tmp)
+                con.execute(f"ATTACH '{_sql_str(str(tmp))}' AS s")
+            else:
+                con.execute(f"ATTACH '{_sql_str(str(bank))}' AS s (READ_ONLY)")
             try:
                 if version is None:
                     version = con.execute("SELECT value FROM s.bank_meta WHERE key = 'schema_version'").fetchone()[0]
@@ -73,6 +83,9 @@ def gather(path: str | Path, units: Sequence[Any], results: Sequence[Any]) -> Pa
         con.execute("CHECKPOINT")
     finally:
         con.close()
+        for tmp in temps:
+            for p in (tmp, Path(str(tmp) + ".wal")):
+                p.unlink(missing_ok=True)
     return target
 
 

@@ -3,8 +3,8 @@
 A stream's work folder holds:
 
 - ``rows.jsonl``: one curve row per finished trial (the stream log);
-- ``bank-NNNNN.duckdb``: a consistent copy of the stream's bank taken right after trial NNNNN
-  (``ExperienceBank.snapshot``);
+- ``bank-NNNNN.duckdb`` (and its ``.wal``): a copy of the stream's bank taken right after trial
+  NNNNN, while the bank is idle;
 - ``committed.json``: which trial is committed and which copy holds its bank. It is replaced
   atomically (write, then rename) after the copy and the row are on disk: that rename is the
   trial's commit.
@@ -71,6 +71,8 @@ def run_stream(cfg: Any, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
         p.unlink(missing_ok=True)
     if ckpt is not None:
         shutil.copyfile(ckpt, bank_path)
+        if Path(str(ckpt) + ".wal").exists():
+            shutil.copyfile(str(ckpt) + ".wal", str(bank_path) + ".wal")
     elif cfg.memory and cfg.memory != ":memory:" and Path(cfg.memory).exists():
         shutil.copyfile(cfg.memory, bank_path)  # the stream goes on from a bank it was given
     run_cfg = replace(cfg, first_trial=cfg.first_trial + k, trials=cfg.trials - k, memory=str(bank_path))
@@ -86,6 +88,14 @@ def run_stream(cfg: Any, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
             d = row.to_dict()
             _commit(bank, workdir, d, k)
             yield int(d["trial"]), d
+        # The stream is done: closing the bank folds its log into the file; the last copy
+        # becomes that one file (what gather and --memory get).
+        bank.close()
+        _, last = committed(workdir)
+        if last is not None:
+            shutil.copyfile(bank_path, str(last) + ".tmp")
+            os.replace(str(last) + ".tmp", last)
+            Path(str(last) + ".wal").unlink(missing_ok=True)
     finally:
         bank.close()
         lab.close()
@@ -96,7 +106,13 @@ def _commit(bank: Any, workdir: Path, row: dict[str, Any], k: int) -> None:
     copy = workdir / f"bank-{n:05d}.duckdb"
     for p in (copy, Path(str(copy) + ".wal")):
         p.unlink(missing_ok=True)  # left by an attempt that died before committing trial n
-    bank.snapshot(copy)
+    # The bank is idle here (its trial ended and flushed): the file and its write-ahead log hold
+    # every committed change, so a plain copy of both is a consistent bank (DuckDB replays the
+    # log on open). ~100x cheaper than ExperienceBank.snapshot, which rewrites every table.
+    work = Path(bank.path)
+    shutil.copyfile(work, copy)
+    if Path(str(work) + ".wal").exists():
+        shutil.copyfile(str(work) + ".wal", str(copy) + ".wal")
     with open(workdir / ROWS, "a") as f:
         f.write(json.dumps(row, default=str) + "\n")
         f.flush()
@@ -107,6 +123,7 @@ def _commit(bank: Any, workdir: Path, row: dict[str, Any], k: int) -> None:
     os.replace(tmp, marker)
     if old and old != copy.name:
         (workdir / old).unlink(missing_ok=True)
+        (workdir / (old + ".wal")).unlink(missing_ok=True)
 
 
 def _keep_lines(path: Path, k: int) -> None:

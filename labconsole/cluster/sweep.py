@@ -82,6 +82,9 @@ def _export_bank(result: UnitResult, dest: str) -> None:
         return
     Path(dest).parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(bank, dest)
+    wal = Path(str(bank) + ".wal")
+    if wal.exists():  # a stream that did not finish: its last copy still has its log
+        shutil.copyfile(wal, dest + ".wal")
 
 
 class SeedRuns:
