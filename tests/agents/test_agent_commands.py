@@ -72,8 +72,8 @@ MALFORMED = [
     ('{"action": "grasp", "args": {"object": "\\u0000"}}', "intf.unknown_object"),  # the parser makes it U+FFFD
     ('{"action": "finish", "args": {"report": "' + "x" * 3000 + '"}}', "intf.schema"),
     ("\ufeff{}", "parse.not_json"),
-    ("[" * 5000 + "]" * 5000, "parse.not_json"),
-    ('{"a":' * 3000 + "1" + "}" * 3000, "parse.not_json"),
+    ("[" * 5000 + "]" * 5000, "parse.too_deep"),
+    ('{"a":' * 3000 + "1" + "}" * 3000, "parse.too_deep"),
 ]
 
 
