@@ -357,10 +357,10 @@ def _count_motion() -> dict[str, float]:
 
     advance = ph.BenchPhysics.advance
 
-    def counted(self: Any, duration_s: float, *, physics: bool = True, on_tick: Any = None) -> None:
+    def counted(self: Any, duration_s: float, *, physics: bool = True, **kw: Any) -> None:
         t0 = self.t_lab
         try:
-            advance(self, duration_s, physics=physics, on_tick=on_tick)
+            advance(self, duration_s, physics=physics, **kw)
         finally:
             if physics:
                 out["physics_s"] += self.t_lab - t0
