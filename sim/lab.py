@@ -46,6 +46,10 @@ class LabCfg:
         faults: Fault probabilities and forced triggers (default: none).
         pour_liquid: Liquid in the source beaker of the ``pour`` scenario.
         pour_source_g: How much of it, g.
+        stock_ml_by_reagent: Stock at reset of the named reagents' bottles, mL (the rest get
+            ``stock_ml``).
+        sheet_notes: What a person wrote on the inventory sheet about an object, by its id
+            (merged into its entry: ``{"probe": {"clean": False}}``); see ``sim.variants``.
     """
 
     lab_id: str = "lab-1"
@@ -59,6 +63,8 @@ class LabCfg:
     faults: FaultConfig | None = None
     pour_liquid: str = "water"
     pour_source_g: float = 120.0
+    stock_ml_by_reagent: dict[str, float] = field(default_factory=dict)
+    sheet_notes: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 @dataclass
@@ -151,7 +157,7 @@ class Lab(BenchPhysics):
         self.stream_impact_g = 0.0
         self._last_read: SensorReadings | None = None
         self.last_measure = None
-        self.stock_left_ml = {st.reagent: self.cfg.stock_ml for st in self.scene.stations}
+        self.stock_left_ml = {st.reagent: self.cfg.stock_ml_by_reagent.get(st.reagent, self.cfg.stock_ml) for st in self.scene.stations}
         self.dispensers = {
             st.reagent: Dispenser(st.reagent, self.profile.true_molar(st.reagent), self.rng, bias=self.profile.dispenser_bias)
             for st in self.scene.stations
@@ -239,6 +245,8 @@ class Lab(BenchPhysics):
         for t in self.scene.tools:
             items.append({"id": t.name, "kind": t.name, "location": "holder", "height_m": t.height_m})
         items.append({"id": "rinse_cup", "kind": "rinse_cup"})
+        for item in items:
+            item.update(self.cfg.sheet_notes.get(item["id"], {}))
         return items
 
     def robot_limits(self) -> dict[str, Any]:
