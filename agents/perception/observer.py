@@ -59,6 +59,8 @@ class Observer:
                 location=item.get("location"),
                 liquid_mass_g=0.0 if item["kind"] == "tube" else None,
             )
+            if "clean" in item:  # the sheet says the probe was left in another solution
+                state.E[obj_id].clean = bool(item["clean"])
         for obj_id, obj in state.E.items():
             if obj.kind != "beaker":
                 continue
