@@ -192,10 +192,16 @@ class Strategist:
             if delivered is None:
                 continue
             err = float(delivered) - float(args.get("mass_g", 0.0))
-            gains = {g: float(args[g]) for g in ("kp", "kd", "pre_stop_g") if g in args}
+            gains = {g: float(args[g]) for g in ("kp", "kd", "pre_stop_g", "approach_tilt_rad") if g in args}
             payload = {"gains": gains, "_error_g": round(err, 3), "_rtol": 0.15}
+            # What the pour measured of the flow (the balance): how long it took, the tilt at
+            # which liquid first arrived, the peak flow and what arrived after the stop.
+            for key, fb_key in (("_pour_s", "pour_s"), ("_onset_tilt_rad", "onset_tilt_rad"), ("_flow_peak_g_s", "flow_peak_g_s"), ("_overrun_g", "overrun_g")):
+                if isinstance(fb.get(fb_key), (int, float)):
+                    payload[key] = round(float(fb[fb_key]), 3)
             cond = {"task": goal.task, "lab_id": lab_id, "liquid": goal.liquid or "water", "target_g": goal.target_mass_g}
-            text = f"Pouring {goal.liquid or 'water'} to {goal.target_mass_g:g} g with " + ", ".join(f"{k} {v:g}" for k, v in gains.items()) + f" ended {err:+.2f} g off."
+            took = f" in {payload['_pour_s']:.1f} s" if "_pour_s" in payload else ""
+            text = f"Pouring {goal.liquid or 'water'} to {goal.target_mass_g:g} g with " + ", ".join(f"{k} {v:g}" for k, v in gains.items()) + f" ended {err:+.2f} g off{took}."
             out.append(Experience(kind="skill", task=goal.task, condition=cond, payload=payload, text=text,
                                   trial_id=traj.trial_id, step_first=a.step, step_last=a.step, goal_text=goal.text()))
         return out

@@ -24,6 +24,17 @@ POUR_GAINS: dict[str, dict[str, float]] = {
 }
 
 
+#: Experience (labevolver): the approach tilt stays this far below the lowest tilt at which the
+#: balance saw this liquid arrive, rad (the balance sees the onset late, never early).
+APPROACH_MARGIN_RAD = 0.15
+#: A remembered pour within this of its target is good enough to build a faster one on, g.
+GOOD_POUR_G = 0.05
+#: One exploration step from the fastest good pour: kp times KP_STEP, the PD's time constant
+#: kd / kp times TAU_STEP (a faster approach to the target with a gentler push at the onset).
+KP_STEP = 0.85
+TAU_STEP = 0.8
+
+
 def pour_vessels(inventory: dict[str, dict[str, Any]]) -> tuple[str | None, str | None]:
     """(source vessel, receiving beaker) of a pour: the one holding a liquid, the one on the balance."""
     src = next((k for k, v in inventory.items() if v.get("kind") == "beaker" and v.get("liquid")), None)
@@ -82,18 +93,49 @@ class PourSteps:
         gains = {"kp": base["kp"], "kd": base["kd"], "pre_stop_g": round(min(base["pre_stop_frac"] * remaining_g, remaining_g / 2), 3)}
         why: dict[str, Any] = {"gains": "default for " + liquid}
         if self.method.experience and first:
-            best = self._best_remembered_pour(ctx, liquid)
-            if best is not None:
-                exp, err = best
-                g = exp.payload["gains"]
-                gains = {"kp": float(g.get("kp", gains["kp"])), "kd": float(g.get("kd", gains["kd"])), "pre_stop_g": round(max(0.0, float(g.get("pre_stop_g", 0.0)) + err), 3)}
-                why = {"gains": f"from experience {exp.id} (ended {err:+.2f} g)"}
-                self.used.append(exp.id)
+            learned = self._learned_pour(ctx, liquid, gains)
+            if learned is not None:
+                gains, why = learned
         if not first:
             gains["kp"], gains["pre_stop_g"] = round(gains["kp"] * 0.5, 3), round(min(gains["pre_stop_g"], 0.1 * remaining_g), 3)
-        gains = {k: round(min(max(v, 0.0), 50.0), 3) for k, v in gains.items()}
+        gains = {k: round(min(max(v, 0.0), 2.0 if k == "approach_tilt_rad" else 50.0), 4) for k, v in gains.items()}
         gains["pre_stop_g"] = min(gains["pre_stop_g"], round(remaining_g * 0.9, 3))
         return gains, why
+
+    def _learned_pour(self, ctx: OperatorContext, liquid: str, default: dict[str, float]) -> tuple[dict[str, float], dict[str, Any]] | None:
+        """Gains, early stop and approach tilt for this liquid from remembered pours, or None.
+
+        Exploit and explore safely: the approach tilt stays ``APPROACH_MARGIN_RAD`` below the
+        lowest onset the balance saw; from a pour that ended within half of ``GOOD_POUR_G``, one
+        step faster (``KP_STEP``, ``TAU_STEP``); within twice it, the same gains; an overshoot
+        beyond that, one step gentler. The early stop moves by the error the pour it builds on
+        ended with.
+        """
+        pours = [e for e in ctx.experience if e.kind == "skill" and isinstance(e.payload.get("gains"), dict) and e.condition.get("liquid") in (None, liquid)]
+        if not pours:
+            return None
+        onsets = [float(e.payload["_onset_tilt_rad"]) for e in pours if isinstance(e.payload.get("_onset_tilt_rad"), (int, float))]
+        err_of = lambda e: float(e.payload.get("_error_g", 0.0))  # noqa: E731
+        tau_of = lambda e: float(e.payload["gains"].get("kd", default["kd"])) / max(float(e.payload["gains"].get("kp", default["kp"])), 1e-6)  # noqa: E731
+        # The bank keeps one record per liquid and target (the newest pour): build on the
+        # most accurate of those retrieved.
+        base = min(pours, key=lambda e: abs(err_of(e)))
+        err = err_of(base)
+        if abs(err) <= GOOD_POUR_G / 2:
+            step, how = (KP_STEP, TAU_STEP), "explore one step faster"
+        elif abs(err) <= 2 * GOOD_POUR_G:
+            step, how = (1.0, 1.0), "exploit"
+        else:
+            step, how = ((1.0, 1.0 / TAU_STEP), "one step gentler") if err > 0 else ((1.0, 1.0), "exploit")
+        g = base.payload["gains"]
+        kp = float(g.get("kp", default["kp"])) * step[0]
+        kd = kp * tau_of(base) * step[1]
+        pre_stop = max(0.0, float(g.get("pre_stop_g", 0.0)) + err_of(base))
+        gains = {"kp": round(kp, 4), "kd": round(kd, 4), "pre_stop_g": round(pre_stop, 3)}
+        if onsets:
+            gains["approach_tilt_rad"] = round(max(min(onsets) - APPROACH_MARGIN_RAD, 0.0), 3)
+        self.used.append(base.id)
+        return gains, {"gains": f"{how} from experience {base.id} (ended {err_of(base):+.3f} g in {base.payload.get('_pour_s', '?')} s)"}
 
     @staticmethod
     def _best_remembered_pour(ctx: OperatorContext, liquid: str) -> tuple[Any, float] | None:

@@ -19,6 +19,10 @@ MAX_ADDITIONS = 8
 MAX_LOST_POURS = 3
 MEASURE_AFTER = "measure after the addition"
 MIN_DOSE_G = 0.01
+#: What a 15 mL tube pours at all: below ~0.15-0.2 g a dry tube holds its contents by
+#: capillarity and a wet one keeps its film (the lab's pour skill; docs/simulator.md). The
+#: planner never asks a tube for less.
+TUBE_MIN_DOSE_G = 0.2
 MAX_DOSE_G = 10.0
 # Without experience the bottle's true strength is unknown (labels are off by up to ~20 %):
 # aim a little short of the target on the first dose rather than overshoot and back-titrate.
@@ -61,11 +65,37 @@ class TitrationSteps:
             reagent, grams, why = self._model_dose(ctx, ph, ec)
         else:
             reagent, grams, why = react_dose(self.goal, ctx.history, ph, ec)
+        if self.method.structured_state and grams < TUBE_MIN_DOSE_G:
+            small = self._below_tube_minimum(ctx, ph, ec, reagent, grams, why)
+            if small is not None:
+                return small
+            grams = TUBE_MIN_DOSE_G
         grams = round(min(max(grams, MIN_DOSE_G), MAX_DOSE_G), 3)
         self._enqueue(f"add {grams:.3f} g {reagent}", {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": grams, "target": "beaker"}}, ctx)
         self._enqueue(MEASURE_AFTER, measure_skill(), ctx)
         intent, act = self.queue.popleft()
         return self._proposal(intent, act, ctx, why)
+
+    def _below_tube_minimum(self, ctx: OperatorContext, ph: float, ec: float | None, reagent: str, grams: float, why: dict[str, Any]) -> Proposal | None:
+        """The model asks for less than a tube pours: the smallest pour it can deliver, if the
+        model says that lands within the tolerance, else stop where the reading is if that is
+        within the tolerance already (no deliverable dose gets closer); else None (dose the
+        minimum and re-measure)."""
+        goal = self.goal
+        why["below_tube_minimum_g"] = round(grams, 4)
+        dosed = doses(ctx.state.additions)
+        labels = self._label_molar(ctx)
+        ph_after, ec_after = self.model.predict({**dosed, reagent: dosed.get(reagent, 0.0) + TUBE_MIN_DOSE_G}, labels)
+        lands = abs(ph_after - goal.target_ph) <= goal.ph_tolerance and (goal.task != "phec" or abs(ec_after - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm)
+        if lands:
+            return None
+        ph_in = abs(ph - goal.target_ph) <= goal.ph_tolerance
+        ec_in = goal.task != "phec" or (ec is not None and abs(ec - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm)
+        if ph_in and ec_in:
+            n_add = len(ctx.state.additions)
+            report = f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {n_add} additions (the next dose, {grams:.3f} g {reagent}, is below what a tube pours)"
+            return self._proposal("report the result", action("finish", report=report), ctx, {**why, "done": True})
+        return None
 
     def _titration_done(self, ctx: OperatorContext, ph: float, ec: float | None) -> Proposal | None:
         """The ``finish`` proposal when the target is reached or no more dosing helps, else None."""
@@ -92,7 +122,9 @@ class TitrationSteps:
             self._apply_experience(ctx)
         self._refit(ctx, ph, ec, dosed, labels)
         why: dict[str, Any] = {"ph": ph, "ec": ec, "k": {r: round(v, 3) for r, v in self.model.k.items()}, "buffer_mol": self.model.phosphate_mol}
-        if goal.task == "phec" and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75 and "KCl" in labels:
+        # pH first: acid and base raise EC too, salt hardly moves pH, and nothing lowers EC.
+        ph_ok = abs(ph - goal.target_ph) <= goal.ph_tolerance * 0.75
+        if goal.task == "phec" and ph_ok and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75 and "KCl" in labels:
             grams = self.model.dose_for_ec("KCl", goal.target_ec_us_cm, dosed, labels)
             why["dose_for"] = "ec"
             return "KCl", grams, why
@@ -124,6 +156,7 @@ class TitrationSteps:
         goal = self.goal
         reading = self._latest_reading(ctx) or (ctx.state.readings[-1] if ctx.state.readings else None)
         ph, ec = (reading.ph, reading.ec_us_cm) if reading is not None else (None, None)
-        if goal.task == "phec" and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75 and "KCl" in self._label_molar(ctx):
+        ph_ok = ph is not None and abs(ph - goal.target_ph) <= goal.ph_tolerance * 0.75
+        if goal.task == "phec" and ph_ok and ec is not None and ec < goal.target_ec_us_cm - goal.ec_tolerance_us_cm * 0.75 and "KCl" in self._label_molar(ctx):
             return "KCl"
         return "HCl" if ph is not None and ph > goal.target_ph else "NaOH"
