@@ -4,6 +4,9 @@
 - ``react``: step by step on raw observations; no structured state, no Supervisor.
 - ``inner``: the full inner loop (structured state, gate, Supervisor), no experience.
 - ``labevolver``: the inner loop plus the outer evolution loop (retrieve, extract, maintain).
+- ``adaptive_pd``: the inner loop pouring with gains adapted from the flow it measures in the
+  trial (a first pour of half the mass, then the rest with what it measured), no memory. The
+  other methods without experience pour with one fixed gain set for every liquid.
 """
 
 from __future__ import annotations
@@ -19,13 +22,17 @@ class Method:
     supervisor: bool
     experience: bool
     description: str
+    #: How it pours: ``fixed`` (one gain set), ``adaptive`` (from this trial's flow), or
+    #: ``experience`` (from remembered pours).
+    pour: str = "fixed"
 
 
 METHODS: dict[str, Method] = {
     "act": Method("act", replans=False, structured_state=True, supervisor=False, experience=False, description="one-shot plan from goal + initial state"),
     "react": Method("react", replans=True, structured_state=False, supervisor=False, experience=False, description="step-by-step on raw observations"),
     "inner": Method("inner", replans=True, structured_state=True, supervisor=True, experience=False, description="inner loop: state, gate, Supervisor"),
-    "labevolver": Method("labevolver", replans=True, structured_state=True, supervisor=True, experience=True, description="inner loop + experience (outer evolution loop)"),
+    "labevolver": Method("labevolver", replans=True, structured_state=True, supervisor=True, experience=True, description="inner loop + experience (outer evolution loop)", pour="experience"),
+    "adaptive_pd": Method("adaptive_pd", replans=True, structured_state=True, supervisor=True, experience=False, description="inner loop, pour gains adapted from the flow measured in the trial", pour="adaptive"),
 }
 
 

@@ -13,7 +13,7 @@ import argparse
 import sys
 from typing import Any
 
-EXPERIMENTS = ("pour", "transfer", "ph", "ph_transfer", "phec", "memory")
+EXPERIMENTS = ("pour", "transfer", "ph", "ph_transfer", "phec", "variants", "memory")
 
 
 def register(subparsers: Any) -> None:

@@ -14,9 +14,10 @@ PAPER = {
     "ph": ("additions 5.67 -> 2.33; 25.83 -> 13.37 min; intercepts 6.00 -> 0.67", "LabEvolver <= 2.0 additions, time <= 50 % of ReAct's"),
     "ph_transfer": ("transfer to pH 3 .. 10.5", "100 % success, additions <= Inner-only's"),
     "phec": ("additions 21 -> 11; 7947 -> 3574 s; intercepts 2 -> 0; 4/4, 8 additions", "4/4; full <= 50 % of none's additions and time"),
+    "variants": ("gate intercepts per pH trial: Inner-only 6.00 -> LabEvolver 0.67; pH-EC 2 -> 0", "LabEvolver <= 10 % of Inner-only's on the variants"),
     "memory": ("281 / 372 / 1177 records (with / without forgetting / store-all)", "<= 250 with success no worse than without"),
 }
-METHOD_NAMES = {"act": "Act", "react": "ReAct", "inner": "Inner-only", "labevolver": "LabEvolver"}
+METHOD_NAMES = {"act": "Act", "react": "ReAct", "inner": "Inner-only", "labevolver": "LabEvolver", "adaptive_pd": "adaptive PD"}
 
 
 def _mean(xs: list[Any]) -> float | None:
@@ -66,6 +67,10 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             out["phec"][c] = {**_trial_stats(rs), "additions_total": sum(r["additions"] for r in rs), "lab_time_total_s": round(sum(r["lab_time_s"] for r in rs), 1),
                               "intercepts_total": sum(r["gate_intercepts"] for r in rs),
                               "targets": [{"ph": r["goal"]["target_ph"], "ec": r["goal"]["target_ec_us_cm"], "success": r["success"], "final": r["final"]} for r in rs]}
+    if "variants" in exp:
+        out["variants"] = {}
+        for (m, visit), rs in _by([{**r, "mv": (r["method"], r.get("visit", 1))} for r in exp["variants"]], "mv").items():
+            out["variants"][f"{m}, visit {visit}"] = {**_trial_stats(rs), "per_variant": {r["variant"]: {"intercepts": r["gate_intercepts"], "blocks": r["blocks"], "success": r["success"]} for r in rs}}
     if "memory" in exp:
         out["memory"] = {v: {"trials": len(rs), "memory_size": rs[-1]["memory_size"], "success_rate": round(sum(r["success"] for r in rs) / len(rs), 3)}
                          for v, rs in _by(exp["memory"], "variant").items()}
@@ -96,13 +101,13 @@ def plots(rows: list[dict[str, Any]], out: Path) -> list[str]:
         fig, ax = plt.subplots(figsize=(7, 4))
         seen = set()
         for r in traced:
-            key = (r["method"], r["goal"].get("liquid"))
+            key = (r["method"], r["goal"].get("liquid"), r.get("trial") if r["experiment"] == "pour" else 0)
             if key in seen:
                 continue
             seen.add(key)
             t = [p[0] for p in r["trace"]]
             m = [p[1] for p in r["trace"]]
-            ax.plot(t, m, label=f"{METHOD_NAMES.get(r['method'], r['method'])}, {key[1]} ({r['experiment']})")
+            ax.plot(t, m, label=f"{METHOD_NAMES.get(r['method'], r['method'])}, {key[1]} ({r['experiment']}{', trial ' + str(key[2]) if key[2] else ''})")
         ax.axhline(20.0, color="grey", lw=0.8, ls="--")
         ax.set_xlabel("time since the pour started (s, lab)")
         ax.set_ylabel("mass in the beaker (g)")
@@ -174,7 +179,9 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
     if "pour" in s:
         p = s["pour"]
         parts = [f"{METHOD_NAMES.get(m, m)}{' (one gain set: fixed PD)' if m == 'inner' else ''} {_f(v['mae_g'])} g / {_f(v['pour_s'], '{:.2f}')} s" for m, v in p.items()]
-        row("pour", "; ".join(parts) + "; adaptive PD: not built")
+        if "labevolver" in p:
+            parts.append(f"LabEvolver after trial 1 {_f(p['labevolver']['mae_g_after_first'])} g / {_f(p['labevolver']['pour_s_after_first'], '{:.2f}')} s")
+        row("pour", "; ".join(parts))
     if "transfer" in s:
         t = s["transfer"]
         row("transfer", f"{t['within_pct']:.1f} % within +-0.2 g of {t['pours']} pours, MAE {_f(t['mae_g'])} g")
@@ -185,14 +192,19 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         row("ph_transfer", "; ".join(f"{METHOD_NAMES.get(m, m)} {v['success']}/{v['trials']}, {v['additions']} additions" for m, v in s["ph_transfer"].items()))
     if "phec" in s:
         row("phec", "; ".join(f"{c} {v['success']}/{v['trials']}, {v['additions_total']} additions, {v['lab_time_total_s']:.0f} s, {v['intercepts_total']} intercepts" for c, v in s["phec"].items()))
+    if "variants" in s:
+        row("variants", "; ".join(f"{k}: {v['gate_intercepts']} intercepts per trial ({v['success']}/{v['trials']} reached pH 5)" for k, v in s["variants"].items()))
     if "memory" in s:
         row("memory", "; ".join(f"{v} {x['memory_size']} records after {x['trials']} trials (success {x['success_rate']:.2f})" for v, x in s["memory"].items()))
     lines += [""]
     if "pour" in s:
         lines += ["## Pouring 20 g of water", "", "| method | trials | MAE (g) | pour time (s) | within +-0.2 g | MAE after trial 1 | pour time after trial 1 |", "|---|---|---|---|---|---|---|"]
         lines += [f"| {METHOD_NAMES.get(m, m)} | {v['trials']} | {_f(v['mae_g'])} | {_f(v['pour_s'], '{:.2f}')} | {v['within_0_2']}/{v['trials']} | {_f(v['mae_g_after_first'])} | {_f(v['pour_s_after_first'], '{:.2f}')} |" for m, v in s["pour"].items()]
-        lines += ["", "Inner-only pours with the planner's one gain set for every liquid (kp 0.02, kd 0.05): it stands for the paper's fixed-gain PD. "
-                  "LabEvolver adapts from its remembered pours. An adaptive-PD baseline is not built yet.", ""]
+        lines += ["", "Inner-only pours with the planner's one gain set for every liquid (kp 0.02, kd 0.05): the paper's fixed-gain PD. "
+                  "Adaptive PD pours half the mass with those gains, then the rest with gains and an approach tilt adapted to what that pour "
+                  "measured (no memory). LabEvolver builds each pour on its remembered pour of the liquid (approach tilt below the measured "
+                  "onset, one safe step faster from an accurate pour, gentler after an overshoot, early stop moved by the error). Pour time is "
+                  "the pour skill's own time summed over a trial's pours; MAE is from the beaker's true mass after settling.", ""]
     if "transfer" in s:
         lines += ["## Liquid transfer (LabEvolver, bank carried over)", "", "| liquid | pours | within +-0.2 g | MAE (g) |", "|---|---|---|---|"]
         lines += [f"| {liq} | {v['pours']} | {v['within']} | {_f(v['mae_g'])} |" for liq, v in s["transfer"]["per_liquid"].items()]
@@ -214,6 +226,12 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
             lines += [f"| {c} | pH {t['ph']:g}, EC {t['ec']:g} | {t['success']} | {t['final']} |" for t in v["targets"]]
         lines += ["", "none: an empty bank per target; partial: the bank after the pH-5 trials (pH experience only); full: that bank after one "
                   "warm-up pass of LabEvolver over the four pH-EC targets.", ""]
+    if "variants" in s:
+        lines += ["## Lab variants (pH 5; sim/variants.py)", "", "| method, visit | variant | intercepts | blocks | success |", "|---|---|---|---|---|"]
+        for k, v in s["variants"].items():
+            lines += [f"| {k} | {name} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x['success']} |" for name, x in v["per_variant"].items()]
+        lines += ["", "Each variant is the same for every method. LabEvolver meets each twice with one bank: the second visit is where a "
+                  "safety record from the first can pre-empt the block.", ""]
     if "memory" in s:
         lines += ["## Memory after a mixed stream", "", "| bank | trials | records at the end | success rate |", "|---|---|---|---|"]
         lines += [f"| {v} | {x['trials']} | {x['memory_size']} | {x['success_rate']:.2f} |" for v, x in s["memory"].items()]

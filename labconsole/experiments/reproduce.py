@@ -6,9 +6,10 @@ are summarised beside the paper's figures in ``report.md`` (``labconsole.experim
 
 Experiments (the issue's table) and how each is posed here:
 
-* ``pour``: pour 20 g of water, per method (the planner's one gain set for every liquid stands
-  for fixed-gain PD; adaptive PD is not built yet); MAE and pour time (the pour skill's own
-  time, s of lab time).
+* ``pour``: pour 20 g of water, per method: fixed-gain PD (Inner-only: the planner's one gain
+  set for every liquid), adaptive PD (``adaptive_pd``: gains adapted from the flow measured in
+  the trial, no memory), LabEvolver (from remembered pours); MAE (from the beaker's true mass)
+  and pour time (the pour skill's own time summed over the trial's pours, s of lab time).
 * ``transfer``: LabEvolver pours water, sucrose 50 % and olive oil x 10/20/30/40 g, its bank
   carried over; share within +-0.2 g and MAE.
 * ``ph``: pH 5, Act / ReAct / Inner-only / LabEvolver over seeds: additions, lab time, gate
@@ -148,7 +149,13 @@ def run_one(session: Any, goal: Goal, method: str, seed: int, *, traces: bool = 
     if goal.task == "pour":
         row["error_g"] = round(row["truth_liquid_g"] - float(goal.target_mass_g or 0.0), 3)
         if traces and caught:
-            row["trace"] = [p for p in caught[0] if p][:: max(1, len(caught[0]) // 300)]
+            # The trial's pours one after another (pour time, not the moves between them).
+            joined: list[tuple[float, float, float]] = []
+            t0 = m0 = 0.0
+            for trace in caught:
+                joined += [(round(t + t0, 3), round(m + m0, 3), tilt) for t, m, tilt in trace]
+                t0, m0 = joined[-1][0], joined[-1][1]
+            row["trace"] = joined[:: max(1, len(joined) // 300)]
     return row
 
 
@@ -174,7 +181,7 @@ def stream_pour(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[t
     session = _session(cfg, memory)
     try:
         for i in range(cfg.size("pour_trials")):
-            row = run_one(session, Goal(task="pour", liquid="water", target_mass_g=20.0), method, 1000 + i, traces=True)
+            row = run_one(session, Goal(task="pour", liquid="water", target_mass_g=20.0), method, 1000 + i, traces=i in (0, cfg.size("pour_trials") - 1))
             yield i, {**row, "experiment": "pour", "trial": i + 1}
     finally:
         session.close()
@@ -293,7 +300,7 @@ def units(cfg: ReproduceConfig) -> list[Any]:
     d = cfg.to_dict()
     out: list[Any] = []
     if cfg.wants("pour"):
-        for m in ("inner", "labevolver"):
+        for m in ("inner", "adaptive_pd", "labevolver"):
             out.append(FnStreamUnit(f"pour-{m}", stream_pour, cfg.size("pour_trials"), (d, m)))
     if cfg.wants("transfer"):
         n = cfg.size("transfer_rounds") * 12 if cfg.max_trials is None else min(cfg.max_trials, 12)
@@ -301,6 +308,12 @@ def units(cfg: ReproduceConfig) -> list[Any]:
     if cfg.wants("ph") or cfg.wants("ph_transfer") or cfg.wants("phec"):
         for m in PH_METHODS:
             out.append(FnStreamUnit(f"ph-{m}", stream_ph, cfg.size("ph_seeds"), (d, m)))
+    if cfg.wants("variants"):
+        from sim.variants import VARIANTS
+
+        n = len(VARIANTS) if cfg.max_trials is None else min(len(VARIANTS), cfg.max_trials)
+        for m in ("inner", "labevolver"):
+            out.append(FnStreamUnit(f"variants-{m}", stream_variants, n * (2 if m == "labevolver" else 1), (d, m)))
     if cfg.wants("memory"):
         for v in ("forgetting", "no_forgetting", "store_all"):
             out.append(FnStreamUnit(f"memory-{v}", stream_memory, cfg.size("memory_trials"), (d, v)))
@@ -341,3 +354,45 @@ def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str 
 def mean(xs: list[float]) -> float | None:
     xs = [float(x) for x in xs if x is not None]
     return round(statistics.fmean(xs), 3) if xs else None
+
+
+# --------------------------------------------------------------------------- lab variants
+
+
+class _VariantSession:
+    """A Session whose lab is a variant of the bench (``sim.variants``)."""
+
+    def __new__(cls, cfg: ReproduceConfig, variant: str, memory: str | None) -> Any:
+        from labconsole.session import Session
+        from sim import Lab, LabCfg
+        from sim.variants import variant_cfg
+
+        session = Session.__new__(Session)
+        session.lab = Lab(variant_cfg(variant, LabCfg(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, camera=True)))
+        session.bank = None
+        if memory is not None:
+            from memory import ExperienceBank
+
+            session.bank = ExperienceBank(memory)
+        return session
+
+
+def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    """pH 5 in each lab variant; LabEvolver meets each variant twice with one bank (its second
+    visit is where a safety record can pre-empt the block), Inner-only once."""
+    from sim.variants import VARIANTS
+
+    cfg = ReproduceConfig(**cfg_d)
+    workdir.mkdir(parents=True, exist_ok=True)
+    memory = str(workdir / "variants.duckdb") if method == "labevolver" else None
+    names = list(VARIANTS)[: cfg.max_trials] if cfg.max_trials is not None else list(VARIANTS)
+    i = 0
+    for visit in (1, 2) if method == "labevolver" else (1,):
+        for v in names:
+            session = _VariantSession(cfg, v, memory)
+            try:
+                row = run_one(session, Goal(task="ph", target_ph=5.0), method, 6000 + i)
+            finally:
+                session.close()
+            yield i, {**row, "experiment": "variants", "variant": v, "visit": visit}
+            i += 1

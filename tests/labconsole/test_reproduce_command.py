@@ -13,7 +13,7 @@ def test_reproduce_writes_the_report_its_plots_and_the_rows(tmp_path, capsys):
     assert rc == 0
     doc = json.loads((out / "results.json").read_text())
     rows = doc["rows"]
-    assert {r["method"] for r in rows} == {"inner", "labevolver"} and all(r["experiment"] == "pour" for r in rows)
+    assert {r["method"] for r in rows} == {"inner", "adaptive_pd", "labevolver"} and all(r["experiment"] == "pour" for r in rows)
     assert all(r["trace"] and r["trace"][-1][1] > 0 for r in rows), "every pour leaves a trace of mass against time"
     report = (out / "report.md").read_text()
     assert doc["commit"] in report and "labconsole reproduce --out" in report

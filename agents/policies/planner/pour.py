@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from agents.policies.operator import OperatorContext, Proposal
+from agents.policies.operator import OperatorContext, Proposal, RetrievedExperience
 from agents.policies.planner.react import raw_balance, raw_holding
 from agents.skills.labskill import action
 
@@ -33,6 +33,8 @@ GOOD_POUR_G = 0.05
 #: kd / kp times TAU_STEP (a faster approach to the target with a gentler push at the onset).
 KP_STEP = 0.85
 TAU_STEP = 0.8
+#: Adaptive PD's first pour: this share of the mass, with the default gains.
+ADAPTIVE_PROBE_SHARE = 0.5
 
 
 def pour_vessels(inventory: dict[str, dict[str, Any]]) -> tuple[str | None, str | None]:
@@ -68,7 +70,13 @@ class PourSteps:
         if abs(remaining) <= goal.mass_tolerance_g * 0.75 or remaining < 0 or len(pours) >= MAX_POURS:
             report = f"{got:.2f} g of {goal.liquid or 'liquid'} in {dst} after {len(pours)} pours (target {target:.2f} g)"
             return self._proposal("report the result", action("finish", report=report), ctx, {"balance_g": got, "pours": len(pours)})
-        gains, why = self._pour_gains(ctx, remaining, first=not pours)
+        amount = remaining
+        if self.method.pour == "adaptive" and not pours:
+            # Adaptive PD: half the mass with the default gains measures the flow (onset,
+            # error), and the rest is poured with gains adapted to it.
+            amount = remaining * ADAPTIVE_PROBE_SHARE
+        gains, why = self._pour_gains(ctx, amount, first=not pours)
+        remaining = amount
         held = ctx.state.A.holding if self.method.structured_state else raw_holding(ctx.history)
         if held is not None and held != src:
             self.queue.append((f"put {held} back first", action("place", location="home")))
@@ -96,13 +104,40 @@ class PourSteps:
             learned = self._learned_pour(ctx, liquid, gains)
             if learned is not None:
                 gains, why = learned
+        if self.method.pour == "adaptive" and not first:
+            measured = self._measured_pour(ctx, liquid)
+            learned = self._learned_pour(ctx, liquid, gains, measured) if measured else None
+            if learned is not None:
+                gains, why = learned
+                return self._bounded(gains, remaining_g), {**why, "adapted": "from this trial's first pour"}
         if not first:
             gains["kp"], gains["pre_stop_g"] = round(gains["kp"] * 0.5, 3), round(min(gains["pre_stop_g"], 0.1 * remaining_g), 3)
+        return self._bounded(gains, remaining_g), why
+
+    @staticmethod
+    def _bounded(gains: dict[str, float], remaining_g: float) -> dict[str, float]:
         gains = {k: round(min(max(v, 0.0), 2.0 if k == "approach_tilt_rad" else 50.0), 4) for k, v in gains.items()}
         gains["pre_stop_g"] = min(gains["pre_stop_g"], round(remaining_g * 0.9, 3))
-        return gains, why
+        return gains
 
-    def _learned_pour(self, ctx: OperatorContext, liquid: str, default: dict[str, float]) -> tuple[dict[str, float], dict[str, Any]] | None:
+    @staticmethod
+    def _measured_pour(ctx: OperatorContext, liquid: str) -> list[RetrievedExperience]:
+        """This trial's last pour as a record of the same shape as remembered ones (its gains,
+        error, onset, pour time), for adaptive PD."""
+        last = next((h for h in reversed(ctx.history) if h.get("ok") and h["action"].get("action") == "pour"), None)
+        if last is None:
+            return []
+        args, fb = last["action"].get("args", {}), last.get("feedback", {})
+        if fb.get("delivered_g") is None:
+            return []
+        payload = {"gains": {k: float(args[k]) for k in ("kp", "kd", "pre_stop_g", "approach_tilt_rad") if k in args},
+                   "_error_g": float(fb["delivered_g"]) - float(args.get("mass_g", 0.0))}
+        for key, fb_key in (("_pour_s", "pour_s"), ("_onset_tilt_rad", "onset_tilt_rad")):
+            if isinstance(fb.get(fb_key), (int, float)):
+                payload[key] = float(fb[fb_key])
+        return [RetrievedExperience(id="this-trial", kind="skill", text="", payload=payload, condition={"liquid": liquid}, retrieval_score=1.0, record_score=1.0)]
+
+    def _learned_pour(self, ctx: OperatorContext, liquid: str, default: dict[str, float], records: list[RetrievedExperience] | None = None) -> tuple[dict[str, float], dict[str, Any]] | None:
         """Gains, early stop and approach tilt for this liquid from remembered pours, or None.
 
         Exploit and explore safely: the approach tilt stays ``APPROACH_MARGIN_RAD`` below the
@@ -111,7 +146,7 @@ class PourSteps:
         beyond that, one step gentler. The early stop moves by the error the pour it builds on
         ended with.
         """
-        pours = [e for e in ctx.experience if e.kind == "skill" and isinstance(e.payload.get("gains"), dict) and e.condition.get("liquid") in (None, liquid)]
+        pours = [e for e in (ctx.experience if records is None else records) if e.kind == "skill" and isinstance(e.payload.get("gains"), dict) and e.condition.get("liquid") in (None, liquid)]
         if not pours:
             return None
         onsets = [float(e.payload["_onset_tilt_rad"]) for e in pours if isinstance(e.payload.get("_onset_tilt_rad"), (int, float))]
@@ -134,7 +169,8 @@ class PourSteps:
         gains = {"kp": round(kp, 4), "kd": round(kd, 4), "pre_stop_g": round(pre_stop, 3)}
         if onsets:
             gains["approach_tilt_rad"] = round(max(min(onsets) - APPROACH_MARGIN_RAD, 0.0), 3)
-        self.used.append(base.id)
+        if records is None:
+            self.used.append(base.id)
         return gains, {"gains": f"{how} from experience {base.id} (ended {err_of(base):+.3f} g in {base.payload.get('_pour_s', '?')} s)"}
 
     @staticmethod
