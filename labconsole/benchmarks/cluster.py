@@ -72,6 +72,12 @@ def speedup(args: argparse.Namespace, ex: Any, tmp: Path) -> dict[str, Any]:
     out["ray"] = {"wall_s": round(time.perf_counter() - t0, 2), "cpu_s_streams": round(sum(r.cpu_s for r in rr), 2),
                   "workers": ex.describe().get("cpus")}
     out["speedup"] = round(out["local_serial"]["wall_s"] / out["ray"]["wall_s"], 2)
+    # What the machine gave each run (CPU seconds per wall second), and the speed-up two free
+    # cores would give if the streams' CPU time is what takes the time (4 streams, 2 workers).
+    out["cores_used"] = {"local_serial": round(out["local_serial"]["cpu_s"] / out["local_serial"]["wall_s"], 2),
+                         "ray": round(out["ray"]["cpu_s_streams"] / out["ray"]["wall_s"], 2)}
+    workers = float(out["ray"]["workers"] or 1)
+    out["cpu_bound_speedup_estimate"] = round(out["local_serial"]["cpu_s"] / (out["ray"]["cpu_s_streams"] / min(workers, 4)), 2)
     out["rows_identical"] = all(a.ok and b.ok and _stable(a.rows) == _stable(b.rows) for a, b in zip(lr, rr))
     out["wall_s_per_stream"] = round(out["local_serial"]["wall_s"] / 4, 2)
     out["cpu_s_per_trial"] = round(out["local_serial"]["cpu_s"] / (4 * args.trials), 3)

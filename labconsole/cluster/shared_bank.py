@@ -81,6 +81,13 @@ class BankWriter:
     def resume(self, lab_id: str, run_seed: int) -> dict[str, Any]:
         """A lab's committed rows, and trials whose maintain landed without their row."""
         rows = self.rows.get(lab_id, {})
+        try:  # maintain stamps the trial's tick in its transaction: durable across a lost writer
+            _, found = self.bank.sql("SELECT trial_id, seed, success FROM trials WHERE lab_id = ? AND tick IS NOT NULL", [lab_id])
+        except Exception:  # a bank without ticks: what this writer saw itself still counts
+            found = []
+        for trial_id, seed, success in found:
+            self.trial_of.setdefault(trial_id, (lab_id, int(seed)))
+            self.maintained.setdefault(trial_id, {"success": None if success is None else bool(success)})
         orphans = {}
         for trial_id, (lab, seed) in self.trial_of.items():
             n = seed - run_seed * 100_000

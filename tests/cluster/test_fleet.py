@@ -38,3 +38,15 @@ def test_the_shared_bank_has_every_labs_committed_trials_after_a_kill(ray_cluste
     assert int(clock) == 3 * TRIALS
     # Every record is conditioned on the lab whose trial it came from.
     assert record_labs <= {"lab-1", "lab-2", "lab-3"}
+
+
+def test_a_fleet_run_again_on_its_bank_goes_on_after_each_labs_last_committed_trial(tmp_path):
+    memory = str(tmp_path / "fleet.duckdb")
+    first = run_fleet(FleetConfig(labs=2, trials=1, lab="chemistry"), memory=memory, workdir=str(tmp_path / "a"))
+    again = run_fleet(FleetConfig(labs=2, trials=2, lab="chemistry"), memory=memory, workdir=str(tmp_path / "b"))
+    assert not first.failed and not again.failed
+    # Trial 1 of each lab comes back as committed; only trial 2 ran.
+    assert {lab: [r["trial"] for r in rows] for lab, rows in again.rows.items()} == {"lab-1": [1, 2], "lab-2": [1, 2]}
+    assert again.rows["lab-1"][0] == first.rows["lab-1"][0]
+    with duckdb.connect(memory, read_only=True) as con:
+        assert con.execute("SELECT count(*) FROM trials WHERE ended_at IS NOT NULL").fetchone()[0] == 4
