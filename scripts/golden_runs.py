@@ -32,8 +32,11 @@ def _strip(value):
 def _labconsole(*args: str) -> dict:
     out = subprocess.run(
         [sys.executable, "-m", "labconsole.cli", *args],
-        check=True, capture_output=True, text=True,
+        capture_output=True, text=True,
     )
+    # `run` exits 3 for a trial that ran to its end without reaching its goal: still a golden run.
+    if out.returncode not in (0, 3):
+        raise subprocess.CalledProcessError(out.returncode, out.args, out.stdout, out.stderr)
     return json.loads(out.stdout)
 
 

@@ -52,7 +52,7 @@ class TrialLauncher:
         if self.script is not None:
             from labconsole.runtime.scripted import ScriptedTrial
 
-            return ScriptedTrial(self.script, spec, approval, speed, sink, session_provider=self._session_for, rules=rules, pending=self.script_pending)
+            return ScriptedTrial(self.script, spec, approval, speed, sink, rules=rules, pending=self.script_pending)
         if self.lab_process:
             from labconsole.runtime.lab_client import LabProcessTrial
 
