@@ -3,36 +3,81 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import json
 import pkgutil
 import sys
+from pathlib import Path
 from typing import Any
 
 import labconsole.benchmarks as bench_pkg
 
 
 def _modules() -> dict[str, Any]:
+    """Every benchmark module, imported (for callers that want them all)."""
+    return {name: importlib.import_module(mod) for name, (mod, _) in _catalogue().items()}
+
+
+def _catalogue() -> dict[str, tuple[str, str]]:
+    """NAME -> (module, HELP) of every benchmark, read from the modules' source, not imported.
+
+    Importing them all costs about a second at every start of ``labconsole`` (DuckDB, asyncio,
+    Textual's pieces...); a benchmark module loads only when its sub-command is used.
+    """
     found = {}
     for info in pkgutil.iter_modules(bench_pkg.__path__):
         if info.name.startswith("_"):
             continue
-        module = importlib.import_module(f"{bench_pkg.__name__}.{info.name}")
-        if all(hasattr(module, a) for a in ("NAME", "HELP", "add_arguments", "run")):
-            found[module.NAME] = module
+        module = f"{bench_pkg.__name__}.{info.name}"
+        consts, funcs = _top_level(Path(bench_pkg.__path__[0]) / f"{info.name}.py")
+        if isinstance(consts.get("NAME"), str) and isinstance(consts.get("HELP"), str) and {"add_arguments", "run"} <= funcs:
+            found[consts["NAME"]] = (module, consts["HELP"])
     return found
+
+
+def _top_level(path: Path) -> tuple[dict[str, Any], set[str]]:
+    """Constant assignments and function names at the top level of a module's source."""
+    try:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+    except (OSError, SyntaxError):
+        return {}, set()
+    consts: dict[str, Any] = {}
+    funcs: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef):
+            funcs.add(node.name)
+        elif isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            try:
+                consts[node.targets[0].id] = ast.literal_eval(node.value)
+            except ValueError:
+                pass
+    return consts, funcs
 
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("bench", help="run a benchmark and print its figures (JSON with --json, else a table)", description="Benchmarks measure and print; they never assert.")
     sub = parser.add_subparsers(dest="bench", metavar="NAME")
-    for name, module in sorted(_modules().items()):
-        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
-        module.add_arguments(p)
-        if not any(a.dest == "json" for a in p._actions):
-            p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-        p.set_defaults(func=lambda args, m=module: _run(m, args))
+    for name, (module, help_) in sorted(_catalogue().items()):
+        _load_on_use(sub.add_parser(name, help=help_, description=help_), module)
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+
+
+def _load_on_use(p: argparse.ArgumentParser, module_name: str) -> None:
+    """Import the benchmark and add its arguments when argparse first parses its sub-command."""
+    parse = p.parse_known_args
+
+    def parse_known_args(args: Any = None, namespace: Any = None) -> Any:
+        if not getattr(p, "_benchmark_loaded", False):
+            module = importlib.import_module(module_name)
+            module.add_arguments(p)
+            if not any(a.dest == "json" for a in p._actions):
+                p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+            p.set_defaults(func=lambda a, m=module: _run(m, a))
+            p._benchmark_loaded = True  # type: ignore[attr-defined]
+        return parse(args, namespace)
+
+    p.parse_known_args = parse_known_args  # type: ignore[method-assign]
 
 
 def _run(module: Any, args: argparse.Namespace) -> int:
