@@ -50,8 +50,11 @@ def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.Duc
             raise BankError(
                 f"{spath} is locked by another process that has it open for writing "
                 f"(DuckDB allows one writer). Query it through that process, open a snapshot "
-                f"(ExperienceBank.snapshot), or copy the file. DuckDB said: {exc}"
+                f"(ExperienceBank.snapshot), or copy the file together with its .wal ({spath}.wal holds "
+                f"commits not yet in the file). DuckDB said: {exc}"
             ) from exc
+        raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
+    except duckdb.Error as exc:  # a checksum-damaged or truncated file
         raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
     # DuckDB's progress bar writes to stdout, which belongs to the CLI's results.
     con.execute("SET enable_progress_bar = false")
