@@ -40,8 +40,9 @@ from agents.goals import Goal
 
 #: Sizes of each experiment: (quick, full).
 SIZES: dict[str, tuple[int, int]] = {
-    "pour_trials": (3, 10),  # 20 g water trials per method
-    "transfer_rounds": (1, 4),  # passes over 3 liquids x 4 masses (4 passes: 48 pours)
+    # Pours are cheap (~2 s of CPU): the quick run keeps the paper's sizes for them.
+    "pour_trials": (8, 10),  # 20 g water trials per method
+    "transfer_rounds": (4, 4),  # passes over 3 liquids x 4 masses (4 passes: 48 pours)
     "ph_seeds": (2, 5),
     "memory_trials": (6, 30),  # per bank variant
 }
