@@ -38,7 +38,7 @@ TARGET = {"speedup": ">= 1.7x (4 streams, 2 cores)", "overhead_ms_per_unit": "<=
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated parts (default {','.join(PARTS)})")
     parser.add_argument("--trials", type=int, default=5, help="speedup: trials per stream (default 5)")
-    parser.add_argument("--cluster", default="ray", help="ray (default: start or join one here) or a cluster's address")
+    parser.add_argument("--cluster", default="ray", help="ray (default: $RAY_ADDRESS, else an instance started here) or a cluster's address")
     parser.add_argument("--noop-units", type=int, default=40, help="overhead: no-op units (default 40)")
     parser.add_argument("--fleet-trials", type=int, default=17, help="fleet: trials of each of the 3 fleet labs (default 17: 51 in all)")
     parser.add_argument("--join-trials", type=int, default=5, help="fleet: the new lab's trials in the fleet (default 5)")

@@ -12,8 +12,8 @@ MODES = ("local", "ray")
 
 
 def open_executor(cluster: str = "local", *, workdir: str | Path | None = None, retries: int = 2, **ray_options: Any) -> Executor:
-    """The executor for ``--cluster``: ``local``, ``ray`` (start or join a Ray instance on this
-    machine) or an existing cluster's address (``ray://HOST:PORT`` for Ray Client, ``HOST:PORT``
+    """The executor for ``--cluster``: ``local``, ``ray`` (the cluster ``RAY_ADDRESS`` names, else
+    a Ray instance of this process's own) or an existing cluster's address (``ray://HOST:PORT`` for Ray Client, ``HOST:PORT``
     from a node of the cluster).
 
     ``workdir`` holds each unit's folder (its checkpoints); for resuming a unit on another node
@@ -41,8 +41,8 @@ def check_cluster(value: str) -> str:
 def add_cluster_argument(parser: Any) -> None:
     """The shared ``--cluster`` flag (and ``--cluster-dir``) of the long-run commands."""
     parser.add_argument("--cluster", type=check_cluster, default="local", metavar="local|ray|ray://HOST:PORT",
-                        help="where the streams run: local (default, in this process, one after another), ray (start or "
-                             "join a Ray instance on this machine), or an existing Ray cluster's address (docs/cluster.md)")
+                        help="where the streams run: local (default, in this process, one after another), ray (the cluster "
+                             "$RAY_ADDRESS names, else a Ray instance started for this command), or an existing Ray cluster's address (docs/cluster.md)")
     parser.add_argument("--cluster-dir", metavar="DIR", default=None,
                         help="work folder of the streams' checkpoints (default: a temporary one); on a multi-node cluster, "
                              "storage every node sees, so a lost stream resumes on any node")

@@ -95,9 +95,9 @@ def _run_unit(unit: Unit, workdir: str, sink: Any, marker: str) -> dict[str, Any
 def connect(cluster: str, *, num_cpus: int | None = None, object_store_mb: int | None = None) -> dict[str, Any]:
     """Connect this process to Ray for ``cluster`` (``ray`` or an address); returns what it did.
 
-    ``ray``: join a Ray instance already running on this machine (``ray start``), else start
-    one here (no dashboard, a small object store). An address: join that cluster; its nodes
-    must have this package installed (docs/cluster.md).
+    ``ray``: the cluster ``RAY_ADDRESS`` names if it is set, else a new instance of this
+    process's own (no dashboard, a small object store; it ends with the command). An address:
+    join that cluster; its nodes must have this package installed (docs/cluster.md).
     """
     if ray.is_initialized():
         return {"address": "already connected", "started_here": False, "startup_s": 0.0, "owned": False}
@@ -106,13 +106,14 @@ def connect(cluster: str, *, num_cpus: int | None = None, object_store_mb: int |
     t0 = time.perf_counter()
     started = False
     try:
-        if cluster == "ray":
-            try:
-                ray.init(address="auto", **common)
-            except (ConnectionError, RuntimeError):
-                mb = object_store_mb or int(os.environ.get("LABCONSOLE_RAY_OBJECT_STORE_MB", "256"))
-                ray.init(num_cpus=num_cpus, include_dashboard=False, object_store_memory=mb * 1024 * 1024, **common)
-                started = True
+        if cluster == "ray" and os.environ.get("RAY_ADDRESS"):
+            ray.init(address=os.environ["RAY_ADDRESS"], **common)
+        elif cluster == "ray":
+            # A private instance ("local"), not whatever Ray runs on this machine: on a shared
+            # machine that may be someone else's run, which ends when theirs does.
+            mb = object_store_mb or int(os.environ.get("LABCONSOLE_RAY_OBJECT_STORE_MB", "256"))
+            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, object_store_memory=mb * 1024 * 1024, **common)
+            started = True
         else:
             ray.init(address=cluster, **common)
     except Exception as exc:  # Ray's own errors: say what was tried and what to check
