@@ -246,3 +246,12 @@ async def test_preview_works_on_an_edited_action(lab_session):
         assert "predicted on a copy of the lab" in str(app.screen.query_one("#edit-preview").render())
         await pilot.press("escape")
         await pilot.press("q")
+
+
+def test_a_trial_error_in_the_events_pane_is_the_message_not_a_traceback():
+    from labconsole.app.widgets.event_log import readable_error
+
+    text = ("the trial stopped with an error:\nBankError: cannot open experience bank notdb.txt: IO Error: The file \"notdb.txt\" exists, "
+            "but it is not a valid DuckDB database file!\nTraceback (most recent call last):\n  File \"x.py\", line 1, in <module>\nBankError: ...")
+    shown = readable_error(text)
+    assert "Traceback" not in shown and "notdb.txt is not an experience bank" in shown and shown.startswith("the trial stopped with an error:")

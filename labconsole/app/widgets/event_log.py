@@ -50,11 +50,28 @@ class EventLog(RichLog):
         self.write(Text.assemble((f"[{e.t_lab:8.1f} s] ", self.get_component_rich_style("event-log--time")), (e.type, self.get_component_rich_style("event-log--type")), (" " + e.text, body_style)))
 
     def note(self, text: str, level: str = "info", t_lab: float = 0.0) -> None:
-        """A line from the console itself (not an event)."""
-        self.entry(LogEntry(t_lab, "console", text, level))
+        """A line from the console itself (not an event); a traceback is cut to what a person can act on."""
+        self.entry(LogEntry(t_lab, "console", readable_error(text), level))
 
     def replace_all(self, entries: list[LogEntry]) -> None:
         self.clear()
         self._entries.clear()
         for e in entries:
             self.entry(e)
+
+
+def readable_error(text: str) -> str:
+    """A trial's error as a person reads it: the message, not the Python traceback after it.
+
+    Bank errors get the CLI's advice (who holds a locked bank, what a damaged one needs).
+    """
+    if "Traceback (most recent call last)" not in text:
+        return text
+    head = text.split("Traceback (most recent call last)", 1)[0].rstrip()
+    if "BankError" in head or "duckdb" in head.lower():
+        from labconsole.commands._errors import explain_bank_error
+
+        intro, _, message = head.rpartition("\n")
+        detail = message.split(": ", 1)[1] if ": " in message else message
+        head = (intro + "\n" if intro else "") + explain_bank_error(detail)
+    return head
