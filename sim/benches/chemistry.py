@@ -32,6 +32,7 @@ from sim.camera import RGBDFrame
 from sim.chemistry import Solution
 from sim.instruments import Dispenser
 from sim.profile import LabProfile, ProfileChange
+from sim.scenarios import sample_for
 
 NAME = "chemistry bench (no MuJoCo)"
 
@@ -116,7 +117,8 @@ class ChemistryBench:
             self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         self._t = 0.0
-        self.solution: Solution = self.profile.sample.make_solution()
+        self._sample = sample_for(scenario.partition(":")[0], self.profile.sample)
+        self.solution: Solution = self._sample.make_solution()
         self._tare_g = self.solution.mass_g
         self.tubes = {tube: _Tube(reagent) for _, reagent, tube in STATIONS}
         self.dispensers = {r: Dispenser(r, self.profile.true_molar(r), self.rng, bias=self.profile.dispenser_bias) for _, r, _ in STATIONS if r != "water"}
@@ -136,7 +138,8 @@ class ChemistryBench:
     def inventory(self) -> list[dict[str, Any]]:
         cfg = scene_frames.scene_cfg()
         beaker = next(v for v in cfg.beakers if v.name == "beaker")
-        items: list[dict[str, Any]] = [{"id": "beaker", "kind": "beaker", "capacity_ml": beaker.capacity_ml, "radius_m": beaker.radius_m, "height_m": beaker.height_m, "location": "balance"}]
+        items: list[dict[str, Any]] = [{"id": "beaker", "kind": "beaker", "capacity_ml": beaker.capacity_ml, "radius_m": beaker.radius_m, "height_m": beaker.height_m, "location": "balance",
+                                          "contents": "sample", "sample_ml": round(self._sample.water_ml, 1)}]
         for sid, reagent, tube in STATIONS:
             label = self.profile.stocks[reagent].label_molar if reagent in self.profile.stocks else None
             items.append({"id": sid, "kind": "station", "reagent": reagent, "label_molar": label, "stock_ml": self.stock_ml[reagent], "tube": tube})
