@@ -44,11 +44,12 @@ def test_json_has_the_breakdown_the_realtime_factor_and_the_limit(figures: dict)
     assert "textual" not in figures["heavy_modules_loaded"] and "rerun" not in figures["heavy_modules_loaded"]
 
 
-def test_table_names_every_figure() -> None:
-    out = _bench(*QUICK)
-    assert out.returncode == 0, out.stderr
+def test_table_names_every_figure(figures: dict) -> None:
+    from labconsole.commands.bench import format_table  # what `labconsole bench trial` prints without --json
+
+    table = format_table(figures)
     for word in ("realtime_factor", "startup_to_first_step_s", "breakdown_s", "physics", "observer", "limit_realtime_factor"):
-        assert word in out.stdout
+        assert word in table
 
 
 def test_bad_counts_are_refused_without_a_traceback() -> None:
