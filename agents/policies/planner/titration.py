@@ -19,10 +19,10 @@ MAX_ADDITIONS = 8
 MAX_LOST_POURS = 3
 MEASURE_AFTER = "measure after the addition"
 MIN_DOSE_G = 0.01
-#: What a 15 mL tube pours at all: below ~0.15-0.2 g a dry tube holds its contents by
-#: capillarity and a wet one keeps its film (the lab's pour skill; docs/simulator.md). The
-#: planner never asks a tube for less.
-TUBE_MIN_DOSE_G = 0.2
+#: The least the planner asks a 15 mL tube to pour: a dry tube holding less than ~0.15 g pours
+#: nothing (capillarity), and what a used tube's wetting film (~0.02-0.07 g) adds makes 0.1 g
+#: pour (the lab's pour skill; docs/simulator.md). 0.01 g requests delivered nothing.
+TUBE_MIN_DOSE_G = 0.1
 MAX_DOSE_G = 10.0
 # Without experience the bottle's true strength is unknown (labels are off by up to ~20 %):
 # aim a little short of the target on the first dose rather than overshoot and back-titrate.
