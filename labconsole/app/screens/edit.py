@@ -52,7 +52,7 @@ class EditModal(Dialog[dict[str, Any] | None]):
 
     def compose(self) -> ComposeResult:
         with Vertical(classes="dialog"):
-            yield Label("Edit the action: ctrl+s sends it (the gate checks it again), Esc cancels. F7 selects all.", classes="dialog-title")
+            yield Label("Edit the action: ctrl+s sends it (the gate checks it again), Esc cancels. F7 selects all, F5 previews the edit.", classes="dialog-title")
             yield TextArea(self.action_json, language="json", id="edit-json", soft_wrap=True)
             yield Static("", id="edit-check", classes="dialog-error")
             yield Static("", id="edit-preview")
