@@ -214,7 +214,7 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         for m, v in s["ph"].items():
             name = METHOD_NAMES.get(m, "LabEvolver, trials 2..n" if m == "labevolver_after_first" else m)
             lines.append(f"| {name} | {v['trials']} | {v['success']}/{v['trials']} | {v['additions']} | {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} | {v['gate_intercepts']} |")
-        lines += ["", "Gate intercepts are counted on the default lab: the lab variants that make an Operator without experience trip the gate are not built yet.", ""]
+        lines += ["", "Gate intercepts here are on the default lab; the lab variants (below) are where an Operator without experience trips the gate.", ""]
     if "ph_transfer" in s:
         lines += ["## pH transfer from pH-5 experience", "", "| method | target | success | additions |", "|---|---|---|---|"]
         for m, v in s["ph_transfer"].items():
@@ -231,7 +231,8 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         for k, v in s["variants"].items():
             lines += [f"| {k} | {name} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x['success']} |" for name, x in v["per_variant"].items()]
         lines += ["", "Each variant is the same for every method. LabEvolver meets each twice with one bank: the second visit is where a "
-                  "safety record from the first can pre-empt the block.", ""]
+                  "safety record from the first could pre-empt the block. The planner pre-empts only the `located` and `gripper_empty` "
+                  "checks so far, so the second visit trips the same rules.", ""]
     if "memory" in s:
         lines += ["## Memory after a mixed stream", "", "| bank | trials | records at the end | success rate |", "|---|---|---|---|"]
         lines += [f"| {v} | {x['trials']} | {x['memory_size']} | {x['success_rate']:.2f} |" for v, x in s["memory"].items()]
