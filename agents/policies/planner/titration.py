@@ -55,6 +55,7 @@ class TitrationSteps:
         reading = self._latest_reading(ctx) if self.method.structured_state else latest_raw_reading(ctx.history)
         if reading is None:
             self._enqueue("measure the sample", measure_skill(), ctx)
+            self._rinse_if_known_dirty(ctx)
             intent, act = self.queue.popleft()
             return self._proposal(intent, act, ctx, {"why": "no reading since the last addition"})
         ph, ec = float(reading.ph), reading.ec_us_cm
@@ -65,6 +66,11 @@ class TitrationSteps:
             reagent, grams, why = self._model_dose(ctx, ph, ec)
         else:
             reagent, grams, why = react_dose(self.goal, ctx.history, ph, ec)
+        if self.method.experience and self.method.structured_state:
+            limited = self._known_dose_limit(ctx, reagent, grams, ph, ec, why)
+            if isinstance(limited, Proposal):
+                return limited
+            grams = limited
         if self.method.structured_state and grams < TUBE_MIN_DOSE_G:
             small = self._below_tube_minimum(ctx, ph, ec, reagent, grams, why)
             if small is not None:
@@ -75,6 +81,50 @@ class TitrationSteps:
         self._enqueue(MEASURE_AFTER, measure_skill(), ctx)
         intent, act = self.queue.popleft()
         return self._proposal(intent, act, ctx, why)
+
+    def _safety_rules(self, ctx: OperatorContext, check: str) -> list[Any]:
+        """Retrieved safety records whose rule checks ``check`` (what the gate taught)."""
+        return [e for e in ctx.experience if e.kind == "safety" and isinstance(e.payload.get("rule"), dict) and e.payload["rule"].get("check") == check]
+
+    def _rinse_if_known_dirty(self, ctx: OperatorContext) -> None:
+        """A safety record says measuring with a dirty probe is blocked: if the probe is not
+        clean now, rinse it right before the measurement (its remedy)."""
+        rules = self._safety_rules(ctx, "probe_clean") if self.method.experience else []
+        probe = ctx.state.obj("probe")
+        if not rules or probe is None or probe.clean:
+            return
+        items = list(self.queue)
+        at = next((i for i, (_, a) in enumerate(items) if a.get("action") == "measure"), None)
+        if at is None:
+            return
+        items.insert(at, ("rinse the probe first: it is not clean (a known block)", action("rinse")))
+        self.queue.clear()
+        self.queue.extend(items)
+        self.used.append(rules[0].id)
+
+    def _known_dose_limit(self, ctx: OperatorContext, reagent: str, grams: float, ph: float, ec: float | None, why: dict[str, Any]) -> float | Proposal:
+        """Safety records with ``check: dose_limit`` (too little left in the bottle, overflow):
+        keep the dose within what the sheet says is left and within a remembered limit; when
+        less is left than a tube pours, stop and say so instead of asking the gate."""
+        rules = self._safety_rules(ctx, "dose_limit")
+        if not rules:
+            return grams
+        left = None
+        for item in ctx.inventory.values():
+            if item.get("kind") == "station" and item.get("reagent") == reagent and isinstance(item.get("stock_ml"), (int, float)):
+                left = float(item["stock_ml"]) - ctx.state.dispensed_g.get(reagent, 0.0)
+        limits = [float(e.payload["rule"]["limit_g"]) for e in rules if isinstance(e.payload["rule"].get("limit_g"), (int, float)) and e.payload.get("action") in ("dispense", "pour", "add_reagent")]
+        cap = min([grams, *limits, *([0.9 * left] if left is not None else [])])
+        if cap >= grams:
+            return grams
+        self.used.append(rules[0].id)
+        if left is not None and 0.9 * left < TUBE_MIN_DOSE_G:
+            report = (f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {len(ctx.state.additions)} additions; "
+                      f"stopped: only ~{max(left or 0.0, 0.0):.1f} mL of {reagent} left (a known block): refill the bottle")
+            return self._proposal("report the result", action("finish", report=report), ctx, {**why, "dose_limit_g": round(cap, 3)})
+        if cap < grams:
+            why["dose_limit_g"] = round(cap, 3)
+        return cap
 
     def _below_tube_minimum(self, ctx: OperatorContext, ph: float, ec: float | None, reagent: str, grams: float, why: dict[str, Any]) -> Proposal | None:
         """The model asks for less than a tube pours: the smallest pour it can deliver, if the
