@@ -231,8 +231,9 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         for k, v in s["variants"].items():
             lines += [f"| {k} | {name} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x['success']} |" for name, x in v["per_variant"].items()]
         lines += ["", "Each variant is the same for every method. LabEvolver meets each twice with one bank: the second visit is where a "
-                  "safety record from the first could pre-empt the block. The planner pre-empts only the `located` and `gripper_empty` "
-                  "checks so far, so the second visit trips the same rules.", ""]
+                  "safety record from the first can pre-empt the block. The planner applies the records' `located`, `gripper_empty`, "
+                  "`probe_clean` (rinse first) and `dose_limit` (stay within what is left, or stop and say so) checks; a tube the camera "
+                  "cannot locate (out_of_reach) has no remedy on this bench but to report it.", ""]
     if "memory" in s:
         lines += ["## Memory after a mixed stream", "", "| bank | trials | records at the end | success rate |", "|---|---|---|---|"]
         lines += [f"| {v} | {x['trials']} | {x['memory_size']} | {x['success_rate']:.2f} |" for v, x in s["memory"].items()]
