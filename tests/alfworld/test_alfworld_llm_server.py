@@ -76,15 +76,16 @@ class FirstReplyMangled(ChatClient):
         return reply
 
 
+@pytest.mark.timeout(1800)  # a 135M model on a shared 2-core box can take minutes per reply
 def test_llm_episode_protocol_retries_gate_and_memory_writes(server_url, unseen_world):
     from memory import ExperienceBank
 
-    client = FirstReplyMangled(server_url, "smollm2", "", timeout_s=180)
+    client = FirstReplyMangled(server_url, "smollm2", "", timeout_s=600)
     policy = HouseholdLLMPolicy(client=client, mode="json", max_retries=1, max_tokens=40)
     bank = ExperienceBank(":memory:", max_records=None)
     events: list[dict] = []
     gid = unseen_world.game_ids()[0]
-    result = HouseholdEpisode(unseen_world, policy, get_household_method("labevolver"), bank=bank, max_steps=2,
+    result = HouseholdEpisode(unseen_world, policy, get_household_method("labevolver"), bank=bank, max_steps=1,
                               subscribers=[events.append]).run(gid)
     # Protocol: JSON mode, the admissible commands in the prompt, the parse error sent back.
     assert all(b.get("response_format") == {"type": "json_object"} for b in client.bodies)
