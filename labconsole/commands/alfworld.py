@@ -64,6 +64,14 @@ def register(subparsers: Any) -> None:
     ev.add_argument("--games", type=int, default=None, help="play a seeded sample of this many games (default all)")
     ev.add_argument("--method", default="labevolver", help="method whose retrieval reads the bank (default labevolver)")
     ev.set_defaults(func=handle_eval)
+    pl = sub.add_parser("play", help="one game in the console: text state, proposal, gate verdict, retrieved experience; approve/veto/edit")
+    pl.add_argument("--split", default="valid_unseen", help="split (default valid_unseen)")
+    pl.add_argument("--game", type=int, default=1, help="which game of the seeded order (default 1)")
+    pl.add_argument("--seed", type=int, default=1, help="shuffle seed (default 1)")
+    pl.add_argument("--method", default="labevolver", help="method (default labevolver)")
+    pl.add_argument("--memory", default=None, metavar="FILE", help="experience bank to retrieve from and learn into")
+    pl.add_argument("--max-steps", type=int, default=20, help="commands (default 20)")
+    pl.set_defaults(func=handle_play)
     p.set_defaults(func=lambda args: usage(p))
 
 
@@ -210,6 +218,38 @@ def handle_eval(args: argparse.Namespace) -> int:
     with Progress(args.games or 134, f"eval {args.method}", args.quiet, args.out, ref) as bar:
         run = run_eval(cfg, games_limit=args.games, on_task=bar.update, on_start=ref.append)
     _print(args, run)
+    return 0
+
+
+@errors
+def handle_play(args: argparse.Namespace) -> int:
+    from agents.household.episode import HouseholdEpisode, PlannerPolicy
+    from agents.household.methods import get_household_method
+    from labconsole.app.screens.alfworld import AlfworldApp
+    from labconsole.experiments.alfworld import open_bank, open_world, task_order
+
+    try:
+        method = get_household_method(args.method)
+    except ValueError as exc:
+        print(f"labconsole alfworld play: {exc}", file=sys.stderr)
+        return 2
+    world = open_world(args.split)
+    if not 1 <= args.game <= len(world.game_ids()):
+        print(f"labconsole alfworld play: --game must be 1..{len(world.game_ids())}", file=sys.stderr)
+        return 2
+    game = task_order(world.game_ids(), args.game, args.seed)[-1]
+    bank = open_bank(args.memory, method) if method.learns else None
+
+    def run(approve: Any, subscriber: Any) -> Any:
+        return HouseholdEpisode(world, PlannerPolicy(), method, bank=bank, max_steps=args.max_steps, seed=args.seed,
+                                approve=approve, subscribers=[subscriber]).run(game)
+
+    try:
+        AlfworldApp(run).run()
+    finally:
+        if bank is not None:
+            bank.close()
+        world.close()
     return 0
 
 
