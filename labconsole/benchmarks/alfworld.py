@@ -29,6 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=int, default=20, help="step budget per task (Success@N; default 20)")
     p.add_argument("--out", default=None, metavar="FILE", help="write the figures as JSON here (also while running)")
     p.add_argument("--merge", nargs="+", default=None, metavar="FILE", help="combine --out files of earlier runs instead of running")
+    p.add_argument("--plot", default=None, metavar="FILE", help="PNG of every method's cumulative Success@20 and memory size (with --merge of stream outputs)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
 
 
@@ -58,6 +59,8 @@ def _method_figures(stream: Any, evaluation: Any | None) -> dict[str, Any]:
 def _merge_cli_run(merged: dict[str, Any], data: dict[str, Any]) -> None:
     cfg, s = data["config"], data["summary"]
     m = merged["methods"].setdefault(cfg["method"], {})
+    if not (cfg.get("frozen") or cfg["split"] != "train"):
+        merged.setdefault("_curves", {})[cfg["method"]] = [(r["task"], r["cumulative_success"], r["memory_size"]) for r in data["curve"]]
     if cfg.get("frozen") or cfg["split"] != "train":
         m.update({"valid_unseen_games": s["tasks"], "valid_unseen_success_at_20_pct": s["success_at_20_pct"],
                   "valid_unseen_by_type_pct": s["success_by_type_pct"], "eval_wall_s": s["wall_s"], "eval_split": cfg["split"]})
@@ -73,6 +76,26 @@ def _merge_cli_run(merged: dict[str, Any], data: dict[str, Any]) -> None:
         if len(rows) == n:
             m.setdefault("success_at_task_pct", {})[str(n)] = rows[-1]["cumulative_success"]
             m.setdefault("memory_at_task", {})[str(n)] = rows[-1]["memory_size"]
+
+
+def _plot(curves: dict[str, list[tuple[int, float, int]]], path: str) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    for name, rows in sorted(curves.items()):
+        ax[0].plot([r[0] for r in rows], [r[1] for r in rows], label=name)
+        ax[1].plot([r[0] for r in rows], [r[2] for r in rows], label=name)
+    ax[0].set_ylabel("cumulative Success@20 (%)")
+    ax[1].set_ylabel("memory size")
+    ax[1].set_xlabel("train task")
+    ax[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def table(figures: dict[str, Any]) -> list[dict[str, Any]]:
@@ -98,6 +121,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             merged.setdefault("config", data.get("config"))
             merged["methods"].update(data.get("methods", {}))
         merged["table"] = table(merged)
+        curves = merged.pop("_curves", {})
+        if getattr(args, "plot", None) and curves:
+            merged["plot"] = _plot(curves, args.plot)
         _write(args.out, merged)
         return merged
     from labconsole.experiments.alfworld import StreamConfig, open_bank, open_world, run_eval, run_stream, task_order
