@@ -335,6 +335,7 @@ def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str 
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
+    at_commit = commit()  # what the run starts from (HEAD may move while it runs)
     t0 = time.perf_counter()
     executor = open_executor(cluster, workdir=cluster_dir or str(out / "work"))
     results = executor.run(units(cfg), on_row=progress)
@@ -342,7 +343,7 @@ def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str 
     failed = [u.to_dict() for u in results if not u.ok]
     wall = time.perf_counter() - t0
     summary = report.summarise(rows)
-    doc = {"config": cfg.to_dict(), "commit": commit(), "cluster": cluster, "wall_s": round(wall, 1), "failed_units": failed,
+    doc = {"config": cfg.to_dict(), "commit": at_commit, "cluster": cluster, "wall_s": round(wall, 1), "failed_units": failed,
            "summary": summary, "rows": rows, "command": "labconsole " + " ".join(argv or [])}
     (out / "results.json").write_text(json.dumps(doc, indent=1, default=str))
     plots = report.plots(rows, out)
