@@ -147,7 +147,8 @@ def clusters(rgb: np.ndarray, depth_m: np.ndarray, fx: float, fy: float, cx: flo
         top = float(np.percentile(cp[:, 2], 97))
         along, across = view_axes(camera_to_base, np.median(cp[:, :2], axis=0))
         s = cp[:, :2] @ across
-        width = float(np.percentile(s, 97) - np.percentile(s, 3))
+        lo, hi = np.percentile(s, [3, 97])
+        width = float(hi - lo)
         hidden = occluded(depth_m, pix[idx], depth_of[idx])
         out.append(Cluster(cp, pix[idx], top, width, np.median(colours[idx], axis=0), hidden, along))
     return out

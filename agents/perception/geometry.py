@@ -6,6 +6,8 @@ Pure functions of a depth image and the camera's calibration (numpy and OpenCV o
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -109,34 +111,41 @@ def fit_circle(points: np.ndarray, top_m: float, radius_m: float, along: np.ndar
         side = side[:: len(side) // FIT_POINTS + 1]  # evenly thinned: the fit needs a few hundred
     s = side[:, :2]
     centre = np.median(s, axis=0) + along * radius_m
+    # Coordinates as two contiguous vectors: each Gauss-Newton step is a handful of vector
+    # operations and four dot products (this loop runs ~50 times per camera refresh).
+    x, y = np.ascontiguousarray(s[:, 0]), np.ascontiguousarray(s[:, 1])
+    cx, cy = float(centre[0]), float(centre[1])
     for _ in range(10):
-        d = s - centre
-        dist = np.linalg.norm(d, axis=1)
+        dx, dy = x - cx, y - cy
+        dist = np.sqrt(dx * dx + dy * dy)
         ok = dist > 1e-6
-        if ok.sum() < 3:
+        if not ok.all():
+            if ok.sum() < 3:
+                break
+            dx, dy, dist = dx[ok], dy[ok], dist[ok]
+        a, b, r = -dx / dist, -dy / dist, radius_m - dist
+        step = least_squares_2(a, b, r)
+        cx += min(max(step[0], -0.01), 0.01)
+        cy += min(max(step[1], -0.01), 0.01)
+        if math.sqrt(step[0] * step[0] + step[1] * step[1]) < 1e-5:
             break
-        jac = -d[ok] / dist[ok, None]
-        step = least_squares_2(jac, -(dist[ok] - radius_m))
-        centre = centre + np.clip(step, -0.01, 0.01)
-        if float(np.linalg.norm(step)) < 1e-5:
-            break
+    centre = np.array([cx, cy])
     res = np.linalg.norm(s - centre, axis=1) - radius_m
     # Only the near half of a cylinder is visible: points behind the axis mean it is no cylinder.
     behind = np.clip((s - centre) @ along, 0.0, None)
     return centre, float(np.sqrt(np.mean(res**2) + np.mean(behind**2)))
 
 
-def least_squares_2(jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Least-squares step of a two-parameter fit from its 2x2 normal equations (what
-    ``np.linalg.lstsq`` returns, at a tenth of its cost for a few hundred rows)."""
-    a, b = jac[:, 0], jac[:, 1]
+def least_squares_2(a: np.ndarray, b: np.ndarray, rhs: np.ndarray) -> tuple[float, float]:
+    """Least-squares step of a two-parameter fit with Jacobian columns ``a``, ``b``, from its
+    2x2 normal equations (what ``np.linalg.lstsq`` returns, at a tenth of its cost)."""
     saa, sab, sbb = float(a @ a), float(a @ b), float(b @ b)
     ra, rb = float(a @ rhs), float(b @ rhs)
     det = saa * sbb - sab * sab
     if abs(det) < 1e-12 * max(saa * sbb, 1e-30):
-        step, *_ = np.linalg.lstsq(jac, rhs, rcond=None)  # degenerate: points on a line
-        return step
-    return np.array([(sbb * ra - sab * rb) / det, (saa * rb - sab * ra) / det])
+        step, *_ = np.linalg.lstsq(np.stack([a, b], axis=1), rhs, rcond=None)  # degenerate: points on a line
+        return float(step[0]), float(step[1])
+    return (sbb * ra - sab * rb) / det, (saa * rb - sab * ra) / det
 
 
 def face_centre(points: np.ndarray, top_m: float, radius_m: float, along: np.ndarray) -> np.ndarray:
