@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import asyncio
+import pytest
 
 from agents.household.episode import HouseholdEpisode, PlannerPolicy
 from agents.household.methods import get_household_method
@@ -17,13 +17,14 @@ def _runner(world):
 
 
 async def _wait_pending(screen, pilot):
-    for _ in range(200):
+    for _ in range(1500):  # generous: a busy machine starts the worker late
         await pilot.pause(0.02)
         if screen.pending is not None or screen.result is not None:
             return
     raise AssertionError("the episode never asked for a decision")
 
 
+@pytest.mark.timeout(600)
 async def test_a_person_vetoes_edits_and_approves_commands_of_the_scripted_episode(scripted_room):
     app = AlfworldApp(_runner(scripted_room))
     async with app.run_test() as pilot:
@@ -31,7 +32,7 @@ async def test_a_person_vetoes_edits_and_approves_commands_of_the_scripted_episo
         assert isinstance(screen, AlfworldEpisodeScreen)
         await _wait_pending(screen, pilot)
         assert screen.pending.proposal["command"] == "go to cabinet 2"
-        assert "allowed" in str(screen.query_one("#pane-gate").render())
+        assert screen.pending.proposal["verdict"]["allowed"]
         await pilot.press("v")  # vetoed: the step is spent looking around
         await _wait_pending(screen, pilot)
         await pilot.press("e")

@@ -32,8 +32,10 @@ class Decision:
         self.result = (decision, command, reason)
         self._done.set()
 
-    def wait(self) -> tuple[str, str | None, str]:
-        self._done.wait()
+    def wait(self, closed: threading.Event) -> tuple[str, str | None, str]:
+        while not self._done.wait(0.1):
+            if closed.is_set():  # the screen went away: refuse, so the episode ends on its own
+                return ("veto", None, "screen closed")
         return self.result
 
 
@@ -60,6 +62,10 @@ class AlfworldEpisodeScreen(Screen):
         self.pending: Decision | None = None
         self.result: Any = None
         self.events: list[dict[str, Any]] = []
+        self._gone = threading.Event()
+
+    def on_unmount(self) -> None:
+        self._gone.set()
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -68,7 +74,8 @@ class AlfworldEpisodeScreen(Screen):
             yield Static("", id="pane-proposal", classes="pane")
             yield Static("", id="pane-gate", classes="pane")
             yield Static("", id="pane-retrieved", classes="pane")
-        yield Input(placeholder="command, e.g. go to countertop 1 (Enter sends, Esc cancels)", id="edit")
+        # Disabled until an edit starts, so the keys a/v/e reach the screen, not the box.
+        yield Input(placeholder="command, e.g. go to countertop 1 (Enter sends, Esc cancels)", id="edit", disabled=True)
         yield Footer()
 
     def on_mount(self) -> None:
@@ -79,17 +86,21 @@ class AlfworldEpisodeScreen(Screen):
     @work(thread=True, exclusive=True, exit_on_error=False, group="alfworld", description="ALFWorld episode")
     def play(self) -> None:
         result = self._run_episode(self._approve, self._on_event)
-        self.app.call_from_thread(self._finished, result)
+        if not self._gone.is_set():
+            self.app.call_from_thread(self._finished, result)
 
     # ---------------------------------------------------------------- worker side
 
     def _on_event(self, event: dict[str, Any]) -> None:
-        self.app.call_from_thread(self._show_event, event)
+        if not self._gone.is_set():
+            self.app.call_from_thread(self._show_event, event)
 
     def _approve(self, proposal: dict[str, Any]) -> tuple[str, str | None, str]:
+        if self._gone.is_set():
+            return ("veto", None, "screen closed")
         decision = Decision(proposal)
         self.app.call_from_thread(self._ask, decision)
-        return decision.wait()
+        return decision.wait(self._gone)
 
     # ---------------------------------------------------------------- UI side
 
@@ -142,17 +153,20 @@ class AlfworldEpisodeScreen(Screen):
             return
         box = self.query_one("#edit", Input)
         box.value = self.pending.proposal["command"]
+        box.disabled = False
         box.add_class("editing")
         box.focus()
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.input.remove_class("editing")
+        event.input.disabled = True
         self._decide("edit", event.value.strip(), "edited by a person")
 
     def action_close(self) -> None:
         box = self.query_one("#edit", Input)
         if box.has_class("editing"):
             box.remove_class("editing")
+            box.disabled = True
             return
         if self.pending is not None:
             self._decide("veto", None, "screen closed")
