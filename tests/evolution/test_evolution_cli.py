@@ -18,7 +18,7 @@ CURVE_KEYS = {"trial", "trial_id", "success", "additions", "pours", "gate_interc
 def evolved(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
     tmp = tmp_path_factory.mktemp("evolve")
     argv = ["evolve", "--lab", "chemistry", "--trials", "3", "--seed", "5", "--json", "--quiet", "--memory", str(tmp / "bank.duckdb"),
-            "--stream", str(tmp / "stream.jsonl"), "--plot", str(tmp / "curve.txt"), "--window", "2"]
+            "--stream", str(tmp / "stream.jsonl"), "--plot", str(tmp / "curve.png"), "--window", "1"]
     import contextlib
     import io
 
@@ -33,10 +33,10 @@ def test_evolve_prints_one_curve_row_per_trial_and_a_summary(evolved) -> None:
     assert out["lab"].startswith("chemistry bench")
     assert [r["trial"] for r in out["curve"]] == [1, 2, 3]
     assert CURVE_KEYS <= set(out["curve"][0])
-    assert out["summary"]["window"] == 2 and {"additions", "lab_time_s", "success_rate"} <= set(out["summary"]["last"])
+    assert out["summary"]["window"] == 1 and {"additions", "lab_time_s", "success_rate"} <= set(out["summary"]["last"])
     assert out["curve"][-1]["memory_size"] > 0
     assert (tmp / "bank.duckdb").exists()
-    assert Path(out["plot"].split(" ")[0]).read_text().strip()
+    assert Path(out["plot"].split(" ")[0]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_evolve_stream_replays_into_the_memory_growth_benchmark(evolved, capsys: pytest.CaptureFixture[str]) -> None:
