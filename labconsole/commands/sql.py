@@ -75,13 +75,7 @@ def open_for_reading(path: str) -> Iterator[Any]:
             shutil.copy2(path, copy)
             if Path(path + ".wal").exists():
                 shutil.copy2(path + ".wal", str(copy) + ".wal")
-            print(
-                f"note: {path} is open for writing by another process (DuckDB allows one writer and "
-                f"then no readers), so this query runs on a copy taken just now; changes the writer "
-                f"commits later are not in it. If the copy will not open, retry, or have the running "
-                f"process write a snapshot (ExperienceBank.snapshot).",
-                file=sys.stderr,
-            )
+            _say_copy(path)
             # Read-write on our private copy, so DuckDB replays the copied write-ahead log.
             try:
                 bank = ExperienceBank(copy)
@@ -99,6 +93,17 @@ def open_for_reading(path: str) -> Iterator[Any]:
         bank.close()
 
 
+def _say_copy(path: str) -> None:
+    """Tell the user that a locked bank is read through a private copy, and what that means."""
+    print(
+        f"note: {path} is open for writing by another process (DuckDB allows one writer and "
+        f"then no readers), so this query runs on a copy taken just now; changes the writer "
+        f"commits later are not in it. If the copy will not open, retry, or have the running "
+        f"process write a snapshot (ExperienceBank.snapshot).",
+        file=sys.stderr,
+    )
+
+
 def run_query(path: str, query: str) -> tuple[list[str], list[tuple]]:
     """One read-only query on the bank file (memory/readonly.py); a private copy if locked."""
     from memory import BankError
@@ -111,13 +116,7 @@ def run_query(path: str, query: str) -> tuple[list[str], list[tuple]]:
         if "locked" not in str(exc):
             raise
     with private_copy(path) as copy:
-        print(
-            f"note: {path} is open for writing by another process (DuckDB allows one writer and "
-            f"then no readers), so this query runs on a copy taken just now; changes the writer "
-            f"commits later are not in it. If the copy will not open, retry, or have the running "
-            f"process write a snapshot (ExperienceBank.snapshot).",
-            file=sys.stderr,
-        )
+        _say_copy(path)
         try:
             return query_file(copy, query)
         except BankError as copy_exc:
