@@ -147,8 +147,6 @@ class Session:
         trial_id = new_trial_id(spec.goal.task, spec.seed)
         cfg = TrialConfig(goal=spec.goal, method=get_method(spec.method), seed=spec.seed, lab_id=spec.lab_id, lab_profile_id=self.lab.profile_id, camera_events=spec.camera_events, trial_id=trial_id, max_steps=spec.max_steps)
         runner = TrialRunner(self.lab, policy, cfg, bank=self.bank, strategist=strategist, approver=approver, subscribers=subscribers, control=control)
-        if self.bank is not None:
-            runner.attach_records(self.bank)
         writer = None
         if spec.record:
             from recordings import RecordingWriter
@@ -164,6 +162,9 @@ class Session:
                 if_exists=spec.record_if_exists,  # type: ignore[arg-type]
             )
             runner.stream.subscribe(writer.write)
+        if self.bank is not None:
+            # The trials row names its recording, so SQL can point into the MCAP file.
+            runner.attach_records(self.bank, recording=str(writer.path) if writer is not None else None)
         return runner, writer
 
 

@@ -58,3 +58,15 @@ def test_cli_headless_json_summary_has_the_contract_keys(tmp_path):
     assert CONTRACT_KEYS <= set(summary)
     assert summary["recording"] == str(tmp_path / "t.mcap") and Path(summary["recording"]).exists()
     assert "step" in out.stderr
+
+
+def test_the_banks_trials_row_names_the_recording_the_trial_wrote(tmp_path):
+    cmd = [sys.executable, "-m", "labconsole.cli", "run", "--task", "ph", "--seed", "2", "--memory", str(tmp_path / "m.duckdb"),
+           "--record", str(tmp_path / "t.mcap"), "--headless", "--json", "--max-steps", "3", "--no-camera-events"]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert out.returncode in (0, 3), out.stderr[-2000:]
+    trial_id = json.loads(out.stdout)["trial_id"]
+    sql = subprocess.run([sys.executable, "-m", "labconsole.cli", "sql", "SELECT trial_id, recording FROM trials", "--memory", str(tmp_path / "m.duckdb"), "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert sql.returncode == 0, sql.stderr
+    assert json.loads(sql.stdout) == [{"trial_id": trial_id, "recording": str(tmp_path / "t.mcap")}]

@@ -123,11 +123,15 @@ class TrialRunner:
             self.stream.subscribe(fn)
         self.state: LabState | None = None
         self._records_bank: Any = None
+        self._recording: str | None = None
         self._last_verdict: dict[str, Any] = {}
 
-    def attach_records(self, bank: Any) -> None:
-        """Every method records trials and steps for SQL analysis when a bank is given."""
-        self._records_bank = bank
+    def attach_records(self, bank: Any, recording: str | None = None) -> None:
+        """Every method records trials and steps for SQL analysis when a bank is given.
+
+        ``recording``: the MCAP file this trial is written to, so SQL can point into it.
+        """
+        self._records_bank, self._recording = bank, recording
 
     # ------------------------------------------------------------------ the loop
 
@@ -227,7 +231,7 @@ class TrialRunner:
         self.limits = self.lab.robot_limits()
         self.emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": cfg.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
         if self._records_bank is not None:
-            self._records_bank.record_trial(self.trial_id, goal.task, cfg.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict())
+            self._records_bank.record_trial(self.trial_id, goal.task, cfg.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict(), recording=self._recording)
         observer = Observer(inventory_list, sample_ml=goal.sample_ml, fiducials=cfg.fiducials)
         self.toolbox = ToolBox(self.inventory, sample_ml=goal.sample_ml)
         frame = self.lab.capture_rgbd()
