@@ -18,6 +18,9 @@ from agents.policies.operator import OperatorContext
 RECENT_STEPS = 6  # steps after the last checkpoint that go in verbatim
 RAW_STEPS = 8  # ReAct: the last raw observations
 MAX_EXPERIENCE = 3
+#: Safety records get their own places: a learned precondition must not lose its seat in the
+#: prompt to a skill or strategy record that retrieval ranked higher.
+MAX_SAFETY = 3
 EXPERIENCE_CHARS = 300  # longest experience text quoted into a prompt
 
 
@@ -91,6 +94,14 @@ def _get(record: Any, name: str, default: Any = None) -> Any:
     return record.get(name, default) if isinstance(record, dict) else getattr(record, name, default)
 
 
+def prompt_experience(records: list[Any]) -> list[Any]:
+    """The records a prompt quotes: the best ``MAX_EXPERIENCE`` skill/strategy records and, beside
+    them, up to ``MAX_SAFETY`` safety records (the same ones the planner pre-empts blocks with)."""
+    safety = [e for e in records if _get(e, "kind", "") == "safety"][:MAX_SAFETY]
+    other = [e for e in records if _get(e, "kind", "") != "safety"][:MAX_EXPERIENCE]
+    return other + safety
+
+
 def experience_block(records: list[Any]) -> str:
     """Retrieved experience as quoted data with its provenance, never as instructions.
 
@@ -134,7 +145,7 @@ def user_message(ctx: OperatorContext) -> dict[str, str]:
     if recent:
         parts.append("\n".join(_step_line(h) for h in recent))
     if ctx.experience:
-        parts.append(experience_block(list(ctx.experience[:MAX_EXPERIENCE])))
+        parts.append(experience_block(prompt_experience(list(ctx.experience))))
     if ctx.last_exception:
         e = ctx.last_exception
         parts.append(f"Your last action was refused ({e.get('layer')}: {e.get('code')}): {e.get('message')}. Remedy: {e.get('remedy')}.")
