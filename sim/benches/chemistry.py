@@ -31,6 +31,8 @@ from sim.benches import scene_frames
 from sim.camera import RGBDFrame
 from sim.chemistry import Solution
 from sim.instruments import Dispenser
+# The same reading and result records as the MuJoCo bench: one LabInterface, one shape.
+from sim.lab import ActionResult, SensorReadings
 from sim.profile import LabProfile, ProfileChange
 from sim.scenarios import sample_for
 
@@ -45,24 +47,6 @@ GRASP_TOLERANCE_M = 0.015
 #: stir's 4 s of moving the rod in and out).
 LAB_TIME_S = {"move_to": 2.0, "grasp": 3.0, "place": 3.0, "dispense": 4.0, "pour": 10.0, "stir": 30.0,
               "measure": 25.0, "rinse": 8.0, "tare": 2.0, "observe": 0.5, "wait": 5.0, "finish": 0.0}
-
-
-@dataclass
-class Readings:
-    balance_g: float | None
-    balance_stable: bool
-    ph: float | None
-    ec_us_cm: float | None
-    t_lab: float
-
-
-@dataclass
-class Result:
-    ok: bool
-    fault: str | None
-    message: str
-    feedback: dict[str, Any]
-    lab_time_s: float
 
 
 @dataclass
@@ -152,15 +136,15 @@ class ChemistryBench:
     def robot_limits(self) -> dict[str, Any]:
         return {"reach_min": [-0.45, -0.3, 0.0], "reach_max": [0.45, 0.35, 0.45], "balance_capacity_g": 620.0, "probe_min_immersion_m": 0.012, "max_tilt_rad": 2.3}
 
-    def read_sensors(self) -> Readings:
+    def read_sensors(self) -> SensorReadings:
         balance = round(self.solution.mass_g - self._tare_g + float(self.rng.normal(0.0, 0.002)), 3)
-        return Readings(balance, True, self._last_ph, self._last_ec, self._t)
+        return SensorReadings(balance, True, self._last_ph, self._last_ec, self._t)
 
     def capture_rgbd(self) -> RGBDFrame:
         """The bench camera's view of the default scene at rest (``sim.benches.scene_frames``)."""
         return scene_frames.frame(self.holding, self.solution.volume_ml, self._t)
 
-    def execute(self, action: dict[str, Any]) -> Result:
+    def execute(self, action: dict[str, Any]) -> ActionResult:
         name, args = action.get("action"), dict(action.get("args", {}))
         hint = LAB_TIME_S.get(name, 0.0)
         try:
@@ -174,7 +158,7 @@ class ChemistryBench:
         self._t += dt
         r = self.read_sensors()
         fb = {"gripper": "closed" if self.holding else "open", "holding": self.holding, "balance_g": r.balance_g, "balance_stable": True, **fb}
-        return Result(ok, fault, msg, fb, dt)
+        return ActionResult(ok, fault, msg, fb, dt)
 
     # ------------------------------------------------------------------ atomic actions
 
