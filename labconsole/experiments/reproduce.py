@@ -44,7 +44,7 @@ SIZES: dict[str, tuple[int, int]] = {
     "pour_trials": (8, 10),  # 20 g water trials per method
     "transfer_rounds": (4, 4),  # passes over 3 liquids x 4 masses (4 passes: 48 pours)
     "ph_seeds": (2, 5),
-    "memory_trials": (6, 30),  # per bank variant
+    "memory_trials": (12, 500),  # per bank variant (the paper's 500-trial stream in the full run)
 }
 PH_TRANSFER_TARGETS = {True: (3.0, 7.0, 10.5), False: (3.0, 4.0, 6.0, 7.0, 8.0, 9.0, 10.5)}
 PHEC_TARGETS = ((6.0, 200.0), (6.0, 300.0), (9.0, 200.0), (9.0, 300.0))
@@ -270,6 +270,26 @@ def _phec_conditions(cfg: ReproduceConfig, workdir: Path, ph_bank: Path, start: 
             session.close()
 
 
+def memory_goals(n: int, seed: int = 500) -> list[Goal]:
+    """The mixed stream's goals: a seeded draw of pours (liquid, 5..45 g), pH targets (3..10.5)
+    and the paper's four pH-EC targets, the same sequence for every bank variant. Drawn, not a
+    short cycle, so the bank meets new cases along the stream and forgetting has work to do."""
+    import random
+
+    rng = random.Random(seed)
+    goals: list[Goal] = []
+    for _ in range(n):
+        kind = rng.choice(("pour", "ph", "phec"))
+        if kind == "pour":
+            goals.append(Goal(task="pour", liquid=rng.choice(LIQUIDS), target_mass_g=round(rng.uniform(5.0, 45.0) * 2) / 2))
+        elif kind == "ph":
+            goals.append(Goal(task="ph", target_ph=round(rng.uniform(3.0, 10.5), 1)))
+        else:
+            ph, ec = rng.choice(PHEC_TARGETS)
+            goals.append(Goal(task="phec", target_ph=ph, target_ec_us_cm=ec))
+    return goals
+
+
 def stream_memory(workdir: Path, cfg_d: dict[str, Any], variant: str) -> Iterator[tuple[int, dict[str, Any]]]:
     """A mixed stream (pour, pH, pH-EC) of LabEvolver; bank with forgetting, without, store-all."""
     from labconsole.session import Session
@@ -280,12 +300,10 @@ def stream_memory(workdir: Path, cfg_d: dict[str, Any], variant: str) -> Iterato
     kw = {"forgetting": {"forgetting": True}, "no_forgetting": {"forgetting": False}, "store_all": {"forgetting": False, "max_records": None}}[variant]
     session = Session(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, camera=True)
     session.bank = ExperienceBank(str(workdir / f"memory-{variant}.duckdb"), **kw)
-    goals = [Goal(task="pour", liquid="water", target_mass_g=20.0), Goal(task="ph", target_ph=5.0),
-             Goal(task="pour", liquid="olive_oil", target_mass_g=30.0), Goal(task="ph", target_ph=8.5),
-             Goal(task="phec", target_ph=6.0, target_ec_us_cm=300.0), Goal(task="pour", liquid="sucrose_50", target_mass_g=10.0)]
+    goals = memory_goals(cfg.size("memory_trials"))
     try:
-        for n in range(cfg.size("memory_trials")):
-            row = run_one(session, goals[n % len(goals)], "labevolver", 5000 + n)
+        for n, goal in enumerate(goals):
+            row = run_one(session, goal, "labevolver", 5000 + n)
             yield n, {**row, "experiment": "memory", "variant": variant, "trial": n + 1, "memory_size": _bank_size(session)}
     finally:
         session.close()
