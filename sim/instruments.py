@@ -336,7 +336,10 @@ class WaterQualityMeter:
         # The stability indicator looks at the noise-free signal's drift over a window, as a
         # meter's averaging filter does; a noisy instantaneous digit would never settle.
         self._window.append((self._t, self._ph, self._ec))
-        while self._window and self._t - self._window[0][0] > self.spec.settle_window_s:
+        # Keep the newest sample that is at least a window old, so the window spans the whole
+        # settle window: dropping every sample older than it left a span one tick short, and
+        # whether the indicator ever came on depended on the clock's rounding.
+        while len(self._window) > 1 and self._t - self._window[1][0] >= self.spec.settle_window_s - 1e-9:
             self._window.popleft()
         t0, ph0, ec0 = self._window[0]
         settled = (

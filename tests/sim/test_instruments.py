@@ -271,3 +271,13 @@ def test_fault_config_rejects_bad_probability_and_unknown_trigger():
         FaultConfig(missing_reading_p=1.5)
     with pytest.raises(ValueError, match="valid"):
         FaultConfig(triggers={"earthquake": (1,)})
+
+
+def test_meter_settled_indicator_stays_on_for_a_steady_signal_at_the_labs_tick():
+    # The lab steps its instruments every 20 ms; the window must span the whole settle window at
+    # that tick, whatever the clock's floating-point rounding (it once ended one tick short).
+    m = WaterQualityMeter(np.random.default_rng(3))
+    m.immerse("b")
+    _run_meter(m, 5.2, 217.0, 45.0, dt=0.02)
+    flags = [m.step(0.02, 5.2, 217.0).settled for _ in range(500)]
+    assert all(flags)
