@@ -55,6 +55,9 @@ class ExperienceBank:
         forgetting: decay records not useful in a trial (default). Off only to measure what
             forgetting buys (`labconsole bench memory_growth`); downvoted records below zero
             are still deleted.
+        merge: fold each new experience into a similar record (default). Off: every new
+            experience is added as it is (the paper's store-all bank, to measure what merging
+            and forgetting buy).
     """
 
     def __init__(
@@ -64,11 +67,13 @@ class ExperienceBank:
         read_only: bool = False,
         max_records: int | None = maintenance.DEFAULT_MAX_RECORDS,
         forgetting: bool = True,
+        merge: bool = True,
     ) -> None:
         self.path = str(path)
         self.read_only = read_only
         self.max_records = max_records
         self.forgetting = forgetting
+        self.merge = merge
         self._lock = threading.RLock()
         self._con = open_connection(self.path, read_only)
         if read_only:
@@ -268,6 +273,7 @@ class ExperienceBank:
             "score_min": score[1],
             "score_max": score[2],
             "max_records": self.max_records,
+            "merge": self.merge,
         }
 
     def sql(self, query: str, params: Sequence[Any] | None = None) -> tuple[list[str], list[tuple]]:
@@ -338,7 +344,7 @@ class ExperienceBank:
         """
         with self._changing(advance_clock=True) as ch:
             return bookkeeping.maintain(ch, new, used_ids, success, trial_id,
-                                        forget=self.forgetting, max_records=self.max_records)
+                                        forget=self.forgetting, max_records=self.max_records, merge=self.merge)
 
     @_serialised
     def feedback(

@@ -25,11 +25,15 @@ def maintain(
     *,
     forget: bool = True,
     max_records: int | None = None,
+    merge: bool = True,
 ) -> list[MemoryChange]:
     """Fold one finished trial into the bank (see `ExperienceBank.maintain` for the order)."""
     votes = _Votes(ch.tick, trial_id)
     _judge_used(ch, votes, new, used_ids, success, trial_id)
-    _merge_new(ch, votes, new, trial_id)
+    if merge:
+        _merge_new(ch, votes, new, trial_id)
+    else:
+        _add_new(ch, votes, new, trial_id)
     ch.write(list(votes.touched.values()))
     changes = ch.log(votes.events)
     if forget:
@@ -89,6 +93,17 @@ def _judge_used(
         else:
             exp.failures += 1
             votes.vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA, f"used in failed trial {trial_id}", False)
+
+
+def _add_new(ch: Change, votes: _Votes, new: Sequence[Experience], trial_id: str) -> None:
+    """ADD every new experience as it is: the store-all bank the paper compares against."""
+    for rec in new:
+        rec.trial_id = rec.trial_id or trial_id
+        rec.score = maintenance.INITIAL_SCORE
+        rec.created_tick = rec.last_useful_tick = ch.tick
+        votes.touched[rec.id] = rec
+        votes.events.append({"experience_id": rec.id, "op": "ADD", "delta": rec.score, "score_after": rec.score,
+                             "reason": "store-all: added without merging", "trial_id": trial_id, "after": rec.to_dict()})
 
 
 def _merge_new(ch: Change, votes: _Votes, new: Sequence[Experience], trial_id: str) -> None:

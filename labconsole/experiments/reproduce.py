@@ -297,7 +297,7 @@ def stream_memory(workdir: Path, cfg_d: dict[str, Any], variant: str) -> Iterato
 
     cfg = ReproduceConfig(**cfg_d)
     workdir.mkdir(parents=True, exist_ok=True)
-    kw = {"forgetting": {"forgetting": True}, "no_forgetting": {"forgetting": False}, "store_all": {"forgetting": False, "max_records": None}}[variant]
+    kw = {"forgetting": {"forgetting": True}, "no_forgetting": {"forgetting": False}, "store_all": {"forgetting": False, "max_records": None, "merge": False}}[variant]
     session = Session(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, camera=True)
     session.bank = ExperienceBank(str(workdir / f"memory-{variant}.duckdb"), **kw)
     goals = memory_goals(cfg.size("memory_trials"))

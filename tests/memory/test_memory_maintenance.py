@@ -151,3 +151,15 @@ def test_nested_payload_values_are_compared_leaf_by_leaf(bank: ExperienceBank) -
     differs.payload = {"total_g": {"HCl": 1.9}, "additions": 3}
     changes = bank.maintain([differs], [], True, "t2")
     assert [c.op for c in changes][:2] == ["DOWNVOTE", "ADD"]
+
+
+def test_store_all_bank_adds_every_experience_without_merging() -> None:
+    """merge=False is the store-all bank of the paper's memory table: the same experience twice
+    is two records (a merging bank upvotes the first instead)."""
+    bank = ExperienceBank(":memory:", forgetting=False, max_records=None, merge=False)
+    first, second = ph_skill(), ph_skill(initial_ph=6.85)
+    bank.maintain([first], [], True, "t1")
+    changes = bank.maintain([second], [], True, "t2")
+    assert ops(changes) == [("ADD", second.id)]
+    assert bank.stats()["experiences"] == 2 and bank.stats()["merge"] is False
+    bank.close()
