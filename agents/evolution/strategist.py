@@ -36,6 +36,7 @@ from agents.evolution.titration_fit import (
     DOSE_CLAMP_G,
     Titration,
     first_dose,
+    first_pour_loss_g,
     pour_loss_g,
     replay_titration,
     strength_rtol,
@@ -129,6 +130,9 @@ class Strategist:
             "_residual_ph": t.residual_ph,
             "_pour_loss_g": pour_loss_g(t.additions, reagent),
         }
+        dry = first_pour_loss_g(t.additions, reagent)
+        if dry is not None:
+            payload["_first_pour_loss_g"] = dry
         if first is None:
             return payload
         payload["_first_dose_error_ph"] = first["error_ph"]

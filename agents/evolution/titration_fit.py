@@ -152,3 +152,10 @@ def pour_loss_g(additions: list[Addition], reagent: str) -> float:
     """Mean grams a pour of ``reagent`` fell short of its request (what stays wetting the tube)."""
     short = [float(a.requested_g) - float(a.mass_g) for a in additions if a.reagent == reagent and a.requested_g is not None]
     return round(sum(short) / len(short), 4) if short else 0.0
+
+
+def first_pour_loss_g(additions: list[Addition], reagent: str) -> float | None:
+    """Grams the trial's first pour of ``reagent`` fell short of its request: a pour from a dry
+    tube leaves its whole wetting film behind, later pours mostly reuse it (None: no pour)."""
+    first = next((a for a in additions if a.reagent == reagent and a.requested_g is not None), None)
+    return None if first is None else round(float(first.requested_g) - float(first.mass_g), 4)

@@ -160,3 +160,13 @@ def test_llm_strategist_keeps_deterministic_texts_when_the_endpoint_fails(monkey
     det = STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
     out = LLMStrategist().extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
     assert [r.text for r in out] == [r.text for r in det]
+
+
+def test_skill_record_keeps_the_dry_tubes_first_pour_loss_apart_from_the_mean() -> None:
+    from agents.evolution.titration_fit import first_pour_loss_g
+
+    adds = [Addition("HCl", 3.35, requested_g=3.5), Addition("HCl", 0.78, requested_g=0.8), Addition("HCl", 0.09, requested_g=0.1)]
+    assert first_pour_loss_g(adds, "HCl") == pytest.approx(0.15)
+    assert first_pour_loss_g(adds, "NaOH") is None
+    (skill,) = _by_kind(STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7"), "skill")
+    assert skill.payload["_first_pour_loss_g"] == pytest.approx(0.01, abs=1e-6)

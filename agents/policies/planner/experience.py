@@ -150,11 +150,14 @@ class ExperienceSteps:
         """The strength to dose the first addition with, so that what *arrives* is right.
 
         Skill records say how much a pour of this reagent fell short of its request
-        (``_pour_loss_g``: what stays wetting the tube). The planner requests what its model
+        (``_first_pour_loss_g``, else ``_pour_loss_g``: what stays wetting the tube). The planner requests what its model
         says must arrive, so the first request is scaled up by that loss, through ``k``
         (``_model_dose`` computes the grams; later doses are refitted on delivered masses).
         """
-        losses = [(max(float(e.record_score), 0.05), float(e.payload["_pour_loss_g"])) for e in skills if isinstance(e.payload.get("_pour_loss_g"), (int, float))]
+        # The first dose pours from a dry tube, which keeps its whole wetting film: the loss of
+        # a trial's first pour when the records have it, else the mean loss of any pour.
+        key = "_first_pour_loss_g" if any(isinstance(e.payload.get("_first_pour_loss_g"), (int, float)) for e in skills) else "_pour_loss_g"
+        losses = [(max(float(e.record_score), 0.05), float(e.payload[key])) for e in skills if isinstance(e.payload.get(key), (int, float))]
         if not losses:
             return k
         loss = sum(w * v for w, v in losses) / sum(w for w, _ in losses)
