@@ -10,7 +10,10 @@ game file spells out the task type and the objects (``pick_heat_then_place_in_re
 
 from __future__ import annotations
 
+import gzip
 import hashlib
+import os
+import pickle
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,11 +82,105 @@ def _translate_once() -> None:
         key = (domain, problem)
         if key not in last:
             last.clear()
-            last[key] = original(domain, problem, verbose=verbose)
+            last[key] = _sas_from_disk(domain, problem) or _sas_to_disk(domain, problem, original(domain, problem, verbose=verbose))
         return last[key]
 
     pddl2sas._labevolver_cached = True  # type: ignore[attr-defined]
     fast_downward.pddl2sas = pddl2sas
+
+
+def _textgen_once() -> None:
+    """Parse each grammar string and query once instead of at every step (same text out).
+
+    textworld writes every observation by deriving the game's text grammar, and each derivation
+    re-parses the same rule strings with tatsu (``_parse_and_convert``) and the same conditions
+    (``Rule.parse_conjunctive_query``), and deep-copies the game state with every symbol it
+    copies (``Symbol.copy`` copies the whole context, then replaces it). All three are pure
+    functions of their text or discard what they copy, so: parses are cached (each caller gets
+    a fresh copy of the parsed symbols, which it mutates), queries are cached (rules are only
+    read), and a copied symbol shares the state, facts and entity infos that its new context
+    shares anyway. A step drops from ~0.6 s to well under that; the words are unchanged (a
+    test plays games with and without this and compares every observation).
+    """
+    from copy import deepcopy
+
+    from textworld.envs.pddl import textgen
+    from textworld.logic import Rule
+
+    if getattr(textgen, "_labevolver_cached", False):
+        return
+    parse_original = textgen._parse_and_convert
+    parsed: dict[tuple[object, ...], object] = {}
+
+    def parse_and_convert(*args, **kwargs):  # noqa: ANN202
+        key = (args, tuple(sorted(kwargs.items())))
+        if key not in parsed:
+            parsed[key] = parse_original(*args, **kwargs)
+        return deepcopy(parsed[key])
+
+    query_original = Rule.parse_conjunctive_query.__func__  # type: ignore[attr-defined]
+    queries: dict[str, object] = {}
+
+    def parse_conjunctive_query(cls, expr: str):  # noqa: ANN202, ANN001
+        if expr not in queries:
+            queries[expr] = query_original(cls, expr)
+        return queries[expr]
+
+    def symbol_copy(self, context):  # noqa: ANN202, ANN001
+        shared = [self.context.get(k) for k in ("state", "facts", "entity_infos")] if self.context else []
+        memo = {id(obj): obj for obj in shared if obj is not None}
+        out = deepcopy(self, memo)
+        out.context = textgen.copy_context(context)
+        return out
+
+    def copy_context(context):  # noqa: ANN202, ANN001
+        # The original deep-copies the variables (entity infos) and the mapping (logic
+        # variables); derivations only add keys to these dicts, never change their values.
+        return {"state": context["state"], "facts": context["facts"], "variables": dict(context["variables"]),
+                "mapping": dict(context["mapping"]), "entity_infos": context["entity_infos"]}
+
+    textgen._parse_and_convert = parse_and_convert
+    textgen.copy_context = copy_context
+    Rule.parse_conjunctive_query = classmethod(parse_conjunctive_query)  # type: ignore[method-assign]
+    textgen.Symbol.copy = symbol_copy
+    textgen._labevolver_cached = True
+
+
+def _sas_path(domain: str, problem: str) -> Path | None:
+    """Where the translation of (domain, problem) is kept between runs (None: not kept).
+
+    ``LABEVOLVER_ALFWORLD_SAS_CACHE`` names the folder ("0": keep nothing); by default it is
+    beside the unpacked games' cache. Keyed by the hash of both texts, so a changed game or
+    domain is translated afresh.
+    """
+    folder = os.environ.get("LABEVOLVER_ALFWORLD_SAS_CACHE", str(Path.home() / ".cache" / "labevolver" / "alfworld-sas"))
+    if folder == "0":
+        return None
+    digest = hashlib.sha256(domain.encode() + b"\0" + problem.encode()).hexdigest()
+    return Path(folder) / f"{digest}.pkl.gz"
+
+
+def _sas_from_disk(domain: str, problem: str) -> object | None:
+    path = _sas_path(domain, problem)
+    if path is None or not path.exists():
+        return None
+    try:
+        return pickle.loads(gzip.decompress(path.read_bytes()))  # our own file: (task, sas text)
+    except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError):
+        return None  # a torn or foreign file: translate again
+
+
+def _sas_to_disk(domain: str, problem: str, sas: object) -> object:
+    path = _sas_path(domain, problem)
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(gzip.compress(pickle.dumps(sas), compresslevel=3))
+            tmp.replace(path)  # atomic: two streams of the same games may write it at once
+        except OSError:
+            pass  # a read-only home only costs the translation next time
+    return sas
 
 
 class AlfworldWorld:
@@ -116,6 +213,8 @@ class AlfworldWorld:
 
         self.close()
         _translate_once()
+        if os.environ.get("LABEVOLVER_ALFWORLD_TEXTGEN_CACHE", "1") != "0":  # "0": textworld as shipped (the test compares)
+            _textgen_once()
         infos = textworld.EnvInfos(won=True, admissible_commands=True)
         self._env = textworld.start(str(self._catalogue.path_of(gid)), request_infos=infos,
                                     wrappers=[AlfredDemangler(shuffle=False), AlfredInfos])

@@ -78,3 +78,39 @@ def test_nothing_the_agent_emits_carries_the_games_pddl_or_walkthrough(unseen_wo
     assert "(:objects" not in blob and "(:init" not in blob and "walkthrough" not in blob
     assert game["pddl_problem"][:200] not in blob
     assert not any("policy_commands" in e["data"] for e in events)
+
+
+_PLAY = """
+import json, sys
+from sim.alfworld import open_world
+world = open_world("valid_unseen")
+out = []
+for gid in world.game_ids()[:3]:
+    # The walkthrough (plus commands that fail) drives the world; only the texts are compared.
+    cmds = json.loads(world._catalogue.path_of(gid).read_text())["walkthrough"]
+    view = world.reset(gid)
+    out.append([view.text, list(view.admissible)])
+    for c in ["look", "inventory", "take nothing 1 from nowhere 2", *cmds]:
+        view = world.step(c)
+        out.append([view.text, list(view.admissible), view.won])
+world.close()
+sys.stdout.write(json.dumps(out))
+"""
+
+
+def test_the_cached_text_generation_and_translation_write_the_same_words_as_textworld(games_root, tmp_path):
+    import os
+
+    def play(**env: str) -> list:
+        run = subprocess.run([sys.executable, "-c", _PLAY], capture_output=True, text=True, timeout=600,
+                             env={**os.environ, "ALFWORLD_DATA": str(games_root), **env})
+        assert run.returncode == 0, run.stderr[-2000:]
+        return json.loads(run.stdout)
+
+    shipped = play(LABEVOLVER_ALFWORLD_TEXTGEN_CACHE="0", LABEVOLVER_ALFWORLD_SAS_CACHE="0")
+    cache = str(tmp_path / "sas")
+    first = play(LABEVOLVER_ALFWORLD_SAS_CACHE=cache)  # translates and keeps the translation
+    assert len(list((tmp_path / "sas").iterdir())) == 3
+    again = play(LABEVOLVER_ALFWORLD_SAS_CACHE=cache)  # reads it back
+    assert first == shipped and again == shipped
+    assert shipped[-1][2] is True  # the walkthrough won: the texts compared include a win
