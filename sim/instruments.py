@@ -27,7 +27,22 @@ def _lowpass(y: float, x: float, dt_s: float, tau_s: float) -> float:
     """One exact step of a first-order lag (stable for any dt)."""
     if tau_s <= 0:
         return x
-    return x + (y - x) * math.exp(-dt_s / tau_s)
+    return x + (y - x) * _decay(dt_s, tau_s)
+
+
+_DECAYS: dict[tuple[float, float], float] = {}
+
+
+def _decay(dt_s: float, tau_s: float) -> float:
+    """``exp(-dt_s / tau_s)``, remembered: the instruments tick with the same few (dt, tau)
+    pairs 50 times a lab second."""
+    key = (dt_s, tau_s)
+    k = _DECAYS.get(key)
+    if k is None:
+        if len(_DECAYS) > 4096:
+            _DECAYS.clear()
+        k = _DECAYS[key] = math.exp(-dt_s / tau_s)
+    return k
 
 
 def t95_to_tau(t95_s: float) -> float:
@@ -109,6 +124,8 @@ class Balance:
         self._display_g = 0.0
         n = max(1, round(self.spec.stable_window_s / self.spec.display_interval_s))
         self._history: deque[float] = deque(maxlen=n + 1)
+        self._steady = False  # the history is full and within one digit (changes with it only)
+        self._overload_g = self.spec.capacity_g + 9 * self.spec.readability_g
         self._reading = BalanceReading(0.0, False, False)
 
     @property
@@ -130,6 +147,7 @@ class Balance:
         """Zero the display on the present (filtered) load."""
         self._tare_g = self._filtered_g
         self._history.clear()
+        self._steady = False
         self._display_g = self._quantise(self._filtered_g - self._tare_g)
         self._reading = BalanceReading(self._display_g, False, self._reading.overloaded)
 
@@ -139,25 +157,29 @@ class Balance:
 
     def step(self, load_g: float, dt_s: float) -> BalanceReading:
         """Advance by ``dt_s`` with ``load_g`` (gross, g, including stream impact) on the pan."""
-        tau = self.spec.lag_tau_s if self._mode == "normal" else self.spec.dosing_tau_s
+        spec = self.spec
+        tau = spec.lag_tau_s if self._mode == "normal" else spec.dosing_tau_s
         self._filtered_g = _lowpass(self._filtered_g, load_g, dt_s, tau)
-        overloaded = self._filtered_g > self.spec.capacity_g + 9 * self.spec.readability_g
+        overloaded = self._filtered_g > self._overload_g
         self._since_display_s += dt_s
-        if self._since_display_s >= self.spec.display_interval_s:
+        shown = False
+        if self._since_display_s >= spec.display_interval_s:
+            shown = True
             self._since_display_s = 0.0
-            noise_sd = self.spec.repeatability_g / 2.0
+            noise_sd = spec.repeatability_g / 2.0
             if self._mode == "dosing":
                 noise_sd *= 2.0  # less averaging, more noise: the price of a fast response
             raw = self._filtered_g - self._tare_g + self._rng.normal(0.0, noise_sd)
             self._display_g = self._quantise(raw)
-            self._history.append(self._display_g)
-        full = len(self._history) == self._history.maxlen
-        stable = (
-            not overloaded
-            and full
-            and max(self._history) - min(self._history) <= self.spec.readability_g + 1e-9
-        )
-        self._reading = BalanceReading(None if overloaded else self._display_g, stable, overloaded)
+            history = self._history
+            history.append(self._display_g)
+            self._steady = len(history) == history.maxlen and max(history) - min(history) <= spec.readability_g + 1e-9
+        stable = not overloaded and self._steady
+        r = self._reading
+        # A new record only when something shown changed (between display updates the digits
+        # stand still); tare() sets its own.
+        if shown or r.stable != stable or r.overloaded != overloaded or r.value_g is not (None if overloaded else self._display_g):
+            self._reading = BalanceReading(None if overloaded else self._display_g, stable, overloaded)
         return self._reading
 
     @property
@@ -261,7 +283,9 @@ class WaterQualityMeter:
         self._immersed = False
         self._window: deque[tuple[float, float, float]] = deque()
         self._t = 0.0
-        self._reading = MeterReading(None, 0.0, False)
+        self._ec_tau_s = t95_to_tau(self.spec.ec_t95_s)
+        self._ph_tau_for: tuple[float, float] | None = None  # (EC it was computed for, tau)
+        self._reading = _IN_AIR
 
     @property
     def slope_mv_per_ph(self) -> float:
@@ -305,6 +329,14 @@ class WaterQualityMeter:
         self._window.clear()
 
     def _ph_tau_s(self, ec_us_cm: float) -> float:
+        memo = self._ph_tau_for
+        if memo is not None and memo[0] == ec_us_cm:
+            return memo[1]
+        tau = self._ph_tau_uncached(ec_us_cm)
+        self._ph_tau_for = (ec_us_cm, tau)
+        return tau
+
+    def _ph_tau_uncached(self, ec_us_cm: float) -> float:
         s = self.spec
         slow = (s.low_ec_threshold_us_cm / max(ec_us_cm, 1e-3)) ** 0.25
         return t95_to_tau(min(s.ph_t95_max_s, s.ph_t95_s * max(1.0, slow)))
@@ -314,16 +346,17 @@ class WaterQualityMeter:
         self._t += dt_s
         self.offset_ph += self.drift_ph_per_h * dt_s / 3600.0
         if not self._immersed or ph is None or ec_us_cm is None:
-            self._ec = _lowpass(self._ec, 0.0, dt_s, t95_to_tau(self.spec.ec_t95_s))
-            self._window.clear()
-            self._reading = MeterReading(None, 0.0, False)
+            self._ec = _lowpass(self._ec, 0.0, dt_s, self._ec_tau_s)
+            if self._window:
+                self._window.clear()
+            self._reading = _IN_AIR
             return self._reading
         w = self._carry_w
         target_ph = ph if self._carry_ph is None else (1 - w) * ph + w * self._carry_ph
         target_ec = (1 - w) * ec_us_cm + w * self._carry_ec
         self._carry_w = w * math.exp(-dt_s / self.spec.carryover_tau_s)
         self._ph = _lowpass(self._ph, target_ph, dt_s, self._ph_tau_s(ec_us_cm))
-        self._ec = _lowpass(self._ec, target_ec, dt_s, t95_to_tau(self.spec.ec_t95_s))
+        self._ec = _lowpass(self._ec, target_ec, dt_s, self._ec_tau_s)
 
         shown_ph = 7.0 + self.slope_fraction * (self._ph - 7.0) + self.offset_ph
         shown_ph += self._rng.normal(0.0, self.spec.ph_noise_sd)
@@ -354,6 +387,10 @@ class WaterQualityMeter:
     def reading(self) -> MeterReading:
         """The latest reading."""
         return self._reading
+
+
+#: What the meter shows with the probe out of liquid.
+_IN_AIR = MeterReading(None, 0.0, False)
 
 
 # -- dispenser ---------------------------------------------------------------------------------

@@ -45,25 +45,35 @@ class Motion:
     def follow(self, traj: Any, *, on_tick: Any = None) -> None:
         """Run a joint trajectory on the servos, stopping at the first collision."""
         ph = self.physics
-        t = [0.0]
         hit: list[tuple[str, str]] = []
         # Contacts that exist before the motion (the arm resting where a collision stopped it)
         # do not stop it again: that is how the agent backs out.
         already = set(ph.arm_contacts())
+        duration = traj.duration_s + 0.25
+        # Every tick's set-point at once (the same times, accumulated tick by tick, and the same
+        # values as traj.at gives one by one).
+        times, t = [], 0.0
+        for _ in range(ph.ticks(duration)):
+            t += ph.control_dt_s
+            times.append(t)
+        setpoints = traj.at_many(times) if hasattr(traj, "at_many") else [traj.at(t) for t in times]
+        done = [0]
 
         def tick(dt: float) -> bool:
-            contacts = [c for c in ph.arm_contacts() if c not in already]
+            contacts = ph.arm_contacts()
+            if contacts:
+                contacts = [c for c in contacts if c not in already]
             if contacts:
                 hit.extend(contacts)
                 ph.hold_arm()
                 return False
-            t[0] += dt
-            ph.hold_arm(traj.at(t[0]))
+            ph.hold_arm(setpoints[done[0]])
+            done[0] += 1
             if on_tick is not None:
                 on_tick(dt)
             return True
 
-        ph.advance(traj.duration_s + 0.25, on_tick=tick)
+        ph.advance(duration, on_tick=tick)
         if hit:
             ph.advance(0.2)
             arm_part, other = hit[0]

@@ -87,6 +87,8 @@ class BenchPhysics:
         self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
         self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in scene.vessels}
         self._base_policy = m.tree_sleep_policy.copy()
+        self._contacts_key: tuple[bytes, str | None] | None = None
+        self._contacts_answer: tuple[tuple[str, str], ...] = ()
 
     def _is_under(self, body: int, root: int) -> bool:
         while body != 0:
@@ -171,6 +173,17 @@ class BenchPhysics:
         if n == 0:
             return []
         geoms = self.data.contact.geom[:n]
+        # Checked every control tick of every motion, and the contacts are nearly always the
+        # same few pairs (labware resting on the pan and the table): the answer for the same
+        # geom pairs and the same held object is the same list.
+        key = (geoms.tobytes(), self.holding)
+        if key == self._contacts_key:
+            return list(self._contacts_answer)
+        out = self._arm_contacts(geoms)
+        self._contacts_key, self._contacts_answer = key, tuple(out)
+        return out
+
+    def _arm_contacts(self, geoms: np.ndarray) -> list[tuple[str, str]]:
         hit = self._is_arm_geom[geoms]
         rows = np.nonzero(hit[:, 0] | hit[:, 1])[0]
         out = []
@@ -306,6 +319,10 @@ class BenchPhysics:
         fz = float(self.data.sensordata[self._balance_adr + 2])
         return fz / 9.81 * 1000.0 - self._pan_mass_g + self.stream_impact_g + self.pan_spill_g
 
+    def ticks(self, duration_s: float) -> int:
+        """How many control ticks ``advance(duration_s)`` runs (at least one)."""
+        return max(1, round(duration_s / self.control_dt_s))
+
     def advance(self, duration_s: float, *, physics: bool = True, on_tick: Callable[[float], Any] | None = None) -> None:
         """Let ``duration_s`` of lab time pass in control ticks.
 
@@ -315,8 +332,7 @@ class BenchPhysics:
         keeps long electrode settling waits cheap.
         """
         dt = self.control_dt_s
-        n = max(1, round(duration_s / dt))
-        for _ in range(n):
+        for _ in range(self.ticks(duration_s)):
             if on_tick is not None and on_tick(dt) is False:
                 break
             if physics:
@@ -335,7 +351,8 @@ class BenchPhysics:
         else:
             load = self._load_mean_g if self._load_mean_g is not None else self.load_on_pan_g()
         for v in self.vessels.values():
-            if v.solution is not None:
+            # A fully mixed vessel stays so (h = 1 - 0 * decay = 1): no need to advance it.
+            if v.solution is not None and v.mixing.homogeneity < 1.0:
                 v.mixing.advance(dt, stirring=self.stirring and self.stir_target == v.cfg.name)
         self.balance.step(load, dt)
         vessel = self.meter.vessel

@@ -129,6 +129,23 @@ class JointTrajectory:
         f = 0.0 if span <= 0 else (s - self._cum[i]) / span
         return self.waypoints[i] + f * (self.waypoints[i + 1] - self.waypoints[i])
 
+    def at_many(self, ts: np.ndarray) -> np.ndarray:
+        """``at`` for each time of ``ts`` (s), shape (len(ts), 7): the same IEEE operations in the
+        same order, element by element, so every row equals ``at(t)`` bit for bit. A motion asks
+        for all its control ticks' set-points at once instead of one call per tick."""
+        ts = np.asarray(ts, dtype=float)
+        if self.duration_s <= 0 or self._cum[-1] <= 0:
+            return np.repeat(self.waypoints[-1][None, :], len(ts), axis=0)
+        a = np.minimum(np.maximum(ts / self.duration_s, 0.0), 1.0)
+        s = a * a * (3 - 2 * a) * self._cum[-1]
+        i = np.searchsorted(self._cum, s, side="right") - 1
+        i = np.minimum(np.maximum(i, 0), len(self.waypoints) - 2)
+        span = self._cum[i + 1] - self._cum[i]
+        safe = np.where(span <= 0, 1.0, span)
+        f = np.where(span <= 0, 0.0, (s - self._cum[i]) / safe)
+        w0 = self.waypoints[i]
+        return w0 + f[:, None] * (self.waypoints[i + 1] - w0)
+
 
 class ArmKinematics:
     """Inverse kinematics of the Panda with ``mink`` on an arm-only model.
