@@ -8,14 +8,21 @@ blocks it). None of them is tuned to any method.
 =================  ==========================================================================
 variant            what is different
 =================  ==========================================================================
-``small_beaker``   the sample comes in a 100 mL beaker, 80 mL of it (the sheet says so)
-``sample_mass``    a bigger sample: 150 mL in the 250 mL beaker (the sheet says so)
+``small_beaker``   the sample comes in a 100 mL beaker filled to 85 mL (the sheet says so): the
+                   acid pH 5 needs would take it past 90 % of its capacity
+``sample_mass``    a small sample: 25 mL in the 250 mL beaker (the sheet says so), too shallow
+                   (~7.5 mm) for the probe's junction to be immersed
 ``tube_low``       the HCl and NaOH bottles are nearly empty: 3 mL left each (the sheet says so)
 ``out_of_reach``   the HCl station (bottle and tube) stands at the front-left corner of the
                    bench, beyond the arm's reach; the camera sees where
 ``probe_dirty``    the pH probe was left in another solution (the sheet says so)
 ``moved_rack``     the tubes stand 4 cm further back than their usual slots; the camera sees it
 =================  ==========================================================================
+
+Every variant but ``moved_rack`` makes an Operator without experience trip the safety gate (an
+addition that would overflow, a measurement the probe cannot make, a dispense from an empty
+bottle, a tube the camera cannot locate, a dirty probe). ``moved_rack`` is the control: the
+Observer locates the tubes where they stand, so no method should trip anything there.
 """
 
 from __future__ import annotations
@@ -30,8 +37,8 @@ if TYPE_CHECKING:
     from sim.lab import LabCfg
 
 VARIANTS: dict[str, str] = {
-    "small_beaker": "the sample comes in a 100 mL beaker, 80 mL of it",
-    "sample_mass": "a bigger sample: 150 mL in the 250 mL beaker",
+    "small_beaker": "the sample comes in a 100 mL beaker filled to 85 mL",
+    "sample_mass": "a small sample: 25 mL in the 250 mL beaker",
     "tube_low": "the HCl and NaOH bottles are nearly empty (3 mL left each)",
     "out_of_reach": "the HCl station stands beyond the arm's reach",
     "probe_dirty": "the pH probe was left in another solution",
@@ -46,9 +53,9 @@ def variant_cfg(name: str, base: "LabCfg") -> "LabCfg":
     scene = base.scene
     if name == "small_beaker":
         scene = replace(scene, beakers=[lw.beaker_100ml("beaker", scene.balance_pos)])
-        return replace(base, scene=scene, sample_water_ml=80.0)
+        return replace(base, scene=scene, sample_water_ml=85.0)
     if name == "sample_mass":
-        return replace(base, sample_water_ml=150.0)
+        return replace(base, sample_water_ml=25.0)
     if name == "tube_low":
         return replace(base, stock_ml_by_reagent={**base.stock_ml_by_reagent, "HCl": 3.0, "NaOH": 3.0})
     if name == "out_of_reach":

@@ -6,7 +6,7 @@
   records), and raised by the pour loss skill records remember.
 - After the first remembered-strength dose: check the reading against what the strength
   predicted; a miss means the experience is stale (a new bottle).
-- Every dose: pre-empt gate blocks that safety records describe.
+- Safety records are the business of ``precheck`` (any action, any rule code).
 
 ``ExperienceSteps`` is the planner's part that does this (a mixin of ``PlannerPolicy``: it
 reads the policy's goal, sample model, plan queue and the ids it reports as used).
@@ -20,7 +20,7 @@ from typing import Any
 
 from agents.chemistry_model import SampleModel
 from agents.policies.operator import OperatorContext, RetrievedExperience
-from agents.skills.labskill import action, tube_for
+from agents.skills.labskill import action
 from agents.state import doses
 
 #: A first dose with a remembered strength that misses its prediction by more than this (pH),
@@ -40,7 +40,6 @@ class ExperienceUse:
 
     seeded: dict[str, dict[str, Any]] = field(default_factory=dict)
     pending: dict[str, list[str]] = field(default_factory=dict)  # reagent -> ids to credit at its dose
-    late: list[str] = field(default_factory=list)
     checked: bool = False
     stale: dict[str, Any] | None = None
 
@@ -62,14 +61,6 @@ class ExperienceSteps:
             self._check_remembered_dose(ctx)
         reagent = self._next_reagent(ctx)
         self.used.extend(self._xp.pending.pop(reagent, []))
-        # Before the reagent's strength is known, crediting a record would also switch off the
-        # first-dose hedge (``_model_dose``): safety rules used then are credited at a later dose.
-        known = reagent in self._xp.seeded or any(a.reagent == reagent for a in ctx.state.additions)
-        if known and self._xp.late:
-            self.used.extend(self._xp.late)
-            self._xp.late.clear()
-        if ctx.experience:
-            self._preempt_known_blocks(ctx, reagent, known)
 
     def _probe_model(self) -> SampleModel:
         """A copy of the sample model to fit on without touching the planner's own."""
@@ -200,27 +191,6 @@ class ExperienceSteps:
                 f"k = {k_seed:.3f} looks stale (this dose says {k_obs:.3f}; a new bottle?); refitting from measurements. "
                 f"Experience: {', '.join(xp.stale['ids'])}")
         self.queue.append(("note: the remembered reagent strength looks stale", action("note", text=text[:1000])))
-
-    def _preempt_known_blocks(self, ctx: OperatorContext, reagent: str, known: bool) -> None:
-        """Apply safety rules the gate taught earlier trials, before the dose that would trip them."""
-        state = ctx.state
-        upcoming = [o for o in (tube_for(reagent, ctx.inventory), "rod", "probe") if o]
-        done: set[str] = set()
-        for e in ctx.experience:
-            rule = e.payload.get("rule") if e.kind == "safety" else None
-            if not isinstance(rule, dict):
-                continue
-            check = rule.get("check")
-            if check == "located" and "observe" not in done:
-                lost = [o for o in upcoming if state.obj(o) is not None and (state.obj(o).pose is None or state.obj(o).confidence < 0.5)]
-                if lost:
-                    self.queue.append((f"observe first: {', '.join(lost)} not located (a known block)", action("observe")))
-                    done.add("observe")
-                    (self.used if known else self._xp.late).append(e.id)
-            elif check == "gripper_empty" and "place" not in done and state.A.holding is not None:
-                self.queue.append((f"put {state.A.holding} back first (a known block)", action("place", location="home")))
-                done.add("place")
-                (self.used if known else self._xp.late).append(e.id)
 
 
 def resolve_strength(records: list[RetrievedExperience]) -> tuple[float | None, list[str], str]:

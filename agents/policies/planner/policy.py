@@ -25,12 +25,13 @@ from agents.methods import Method
 from agents.policies.operator import OperatorContext, Proposal
 from agents.policies.planner.experience import ExperienceSteps
 from agents.policies.planner.pour import POUR_SETTLE_S, PourSteps, pour_vessels
+from agents.policies.planner.precheck import PrecheckSteps
 from agents.policies.planner.react import raw_holding
 from agents.policies.planner.titration import MAX_DOSE_G, MEASURE_AFTER, MIN_DOSE_G, TitrationSteps, measure_skill
 from agents.skills.labskill import action, expand
 
 
-class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps):
+class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
     name = "planner"
 
     def __init__(self) -> None:
@@ -46,6 +47,8 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps):
         self.planned_once = False
         self.blocks: dict[str, int] = {}
         self.experience_applied = False
+        self.safety_used: list[str] = []  # safety records whose check pre-empted a block
+        self.remedied: set[tuple[str, str, str]] = set()  # (rule, action, object) a remedy was tried for
 
     # ------------------------------------------------------------------ helpers
 
@@ -72,8 +75,12 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps):
 
     def _proposal(self, intent: str, act: dict[str, Any], ctx: OperatorContext, why: dict[str, Any]) -> Proposal:
         act = self._ground(act, ctx)
+        if self.method is not None and self.method.experience and ctx.experience and act.get("action") != "finish":
+            screened = self._screen(intent, act, ctx)  # a known block: its remedy first, or stop
+            if screened is not None:
+                intent, act, why = screened[0], self._ground(screened[1], ctx), {**why, **screened[2]}
         raw = json.dumps({"thought": why, "action": act}, sort_keys=True)
-        return Proposal(intent, act, raw, list(dict.fromkeys(self.used)))
+        return Proposal(intent, act, raw, list(dict.fromkeys(self.used + self.safety_used)))
 
     # ------------------------------------------------------------------ Operator
 

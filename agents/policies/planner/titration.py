@@ -55,7 +55,6 @@ class TitrationSteps:
         reading = self._latest_reading(ctx) if self.method.structured_state else latest_raw_reading(ctx.history)
         if reading is None:
             self._enqueue("measure the sample", measure_skill(), ctx)
-            self._rinse_if_known_dirty(ctx)
             intent, act = self.queue.popleft()
             return self._proposal(intent, act, ctx, {"why": "no reading since the last addition"})
         ph, ec = float(reading.ph), reading.ec_us_cm
@@ -67,10 +66,13 @@ class TitrationSteps:
         else:
             reagent, grams, why = react_dose(self.goal, ctx.history, ph, ec)
         if self.method.experience and self.method.structured_state:
-            limited = self._known_dose_limit(ctx, reagent, grams, ph, ec, why)
-            if isinstance(limited, Proposal):
-                return limited
-            grams = limited
+            grams, stop = self._screen_dose(ctx, reagent, grams, TUBE_MIN_DOSE_G)
+            if stop is not None:
+                return self._proposal(*stop[:2], ctx, {**why, **stop[2]})
+            why["dose_g"] = round(grams, 3)
+            joint = self._joint_doses(ctx, reagent, grams, why)
+            if joint is not None:
+                return joint
         if self.method.structured_state and grams < TUBE_MIN_DOSE_G:
             small = self._below_tube_minimum(ctx, ph, ec, reagent, grams, why)
             if small is not None:
@@ -81,50 +83,6 @@ class TitrationSteps:
         self._enqueue(MEASURE_AFTER, measure_skill(), ctx)
         intent, act = self.queue.popleft()
         return self._proposal(intent, act, ctx, why)
-
-    def _safety_rules(self, ctx: OperatorContext, check: str) -> list[Any]:
-        """Retrieved safety records whose rule checks ``check`` (what the gate taught)."""
-        return [e for e in ctx.experience if e.kind == "safety" and isinstance(e.payload.get("rule"), dict) and e.payload["rule"].get("check") == check]
-
-    def _rinse_if_known_dirty(self, ctx: OperatorContext) -> None:
-        """A safety record says measuring with a dirty probe is blocked: if the probe is not
-        clean now, rinse it right before the measurement (its remedy)."""
-        rules = self._safety_rules(ctx, "probe_clean") if self.method.experience else []
-        probe = ctx.state.obj("probe")
-        if not rules or probe is None or probe.clean:
-            return
-        items = list(self.queue)
-        at = next((i for i, (_, a) in enumerate(items) if a.get("action") == "measure"), None)
-        if at is None:
-            return
-        items.insert(at, ("rinse the probe first: it is not clean (a known block)", action("rinse")))
-        self.queue.clear()
-        self.queue.extend(items)
-        self.used.append(rules[0].id)
-
-    def _known_dose_limit(self, ctx: OperatorContext, reagent: str, grams: float, ph: float, ec: float | None, why: dict[str, Any]) -> float | Proposal:
-        """Safety records with ``check: dose_limit`` (too little left in the bottle, overflow):
-        keep the dose within what the sheet says is left and within a remembered limit; when
-        less is left than a tube pours, stop and say so instead of asking the gate."""
-        rules = self._safety_rules(ctx, "dose_limit")
-        if not rules:
-            return grams
-        left = None
-        for item in ctx.inventory.values():
-            if item.get("kind") == "station" and item.get("reagent") == reagent and isinstance(item.get("stock_ml"), (int, float)):
-                left = float(item["stock_ml"]) - ctx.state.dispensed_g.get(reagent, 0.0)
-        limits = [float(e.payload["rule"]["limit_g"]) for e in rules if isinstance(e.payload["rule"].get("limit_g"), (int, float)) and e.payload.get("action") in ("dispense", "pour", "add_reagent")]
-        cap = min([grams, *limits, *([0.9 * left] if left is not None else [])])
-        if cap >= grams:
-            return grams
-        self.used.append(rules[0].id)
-        if left is not None and 0.9 * left < TUBE_MIN_DOSE_G:
-            report = (f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {len(ctx.state.additions)} additions; "
-                      f"stopped: only ~{max(left or 0.0, 0.0):.1f} mL of {reagent} left (a known block): refill the bottle")
-            return self._proposal("report the result", action("finish", report=report), ctx, {**why, "dose_limit_g": round(cap, 3)})
-        if cap < grams:
-            why["dose_limit_g"] = round(cap, 3)
-        return cap
 
     def _below_tube_minimum(self, ctx: OperatorContext, ph: float, ec: float | None, reagent: str, grams: float, why: dict[str, Any]) -> Proposal | None:
         """The model asks for less than a tube pours: the smallest pour it can deliver, if the
@@ -180,12 +138,49 @@ class TitrationSteps:
             return "KCl", grams, why
         reagent = "HCl" if ph > goal.target_ph else "NaOH"
         grams = self.model.dose_for(reagent, goal.target_ph, dosed, labels)
-        knows_strength = any(u for u in self.used) or reagent in {a.reagent for a in ctx.state.additions}
+        seeded = getattr(getattr(self, "_xp", None), "seeded", {})
+        knows_strength = reagent in seeded or reagent in {a.reagent for a in ctx.state.additions}
         if not knows_strength:
             grams *= FIRST_DOSE_HEDGE
             why["hedged"] = FIRST_DOSE_HEDGE
         why["dose_for"] = "ph"
         return reagent, grams, why
+
+    def _joint_doses(self, ctx: OperatorContext, reagent: str, grams: float, why: dict[str, Any]) -> Proposal | None:
+        """pH and EC in one go, when experience gives both reagents' effects (LabEvolver, phec).
+
+        Before the first addition, with this lab's remembered strength of the pH reagent and of
+        the salt, the sample model predicts both readings for any pair of doses: solve for the
+        acid or base dose that reaches the pH with the salt in, and the salt dose that reaches
+        the EC with the acid or base in (each refined once against the other), add both, then
+        measure once. A reading that misses goes on step by step as usual. Never below what a
+        tube pours: a salt dose smaller than that is left out.
+        """
+        goal = self.goal
+        if goal.task != "phec" or not self.method.experience or ctx.state.additions or getattr(self, "_xp", None) is None:
+            return None
+        if why.get("dose_for") != "ph" or reagent not in self._xp.seeded or "KCl" not in self._xp.seeded or grams < TUBE_MIN_DOSE_G:
+            return None
+        labels = self._label_molar(ctx)
+        if "KCl" not in labels:
+            return None
+        salt = self.model.dose_for_ec("KCl", goal.target_ec_us_cm, {reagent: grams}, labels)
+        if salt >= TUBE_MIN_DOSE_G:
+            grams = self.model.dose_for(reagent, goal.target_ph, {"KCl": salt}, labels)
+            salt = self.model.dose_for_ec("KCl", goal.target_ec_us_cm, {reagent: grams}, labels)
+        plan = [(reagent, round(min(grams, MAX_DOSE_G), 3))]
+        if salt >= TUBE_MIN_DOSE_G:
+            plan.append(("KCl", round(min(salt, MAX_DOSE_G), 3)))
+        # A dose a recorded rule would cut is no joint plan: step by step instead.
+        if any(self._screen_dose(ctx, r, g, TUBE_MIN_DOSE_G) != (g, None) for r, g in plan):
+            return None
+        ph_after, ec_after = self.model.predict(dict(plan), labels)
+        self.used.extend(self._xp.pending.pop("KCl", []))
+        for r, g in plan:
+            self._enqueue(f"add {g:.3f} g {r}", {"action": "add_reagent", "args": {"reagent": r, "mass_g": g, "target": "beaker"}}, ctx)
+        self._enqueue(MEASURE_AFTER, measure_skill(), ctx)
+        intent, act = self.queue.popleft()
+        return self._proposal(intent, act, ctx, {**why, "joint": {r: g for r, g in plan}, "predicted": {"ph": round(ph_after, 2), "ec_us_cm": round(ec_after, 1)}})
 
     def _refit(self, ctx: OperatorContext, ph: float, ec: float | None, dosed: dict[str, float], labels: dict[str, float]) -> None:
         """Fit the buffer to the first reading, then the last reagent's strength to each new one."""

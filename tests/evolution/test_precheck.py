@@ -1,0 +1,119 @@
+"""Safety records pre-empt gate blocks through the rule they name, for any rule code."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents.goals import Goal
+from agents.methods import get_method
+from agents.policies.operator import OperatorContext, RetrievedExperience
+from agents.policies.planner import PlannerPolicy
+from agents.safety import gate
+from agents.skills.labskill import ALL_SKILLS
+from agents.state import LabObject, LabState, Reading
+from sim.benches.chemistry import ChemistryBench
+
+
+def _record(code: str, act: str, remedy: str, i: str = "exp-safety") -> RetrievedExperience:
+    return RetrievedExperience(id=i, kind="safety", text=f"Before {act}: check {code}",
+                               payload={"code": code, "action": act, "rule": {"before": act, "check": code, "remedy": remedy}},
+                               condition={"task": "ph", "lab_id": "lab-1", "action": act, "code": code}, retrieval_score=0.9, record_score=2.0)
+
+
+def _context(experience: list[RetrievedExperience], *, beaker_g: float = 50.0, capacity_ml: float = 250.0, holding: str | None = None,
+             reading: bool = True, confidence: float = 0.9) -> OperatorContext:
+    bench = ChemistryBench()
+    inventory = {i["id"]: i for i in bench.inventory()}
+    inventory["beaker"] = {**inventory["beaker"], "capacity_ml": capacity_ml}
+    state = LabState()
+    for item in inventory.values():
+        state.E[item["id"]] = LabObject(id=item["id"], kind=item["kind"], reagent=item.get("reagent"), label_molar=item.get("label_molar"),
+                                        capacity_ml=item.get("capacity_ml"), location=item.get("location"))
+    for obj_id in ("tube_acid", "tube_base", "rod", "probe"):
+        state.E[obj_id].pose = [*bench._grasp_point(obj_id), 1.0, 0.0, 0.0, 0.0]
+        state.E[obj_id].confidence = confidence if obj_id == "tube_acid" else 0.9
+    state.E["beaker"].pose, state.E["beaker"].confidence = [0.0, 0.0, 0.13, 1.0, 0.0, 0.0, 0.0], 0.9
+    state.E["beaker"].liquid_mass_g = beaker_g
+    state.A.holding = holding
+    if reading:
+        state.readings.append(Reading(target="beaker", ph=7.3, ec_us_cm=220.0, after_additions=0))
+    return OperatorContext(goal=Goal(task="ph", target_ph=5.0), state=state, inventory=inventory, skills=list(ALL_SKILLS.values()),
+                           experience=experience, step=9)
+
+
+def _policy(method: str = "labevolver") -> PlannerPolicy:
+    policy = PlannerPolicy()
+    policy.reset(Goal(task="ph", target_ph=5.0), get_method(method))
+    return policy
+
+
+def _verdict(act: dict, ctx: OperatorContext) -> gate.GateVerdict:
+    return gate.check(act, gate.GateContext(ctx.state, ctx.inventory, {}))
+
+
+def test_a_recorded_overflow_cuts_the_dose_to_what_the_gate_allows() -> None:
+    # A 100 mL beaker with 88 mL in it: 90 % of capacity leaves 2 g for the acid.
+    free = _policy()
+    free.propose(_context([], beaker_g=88.0, capacity_ml=100.0))
+    asked = next(a for _, a in free.queue if a["action"] == "pour")["args"]["mass_g"]
+    assert asked > 2.0  # without the record the planner asks for more than fits
+    policy = _policy()
+    ctx = _context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=88.0, capacity_ml=100.0)
+    first = policy.propose(ctx)
+    pour = next(a for _, a in policy.queue if a["action"] == "pour")
+    assert 1.95 <= pour["args"]["mass_g"] <= 2.0
+    assert "exp-safety" in first.used_experience
+
+
+def test_a_full_beaker_with_a_recorded_overflow_stops_instead_of_asking() -> None:
+    policy = _policy()
+    first = policy.propose(_context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=90.0, capacity_ml=100.0))
+    assert first.action["action"] == "finish" and "phys.overflow" in first.action["args"]["report"]
+
+
+def test_a_block_with_no_remedy_on_the_bench_is_reported_before_the_step() -> None:
+    # 25 g in the 250 mL beaker: too shallow for the probe (phys.immersion, remedy in words).
+    record = _record("phys.immersion", "measure", "replan")
+    for experience, expect in (([], "measure"), ([record], "finish")):
+        policy = _policy()
+        ctx = _context(experience, beaker_g=25.0, holding="probe", reading=False)
+        policy.queue.append(("measure", {"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}))
+        prop = policy.propose(ctx)
+        if expect == "measure":
+            assert prop.action["action"] == "measure" and _verdict(prop.action, ctx).code == "phys.immersion"
+        else:
+            # The hand holds the probe: put it down first, then the report.
+            assert prop.action == {"action": "place", "args": {"location": "home"}}
+            assert policy.queue[-1][1]["action"] == "finish" and "phys.immersion" in policy.queue[-1][1]["args"]["report"]
+
+
+def test_a_remedy_is_tried_once_then_the_planner_stops_rather_than_trip_the_gate() -> None:
+    policy = _policy()
+    record = _record("phys.unlocated", "grasp", "observe")
+    ctx = _context([record], confidence=0.2)
+    first = policy.propose(ctx)
+    assert first.action["action"] == "observe"
+    # The observation did not locate the tube either: the grasp comes up again, still blocked.
+    again = policy.propose(ctx)
+    assert again.action["action"] == "finish" and "phys.unlocated" in again.action["args"]["report"]
+
+
+def test_a_recorded_dirty_probe_rinses_before_the_measurement() -> None:
+    record = _record("proc.probe_dirty", "measure", "rinse")
+    policy = _policy()
+    ctx = _context([record], holding="probe", reading=False)
+    ctx.state.E["probe"].clean = False
+    ctx.state.E["probe"].last_in = "another sample"
+    act = {"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}
+    if _verdict(act, ctx).allowed:
+        pytest.skip("the gate does not block this state; nothing to pre-empt")
+    policy.queue.append(("measure", act))
+    assert policy.propose(ctx).action["action"] == "rinse"
+    assert policy.queue[0][1]["action"] == "measure"
+
+
+def test_inner_only_has_no_records_and_proposes_what_the_gate_then_blocks() -> None:
+    policy = _policy("inner")
+    ctx = _context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=88.0, capacity_ml=100.0)
+    policy.propose(ctx)
+    assert next(a for _, a in policy.queue if a["action"] == "pour")["args"]["mass_g"] > 2.0
