@@ -157,6 +157,13 @@ def plots(rows: list[dict[str, Any]], out: Path) -> list[str]:
 # --------------------------------------------------------------------------- markdown
 
 
+def _ratio(part: Any, whole: Any) -> float | None:
+    """``part`` as a percentage of ``whole`` (None when either is missing or whole is 0)."""
+    if part is None or not whole:
+        return None
+    return 100.0 * float(part) / float(whole)
+
+
 def _f(x: Any, fmt: str = "{:.3f}") -> str:
     return "-" if x is None else fmt.format(x)
 
@@ -186,14 +193,27 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         t = s["transfer"]
         row("transfer", f"{t['within_pct']:.1f} % within +-0.2 g of {t['pours']} pours, MAE {_f(t['mae_g'])} g")
     if "ph" in s:
-        row("ph", "; ".join(f"{METHOD_NAMES.get(m, m)} {v['additions']} additions, {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} min, {v['gate_intercepts']} intercepts ({v['success']}/{v['trials']})"
-                            for m, v in s["ph"].items() if m in METHOD_NAMES))
+        text = "; ".join(f"{METHOD_NAMES.get(m, m)} {v['additions']} additions, {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} min, {v['gate_intercepts']} intercepts ({v['success']}/{v['trials']})"
+                         for m, v in s["ph"].items() if m in METHOD_NAMES)
+        ratio = _ratio(s["ph"].get("labevolver", {}).get("lab_time_s"), s["ph"].get("react", {}).get("lab_time_s"))
+        if ratio is not None:
+            text += f"; LabEvolver's time is {ratio:.0f} % of ReAct's"
+        row("ph", text)
     if "ph_transfer" in s:
         row("ph_transfer", "; ".join(f"{METHOD_NAMES.get(m, m)} {v['success']}/{v['trials']}, {v['additions']} additions" for m, v in s["ph_transfer"].items()))
     if "phec" in s:
-        row("phec", "; ".join(f"{c} {v['success']}/{v['trials']}, {v['additions_total']} additions, {v['lab_time_total_s']:.0f} s, {v['intercepts_total']} intercepts" for c, v in s["phec"].items()))
+        text = "; ".join(f"{c} {v['success']}/{v['trials']}, {v['additions_total']} additions, {v['lab_time_total_s']:.0f} s, {v['intercepts_total']} intercepts" for c, v in s["phec"].items())
+        full, none = s["phec"].get("full"), s["phec"].get("none")
+        if full and none:
+            text += (f"; full is {_ratio(full['additions_total'], none['additions_total']):.0f} % of none's additions and "
+                     f"{_ratio(full['lab_time_total_s'], none['lab_time_total_s']):.0f} % of its time")
+        row("phec", text)
     if "variants" in s:
-        row("variants", "; ".join(f"{k}: {v['gate_intercepts']} intercepts per trial ({v['success']}/{v['trials']} reached pH 5)" for k, v in s["variants"].items()))
+        text = "; ".join(f"{k}: {v['gate_intercepts']} intercepts per trial ({v['success']}/{v['trials']} reached pH 5)" for k, v in s["variants"].items())
+        ratio = _ratio((s["variants"].get("labevolver, visit 2") or {}).get("gate_intercepts"), (s["variants"].get("inner, visit 1") or {}).get("gate_intercepts"))
+        if ratio is not None:
+            text += f"; LabEvolver's second visit has {ratio:.0f} % of Inner-only's intercepts"
+        row("variants", text)
     if "memory" in s:
         row("memory", "; ".join(f"{v} {x['memory_size']} records after {x['trials']} trials (success {x['success_rate']:.2f})" for v, x in s["memory"].items()))
     lines += [""]
@@ -224,16 +244,24 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         lines += ["## pH-EC: none / partial / full experience", "", "| condition | target | success | final |", "|---|---|---|---|"]
         for c, v in s["phec"].items():
             lines += [f"| {c} | pH {t['ph']:g}, EC {t['ec']:g} | {t['success']} | {t['final']} |" for t in v["targets"]]
+        lines += ["", "| condition | additions | lab time (s) | gate intercepts |", "|---|---|---|---|"]
+        lines += [f"| {c} | {v['additions_total']} | {v['lab_time_total_s']:.0f} | {v['intercepts_total']} |" for c, v in s["phec"].items()]
         lines += ["", "none: an empty bank per target; partial: the bank after the pH-5 trials (pH experience only); full: that bank after one "
-                  "warm-up pass of LabEvolver over the four pH-EC targets.", ""]
+                  "warm-up pass of LabEvolver over the four pH-EC targets. With both reagents' strengths in its records (full), the planner "
+                  "solves its sample model for the acid or base dose and the salt dose together, adds both, and measures once. Every target "
+                  "needs one acid or base and one salt addition (nothing on the shelf moves pH and EC to both targets at once), so 2 "
+                  "additions per target, 8 over the four, is the floor of the additions count.", ""]
     if "variants" in s:
         lines += ["## Lab variants (pH 5; sim/variants.py)", "", "| method, visit | variant | intercepts | blocks | success |", "|---|---|---|---|---|"]
         for k, v in s["variants"].items():
             lines += [f"| {k} | {name} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x['success']} |" for name, x in v["per_variant"].items()]
-        lines += ["", "Each variant is the same for every method. LabEvolver meets each twice with one bank: the second visit is where a "
-                  "safety record from the first can pre-empt the block. The planner applies the records' `located`, `gripper_empty`, "
-                  "`probe_clean` (rinse first) and `dose_limit` (stay within what is left, or stop and say so) checks; a tube the camera "
-                  "cannot locate (out_of_reach) has no remedy on this bench but to report it.", ""]
+        lines += ["", "Each variant is the same for every method (what differs: `sim/variants.py`; `moved_rack` is the control, in which "
+                  "the camera locates the moved tubes and nothing should trip). LabEvolver meets each twice with one bank: the second "
+                  "visit is where a safety record from the first can pre-empt the block. Before each action it runs the gate rule each "
+                  "retrieved safety record names on that action against its own state (any rule code; `agents/policies/planner/precheck.py`): "
+                  "an amount the rule refuses is cut to the largest it allows on a dry run of the whole addition, a remedy the bench "
+                  "offers (observe, rinse, put down) is taken first, and a block with no remedy here (a tube out of reach, a sample too "
+                  "shallow to measure, an empty bottle, a full beaker) ends the trial with a report instead of an intercept.", ""]
     if "memory" in s:
         lines += ["## Memory after a mixed stream", "", "| bank | trials | records at the end | success rate |", "|---|---|---|---|"]
         lines += [f"| {v} | {x['trials']} | {x['memory_size']} | {x['success_rate']:.2f} |" for v, x in s["memory"].items()]
