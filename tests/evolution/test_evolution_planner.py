@@ -106,3 +106,33 @@ def test_when_a_bottle_returns_to_an_old_strength_the_later_claim_holds() -> Non
     b = _skill("b", 1.00, 30.0, _replaces_k=0.90, _noted_at=1000.0)
     k, ids, why = _resolve_strength([a, b])
     assert k == pytest.approx(0.90) and "superseded" in why
+
+
+def _kcl(i: str, k: float) -> RetrievedExperience:
+    return RetrievedExperience(id=i, kind="skill", text="", payload={"reagent": "KCl", "k": k, "_rtol": 0.1},
+                               condition={"task": "phec", "lab_id": "lab-1", "reagent": "KCl"}, retrieval_score=0.5, record_score=2.0)
+
+
+def _phec_plan(experience: list[RetrievedExperience]) -> list[dict]:
+    goal = Goal(task="phec", target_ph=6.0, target_ec_us_cm=300.0)
+    policy = PlannerPolicy()
+    policy.reset(goal, get_method("labevolver"))
+    ctx = _context(ChemistryBench(), experience, tube_confidence=0.9)
+    ctx.goal = goal
+    first = policy.propose(ctx)
+    return [first.action, *(a for _, a in policy.queue)]
+
+
+def test_phec_with_both_strengths_remembered_adds_acid_and_salt_then_measures_once() -> None:
+    plan = _phec_plan([_skill("exp-k", 0.95, 2.0), _kcl("exp-kcl", 1.05)])
+    names = [a["action"] for a in plan]
+    dispensed = [a["args"]["reagent"] for a in plan if a["action"] == "dispense"]
+    assert dispensed == ["HCl", "KCl"]
+    assert names.count("measure") == 1 and names.index("measure") > max(i for i, n in enumerate(names) if n == "pour")
+    assert all(a["args"]["mass_g"] >= 0.1 for a in plan if a["action"] in ("dispense", "pour"))
+
+
+def test_phec_without_the_salts_strength_doses_the_ph_first_and_measures_between() -> None:
+    plan = _phec_plan([_skill("exp-k", 0.95, 2.0)])
+    assert [a["args"]["reagent"] for a in plan if a["action"] == "dispense"] == ["HCl"]
+    assert [a["action"] for a in plan].count("measure") == 1
