@@ -58,6 +58,28 @@ class Motion:
             times.append(t)
         setpoints = traj.at_many(times) if hasattr(traj, "at_many") else [traj.at(t) for t in times]
         done = [0]
+        if on_tick is None and ph.only_the_arm_moves():
+            # Nothing else moves: play the motion back kinematically, checking the same contacts
+            # at every tick's pose; the first one stops it and the physics takes the arm there.
+            def posed(dt: float) -> bool:
+                contacts = ph.arm_contacts()
+                if contacts:
+                    contacts = [c for c in contacts if c not in already]
+                if contacts:
+                    hit.extend(contacts)
+                    return False
+                q = setpoints[done[0]]
+                if done[0] == 0 or not np.array_equal(q, setpoints[done[0] - 1]):
+                    ph.pose_arm(q)
+                done[0] += 1
+                return True
+
+            ph.advance(duration, physics=False, on_tick=posed)
+            ph.end_pose()
+            if hit:
+                ph.hold_arm()
+            self._stop_on(hit)
+            return
 
         def tick(dt: float) -> bool:
             contacts = ph.arm_contacts()
@@ -74,8 +96,12 @@ class Motion:
             return True
 
         ph.advance(duration, on_tick=tick)
+        self._stop_on(hit)
+
+    def _stop_on(self, hit: list[tuple[str, str]]) -> None:
+        """After a motion: the first collision, if any, as a fault (the arm held where it is)."""
         if hit:
-            ph.advance(0.2)
+            self.physics.advance(0.2)
             arm_part, other = hit[0]
             raise ActionError("motion.collision", f"the arm ({arm_part.removeprefix('panda/')}) hit {other}; the motion was stopped", {"collision": [arm_part, other]})
 

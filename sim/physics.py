@@ -25,6 +25,9 @@ from sim.robot import FINGERS, JOINTS, ArmKinematics
 from sim.scenarios import Vessel
 
 LOAD_MEAN_S = 0.5  # window of the load-cell mean used while physics is skipped, s
+REST_SPEED = 0.02  # below this (m/s or rad/s) a body counts as at rest (labware standing on the pan
+# chatters at up to ~0.01 on its contacts)
+REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settling on the pan, g
 
 
 class BenchPhysics:
@@ -87,6 +90,9 @@ class BenchPhysics:
         self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
         self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in scene.vessels}
         self._base_policy = m.tree_sleep_policy.copy()
+        # Degrees of freedom of the arm (joints and fingers), and of each free body's joint.
+        self._arm_dofs = np.array([m.joint(j).dofadr[0] for j in (*JOINTS, *(f"{f}_joint" for f in FINGERS))])
+        self._free_adr = {m.body(m.jnt_bodyid[j]).name: (int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])) for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE}
         self._contacts_key: tuple[bytes, str | None] | None = None
         self._contacts_answer: tuple[tuple[str, str], ...] = ()
 
@@ -195,6 +201,58 @@ class BenchPhysics:
                 continue
             out.append((self._geom_owner[a], other))
         return out
+
+    # ------------------------------------------------------------------ kinematic playback
+
+    def only_the_arm_moves(self) -> bool:
+        """Whether everything but the arm and what it holds is at rest, and the load cell's
+        running mean has caught up with the load (nothing settling on the pan).
+
+        Then a motion through free space can be played back kinematically (``pose_arm``): the
+        rest of the bench would not change if it were stepped, and the balance sees the mean
+        load, as it does during the waits that skip physics.
+        """
+        v = self.data.qvel.copy()
+        v[self._arm_dofs] = 0.0
+        if self.holding is not None and self.holding in self._free_adr:
+            dof = self._free_adr[self.holding][1]
+            v[dof : dof + 6] = 0.0
+        if v.size and float(np.max(np.abs(v))) > REST_SPEED:
+            return False
+        mean = self._load_mean_g
+        return mean is not None and abs(mean - self.load_on_pan_g()) < REST_LOAD_G
+
+    def pose_arm(self, q: np.ndarray) -> None:
+        """Put the arm at joint angles ``q`` (its servos' set-point too) without stepping, with
+        what the hand holds where the weld keeps it, and find the contacts of that pose.
+
+        The pose is exact (no tracking lag); the contacts are those ``mj_step`` would find at
+        it, so ``arm_contacts`` answers as it does between physics steps.
+        """
+        m, d = self.model, self.data
+        d.qpos[self._arm_qadr] = q
+        d.ctrl[self._arm_act] = q
+        mujoco.mj_kinematics(m, d)
+        if self.holding is not None and self.holding in self._free_adr:
+            eq = self._eq[self.holding]
+            g = self._bid["panda/gripper"]
+            qadr = self._free_adr[self.holding][0]
+            rg = d.xmat[g].reshape(3, 3)
+            d.qpos[qadr : qadr + 3] = d.xpos[g] + rg @ m.eq_data[eq, 3:6]
+            quat = np.zeros(4)
+            mujoco.mju_mulQuat(quat, d.xquat[g], m.eq_data[eq, 6:10])
+            d.qpos[qadr + 3 : qadr + 7] = quat
+            mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+
+    def end_pose(self) -> None:
+        """Hand a kinematically posed arm back to the physics: at rest where it is."""
+        d = self.data
+        d.qvel[self._arm_dofs] = 0.0
+        if self.holding is not None and self.holding in self._free_adr:
+            dof = self._free_adr[self.holding][1]
+            d.qvel[dof : dof + 6] = 0.0
+        mujoco.mj_forward(self.model, d)
 
     def attach(self, obj: str) -> None:
         """Weld ``obj`` to the gripper where it is now; the hand holds it."""

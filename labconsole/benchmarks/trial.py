@@ -9,7 +9,8 @@ process to its first physics step. Inside that process the functions that do eac
 are timed (exclusive time: a chemistry call made by the policy counts as chemistry, not as
 policy):
 
-- ``physics``: ``mujoco.mj_step`` / ``mj_forward``;
+- ``physics``: ``mujoco.mj_step`` / ``mj_forward``, and the ``mj_kinematics`` / ``mj_collision``
+  of motions played back kinematically on the bench's model (``kinematic_poses``);
 - ``rendering``: RGB-D frames (``sim.camera``);
 - ``observer``: the agent's Observer (detection from frames, updates from feedback);
 - ``chemistry``: PHREEQC, the lab's truth (``sim.chemistry``) and the agent's model;
@@ -27,7 +28,7 @@ core and CPU time does not.
 
 The limit is measured in the same run: every ``mj_step`` call of the trial (control and
 weld state) is replayed on bare MuJoCo from the state of the first one, so
-``raw_mj_step_ratio`` (the trial's physics wall time over the replay's) and
+``raw_mj_step_ratio`` (the trial's ``mj_step`` wall time over the replay's) and
 ``limit_realtime_factor`` (lab time over the replay's wall time) make figures from a shared or
 a different machine comparable. Benchmarks measure; they never assert.
 """
@@ -105,6 +106,7 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
     refreshes = [ms for t in trials for ms in t["observer_refresh_ms"]]
     raw = sum(t["raw_replay_wall_s"] for t in trials)
     physics = breakdown["physics"]
+    pose_wall = sum(t.get("kinematic_pose_wall_s", 0.0) for t in trials)
     return {
         "benchmark": NAME,
         "command": "labconsole bench trial " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["bench", "trial"] else None,
@@ -126,10 +128,14 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
                                 "median_cpu": _median(refresh_cpu)},
         "physics": {
             "mj_step_calls": sum(t["mj_step_calls"] for t in trials),
+            # Control ticks of motions played back kinematically (a pose and a contact check each).
+            "kinematic_poses": sum(t.get("kinematic_poses", 0) for t in trials),
+            "kinematic_pose_wall_s": round(pose_wall, 3),
             "stepped_sim_s": round(sum(t["stepped_sim_s"] for t in trials), 2),
             "motion_lab_s": round(sum(t["motion_lab_s"] for t in trials), 2),
             "raw_replay_wall_s": round(raw, 3),
-            "raw_mj_step_ratio": round(physics / raw, 2) if raw else None,
+            # mj_step's share of the physics over the same calls on bare MuJoCo.
+            "raw_mj_step_ratio": round((physics - pose_wall) / raw, 2) if raw else None,
             "limit_realtime_factor": round(lab_s / raw, 1) if raw else None,
         },
         "heavy_modules_loaded": sorted({m for t in trials for m in t["heavy_modules_loaded"]}),
@@ -215,6 +221,26 @@ class _Physics:
         self._raw_step = raw_step
         mujoco.mj_step = clock.wrap("physics", mj_step)
         mujoco.mj_forward = clock.wrap("physics", mujoco.mj_forward)
+        # A motion played back kinematically poses the bench's arm and finds its contacts
+        # (sim.physics.BenchPhysics.pose_arm): physics too, on the bench's model only (the IK's
+        # arm-only model calls mj_kinematics as well, and that is IK).
+        self.poses = 0
+        self.pose_wall_s = 0.0
+
+        def posed(spent: float, spent_cpu: float) -> None:
+            self.pose_wall_s += spent
+
+        for name in ("mj_kinematics", "mj_collision"):
+            raw, timed = getattr(mujoco, name), clock.wrap("physics", getattr(mujoco, name), posed)
+
+            def on_bench(m: Any, d: Any, _raw: Any = raw, _timed: Any = timed, _name: str = name) -> None:
+                if m is not self.model:
+                    return _raw(m, d)
+                if _name == "mj_collision":
+                    self.poses += 1
+                return _timed(m, d)
+
+            setattr(mujoco, name, on_bench)
 
     def _snapshot(self, m: Any, d: Any) -> Any:
         snap = self.mujoco.MjData(m)
@@ -342,6 +368,7 @@ def child_main(argv: list[str]) -> int:
         "observer_refresh_ms": [round(ms, 1) for ms, _ in refresh_ms],
         "observer_refresh_cpu_ms": [round(ms, 1) for _, ms in refresh_ms],
         "mj_step_calls": sum(1 for _ in physics.calls), "stepped_sim_s": round(physics.stepped_sim_s, 3),
+        "kinematic_poses": physics.poses, "kinematic_pose_wall_s": round(physics.pose_wall_s, 4),
         "motion_lab_s": round(motion["physics_s"], 3),
         "raw_replay_wall_s": round(physics.replay_wall_s(), 4),
         "heavy_modules_loaded": heavy,

@@ -37,7 +37,9 @@ def test_json_has_the_breakdown_the_realtime_factor_and_the_limit(figures: dict)
     assert figures["startup_to_first_step_s"] > 0
     physics = figures["physics"]
     assert physics["mj_step_calls"] > 0 and physics["raw_replay_wall_s"] > 0
-    assert physics["raw_mj_step_ratio"] == pytest.approx(breakdown["physics"] / physics["raw_replay_wall_s"], rel=0.02)
+    # The ratio compares mj_step with its replay: the kinematic poses' share of physics is not in it.
+    assert 0.0 <= physics["kinematic_pose_wall_s"] < breakdown["physics"]
+    assert physics["raw_mj_step_ratio"] == pytest.approx((breakdown["physics"] - physics["kinematic_pose_wall_s"]) / physics["raw_replay_wall_s"], rel=0.02, abs=0.01)
     assert figures["observer_refresh_ms"]["count"] >= 1 and figures["observer_refresh_ms"]["median_cpu"] > 0
     # CPU time can exceed wall time (rendering and BLAS threads), so only its presence is pinned.
     assert figures["realtime_factor_cpu"] > 0

@@ -104,9 +104,53 @@ def test_unreachable_target_is_refused_before_the_arm_moves():
 def test_driving_the_hand_into_a_dispenser_is_reported_as_a_collision():
     lab = Lab(LabCfg(camera=False))
     assert _grasp(lab, "tube_water").ok
+    assert lab.only_the_arm_moves()  # the transit is played back kinematically: contacts still stop it
     r = lab.execute({"action": "place", "args": {"location": "bench", "at": [-0.08, 0.22, 0.05]}})
     assert (r.ok, r.fault) == (False, "motion.collision")
     assert "station_base" in r.message
+
+
+def _count_steps(monkeypatch) -> list[int]:
+    import mujoco
+
+    calls = [0]
+    step = mujoco.mj_step
+
+    def counted(m, d, nstep=1):
+        calls[0] += 1
+        step(m, d, nstep=nstep)
+
+    monkeypatch.setattr(mujoco, "mj_step", counted)
+    return calls
+
+
+def test_a_free_space_move_while_nothing_else_moves_is_played_back_without_stepping(monkeypatch):
+    lab = Lab(LabCfg(camera=False))
+    lab.advance(1.0)  # the load cell's running mean catches up with the beaker settling on the pan
+    assert lab.only_the_arm_moves()
+    steps = _count_steps(monkeypatch)
+    goal = np.array([0.1, 0.05, 0.3])
+    t0, ticks = lab.t_lab, lab.ticks(1.0)
+    lab.actions.motion.move_linear(goal)
+    assert steps[0] == 0
+    assert float(np.linalg.norm(lab.tcp_pos() - goal)) < 1e-3
+    # The clock advanced by whole control ticks of the motion (its duration and the 0.25 s hold).
+    assert (lab.t_lab - t0) / lab.control_dt_s == pytest.approx(round((lab.t_lab - t0) / lab.control_dt_s), abs=1e-6)
+    assert ticks == 50 and lab.t_lab > t0
+    # What it holds goes where the weld keeps it: a grasped tube travels with the hand.
+    assert _grasp(lab, "tube_salt").ok
+    offset = lab.body_pos("tube_salt") - lab.tcp_pos()
+    lab.actions.motion.move_linear(lab.tcp_pos() + np.array([0.05, -0.05, 0.0]))
+    assert float(np.linalg.norm(lab.body_pos("tube_salt") - lab.tcp_pos() - offset)) < 2e-3
+
+
+def test_a_move_while_labware_settles_on_the_pan_is_stepped(monkeypatch):
+    lab = Lab(LabCfg(camera=False))
+    lab.data.qvel[lab._free_adr["beaker"][1] + 2] = -0.05  # the beaker is still moving
+    assert not lab.only_the_arm_moves()
+    steps = _count_steps(monkeypatch)
+    lab.actions.motion.move_linear(lab.tcp_pos() + np.array([0.0, -0.05, 0.0]))
+    assert steps[0] > 0
 
 
 def test_grasp_beyond_15_mm_of_the_object_misses():
