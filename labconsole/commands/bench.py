@@ -7,6 +7,7 @@ import ast
 import importlib
 import json
 import pkgutil
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -36,11 +37,32 @@ def _catalogue() -> dict[str, tuple[str, str]]:
     return found
 
 
+_ONE_LINE = re.compile(r'^(NAME|HELP) = ("[^"\\\n]*")$|^def (add_arguments|run)\(', re.M)
+
+
 def _top_level(path: Path) -> tuple[dict[str, Any], set[str]]:
-    """Constant assignments and function names at the top level of a module's source."""
+    """Constant assignments and function names at the top level of a module's source.
+
+    Every start of ``labconsole`` reads these: one-line ``NAME = "..."`` / ``HELP = "..."`` and
+    the two ``def`` lines are found by a line scan (parsing every benchmark's source cost ~45
+    ms CPU a start); a module that states them otherwise is parsed.
+    """
     try:
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-    except (OSError, SyntaxError):
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return {}, set()
+    consts: dict[str, Any] = {}
+    funcs: set[str] = set()
+    for m in _ONE_LINE.finditer(text):
+        if m.group(1):
+            consts[m.group(1)] = ast.literal_eval(m.group(2))
+        else:
+            funcs.add(m.group(3))
+    if {"NAME", "HELP"} <= consts.keys() and {"add_arguments", "run"} <= funcs:
+        return consts, funcs
+    try:
+        tree = ast.parse(text)
+    except SyntaxError:
         return {}, set()
     consts: dict[str, Any] = {}
     funcs: set[str] = set()
