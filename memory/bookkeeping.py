@@ -158,23 +158,41 @@ def _contradicted(ch: Change, new: Sequence[Experience]) -> set[str]:
 
 
 def forget_unused(ch: Change, trial_id: str) -> list[MemoryChange]:
-    """DECAY every record whose last useful use is before this trial (`forgetting.decay`)."""
-    rows = ch.con.execute(
-        "SELECT id, score, reinforcements, last_useful_tick FROM experiences "
-        "WHERE last_useful_tick < ? ORDER BY id",
-        [ch.tick],
-    ).fetchall()
+    """DECAY every record of this trial's task whose last useful use is before this trial.
+
+    Forgetting counts the trials in which a record could have helped: a pH record is not
+    unused while the lab pours, so only records of the trial's own task decay, and the gap is
+    the number of that task's trials since the record was last useful. (A trial the bank has
+    no row for, e.g. a bare `maintain` call, counts every trial, as one task would.)
+    """
+    row = ch.con.execute("SELECT task FROM trials WHERE trial_id = ?", [trial_id]).fetchone()
+    task = row[0] if row else None
+    if task is None:
+        rows = ch.con.execute(
+            "SELECT id, score, reinforcements, ? - last_useful_tick FROM experiences "
+            "WHERE last_useful_tick < ? ORDER BY id",
+            [ch.tick, ch.tick],
+        ).fetchall()
+    else:
+        # Gap: this task's maintained trials after the last useful use, plus this one.
+        rows = ch.con.execute(
+            "SELECT e.id, e.score, e.reinforcements, 1 + ("
+            "  SELECT count(*) FROM trials t WHERE t.task = e.task AND t.tick > e.last_useful_tick "
+            "  AND t.tick < ? AND t.trial_id <> ?) "
+            "FROM experiences e WHERE e.task = ? AND e.last_useful_tick < ? ORDER BY e.id",
+            [ch.tick, trial_id, task, ch.tick],
+        ).fetchall()
     if not rows:
         return []
-    tick = ch.tick
     events, ids, scores = [], [], []
-    for exp_id, score, reinf, last in rows:
-        delta = -forgetting.decay(tick - last, reinf)
+    for exp_id, score, reinf, gap in rows:
+        gap = int(gap)
+        delta = -forgetting.decay(gap, reinf)
         ids.append(exp_id)
         scores.append(score + delta)
         events.append({"experience_id": exp_id, "op": "DECAY", "delta": delta, "score_after": score + delta,
-                       "reason": f"not useful for {tick - last} trial(s), retention "
-                                 f"{forgetting.retention(tick - last, reinf):.3f}",
+                       "reason": f"not useful for {gap} {task + ' ' if task else ''}trial(s), retention "
+                                 f"{forgetting.retention(gap, reinf):.3f}",
                        "trial_id": trial_id})
     ch.set_scores(ids, scores)
     return ch.log(events)

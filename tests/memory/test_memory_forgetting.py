@@ -49,3 +49,26 @@ def test_useful_use_resets_the_forgetting_clock(bank: ExperienceBank) -> None:
     score_after_use = bank.get(exp.id).score
     bank.maintain([], [], True, "t3")
     assert bank.get(exp.id).score == pytest.approx(score_after_use - forgetting.decay(1, 1))
+
+
+def _trial(bank: ExperienceBank, trial_id: str, task: str) -> None:
+    bank.record_trial(trial_id, task, "labevolver", "scripted", 1, "lab-1", {"task": task})
+
+
+def test_a_record_forgets_only_over_trials_of_its_own_task(bank: ExperienceBank) -> None:
+    """In a mixed stream a pH record is not 'unused' while the lab pours: pour trials leave
+    it alone, and its gap counts only the pH trials since it was last useful."""
+    exp = ph_skill()
+    _trial(bank, "ph-0", "ph")
+    bank.maintain([exp], [], True, "ph-0")
+    for n in range(1, 6):
+        _trial(bank, f"pour-{n}", "pour")
+        changes = bank.maintain([], [], True, f"pour-{n}")
+        assert [c.op for c in changes] == []
+    assert bank.get(exp.id).score == pytest.approx(1.0)
+    for n in range(1, 4):
+        _trial(bank, f"ph-{n}", "ph")
+        changes = bank.maintain([], [], True, f"ph-{n}")
+        assert [c.op for c in changes] == ["DECAY"]
+        assert f"not useful for {n} ph trial(s)" in changes[0].reason
+    assert bank.get(exp.id).score == pytest.approx(forgetting.score_after_unused(1.0, 3, 0))
