@@ -59,6 +59,12 @@ class Motion:
         setpoints = traj.at_many(times) if hasattr(traj, "at_many") else [traj.at(t) for t in times]
         done = [0]
         if on_tick is None and ph.only_the_arm_moves():
+            # Ticks whose set-point differs from the last one's (the 0.25 s hold repeats its pose).
+            moved = np.ones(len(setpoints), dtype=bool)
+            if len(setpoints) > 1:
+                moved[1:] = np.any(np.asarray(setpoints[1:]) != np.asarray(setpoints[:-1]), axis=1)
+            moved = moved.tolist()
+
             # Nothing else moves: play the motion back kinematically, checking the same contacts
             # at every tick's pose; the first one stops it and the physics takes the arm there.
             def posed(dt: float) -> bool:
@@ -68,9 +74,8 @@ class Motion:
                 if contacts:
                     hit.extend(contacts)
                     return False
-                q = setpoints[done[0]]
-                if done[0] == 0 or not np.array_equal(q, setpoints[done[0] - 1]):
-                    ph.pose_arm(q)
+                if moved[done[0]]:
+                    ph.pose_arm(setpoints[done[0]])
                 done[0] += 1
                 return True
 

@@ -93,6 +93,7 @@ class BenchPhysics:
         # Degrees of freedom of the arm (joints and fingers), and of each free body's joint.
         self._arm_dofs = np.array([m.joint(j).dofadr[0] for j in (*JOINTS, *(f"{f}_joint" for f in FINGERS))])
         self._free_adr = {m.body(m.jnt_bodyid[j]).name: (int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])) for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE}
+        self._quat = np.zeros(4)
         self._contacts_key: tuple[bytes, str | None] | None = None
         self._contacts_answer: tuple[tuple[str, str], ...] = ()
 
@@ -239,7 +240,7 @@ class BenchPhysics:
             qadr = self._free_adr[self.holding][0]
             rg = d.xmat[g].reshape(3, 3)
             d.qpos[qadr : qadr + 3] = d.xpos[g] + rg @ m.eq_data[eq, 3:6]
-            quat = np.zeros(4)
+            quat = self._quat
             mujoco.mju_mulQuat(quat, d.xquat[g], m.eq_data[eq, 6:10])
             d.qpos[qadr + 3 : qadr + 7] = quat
             mujoco.mj_kinematics(m, d)
