@@ -292,7 +292,7 @@ class TrialRunner:
         cfg = self.cfg
         return OperatorContext(goal=cfg.goal, state=self.state, inventory=self.inventory, skills=[*ALL_SKILLS.values()], experience=self.experience,
                                checkpoint=self.checkpoint, last_exception=self.last_exception, history=self.trajectory.history(), step=self.step_no,
-                               structured_state=cfg.method.structured_state)
+                               structured_state=cfg.method.structured_state, limits=self.limits)
 
     def gate(self, act: Any, state: LabState) -> gate_mod.GateVerdict:
         """Gamma(s_t, a_t) against ``state``; the verdict goes on the stream."""

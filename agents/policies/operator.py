@@ -47,6 +47,8 @@ class OperatorContext:
     history: list[dict[str, Any]] = field(default_factory=list)  # raw (action, result) pairs
     step: int = 0
     structured_state: bool = True
+    #: The robot's limits the gate checks against (reach, balance capacity): the agent's own robot.
+    limits: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
