@@ -117,3 +117,15 @@ def test_inner_only_has_no_records_and_proposes_what_the_gate_then_blocks() -> N
     ctx = _context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=88.0, capacity_ml=100.0)
     policy.propose(ctx)
     assert next(a for _, a in policy.queue if a["action"] == "pour")["args"]["mass_g"] > 2.0
+
+
+def test_a_recorded_reach_block_is_checked_with_the_robots_limits() -> None:
+    # The acid tube stands beyond the workspace; the camera located it, so only phys.reach knows.
+    limits = ChemistryBench().robot_limits()
+    ctx = _context([_record("phys.reach", "grasp", "replan")])
+    ctx.limits = limits
+    ctx.state.E["tube_acid"].pose = [0.6, 0.12, 0.09, 1.0, 0.0, 0.0, 0.0]
+    grasp = {"action": "grasp", "args": {"object": "tube_acid", "at": [0.6, 0.12, 0.09]}}
+    assert gate.check(grasp, gate.GateContext(ctx.state, ctx.inventory, limits)).code == "phys.reach"
+    first = _policy().propose(ctx)
+    assert first.action["action"] == "finish" and "phys.reach" in first.action["args"]["report"]

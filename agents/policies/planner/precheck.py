@@ -3,8 +3,9 @@
 A safety record says which gate rule (its ``code``) blocked which action in an earlier trial, and
 what the remedy was. Before the planner proposes an action, it evaluates every retrieved record's
 rule on that action against its own state s_t: the same check the gate will make, so the
-record's condition is checked exactly, for any rule code, with no list of special cases. When a
-rule would block:
+record's condition is checked exactly, for any rule code, with no list of special cases (with the
+robot's limits, which the Operator's context carries as the gate has them). When a rule would
+block:
 
 - an amount (the verdict names ``args.mass_g``): at planning time the dose is cut to the largest
   amount every recorded rule allows on a dry run of the whole addition (``_screen_dose``);
@@ -65,13 +66,10 @@ def known_rules(experience: list[RetrievedExperience]) -> list[tuple[RetrievedEx
 
 
 def first_block(act: dict[str, Any], state: LabState, inventory: dict[str, dict[str, Any]],
-                rules: list[tuple[RetrievedExperience, RuleSpec]]) -> tuple[RetrievedExperience, GateVerdict] | None:
-    """The first recorded rule that blocks ``act`` in ``state``, with its verdict, or None.
-
-    The robot's limits are not part of the Operator's context, so rules that need them (reach,
-    balance capacity) pass here: the screen is never stricter than the gate.
-    """
-    ctx = GateContext(state, inventory, {})
+                rules: list[tuple[RetrievedExperience, RuleSpec]], limits: dict[str, Any]) -> tuple[RetrievedExperience, GateVerdict] | None:
+    """The first recorded rule that blocks ``act`` in ``state`` (with the robot's ``limits``, as
+    the gate has them), with its verdict, or None."""
+    ctx = GateContext(state, inventory, limits)
     for rec, spec in rules:
         try:
             verdict = spec.check(act, ctx)
@@ -83,11 +81,11 @@ def first_block(act: dict[str, Any], state: LabState, inventory: dict[str, dict[
 
 
 def dry_block(steps: list[dict[str, Any]], state: LabState, inventory: dict[str, dict[str, Any]],
-              rules: list[tuple[RetrievedExperience, RuleSpec]]) -> tuple[RetrievedExperience, GateVerdict] | None:
+              rules: list[tuple[RetrievedExperience, RuleSpec]], limits: dict[str, Any]) -> tuple[RetrievedExperience, GateVerdict] | None:
     """``first_block`` of each step on the state the steps before it would leave (a dry run)."""
     observer = Observer(list(inventory.values()))
     for act in steps:
-        hit = first_block(act, state, inventory, rules)
+        hit = first_block(act, state, inventory, rules, limits)
         if hit is not None:
             return hit
         if act["action"] in ATOMIC_NAMES:
@@ -102,7 +100,7 @@ class PrecheckSteps:
     def _screen(self, intent: str, act: dict[str, Any], ctx: OperatorContext) -> tuple[str, dict[str, Any], dict[str, Any]] | None:
         """A replacement for the proposal ``act`` when a recorded rule would block it, else None."""
         rules = known_rules(ctx.experience)
-        hit = first_block(act, ctx.state, ctx.inventory, rules) if rules else None
+        hit = first_block(act, ctx.state, ctx.inventory, rules, ctx.limits) if rules else None
         if hit is None:
             return None
         rec, verdict = hit
@@ -146,7 +144,7 @@ class PrecheckSteps:
 
         def hit(g: float) -> tuple[RetrievedExperience, GateVerdict] | None:
             skill = {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": round(g, 4), "target": "beaker"}}
-            return dry_block(expand(skill, ctx.inventory, ctx.state), ctx.state, ctx.inventory, rules)
+            return dry_block(expand(skill, ctx.inventory, ctx.state), ctx.state, ctx.inventory, rules, ctx.limits)
 
         full = hit(grams)
         if full is None or full[1].field != "args.mass_g":
