@@ -18,7 +18,7 @@ import numpy as np
 from sim.faults import FaultKind
 from sim.motion import SAFE_Z, ActionError, Motion
 from sim.physics import BenchPhysics
-from sim.pour_controller import PourController
+from sim.pour_controller import POUR_DRAIN_S, PourController
 
 GRASP_TOLERANCE_M = 0.015
 HAND_ALONG_X_YAW = -math.pi / 2  # tool yaw at which the gripper's long side lies along world x
@@ -175,13 +175,16 @@ class LabActions:
 
     # ------------------------------------------------------------------ pouring
 
-    def do_pour(self, target: str, mass_g: float, kp: float = 2.0, kd: float = 0.2, pre_stop_g: float = 0.0, approach_tilt_rad: float = 0.0) -> dict[str, Any]:
+    def do_pour(self, target: str, mass_g: float, kp: float = 2.0, kd: float = 0.2, pre_stop_g: float = 0.0, approach_tilt_rad: float = 0.0,
+                adapt: bool = False, drain_s: float = POUR_DRAIN_S) -> dict[str, Any]:
         """Closed-loop pour on the balance: PD on wrist tilt velocity, tilt back at the target.
 
         ``omega = kp * e + kd * de/dt`` with ``e = mass_g - pre_stop_g - (balance - start)`` in g
         (so kp is rad/s per g, kd rad/s per g/s); the arm pours about the source's lip, which is
         held ``POUR_CLEARANCE_M`` above the target. At ``e <= 0`` the wrist tilts back to just
-        below the flow threshold, lets the lip film drip for ``POUR_DRAIN_S`` and turns upright.
+        below the flow threshold, lets the lip film drip for ``drain_s`` (at most ``POUR_DRAIN_S``)
+        and turns upright. ``adapt``: adaptive PD (the gains re-placed online on the flow gain the
+        balance measures, ``FlowGainEstimator``).
         """
         lab = self.physics
         held = self._require_held("tube", "beaker")
@@ -191,7 +194,7 @@ class LabActions:
             raise ActionError("pour.bad_target", f"{target} cannot receive liquid; pour into a beaker")
         if not (math.isfinite(mass_g) and mass_g > 0):
             raise ActionError("action.bad_args", f"pour mass_g must be > 0 g, got {mass_g!r}")
-        return PourController(self.motion, held, target, mass_g, kp, kd, pre_stop_g, approach_tilt_rad).run()
+        return PourController(self.motion, held, target, mass_g, kp, kd, pre_stop_g, approach_tilt_rad, adapt, drain_s).run()
 
     # ------------------------------------------------------------------ tools and instruments
 

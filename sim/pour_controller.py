@@ -10,6 +10,7 @@ in the target, or spills when its landing point misses the opening.
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,54 @@ TAP_AMPLITUDE_RAD = 0.08
 TAP_HZ = 5.0
 TAP_S = 0.6
 RATE_FILTER_S = 0.15  # time constant of the balance-rate estimate behind the D term, s
+#: How late the balance shows a change of flow, s: the stream's fall (~0.1 s), the balance's
+#: filter and display (~0.1 s) and the rate filter above. What adaptive PD designs against.
+FLOW_LATENCY_S = 0.3
+#: Adaptive PD's design: the flow loop (tilt -> flow, closed by the D term) crosses over at
+#: 1 / (2 x latency) (about 60 degrees of phase margin against a pure delay), and the mass loop
+#: is four times slower than the flow loop (the usual separation of a cascade).
+ADAPT_FLOW_BANDWIDTH_S = 1.0 / (2.0 * FLOW_LATENCY_S)
+ADAPT_SEPARATION = 4.0
+ADAPT_MIN_FLOW_G_S = 0.5  # flow the balance must show before a sample enters the fit, g/s
+ADAPT_MIN_SAMPLES = 10
+DRIP_WINDOW_START_S = 0.5  # what arrives after this much of the drain hold is the lip's drip, s
+
+
+class FlowGainEstimator:
+    """Online least squares of the flow the balance shows against the tilt ``FLOW_LATENCY_S``
+    earlier, ``q = b (theta - theta_0)``, with forgetting: the liquid's flow gain b (g/s per rad)
+    near the tilt being poured at. Adaptive PD's only model; it starts empty every pour.
+    """
+
+    def __init__(self, forgetting: float = 0.98) -> None:
+        self.lam = forgetting
+        self.p = np.eye(2) * 1e4
+        self.w = np.zeros(2)
+        self.samples = 0
+
+    def add(self, tilt_rad: float, flow_g_s: float) -> None:
+        x = np.array([tilt_rad, 1.0])
+        px = self.p @ x
+        k = px / (self.lam + x @ px)
+        self.w = self.w + k * (flow_g_s - x @ self.w)
+        self.p = (self.p - np.outer(k, px)) / self.lam
+        self.samples += 1
+
+    @property
+    def gain_g_s_rad(self) -> float | None:
+        """The fitted flow gain, g/s per rad; None until the fit has enough samples."""
+        if self.samples < ADAPT_MIN_SAMPLES or self.w[0] <= 1.0:
+            return None
+        return float(self.w[0])
+
+    def gains(self) -> tuple[float, float] | None:
+        """(kp, kd) that place the flow loop at ``ADAPT_FLOW_BANDWIDTH_S`` and the mass loop
+        ``ADAPT_SEPARATION`` times slower, for the fitted flow gain; None without a fit."""
+        b = self.gain_g_s_rad
+        if b is None:
+            return None
+        kd = ADAPT_FLOW_BANDWIDTH_S / b
+        return kd * ADAPT_FLOW_BANDWIDTH_S / ADAPT_SEPARATION, kd
 
 
 def tilt_speed_limit(dq_dtheta: np.ndarray) -> float:
@@ -52,11 +101,16 @@ def tilt_speed_limit(dq_dtheta: np.ndarray) -> float:
 class PourController:
     """One pour; :meth:`run` returns the action's feedback or raises ``ActionError``."""
 
-    def __init__(self, motion: Motion, held: str, target: str, mass_g: float, kp: float, kd: float, pre_stop_g: float, approach_tilt_rad: float = 0.0) -> None:
+    def __init__(self, motion: Motion, held: str, target: str, mass_g: float, kp: float, kd: float, pre_stop_g: float, approach_tilt_rad: float = 0.0,
+                 adapt: bool = False, drain_s: float = POUR_DRAIN_S) -> None:
         self.motion, self.lab = motion, motion.physics
         self.held, self.target = held, target
         self.mass_g, self.kp, self.kd, self.pre_stop_g = float(mass_g), float(kp), float(kd), float(pre_stop_g)
         self.approach_tilt_rad = max(0.0, float(approach_tilt_rad))
+        #: Adaptive PD: start from (kp, kd), then re-place the poles on the flow gain fitted
+        #: online from the balance (``FlowGainEstimator``).
+        self.adapt = bool(adapt)
+        self.drain_s = min(max(float(drain_s), 0.0), POUR_DRAIN_S)
         self.src = self.lab.vessels[held]
         self.dst = self.lab.vessels[target]
 
@@ -138,7 +192,9 @@ class PourController:
         lab.balance.set_filter_mode("dosing")
         b0 = lab.balance.reading.value_g or 0.0
         st: dict[str, Any] = dict(theta=0.0, t=0.0, rate=0.0, prev=0.0, phase="pour", stop=None, onset=None, dry_s=0.0, hold_s=0.0, tilt_max=0.0, hit=None, tapped=False, tap_s=0.0,
-                                  flow_peak=0.0, at_stop=None, t_stop=None)
+                                  flow_peak=0.0, at_stop=None, t_stop=None, drip_from=None, drip=None, kp=self.kp, kd=self.kd)
+        estimator = FlowGainEstimator()
+        tilts: deque[float] = deque([0.0], maxlen=max(1, round(FLOW_LATENCY_S / lab.control_dt_s)))
         source_before = model.ledger.source_g + model.ledger.film_g
         template = self.src.solution.copy() if self.src.solution is not None else None
 
@@ -188,11 +244,23 @@ class PourController:
                         # nothing flows yet, so tilt there at full speed.
                         omega = w_lim
                     else:
-                        omega = float(np.clip(self.kp * err - self.kd * st["rate"], -w_lim, w_lim))
+                        kp, kd = self.kp, self.kd
+                        # The tilt the flow now on the balance left the lip at: every pour
+                        # fits the liquid's flow gain (reported); adaptive PD also uses it.
+                        if st["rate"] > ADAPT_MIN_FLOW_G_S:
+                            estimator.add(tilts[0], st["rate"])
+                        if self.adapt:
+                            # The gains change once the onset surge has passed (the flow fell
+                            # to half its peak): re-placing the poles inside the surge would take
+                            # away the damping that is braking it.
+                            if st["rate"] < 0.5 * st["flow_peak"] or st["kp"] != self.kp:
+                                kp, kd = estimator.gains() or (kp, kd)
+                            st["kp"], st["kd"] = kp, kd
+                        omega = float(np.clip(kp * err - kd * st["rate"], -w_lim, w_lim))
                     st["theta"] = float(np.clip(st["theta"] + omega * dt, 0.0, theta_reach))
                 else:
                     st["phase"] = "back"
-                    st["at_stop"], st["t_stop"] = reading, st["t"]
+                    st["at_stop"], st["t_stop"], st["stop_flow"] = reading, st["t"], st["rate"]
                     onset = st["onset"] if st["onset"] is not None else critical_tilt_rad(model.ledger.source_g / model.liquid.density_g_ml * 1e-6, model.height_m, model.radius_m)
                     st["hold"] = max(DRIP_MIN_TILT_RAD + 0.1, min(onset - 0.15, st["theta"]))
             elif st["phase"] == "tap":
@@ -205,11 +273,16 @@ class PourController:
                 st["theta"] = max(st["hold"], st["theta"] - w_lim * dt)
                 if st["theta"] <= st["hold"] + 1e-9:
                     st["hold_s"] += dt
-                    if st["hold_s"] >= POUR_DRAIN_S:
+                    if st["drip_from"] is None and st["hold_s"] >= DRIP_WINDOW_START_S:
+                        st["drip_from"] = reading
+                    if st["hold_s"] >= self.drain_s:
                         st["phase"] = "upright"
+                        if st["drip_from"] is not None:
+                            st["drip"] = reading - st["drip_from"]
             else:
                 st["theta"] = max(0.0, st["theta"] - w_lim * dt)
             st["tilt_max"] = max(st["tilt_max"], st["theta"])
+            tilts.append(st["theta"])
             lab.hold_arm(q_at(st["theta"])[0])
 
             # Liquid: the measured pose drives the outflow model.
@@ -258,7 +331,7 @@ class PourController:
         # What is left of the lip film ran back into the source when it turned upright.
         lab.advance(0.5)
         motion.move_linear(np.array([start_tcp[0], start_tcp[1], SAFE_Z]))
-        return {
+        fb: dict[str, Any] = {
             "poured_target_g": self.mass_g,
             "stopped": st["stop"],
             # Flow ended at full tilt (or nothing was left): the robot knows the source is
@@ -275,7 +348,19 @@ class PourController:
             "stop_reading_g": None if st["at_stop"] is None else round(st["at_stop"], 3),
             "overrun_g": None if st["at_stop"] is None else round(st["prev"] - st["at_stop"], 3),
             "stop_s": None if st["t_stop"] is None else round(st["t_stop"], 2),
+            # The flow the balance showed when the wrist turned back: what the overrun grows with.
+            "stop_flow_g_s": None if st["t_stop"] is None else round(st["stop_flow"], 3),
+            # What the balance saw arrive in the drain hold after its first DRIP_WINDOW_START_S
+            # (the lip film dripping in); None for a hold shorter than that.
+            "drip_g": None if st["drip"] is None else round(st["drip"], 3),
+            "drain_s": round(self.drain_s, 2),
         }
+        # The liquid's flow gain near the pouring tilt, fitted to the balance (g/s per rad).
+        b = estimator.gain_g_s_rad
+        fb["flow_gain_g_s_rad"] = None if b is None else round(b, 1)
+        if self.adapt:
+            fb["adapted_kp"], fb["adapted_kd"] = round(st["kp"], 5), round(st["kd"], 5)
+        return fb
 
 
 __all__ = ["PourController", "TILT_SPEED_RAD_S", "tilt_speed_limit"]

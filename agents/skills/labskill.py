@@ -63,6 +63,11 @@ ATOMIC: tuple[SkillSpec, ...] = (
                 # Tilt reached at full speed before the PD takes over (below the tilt at which
                 # the liquid was seen to start flowing), rad.
                 "approach_tilt_rad": {"type": "number", "minimum": 0, "maximum": 2.0},
+                # Adaptive PD: the skill re-places the PD's poles online on the flow gain it
+                # fits to the balance (kp, kd are its start).
+                "adapt": {"type": "boolean"},
+                # Hold just below the flow threshold after the stop so the lip film drips in, s.
+                "drain_s": {"type": "number", "minimum": 0, "maximum": 1.5},
             },
             ["target", "mass_g"],
         ),

@@ -58,3 +58,18 @@ def test_liquids_pour_differently(lab):
     (e_w, fb_w), (e_o, fb_o) = runs["water"], runs["olive_oil"]
     assert fb_w["flow_peak_g_s"] != pytest.approx(fb_o["flow_peak_g_s"], rel=0.05)
     assert (e_w, fb_w["pour_s"]) != pytest.approx((e_o, fb_o["pour_s"]), rel=0.05)
+
+
+def test_adaptive_pd_re_places_its_gains_on_the_flow_it_measures_and_pours_faster(lab):
+    _, fb_fixed = _pour(lab, "water", kp=0.02, kd=0.05)
+    err, fb = _pour(lab, "water", kp=0.02, kd=0.05, adapt=True)
+    assert fb["flow_gain_g_s_rad"] > 0 and (fb["adapted_kp"], fb["adapted_kd"]) != (0.02, 0.05)
+    assert abs(err) < 0.1 and fb["pour_s"] < fb_fixed["pour_s"]
+    assert "adapted_kp" not in fb_fixed and fb_fixed["flow_gain_g_s_rad"] > 0, "every pour fits the flow gain; only adaptive PD uses it"
+
+
+def test_a_short_drain_hold_saves_time_and_says_what_dripped(lab):
+    _, fb_long = _pour(lab, "water", kp=0.02, kd=0.05)
+    _, fb_short = _pour(lab, "water", kp=0.02, kd=0.05, drain_s=0.6)
+    assert fb_long["drip_g"] is not None and abs(fb_long["drip_g"]) < 0.05
+    assert fb_short["pour_s"] < fb_long["pour_s"] - 0.5 and fb_short["drain_s"] == 0.6
