@@ -129,3 +129,13 @@ def test_a_recorded_reach_block_is_checked_with_the_robots_limits() -> None:
     assert gate.check(grasp, gate.GateContext(ctx.state, ctx.inventory, limits)).code == "phys.reach"
     first = _policy().propose(ctx)
     assert first.action["action"] == "finish" and "phys.reach" in first.action["args"]["report"]
+
+
+def test_a_remedy_the_record_lacks_is_read_from_the_gates_remedy_text() -> None:
+    from agents.policies.planner.precheck import remedy_steps
+
+    state = LabState()
+    assert remedy_steps("replan", "grasp at [0.1, 0.2, 0.3] (or leave 'at' out), or observe {} first", state) == ("observe", [{"action": "observe", "args": {}}])
+    assert remedy_steps("replan", "add liquid before measuring", state) == ("replan", [])
+    state.A.holding = "probe"
+    assert remedy_steps("rinse", "", state) == ("rinse", [{"action": "rinse", "args": {}}])

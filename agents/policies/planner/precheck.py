@@ -10,8 +10,9 @@ block:
 - an amount (the verdict names ``args.mass_g``): at planning time the dose is cut to the largest
   amount every recorded rule allows on a dry run of the whole addition (``_screen_dose``);
   nothing a tube can pour is allowed: stop and say why;
-- a remedy that is an action the planner can take from s_t (``observe``, ``rinse``, ``place``):
-  take it first, then the action again; if the rule still blocks after the remedy, stop;
+- a remedy that is an action the planner can take from s_t (``observe``, ``rinse``, ``place``;
+  the record's, else the first such action the gate's remedy text names): take it first, then
+  the action again; if the rule still blocks after the remedy, stop;
 - anything else (no remedy the bench offers: ``replan``, a remedy in words): stop with a report
   of what the record and the check say, instead of walking into the block.
 
@@ -21,6 +22,7 @@ yields is what the Strategist turns into the record.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -94,6 +96,18 @@ def dry_block(steps: list[dict[str, Any]], state: LabState, inventory: dict[str,
     return None
 
 
+def remedy_steps(recorded: str, said: str, state: LabState) -> tuple[str, list[dict[str, Any]]]:
+    """The remedy to take, as atomic steps: the record's, else the first remedy action the
+    gate's own remedy text names ("... or observe first"); ("", []) when there is none here."""
+    words = [recorded, *re.findall(r"[a-z_]+", (said or "").lower())]
+    for word in words:
+        if word in REMEDY_STEPS:
+            steps = REMEDY_STEPS[word](state)
+            if steps:
+                return word, steps
+    return recorded, []
+
+
 class PrecheckSteps:
     """The planner's use of safety records; mixed into ``PlannerPolicy``."""
 
@@ -105,10 +119,9 @@ class PrecheckSteps:
             return None
         rec, verdict = hit
         self.safety_used.append(rec.id)
-        remedy = str((rec.payload.get("rule") or {}).get("remedy") or "")
         args = act.get("args", {})
         key = (verdict.code, act["action"], str(args.get("object") or args.get("target") or ""))
-        steps = REMEDY_STEPS[remedy](ctx.state) if remedy in REMEDY_STEPS else []
+        remedy, steps = remedy_steps(str((rec.payload.get("rule") or {}).get("remedy") or ""), verdict.remedy, ctx.state)
         why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message}
         if steps and key not in self.remedied:
             self.remedied.add(key)
