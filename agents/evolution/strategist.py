@@ -185,7 +185,13 @@ class Strategist:
     # ------------------------------------------------------------------ pour
 
     def _pour(self, traj: Trajectory, goal: Goal, lab_id: str) -> list[Experience]:
-        """Pour gains and the error they reached, from dispatched ``pour`` actions."""
+        """The trial's first pour: its gains and the error, time and flow it measured.
+
+        Only the first: it is the one the planner chose gains for; a top-up is a small
+        correction with gentler gains, not a way to pour this liquid to this mass. ``_rtol``
+        is small, so another gain set is another record (two gain sets are not averaged into
+        one nobody poured with) and the same gain set confirms its record.
+        """
         out = []
         for a in traj.actions:
             act, fb = a.action, a.feedback
@@ -196,18 +202,24 @@ class Strategist:
             if delivered is None:
                 continue
             err = float(delivered) - float(args.get("mass_g", 0.0))
-            gains = {g: float(args[g]) for g in ("kp", "kd", "pre_stop_g", "approach_tilt_rad") if g in args}
-            payload = {"gains": gains, "_error_g": round(err, 3), "_rtol": 0.15}
+            gains = {g: float(args[g]) for g in ("kp", "kd", "pre_stop_g", "approach_tilt_rad", "drain_s") if g in args}
+            payload = {"gains": gains, "_error_g": round(err, 3), "_rtol": 0.02, "_mass_g": float(args.get("mass_g", 0.0))}
             # What the pour measured of the flow (the balance): how long it took, the tilt at
-            # which liquid first arrived, the peak flow and what arrived after the stop.
-            for key, fb_key in (("_pour_s", "pour_s"), ("_onset_tilt_rad", "onset_tilt_rad"), ("_flow_peak_g_s", "flow_peak_g_s"), ("_overrun_g", "overrun_g")):
+            # which liquid first arrived, the peak flow, what arrived after the stop and what
+            # dripped in during the drain hold.
+            for key, fb_key in (("_pour_s", "pour_s"), ("_onset_tilt_rad", "onset_tilt_rad"), ("_flow_peak_g_s", "flow_peak_g_s"), ("_overrun_g", "overrun_g"),
+                                ("_drip_g", "drip_g"), ("_flow_gain_g_s_rad", "flow_gain_g_s_rad"), ("_stop_flow_g_s", "stop_flow_g_s")):
                 if isinstance(fb.get(fb_key), (int, float)):
                     payload[key] = round(float(fb[fb_key]), 3)
-            cond = {"task": goal.task, "lab_id": lab_id, "liquid": goal.liquid or "water", "target_g": goal.target_mass_g}
+            # The outcome is part of the condition: an accurate pour and one that missed are
+            # different facts (a base to build on, a ceiling not to explore past), so a later
+            # pour with other gains does not merge with or vote down the other kind.
+            cond = {"task": goal.task, "lab_id": lab_id, "liquid": goal.liquid or "water", "target_g": goal.target_mass_g, "outcome": pour_outcome(err, goal.mass_tolerance_g)}
             took = f" in {payload['_pour_s']:.1f} s" if "_pour_s" in payload else ""
             text = f"Pouring {goal.liquid or 'water'} to {goal.target_mass_g:g} g with " + ", ".join(f"{k} {v:g}" for k, v in gains.items()) + f" ended {err:+.2f} g off{took}."
             out.append(Experience(kind="skill", task=goal.task, condition=cond, payload=payload, text=text,
                                   trial_id=traj.trial_id, step_first=a.step, step_last=a.step, goal_text=goal.text()))
+            break
         return out
 
     # ------------------------------------------------------------------ safety
@@ -246,6 +258,13 @@ class Strategist:
             out.append(Experience(kind="safety", task=goal.task, condition=cond, payload=payload,
                                   text=f"A person vetoed {act}: {reason}", trial_id=traj.trial_id, step_first=step, step_last=step, goal_text=goal.text()))
         return out
+
+
+def pour_outcome(error_g: float, tolerance_g: float) -> str:
+    """``accurate`` (within a quarter of the tolerance), ``near`` (within half) or ``missed``."""
+    if abs(error_g) <= tolerance_g / 4:
+        return "accurate"
+    return "near" if abs(error_g) <= tolerance_g / 2 else "missed"
 
 
 def _limit_g(remedy: str) -> float | None:

@@ -27,14 +27,27 @@ POUR_GAINS: dict[str, dict[str, float]] = {
 #: Experience (labevolver): the approach tilt stays this far below the lowest tilt at which the
 #: balance saw this liquid arrive, rad (the balance sees the onset late, never early).
 APPROACH_MARGIN_RAD = 0.15
-#: A remembered pour within this of its target is good enough to build a faster one on, g.
-GOOD_POUR_G = 0.05
-#: One exploration step from the fastest good pour: kp times KP_STEP, the PD's time constant
-#: kd / kp times TAU_STEP (a faster approach to the target with a gentler push at the onset).
+#: One exploration step from the fastest accurate pour: kp times KP_STEP (the wrist crosses the
+#: onset more gently, so the surge when the lip wets is smaller) and the PD's time constant
+#: kd / kp times TAU_STEP (a faster approach to the target).
 KP_STEP = 0.85
-TAU_STEP = 0.8
-#: Adaptive PD's first pour: this share of the mass, with the default gains.
-ADAPTIVE_PROBE_SHARE = 0.5
+TAU_STEP = 0.7
+#: The flow the PD asks for at the start of a pour (mass / time constant) stays below this
+#: share of the peak flow the balance measured when the liquid surged over the wetted lip:
+#: asking for more, the D term no longer brakes the surge and the pour ends inside it.
+MAX_FLOW_SHARE = 0.8
+#: The flow loop (tilt -> flow, closed by the D term: kd x the flow gain the pour fitted) stays
+#: at least this many times faster than the approach to the target (1 / time constant): slower,
+#: the D term cannot hold the flow to what the PD asks and the pour overshoots.
+MIN_LOOP_SEPARATION = 3.0
+#: A pour whose balance dropped by more than this after the stop (overrun below minus this)
+#: stopped on a reading the stream's impact inflated: the onset surge was still running, g.
+SURGE_OVERRUN_G = -0.3
+#: The lip film's drip the balance can see: below it a short drain hold loses nothing, g.
+DRIP_READABLE_G = 0.01
+SHORT_DRAIN_S = 0.6
+#: Remembered pours at another target mass count as this one's within this, g.
+SAME_TARGET_G = 0.5
 
 
 def pour_vessels(inventory: dict[str, dict[str, Any]]) -> tuple[str | None, str | None]:
@@ -70,13 +83,7 @@ class PourSteps:
         if abs(remaining) <= goal.mass_tolerance_g * 0.75 or remaining < 0 or len(pours) >= MAX_POURS:
             report = f"{got:.2f} g of {goal.liquid or 'liquid'} in {dst} after {len(pours)} pours (target {target:.2f} g)"
             return self._proposal("report the result", action("finish", report=report), ctx, {"balance_g": got, "pours": len(pours)})
-        amount = remaining
-        if self.method.pour == "adaptive" and not pours:
-            # Adaptive PD: half the mass with the default gains measures the flow (onset,
-            # error), and the rest is poured with gains adapted to it.
-            amount = remaining * ADAPTIVE_PROBE_SHARE
-        gains, why = self._pour_gains(ctx, amount, first=not pours)
-        remaining = amount
+        gains, why = self._pour_gains(ctx, remaining, first=not pours)
         held = ctx.state.A.holding if self.method.structured_state else raw_holding(ctx.history)
         if held is not None and held != src:
             self.queue.append((f"put {held} back first", action("place", location="home")))
@@ -88,100 +95,131 @@ class PourSteps:
         intent, act = self.queue.popleft()
         return self._proposal(intent, act, ctx, {"balance_g": got, "remaining_g": remaining, **why})
 
-    def _pour_gains(self, ctx: OperatorContext, remaining_g: float, first: bool) -> tuple[dict[str, float], dict[str, Any]]:
+    def _pour_gains(self, ctx: OperatorContext, remaining_g: float, first: bool) -> tuple[dict[str, Any], dict[str, Any]]:
         """PD gains and early stop for the next pour.
 
-        Default: gentle gains and an early stop of a few per cent of the mass (a top-up costs
-        10 s of lab time; an overshoot cannot be undone). With experience (labevolver), the
-        gains of the best remembered pour of this liquid, its early stop moved by the error it
-        ended with. A top-up is small: slower, no early stop beyond a film.
+        Fixed PD (every method without experience): the one default gain set. Adaptive PD: the
+        same start, with the skill adapting the gains online (``adapt``). LabEvolver: gains,
+        approach tilt, early stop and drain hold from its remembered pours of this liquid
+        (``_learned_pour``). A top-up is small: slower, no early stop beyond a film.
         """
         liquid = self.goal.liquid or "water"
         base = dict(POUR_GAINS.get(liquid, POUR_GAINS["water"]))
-        gains = {"kp": base["kp"], "kd": base["kd"], "pre_stop_g": round(min(base["pre_stop_frac"] * remaining_g, remaining_g / 2), 3)}
+        gains: dict[str, Any] = {"kp": base["kp"], "kd": base["kd"], "pre_stop_g": round(min(base["pre_stop_frac"] * remaining_g, remaining_g / 2), 3)}
         why: dict[str, Any] = {"gains": "default for " + liquid}
         if self.method.experience and first:
-            learned = self._learned_pour(ctx, liquid, gains)
+            learned = self._learned_pour(ctx, liquid, gains, remaining_g)
             if learned is not None:
                 gains, why = learned
-        if self.method.pour == "adaptive" and not first:
-            measured = self._measured_pour(ctx, liquid)
-            learned = self._learned_pour(ctx, liquid, gains, measured) if measured else None
-            if learned is not None:
-                gains, why = learned
-                return self._bounded(gains, remaining_g), {**why, "adapted": "from this trial's first pour"}
         if not first:
-            gains["kp"], gains["pre_stop_g"] = round(gains["kp"] * 0.5, 3), round(min(gains["pre_stop_g"], 0.1 * remaining_g), 3)
-        return self._bounded(gains, remaining_g), why
+            gains["kp"], gains["pre_stop_g"] = round(gains["kp"] * 0.5, 4), round(min(gains["pre_stop_g"], 0.1 * remaining_g), 3)
+        gains = self._bounded(gains, remaining_g)
+        if self.method.pour == "adaptive":
+            gains["adapt"] = True
+            why["adapted"] = "online, from the flow the balance measures in this pour"
+        return gains, why
 
     @staticmethod
-    def _bounded(gains: dict[str, float], remaining_g: float) -> dict[str, float]:
+    def _bounded(gains: dict[str, Any], remaining_g: float) -> dict[str, Any]:
         gains = {k: round(min(max(v, 0.0), 2.0 if k == "approach_tilt_rad" else 50.0), 4) for k, v in gains.items()}
         gains["pre_stop_g"] = min(gains["pre_stop_g"], round(remaining_g * 0.9, 3))
         return gains
 
-    @staticmethod
-    def _measured_pour(ctx: OperatorContext, liquid: str) -> list[RetrievedExperience]:
-        """This trial's last pour as a record of the same shape as remembered ones (its gains,
-        error, onset, pour time), for adaptive PD."""
-        last = next((h for h in reversed(ctx.history) if h.get("ok") and h["action"].get("action") == "pour"), None)
-        if last is None:
-            return []
-        args, fb = last["action"].get("args", {}), last.get("feedback", {})
-        if fb.get("delivered_g") is None:
-            return []
-        payload = {"gains": {k: float(args[k]) for k in ("kp", "kd", "pre_stop_g", "approach_tilt_rad") if k in args},
-                   "_error_g": float(fb["delivered_g"]) - float(args.get("mass_g", 0.0))}
-        for key, fb_key in (("_pour_s", "pour_s"), ("_onset_tilt_rad", "onset_tilt_rad")):
-            if isinstance(fb.get(fb_key), (int, float)):
-                payload[key] = float(fb[fb_key])
-        return [RetrievedExperience(id="this-trial", kind="skill", text="", payload=payload, condition={"liquid": liquid}, retrieval_score=1.0, record_score=1.0)]
+    def _learned_pour(self, ctx: OperatorContext, liquid: str, default: dict[str, Any], mass_g: float) -> tuple[dict[str, Any], dict[str, Any]] | None:
+        """Gains, early stop, approach tilt and drain hold for this liquid from remembered pours.
 
-    def _learned_pour(self, ctx: OperatorContext, liquid: str, default: dict[str, float], records: list[RetrievedExperience] | None = None) -> tuple[dict[str, float], dict[str, Any]] | None:
-        """Gains, early stop and approach tilt for this liquid from remembered pours, or None.
+        Exploit and explore safely, on the pours remembered at this target (the Strategist
+        labels each ``accurate``, ``near`` or ``missed``); without any, on those at other
+        targets, kp scaled down to the larger mass, exploited as they are:
 
-        Exploit and explore safely: the approach tilt stays ``APPROACH_MARGIN_RAD`` below the
-        lowest onset the balance saw; from a pour that ended within half of ``GOOD_POUR_G``, one
-        step faster (``KP_STEP``, ``TAU_STEP``); within twice it, the same gains; an overshoot
-        beyond that, one step gentler. The early stop moves by the error the pour it builds on
-        ended with.
+        - the approach tilt stays ``APPROACH_MARGIN_RAD`` below the lowest onset the balance saw;
+        - from the fastest accurate pour, one step faster (``KP_STEP``, ``TAU_STEP``), with the
+          flow the PD asks for capped at ``MAX_FLOW_SHARE`` of the surge the balance measured,
+          unless a remembered pour at least that fast missed: then that accurate pour as it was;
+        - with no accurate pour: from the closest one, the same gains after a near miss, else
+          one step gentler: a lower kp after an onset surge (the balance fell after the stop),
+          a slower time constant after any other miss;
+        - the early stop moves by the error the base pour ended with; the drain hold is short
+          when the balance saw nothing drip in the base pour's hold.
         """
-        pours = [e for e in (ctx.experience if records is None else records) if e.kind == "skill" and isinstance(e.payload.get("gains"), dict) and e.condition.get("liquid") in (None, liquid)]
+        pours = [e for e in ctx.experience if e.kind == "skill" and isinstance(e.payload.get("gains"), dict) and e.condition.get("liquid") in (None, liquid)]
         if not pours:
             return None
-        onsets = [float(e.payload["_onset_tilt_rad"]) for e in pours if isinstance(e.payload.get("_onset_tilt_rad"), (int, float))]
-        err_of = lambda e: float(e.payload.get("_error_g", 0.0))  # noqa: E731
-        tau_of = lambda e: float(e.payload["gains"].get("kd", default["kd"])) / max(float(e.payload["gains"].get("kp", default["kp"])), 1e-6)  # noqa: E731
-        # The bank keeps one record per liquid and target (the newest pour): build on the
-        # most accurate of those retrieved.
-        base = min(pours, key=lambda e: abs(err_of(e)))
-        err = err_of(base)
-        if abs(err) <= GOOD_POUR_G / 2:
-            step, how = (KP_STEP, TAU_STEP), "explore one step faster"
-        elif abs(err) <= 2 * GOOD_POUR_G:
-            step, how = (1.0, 1.0), "exploit"
+        tol = self.goal.mass_tolerance_g
+        target = float(self.goal.target_mass_g or mass_g)
+
+        def num(e: RetrievedExperience, key: str) -> float | None:
+            v = e.payload.get(key)
+            return float(v) if isinstance(v, (int, float)) else None
+
+        def err_of(e: RetrievedExperience) -> float:
+            return num(e, "_error_g") or 0.0
+
+        def outcome(e: RetrievedExperience) -> str:
+            o = e.condition.get("outcome")
+            return o if o in ("accurate", "near", "missed") else "accurate" if abs(err_of(e)) <= tol / 4 else "near" if abs(err_of(e)) <= tol / 2 else "missed"
+
+        def gain(e: RetrievedExperience, k: str) -> float:
+            return float(e.payload["gains"].get(k, default.get(k, 0.0)))
+
+        def tau_of(e: RetrievedExperience) -> float:
+            return gain(e, "kd") / max(gain(e, "kp"), 1e-6)
+
+        def target_of(e: RetrievedExperience) -> float | None:
+            t = e.condition.get("target_g")
+            return float(t) if isinstance(t, (int, float)) else None
+
+        same = [e for e in pours if target_of(e) is not None and abs(target_of(e) - target) <= SAME_TARGET_G]
+        pool = same or pours
+        good = [e for e in pool if outcome(e) in ("accurate", "near")]
+        cite = True
+        if good:
+            # The fastest pour that ended within half the tolerance: a near one is repeated
+            # with its early stop corrected, an accurate one is explored from.
+            base = min(good, key=lambda e: (tau_of(e), outcome(e) != "accurate", num(e, "_pour_s") or 1e9))
+            tau = tau_of(base) * TAU_STEP
+            peak = num(base, "_flow_peak_g_s")
+            if peak:
+                tau = max(tau, mass_g / (MAX_FLOW_SHARE * peak))
+            # The weakest flow gain fitted for this liquid at this mass: the fit is noisy, and
+            # a flow loop that is fast enough for the weakest is fast enough.
+            fitted = [v for v in (num(e, "_flow_gain_g_s_rad") for e in pool) if v]
+            flow_gain = min(fitted) if fitted else None
+            if flow_gain:
+                tau = max(tau, (MIN_LOOP_SEPARATION / (gain(base, "kp") * KP_STEP * flow_gain)) ** 0.5)
+            missed_at = [tau_of(e) for e in pool if outcome(e) == "missed"]
+            explore = bool(same) and outcome(base) == "accurate" and tau < tau_of(base) * 0.98 and not any(t <= tau * 1.02 for t in missed_at)
+            if explore:
+                step, how = (KP_STEP, tau / tau_of(base)), "explore one step faster"
+                cite = False  # new gains: the base record is not what this pour uses
+            else:
+                step, how = (1.0, 1.0), "exploit" if outcome(base) == "accurate" else "exploit a near miss"
         else:
-            step, how = ((1.0, 1.0 / TAU_STEP), "one step gentler") if err > 0 else ((1.0, 1.0), "exploit")
-        g = base.payload["gains"]
-        kp = float(g.get("kp", default["kp"])) * step[0]
+            base = min(pool, key=lambda e: abs(err_of(e)))
+            if (num(base, "_overrun_g") or 0.0) < SURGE_OVERRUN_G:
+                step, how = (KP_STEP, 1.0), "one step gentler onto the onset (a surge)"
+            else:
+                step, how = (1.0, 1.0 / TAU_STEP), "one step gentler"
+            cite = False
+        kp = gain(base, "kp") * step[0]
+        if not same:
+            # Learned at another mass: the wrist crosses the onset at kp x mass, so a larger
+            # pour gets a proportionally smaller kp (never a larger one).
+            kp *= min(1.0, (target_of(base) or mass_g) / mass_g)
         kd = kp * tau_of(base) * step[1]
-        pre_stop = max(0.0, float(g.get("pre_stop_g", 0.0)) + err_of(base))
-        gains = {"kp": round(kp, 4), "kd": round(kd, 4), "pre_stop_g": round(pre_stop, 3)}
+        # The early stop moves by the error of an accurate or near pour at this mass only.
+        pre_stop = gain(base, "pre_stop_g")
+        if same and outcome(base) != "missed":
+            pre_stop = max(0.0, pre_stop + err_of(base))
+        gains: dict[str, Any] = {"kp": round(kp, 5), "kd": round(kd, 5), "pre_stop_g": round(pre_stop, 3)}
+        onsets = [v for v in (num(e, "_onset_tilt_rad") for e in pours) if v is not None]
         if onsets:
             gains["approach_tilt_rad"] = round(max(min(onsets) - APPROACH_MARGIN_RAD, 0.0), 3)
-        if records is None:
+        drip = num(base, "_drip_g")
+        drained = base.payload["gains"].get("drain_s")
+        if (drip is not None and drip <= DRIP_READABLE_G) or (drip is None and isinstance(drained, (int, float)) and drained <= SHORT_DRAIN_S):
+            gains["drain_s"] = SHORT_DRAIN_S
+        if cite:
             self.used.append(base.id)
-        return gains, {"gains": f"{how} from experience {base.id} (ended {err_of(base):+.3f} g in {base.payload.get('_pour_s', '?')} s)"}
-
-    @staticmethod
-    def _best_remembered_pour(ctx: OperatorContext, liquid: str) -> tuple[Any, float] | None:
-        """The remembered pour of this liquid that ended closest to its target, and its error (g)."""
-        best = None
-        for exp in ctx.experience:
-            pay, cond = exp.payload, exp.condition
-            if exp.kind != "skill" or not isinstance(pay.get("gains"), dict) or cond.get("liquid") not in (None, liquid):
-                continue
-            err = float(pay.get("_error_g", 0.0))
-            if best is None or abs(err) < abs(best[1]):
-                best = (exp, err)
-        return best
+        at = "" if same else f" at {target_of(base)} g"
+        return gains, {"gains": f"{how} from experience {base.id}{at} (ended {err_of(base):+.3f} g in {base.payload.get('_pour_s', '?')} s)"}
