@@ -4,9 +4,9 @@
 - ``react``: step by step on raw observations; no structured state, no Supervisor.
 - ``inner``: the full inner loop (structured state, gate, Supervisor), no experience.
 - ``labevolver``: the inner loop plus the outer evolution loop (retrieve, extract, maintain).
-- ``adaptive_pd``: the inner loop pouring with gains adapted from the flow it measures in the
-  trial (a first pour of half the mass, then the rest with what it measured), no memory. The
-  other methods without experience pour with one fixed gain set for every liquid.
+- ``adaptive_pd``: the inner loop pouring with gains adapted online, inside the pour, to the
+  flow gain it fits to the balance (the pour skill's ``adapt``), no memory. The other methods
+  without experience pour with one fixed gain set for every liquid.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ METHODS: dict[str, Method] = {
     "react": Method("react", replans=True, structured_state=False, supervisor=False, experience=False, description="step-by-step on raw observations"),
     "inner": Method("inner", replans=True, structured_state=True, supervisor=True, experience=False, description="inner loop: state, gate, Supervisor"),
     "labevolver": Method("labevolver", replans=True, structured_state=True, supervisor=True, experience=True, description="inner loop + experience (outer evolution loop)", pour="experience"),
-    "adaptive_pd": Method("adaptive_pd", replans=True, structured_state=True, supervisor=True, experience=False, description="inner loop, pour gains adapted from the flow measured in the trial", pour="adaptive"),
+    "adaptive_pd": Method("adaptive_pd", replans=True, structured_state=True, supervisor=True, experience=False, description="inner loop, pour gains adapted online to the flow measured in the pour", pour="adaptive"),
 }
 
 
