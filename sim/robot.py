@@ -1,8 +1,9 @@
 """The arm: a Franka Emika Panda (7-DOF, parallel gripper) on the back edge of the bench.
 
 This module knows the arm's kinematics and limits and nothing about labware: it attaches the
-Panda to the bench spec, solves inverse kinematics with ``mink`` on an arm-only copy of the model
-(same base pose, so solutions carry over), and turns Cartesian goals into joint-space
+Panda to the bench spec, solves inverse kinematics on an arm-only copy of the model (same base
+pose, so solutions carry over; damped least squares, ``mink``'s QP where that fails), and turns
+Cartesian goals into joint-space
 trajectories that respect Franka's joint position and speed limits. The Lab executes them on the
 position actuators and reports collisions and tracking errors as faults.
 
@@ -147,8 +148,16 @@ class JointTrajectory:
         return w0 + f[:, None] * (self.waypoints[i + 1] - w0)
 
 
+#: Damped least squares: weights of the position (1/m) and orientation (1/rad) residuals, as
+#: mink's frame task weighs them (costs 1 and 0.5), the damping, and the largest joint step.
+_IK_WEIGHTS = np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])
+_IK_DAMPING = 1e-6
+_IK_MAX_STEP_RAD = 0.4
+
+
 class ArmKinematics:
-    """Inverse kinematics of the Panda with ``mink`` on an arm-only model.
+    """Inverse kinematics of the Panda on an arm-only model: damped least squares, with
+    ``mink``'s QP for what that does not solve.
 
     Args:
         cfg: Where the arm stands (must match the bench it drives).
@@ -165,11 +174,15 @@ class ArmKinematics:
         self.lower = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS], 0].copy()
         self.upper = self.model.jnt_range[[self.model.joint(j).id for j in JOINTS], 1].copy()
         self._tcp = self.model.site(TCP_SITE).id
+        self._dofs = np.array([self.model.joint(j).dofadr[0] for j in JOINTS])
+        self._jac = np.zeros((6, self.model.nv))
+        self._quats = (np.zeros(4), np.zeros(4), np.zeros(4))
+        self._damping = _IK_DAMPING * np.eye(6)
         self.base = np.array(cfg.base_pos) + np.array([0.0, 0.0, 0.333])  # shoulder, m
 
     def _mink(self) -> tuple:
-        """mink (and its QP solvers and scipy, ~1.4 s of imports) loads at the first IK solve,
-        not when the lab starts: a process reaches its first physics step without it."""
+        """mink (and its QP solvers and scipy, ~1.4 s of imports) loads only when damped least
+        squares first fails (near joint limits, out of reach): most trials never load it."""
         import mink
 
         if self._ik is None:
@@ -198,6 +211,56 @@ class ArmKinematics:
         Tries ``seed`` first, then the ready posture. Raises ``Unreachable`` if neither
         converges within joint limits.
         """
+        pos = np.asarray(pos, dtype=float)
+        rot = np.asarray(rot, dtype=float)
+        facing = self._facing(pos)
+        # Damped least squares first (a few ~20 us iterations); mink's QP, slower, for what it
+        # does not solve (near joint limits), so everything mink reached stays reachable.
+        for start in (np.asarray(seed, dtype=float), facing, READY_Q):
+            q = self._dls(pos, rot, start, iters, tol_m, tol_rad)
+            if q is not None:
+                return q
+        return self._solve_mink(pos, rot, seed, iters=iters, tol_m=tol_m, tol_rad=tol_rad)
+
+    def _facing(self, pos: np.ndarray) -> np.ndarray:
+        """The ready posture turned toward ``pos`` (a seed)."""
+        facing = READY_Q.copy()
+        d = np.asarray(pos[:2]) - np.asarray(self.cfg.base_pos[:2])
+        facing[0] = (math.atan2(d[1], d[0]) - self.cfg.base_yaw + math.pi) % (2 * math.pi) - math.pi
+        return facing
+
+    def _dls(self, pos: np.ndarray, rot: np.ndarray, start: np.ndarray, iters: int, tol_m: float, tol_rad: float) -> np.ndarray | None:
+        """Damped least-squares IK from ``start`` within the joint limits, or None."""
+        m, d = self.model, self.data
+        lo, hi = self.lower + 1e-4, self.upper - 1e-4
+        q = np.clip(start, lo, hi)
+        jac = self._jac
+        quat, quat_t, dq_rot = self._quats
+        mujoco.mju_mat2Quat(quat_t, rot.flatten())
+        err = np.empty(6)
+        for _ in range(iters):
+            d.qpos[self._qadr] = q
+            mujoco.mj_kinematics(m, d)
+            err[:3] = pos - d.site_xpos[self._tcp]
+            mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
+            # Rotation error as a world-frame rotation vector: log(target * current^-1).
+            mujoco.mju_negQuat(quat, quat)
+            mujoco.mju_mulQuat(dq_rot, quat_t, quat)
+            mujoco.mju_quat2Vel(err[3:], dq_rot, 1.0)
+            if math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2) < tol_m and math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2) < tol_rad:
+                return q
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_jacSite(m, d, jac[:3], jac[3:], self._tcp)
+            j = jac[:, self._dofs] * _IK_WEIGHTS[:, None]
+            step = j.T @ np.linalg.solve(j @ j.T + self._damping, err * _IK_WEIGHTS)
+            norm = float(np.max(np.abs(step)))
+            if norm > _IK_MAX_STEP_RAD:
+                step *= _IK_MAX_STEP_RAD / norm
+            q = np.clip(q + step, lo, hi)
+        return None
+
+    def _solve_mink(self, pos: np.ndarray, rot: np.ndarray, seed: np.ndarray, *, iters: int, tol_m: float, tol_rad: float) -> np.ndarray:
+        """mink's QP from ``seed``, the facing and the ready posture (what ``solve`` was before)."""
         mink, cfg, task, posture, limits = self._mink()
         target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(np.asarray(rot)), np.asarray(pos, dtype=float))
         task.set_target(target)
@@ -238,17 +301,30 @@ class ArmKinematics:
         IK at Cartesian waypoints every ``step_m``, each seeded by the last, so the arm does not
         swing through an unexpected posture between them; orientation interpolates on SO(3).
         """
-        mink = self._mink()[0]
         p0, r0 = self.fk(q_start)
         dist = float(np.linalg.norm(goal - p0))
-        rot_delta = mink.SO3.from_matrix(rot_goal) @ mink.SO3.from_matrix(r0).inverse()
-        ang = float(np.linalg.norm(rot_delta.log()))
+        # The turn from the start's orientation to the goal's, as a world-frame rotation vector.
+        q0, qg, delta = np.zeros(4), np.zeros(4), np.zeros(4)
+        mujoco.mju_mat2Quat(q0, r0.flatten())
+        mujoco.mju_mat2Quat(qg, np.asarray(rot_goal, dtype=float).flatten())
+        inv0 = np.zeros(4)
+        mujoco.mju_negQuat(inv0, q0)
+        mujoco.mju_mulQuat(delta, qg, inv0)
+        turn = np.zeros(3)
+        mujoco.mju_quat2Vel(turn, delta, 1.0)
+        ang = float(np.linalg.norm(turn))
         n = max(1, int(math.ceil(max(dist / step_m, ang / 0.25))))
         qs = [np.asarray(q_start, dtype=float)]
+        part, quat, mat = np.zeros(4), np.zeros(4), np.zeros(9)
         for i in range(1, n + 1):
             s = i / n
-            rot = (mink.SO3.exp(rot_delta.log() * s) @ mink.SO3.from_matrix(r0)).as_matrix()
-            qs.append(self.solve(p0 + s * (goal - p0), rot, qs[-1]))
+            if ang > 0:
+                mujoco.mju_axisAngle2Quat(part, turn / ang, ang * s)
+            else:
+                part[:] = (1.0, 0.0, 0.0, 0.0)
+            mujoco.mju_mulQuat(quat, part, q0)
+            mujoco.mju_quat2Mat(mat, quat)
+            qs.append(self.solve(p0 + s * (goal - p0), mat.reshape(3, 3).copy(), qs[-1]))
         wp = np.array(qs)
         joint_time = float(np.sum(np.max(np.abs(np.diff(wp, axis=0)) / (JOINT_SPEED_RAD_S * SPEED_MARGIN), axis=1)))
         # Smoothstep peaks at 1.5x its mean speed: stretch to stay within the margin.
