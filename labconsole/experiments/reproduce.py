@@ -220,11 +220,11 @@ def stream_ph(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tup
             i += 1
         if method in ("inner", "labevolver") and (cfg.wants("ph_transfer") or cfg.wants("phec")):
             ph_bank = _snapshot(session, workdir, "ph-experience")
-            for target in PH_TRANSFER_TARGETS[cfg.quick]:
+            for target in PH_TRANSFER_TARGETS[cfg.quick] if cfg.wants("ph_transfer") else ():
                 row = run_one(session, Goal(task="ph", target_ph=target), method, 3000 + int(target * 10))
                 yield i, {**row, "experiment": "ph_transfer"}
                 i += 1
-            if method == "labevolver" and ph_bank is not None:
+            if method == "labevolver" and ph_bank is not None and cfg.wants("phec"):
                 yield from _phec_conditions(cfg, workdir, ph_bank, start=i)
     finally:
         session.close()

@@ -25,3 +25,27 @@ def test_reproduce_writes_the_report_its_plots_and_the_rows(tmp_path, capsys):
 def test_reproduce_refuses_an_unknown_experiment(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--only", "pour,titration"]) == 2
     assert "unknown experiment titration" in capsys.readouterr().err
+
+
+def test_the_ph_stream_runs_only_the_experiments_asked_for(tmp_path, monkeypatch):
+    # The stream's own logic, with its trials stubbed out: which experiments it yields.
+    from labconsole.experiments import reproduce as rp
+
+    class _Session:
+        bank = None
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(rp, "_session", lambda cfg, memory: _Session())
+    monkeypatch.setattr(rp, "run_one", lambda session, goal, method, seed, **kw: {"task": goal.task, "method": method, "seed": seed})
+    monkeypatch.setattr(rp, "_snapshot", lambda session, workdir, name: tmp_path / f"{name}.duckdb")
+    monkeypatch.setattr(rp, "_phec_conditions", lambda cfg, workdir, bank, start: iter([(start, {"experiment": "phec"})]))
+
+    def experiments(only):
+        cfg = rp.ReproduceConfig(out=str(tmp_path), quick=True, only=only)
+        return [row["experiment"] for _, row in rp.stream_ph(tmp_path, cfg.to_dict(), "labevolver")]
+
+    assert set(experiments(("ph", "ph_transfer"))) == {"ph", "ph_transfer"}
+    assert set(experiments(("ph", "phec"))) == {"ph", "phec"}
+    assert set(experiments(("ph",))) == {"ph"}
