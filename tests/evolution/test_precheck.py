@@ -139,3 +139,16 @@ def test_a_remedy_the_record_lacks_is_read_from_the_gates_remedy_text() -> None:
     assert remedy_steps("replan", "add liquid before measuring", state) == ("replan", [])
     state.A.holding = "probe"
     assert remedy_steps("rinse", "", state) == ("rinse", [{"action": "rinse", "args": {}}])
+
+
+def test_a_pour_a_recorded_overflow_would_refuse_is_cut_to_what_fits() -> None:
+    # 10 g in a 50 mL beaker: 90 % of its capacity leaves room for 35 g of the 45 g asked.
+    policy = _policy()
+    ctx = _context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=10.0, capacity_ml=50.0, holding="tube_acid")
+    ctx.state.E["tube_acid"].liquid_mass_g = 45.0
+    pour = {"action": "pour", "args": {"target": "beaker", "mass_g": 45.0, "kp": 2.0, "kd": 0.2, "pre_stop_g": 0.0}}
+    assert _verdict(pour, ctx).code == "phys.overflow"
+    policy.queue.append(("pour 45 g", pour))
+    prop = policy.propose(ctx)
+    assert prop.action["action"] == "pour" and 34.9 <= prop.action["args"]["mass_g"] <= 35.0
+    assert _verdict(prop.action, ctx).allowed

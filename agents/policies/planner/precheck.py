@@ -8,8 +8,9 @@ robot's limits, which the Operator's context carries as the gate has them). When
 block:
 
 - an amount (the verdict names ``args.mass_g``): at planning time the dose is cut to the largest
-  amount every recorded rule allows on a dry run of the whole addition (``_screen_dose``);
-  nothing a tube can pour is allowed: stop and say why;
+  amount every recorded rule allows on a dry run of the whole addition (``_screen_dose``), and at
+  proposal time an action's amount to the largest the rule allows (a pour of the pour task);
+  when nothing a tube can pour is allowed: stop and say why;
 - a remedy that is an action the planner can take from s_t (``observe``, ``rinse``, ``place``;
   the record's, else the first such action the gate's remedy text names): take it first, then
   the action again; if the rule still blocks after the remedy, stop;
@@ -29,7 +30,7 @@ from typing import Any, Callable
 from agents.perception.observer import Observer
 from agents.policies.operator import OperatorContext, RetrievedExperience
 from agents.safety.dryrun import nominal_feedback
-from agents.safety.gate import RULES, GateContext, GateVerdict, RuleSpec
+from agents.safety.gate import RULES, GateContext, GateVerdict, RuleSpec, check
 from agents.skills.labskill import ATOMIC_NAMES, action, expand
 from agents.state import LabState
 
@@ -123,6 +124,9 @@ class PrecheckSteps:
         key = (verdict.code, act["action"], str(args.get("object") or args.get("target") or ""))
         remedy, steps = remedy_steps(str((rec.payload.get("rule") or {}).get("remedy") or ""), verdict.remedy, ctx.state)
         why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message}
+        cut = self._cut_amount(act, verdict, ctx, rules)
+        if cut is not None:
+            return f"{intent} (cut to what a known rule allows: {verdict.code})", cut, {**why, "cut_from": args.get(verdict.field.removeprefix("args."))}
         if steps and key not in self.remedied:
             self.remedied.add(key)
             again = {"action": act["action"], "args": {k: v for k, v in args.items() if not (act["action"] == "grasp" and k == "at")}}
@@ -131,6 +135,29 @@ class PrecheckSteps:
                 self.queue.appendleft((f"{remedy} first (a known block)", step))
             return f"{remedy} first: {verdict.message} (a known block, {verdict.code})", steps[0], {**why, "remedy": remedy}
         return self._stop_before(act, verdict, ctx, why)
+
+    def _cut_amount(self, act: dict[str, Any], verdict: GateVerdict, ctx: OperatorContext,
+                    rules: list[tuple[RetrievedExperience, RuleSpec]]) -> dict[str, Any] | None:
+        """``act`` with the amount the verdict names (``args.mass_g``...) cut to the largest that
+        no recorded rule blocks, or None (no amount named, or not even a sliver passes)."""
+        name = (verdict.field or "").removeprefix("args.")
+        value = act.get("args", {}).get(name)
+        if not (verdict.field or "").startswith("args.") or isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0:
+            return None
+
+        def with_value(x: float) -> dict[str, Any]:
+            return {"action": act["action"], "args": {**act["args"], name: round(x, 4)}}
+
+        lo, hi = 0.0, float(value)
+        for _ in range(DOSE_BISECT_STEPS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if first_block(with_value(mid), ctx.state, ctx.inventory, rules, ctx.limits) is None else (lo, mid)
+        if lo <= 0.0 or first_block(with_value(lo), ctx.state, ctx.inventory, rules, ctx.limits) is not None:
+            return None
+        # The whole gate must pass too (a sliver below what the hardware delivers is no cut).
+        if not check(with_value(lo), GateContext(ctx.state, ctx.inventory, ctx.limits)).allowed:
+            return None
+        return with_value(lo)
 
     def _stop_before(self, act: dict[str, Any], verdict: GateVerdict, ctx: OperatorContext, why: dict[str, Any]) -> tuple[str, dict[str, Any], dict[str, Any]]:
         """Stop instead of walking into a known block: put down what the hand holds, report."""
