@@ -386,6 +386,9 @@ class Lab(BenchPhysics):
             d._rng = other.rng
         other.kin = ArmKinematics(self.cfg.scene.arm)
         other.actions = LabActions(other)
+        # The bench's own scratch and memo state (its mutable parts are per lab).
+        other._synced = dict(self._synced)
+        other._quat = np.zeros(4)
         return other
 
 

@@ -30,6 +30,13 @@ REST_SPEED = 0.02  # below this (m/s or rad/s) a body counts as at rest (labware
 REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settling on the pan, g
 
 
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice if it is a run of consecutive integers, else unchanged."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
 class BenchPhysics:
     """The bench's physical state and the operations on it that the lab's actions need.
 
@@ -94,6 +101,11 @@ class BenchPhysics:
         self._arm_dofs = np.array([m.joint(j).dofadr[0] for j in (*JOINTS, *(f"{f}_joint" for f in FINGERS))])
         self._free_adr = {m.body(m.jnt_bodyid[j]).name: (int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])) for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE}
         self._quat = np.zeros(4)
+        self._gripper = self._bid["panda/gripper"]
+        # Slices where the arm's joints and actuators are contiguous (they are): cheaper than
+        # index arrays at every kinematic pose.
+        self._arm_qpos_index = _as_slice(self._arm_qadr)
+        self._arm_ctrl_index = _as_slice(self._arm_act)
         self._contacts_key: tuple[bytes, str | None] | None = None
         self._contacts_answer: tuple[tuple[str, str], ...] = ()
 
@@ -108,6 +120,7 @@ class BenchPhysics:
         """MuJoCo's state back to the model's initial one, every weld off."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.eq_active[:] = 0
+        self._synced: dict[str, tuple[Any, ...]] = {}  # vessel -> contents its mass was set for
         self._load_mean_g: float | None = None
 
     def start_pose(self, home_q: Any) -> None:
@@ -231,12 +244,12 @@ class BenchPhysics:
         it, so ``arm_contacts`` answers as it does between physics steps.
         """
         m, d = self.model, self.data
-        d.qpos[self._arm_qadr] = q
-        d.ctrl[self._arm_act] = q
+        d.qpos[self._arm_qpos_index] = q
+        d.ctrl[self._arm_ctrl_index] = q
         mujoco.mj_kinematics(m, d)
         if self.holding is not None and self.holding in self._free_adr:
             eq = self._eq[self.holding]
-            g = self._bid["panda/gripper"]
+            g = self._gripper
             qadr = self._free_adr[self.holding][0]
             rg = d.xmat[g].reshape(3, 3)
             d.qpos[qadr : qadr + 3] = d.xpos[g] + rg @ m.eq_data[eq, 3:6]
@@ -285,6 +298,7 @@ class BenchPhysics:
         body on a weld at a 4 ms step makes the constraint blow up (a 180 g beaker did). The
         true mass returns in ``sync_masses`` when the object is put down.
         """
+        self._synced.pop(obj, None)  # its true mass is written again when it is put down
         bid = self._bid[obj]
         kg = min(float(self.model.body_mass[bid]), 0.07)
         scale = kg / float(self.model.body_mass[bid])
@@ -311,9 +325,16 @@ class BenchPhysics:
         mass of a body held by a weld destabilises the constraint, and nothing measures what
         the arm carries (the arm has no wrist force sensor).
         """
+        synced = self._synced
         for name, v in self.vessels.items():
             if name == self.holding:
                 continue
+            # The pour controller syncs every tick; a vessel whose contents did not change since
+            # its last sync would get the same mass, inertia and fill column again.
+            key = (v.liquid_g, v.bulk_liquid, v.stock_reagent)
+            if synced.get(name) == key:
+                continue
+            synced[name] = key
             bid = self._bid[name]
             total_kg = self._base_mass[name] + v.liquid_g / 1000.0
             self.model.body_mass[bid] = total_kg
