@@ -27,7 +27,8 @@ from agents.loop.events import EventStream
 
 #: Re-proposals after a gate block within one step; then the step is spent on "look".
 MAX_REPROPOSALS = 2
-RETRIEVE_K = 10
+#: Skill and safety records retrieved per kind (strategy: the one record of each wanted type and the prior).
+SKILL_SAFETY_K = 3
 
 
 class HouseholdPolicy(Protocol):
@@ -203,9 +204,22 @@ class HouseholdEpisode:
         if bank is None:
             return [], SearchAdvice()
         feats = xp.features(goal, state)
-        k = 3 if self.method.memory == "memp" else RETRIEVE_K
-        kinds = ["skill"] if self.method.memory == "memp" else None
-        hits = bank.retrieve(xp.TASK, goal.text, feats, k=k, kinds=kinds, trial_id=trial_id, step=step, log=not self.frozen)
+        log = not self.frozen
+        queries: list[tuple[str, dict[str, str], int, list[str] | None]]
+        if self.method.memory == "memp":
+            queries = [(goal.text, feats, 3, ["skill"])]
+        else:  # skill and safety by the task; strategy by each wanted object, and the prior
+            queries = [(goal.text, feats, SKILL_SAFETY_K, ["skill", "safety"])]
+            queries += [(f"find a {t}", {"object": t}, 3, ["strategy"]) for t in [*xp.wanted_types(goal), xp.ANY]]  # k=3: filtered to that type below
+        hits: list[Any] = []
+        seen: set[str] = set()
+        for text, q, k, kinds in queries:
+            for h in bank.retrieve(xp.TASK, text, q, k=k, kinds=kinds, trial_id=trial_id, step=step, log=log):
+                obj = q.get("object") if kinds == ["strategy"] else None
+                if h.experience.id in seen or (obj is not None and h.experience.payload.get("object") != obj):
+                    continue  # a strategy query keeps only the records of the object it asked for
+                seen.add(h.experience.id)
+                hits.append(h)
         advice = xp.advice_from(goal, hits)
         assert self.stream is not None
         self.stream.emit("retrieval", {"query": {"goal_text": goal.text, "features": feats}, "ids": [h.experience.id for h in hits],
@@ -215,8 +229,21 @@ class HouseholdEpisode:
 
     def _learn(self, record: xp.Episode, advice: SearchAdvice, won: bool, trial_id: str) -> list[Any]:
         if self.method.memory == "labevolver":
-            return self.bank.maintain(xp.extract(record), advice.used_ids(), won, trial_id)
+            return self.bank.maintain(xp.extract(record, strategy_payloads(self.bank)), xp.credit(record, advice), won, trial_id)
         if self.method.memory == "memp":
             self.bank.add_many([xp.memp_workflow(record)], reason=f"memp workflow of {trial_id}")
             return []
         return []
+
+
+def strategy_payloads(bank: Any) -> dict[str, dict[str, Any]]:
+    """The payloads of the bank's strategy records now, by object type (the Strategist adds an
+    episode's counts to them). Read through the retrieval index (`bank.sql` would snapshot the
+    whole bank to a file first)."""
+    hits = bank.retrieve(xp.TASK, "find an object", {}, k=100_000, kinds=["strategy"], log=False)
+    out: dict[str, dict[str, Any]] = {}
+    for h in sorted(hits, key=lambda h: h.experience.id):
+        payload = h.experience.payload
+        if payload.get("object") and "_looked" in payload:
+            out.setdefault(payload["object"], dict(payload))
+    return out

@@ -20,10 +20,16 @@ LAMPS = ("desklamp", "floorlamp")
 
 @dataclass
 class SearchAdvice:
-    """Receptacle types to search first, per object type, and the experience behind each."""
+    """Where to search first, per object type, and the experience behind it.
+
+    `weights` (object type -> receptacle type -> estimated chance that one instance holds it)
+    orders the search when present; `order` is the same ranking as a list (and the whole advice when only
+    a ranking is known).
+    """
 
     order: dict[str, list[str]] = field(default_factory=dict)  # object type -> receptacle types, best first
     sources: dict[str, list[str]] = field(default_factory=dict)  # object type -> experience ids used
+    weights: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def ranked(self, obj_type: str) -> list[str]:
         return self.order.get(obj_type, [])
@@ -44,10 +50,18 @@ class Proposal:
 def search_order(state: TextState, obj_type: str, advice: SearchAdvice | None, last: str | None = None) -> list[str]:
     """Receptacles in the order to search them for `obj_type`.
 
-    Fixed order: as the room was described. Advised types come first (in the advised order,
-    instances of one type in the room's order); `last` (the target type) goes to the end.
+    Fixed order: as the room was described. With weights (the estimated chance that one
+    instance of a receptacle type holds the object), the likeliest receptacles come first;
+    with only a ranking, the advised types come first in the advised order. Ties and unadvised
+    types keep the room's order; `last` (the target type) goes to the end.
     """
     fixed = list(state.receptacles)
+    weights = advice.weights.get(obj_type) if advice else None
+    if weights:
+        def wkey(r: str) -> tuple[int, float, int]:
+            t = kind_of(r)
+            return (1 if t == last else 0, -weights.get(t, 0.0), fixed.index(r))
+        return sorted(fixed, key=wkey)
     ranked = advice.ranked(obj_type) if advice else []
     rank = {t: i for i, t in enumerate(ranked)}
     def key(r: str) -> tuple[int, int, int]:

@@ -159,7 +159,7 @@ def _recorder(cfg: StreamConfig, episode: HouseholdEpisode, trial_id: str, game:
 def memory_size(bank: Any) -> int:
     if bank is None:
         return 0
-    return int(bank.sql("SELECT count(*) FROM experiences")[1][0][0])
+    return int(bank.stats()["experiences"])  # on the bank's own connection (`bank.sql` snapshots the bank first)
 
 
 def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games: list[str] | None = None,
