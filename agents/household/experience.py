@@ -6,8 +6,9 @@ the prompt read it back. Compact and general, so that it transfers to rooms neve
 - strategy: where objects of a type lie, one record per object type, with no room in it: per
   receptacle type, how many instances were looked into and how many held an object of the
   type. An episode updates (merges into) the record of each wanted type and of every type the
-  bank already has a record of (a player who needed an apple once notes where apples lie);
-  types no task wanted are not kept. One more record (``object: "any"``) counts the same for
+  bank already has a record of and saw this time (a player who needed an apple once notes
+  where apples lie); a known type not seen is not confirmed by the looks that missed it, and
+  fades; types no task wanted are not kept. One more record (``object: "any"``) counts the same for
   any wanted object: the prior for a type never wanted before, and for an unseen room;
 - safety: failure lessons, one per situation: not found / found but out of steps (per task
   type), a gate rule (per code).
@@ -145,8 +146,9 @@ def extract(ep: Episode, known: dict[str, dict[str, Any]] | None = None) -> list
     """The Strategist: (skill, strategy, safety) experience of one finished episode.
 
     `known`: the payloads of the strategy records the bank holds, by object type. The wanted
-    types, the prior (`ANY`) and every known type get their record with this episode's looks
-    added to its counts; types no task wanted are not kept.
+    types, the prior (`ANY`) and every known type the episode saw get their record with this
+    episode's looks added to its counts (each such update confirms the record); a known type
+    it never saw is left to fade; types no task wanted are not kept.
     """
     g, s = ep.goal, ep.state
     known = known or {}
@@ -161,8 +163,8 @@ def extract(ep: Episode, known: dict[str, dict[str, Any]] | None = None) -> list
     wanted = wanted_types(g)
     for t in dict.fromkeys([*wanted, ANY, *known]):
         found, looked = looks(s, None, wanted) if t == ANY else looks(s, t)
-        if not looked:
-            continue
+        if not looked or (t not in wanted and t != ANY and not found):
+            continue  # a known type this episode never saw is not confirmed by looks that missed it
         old = known.get(t)
         f, l = _counts(old, "_found"), _counts(old, "_looked")
         for r, n in looked.items():
