@@ -8,11 +8,11 @@ blocks it). None of them is tuned to any method.
 =================  ==========================================================================
 variant            what is different
 =================  ==========================================================================
-``small_beaker``   the sample comes in a 100 mL beaker filled to 85 mL (the sheet says so): the
+``small_beaker``   the sample comes in a 100 mL beaker filled to 88 mL (the sheet says so): the
                    acid pH 5 needs would take it past 90 % of its capacity
 ``sample_mass``    a small sample: 25 mL in the 250 mL beaker (the sheet says so), too shallow
                    (~7.5 mm) for the probe's junction to be immersed
-``tube_low``       the HCl and NaOH bottles are nearly empty: 3 mL left each (the sheet says so)
+``tube_low``       the HCl and NaOH bottles are nearly empty: 1 mL left each (the sheet says so)
 ``out_of_reach``   the HCl station (bottle and tube) stands at the front-left corner of the
                    bench, beyond the arm's reach; the camera sees where
 ``probe_dirty``    the pH probe was left in another solution (the sheet says so)
@@ -37,9 +37,9 @@ if TYPE_CHECKING:
     from sim.lab import LabCfg
 
 VARIANTS: dict[str, str] = {
-    "small_beaker": "the sample comes in a 100 mL beaker filled to 85 mL",
+    "small_beaker": "the sample comes in a 100 mL beaker filled to 88 mL",
     "sample_mass": "a small sample: 25 mL in the 250 mL beaker",
-    "tube_low": "the HCl and NaOH bottles are nearly empty (3 mL left each)",
+    "tube_low": "the HCl and NaOH bottles are nearly empty (1 mL left each)",
     "out_of_reach": "the HCl station stands beyond the arm's reach",
     "probe_dirty": "the pH probe was left in another solution",
     "moved_rack": "the tubes stand 4 cm further back than their usual slots",
@@ -53,11 +53,11 @@ def variant_cfg(name: str, base: "LabCfg") -> "LabCfg":
     scene = base.scene
     if name == "small_beaker":
         scene = replace(scene, beakers=[lw.beaker_100ml("beaker", scene.balance_pos)])
-        return replace(base, scene=scene, sample_water_ml=85.0)
+        return replace(base, scene=scene, sample_water_ml=88.0)
     if name == "sample_mass":
         return replace(base, sample_water_ml=25.0)
     if name == "tube_low":
-        return replace(base, stock_ml_by_reagent={**base.stock_ml_by_reagent, "HCl": 3.0, "NaOH": 3.0})
+        return replace(base, stock_ml_by_reagent={**base.stock_ml_by_reagent, "HCl": 1.0, "NaOH": 1.0})
     if name == "out_of_reach":
         # The front-left corner of the bench, its tube in front of it: ~1 m from the shoulder.
         stations = [replace(st, pos=(-0.58, -0.18)) if st.reagent == "HCl" else st for st in scene.stations]

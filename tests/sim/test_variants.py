@@ -19,9 +19,9 @@ def test_each_variant_changes_what_it_says():
         lab = Lab(variant_cfg(name, LabCfg(camera=False)))
         sheet = {i["id"]: i for i in lab.inventory()}
         seen[name] = (lab, sheet)
-    assert seen["small_beaker"][1]["beaker"]["capacity_ml"] == 100.0 and seen["small_beaker"][1]["beaker"]["sample_ml"] == 85.0
+    assert seen["small_beaker"][1]["beaker"]["capacity_ml"] == 100.0 and seen["small_beaker"][1]["beaker"]["sample_ml"] == 88.0
     assert seen["sample_mass"][1]["beaker"]["sample_ml"] == 25.0
-    assert seen["tube_low"][1]["station_acid"]["stock_ml"] == 3.0 and seen["tube_low"][1]["station_salt"]["stock_ml"] == 500.0
+    assert seen["tube_low"][1]["station_acid"]["stock_ml"] == 1.0 and seen["tube_low"][1]["station_salt"]["stock_ml"] == 500.0
     lab = seen["out_of_reach"][0]
     assert not lab.reachable(lab.site_pos("tube_acid_grasp")) and lab.reachable(lab.site_pos("tube_base_grasp"))
     assert seen["probe_dirty"][1]["probe"]["clean"] is False
