@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -34,6 +33,7 @@ def run(variant: str, out: Path, trials: int | None) -> int:
               "move it away or use another folder", file=sys.stderr)
         return 2
     cfg = R.ReproduceConfig(out=str(out), quick=False, only=("memory",), max_trials=trials)
+    (out / f"meta-{variant}.json").write_text(json.dumps({"commit": R.commit(), "trials": trials}))
     with rows.open("w") as f:
         for n, row in R.stream_memory(out / "work", cfg.to_dict(), variant):
             f.write(json.dumps(row, default=str) + "\n")
@@ -50,8 +50,9 @@ def collect(out: Path) -> int:
     if not rows:
         print(f"no rows-*.jsonl in {out}", file=sys.stderr)
         return 2
-    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip() or "unknown"
-    doc = {"config": {"only": ["memory"]}, "commit": head, "cluster": "one process per bank variant", "wall_s": None,
+    metas = [json.loads(p.read_text()) for p in sorted(out.glob("meta-*.json"))]
+    head = ", ".join(dict.fromkeys(m.get("commit", "unknown") for m in metas)) or "unknown"
+    doc = {"config": {"only": ["memory"], "quick": False, "lab_id": "lab-1", "profile_seed": 0}, "commit": head, "cluster": "one process per bank variant", "wall_s": None,
            "failed_units": [], "summary": report.summarise(rows), "rows": rows,
            "command": "python scripts/memory_stream.py VARIANT DIR (x3) && python scripts/memory_stream.py --collect DIR"}
     (out / "results.json").write_text(json.dumps(doc, indent=1, default=str))

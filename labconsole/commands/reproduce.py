@@ -32,13 +32,46 @@ def register(subparsers: Any) -> None:
     p.add_argument("--only", default=None, metavar="NAME,...", help=f"only these experiments: {', '.join(EXPERIMENTS)}")
     p.add_argument("--lab-id", default="lab-1", help="which lab (its hidden profile; default lab-1)")
     p.add_argument("--profile-seed", type=int, default=0, help="seed of the lab's hidden profile (default 0)")
+    p.add_argument("--merge", nargs="+", default=None, metavar="RESULTS",
+                   help="run nothing: merge these results.json files (runs done apart, e.g. the long memory stream) into one "
+                        "OUT/report.md, plots and results.json")
     add_cluster_argument(p)
     p.set_defaults(func=handle)
+
+
+def merge(paths: list[str], out: str) -> int:
+    """Fold several runs' results.json into one report."""
+    import json
+    from pathlib import Path
+
+    from labconsole.experiments import report
+
+    docs = []
+    for p in paths:
+        try:
+            doc = json.loads(Path(p).read_text())
+        except (OSError, ValueError) as exc:
+            print(f"labconsole reproduce: cannot read {p}: {exc}", file=sys.stderr)
+            return 2
+        if not isinstance(doc, dict) or not isinstance(doc.get("rows"), list) or not isinstance(doc.get("config"), dict):
+            print(f"labconsole reproduce: {p} is not a reproduce results.json (no rows/config)", file=sys.stderr)
+            return 2
+        docs.append(doc)
+    merged = report.merge_docs(docs)
+    dst = Path(out)
+    dst.mkdir(parents=True, exist_ok=True)
+    (dst / "results.json").write_text(json.dumps(merged, indent=1, default=str))
+    plots = report.plots(merged["rows"], dst)
+    (dst / "report.md").write_text(report.markdown(merged, plots))
+    print(f"labconsole reproduce: merged {len(docs)} runs ({len(merged['rows'])} trials) into {out}/report.md", file=sys.stderr)
+    return 0
 
 
 def handle(args: argparse.Namespace) -> int:
     from labconsole.experiments.reproduce import ReproduceConfig, reproduce
 
+    if args.merge:
+        return merge(args.merge, args.out)
     only = None
     if args.only:
         only = tuple(x.strip() for x in args.only.split(",") if x.strip())

@@ -20,6 +20,25 @@ PAPER = {
 METHOD_NAMES = {"act": "Act", "react": "ReAct", "inner": "Inner-only", "labevolver": "LabEvolver", "adaptive_pd": "adaptive PD"}
 
 
+#: Trials at which the memory table gives the bank's size (the issue's 100 / 250 / 500).
+MEMORY_CHECKPOINTS = (100, 250, 500)
+
+
+def merge_docs(docs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One results document from several runs' (e.g. the long memory stream run apart from the
+    rest): their rows together, and each part's command, commit and wall time kept."""
+    rows = [r for d in docs for r in d["rows"]]
+    first = docs[0]["config"]
+    parts = [{"command": d.get("command"), "commit": d.get("commit"), "cluster": d.get("cluster"), "wall_s": d.get("wall_s"),
+              "experiments": sorted({r.get("experiment", "?") for r in d["rows"]})} for d in docs]
+    return {"config": {"quick": first.get("quick", False), "lab_id": first.get("lab_id", "lab-1"), "profile_seed": first.get("profile_seed", 0),
+                       "merged": len(docs)},
+            "commit": ", ".join(dict.fromkeys(str(p["commit"]) for p in parts)), "cluster": ", ".join(dict.fromkeys(str(p["cluster"]) for p in parts)),
+            "wall_s": sum(p["wall_s"] or 0.0 for p in parts), "failed_units": [u for d in docs for u in d.get("failed_units", [])],
+            "summary": summarise(rows), "rows": rows, "parts": parts,
+            "command": " ; ".join(str(p["command"]) for p in parts)}
+
+
 def _mean(xs: list[Any]) -> float | None:
     xs = [float(x) for x in xs if x is not None]
     return round(statistics.fmean(xs), 3) if xs else None
@@ -72,8 +91,12 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         for (m, visit), rs in _by([{**r, "mv": (r["method"], r.get("visit", 1))} for r in exp["variants"]], "mv").items():
             out["variants"][f"{m}, visit {visit}"] = {**_trial_stats(rs), "per_variant": {r["variant"]: {"intercepts": r["gate_intercepts"], "blocks": r["blocks"], "success": r["success"]} for r in rs}}
     if "memory" in exp:
-        out["memory"] = {v: {"trials": len(rs), "memory_size": rs[-1]["memory_size"], "success_rate": round(sum(r["success"] for r in rs) / len(rs), 3)}
-                         for v, rs in _by(exp["memory"], "variant").items()}
+        out["memory"] = {}
+        for v, rs in _by(exp["memory"], "variant").items():
+            rs = sorted(rs, key=lambda r: r["trial"])
+            out["memory"][v] = {"trials": len(rs), "memory_size": rs[-1]["memory_size"], "success_rate": round(sum(r["success"] for r in rs) / len(rs), 3),
+                                "memory_at": {n: rs[n - 1]["memory_size"] for n in MEMORY_CHECKPOINTS if n <= len(rs)},
+                                "success_by_task": {t: round(sum(r["success"] for r in g) / len(g), 3) for t, g in _by(rs, "task").items()}}
     return out
 
 
@@ -175,6 +198,12 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
              f"wall time {doc['wall_s']:.0f} s. Command: `{doc['command']}`.", "",
              "Every figure below is measured by that command on the MuJoCo lab with the planner policy; the paper's figure and "
              "the issue's target stand beside it. Lab time is the simulated lab's clock.", ""]
+    if doc.get("parts"):
+        lines += ["Merged from these runs:", ""]
+        for p in doc["parts"]:
+            wall = "" if p["wall_s"] is None else f"; {p['wall_s']:.0f} s wall"
+            lines.append(f"- `{p['command']}` at commit `{p['commit']}` ({', '.join(p['experiments'])}{wall})")
+        lines += [""]
     if doc.get("failed_units"):
         lines += ["**Failed units:** " + "; ".join(f"{u['key']}: {u['error']}" for u in doc["failed_units"]), ""]
     lines += ["## Summary", "", "| experiment | paper | target | measured here |", "|---|---|---|---|"]
@@ -263,9 +292,18 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
                   "offers (observe, rinse, put down) is taken first, and a block with no remedy here (a tube out of reach, a sample too "
                   "shallow to measure, an empty bottle, a full beaker) ends the trial with a report instead of an intercept.", ""]
     if "memory" in s:
-        lines += ["## Memory after a mixed stream", "", "| bank | trials | records at the end | success rate |", "|---|---|---|---|"]
-        lines += [f"| {v} | {x['trials']} | {x['memory_size']} | {x['success_rate']:.2f} |" for v, x in s["memory"].items()]
-        lines += [""]
+        marks = [n for n in MEMORY_CHECKPOINTS if any(n in x.get("memory_at", {}) for x in s["memory"].values())]
+        lines += ["## Memory after a mixed stream", "",
+                  "| bank | trials | " + " | ".join(f"records at trial {n}" for n in marks) + (" | " if marks else "") + "records at the end | success rate | success by task |",
+                  "|---|---|" + "---|" * len(marks) + "---|---|---|"]
+        for v, x in s["memory"].items():
+            at = x.get("memory_at", {})
+            cells = "".join(f"{at.get(n, '-')} | " for n in marks)
+            by_task = ", ".join(f"{t} {r:.2f}" for t, r in x.get("success_by_task", {}).items())
+            lines.append(f"| {v} | {x['trials']} | {cells}{x['memory_size']} | {x['success_rate']:.2f} | {by_task} |")
+        lines += ["", "One seeded sequence of mixed goals for every bank (`memory_goals`): pours of three liquids and 5-45 g, pH targets "
+                  "3-10.5 and the paper's four pH-EC targets, all by LabEvolver. `forgetting` is the default bank (merging and "
+                  "forgetting), `no_forgetting` merges but never decays, `store_all` adds every new experience as it is.", ""]
     if plot_names:
         lines += ["## Plots", ""] + [f"![{n}]({n})" for n in plot_names] + [""]
     lines += ["Raw rows (one per trial, with its final measured values and every gate block) are in `results.json`.", ""]

@@ -49,3 +49,21 @@ def test_the_ph_stream_runs_only_the_experiments_asked_for(tmp_path, monkeypatch
     assert set(experiments(("ph", "ph_transfer"))) == {"ph", "ph_transfer"}
     assert set(experiments(("ph", "phec"))) == {"ph", "phec"}
     assert set(experiments(("ph",))) == {"ph"}
+
+
+def test_merge_folds_runs_done_apart_into_one_report(tmp_path, capsys):
+    # Two real one-trial runs of different experiments, merged: one report with both, each
+    # part's command and commit named, and a file that is not a results.json refused.
+    a, b, out = tmp_path / "a", tmp_path / "b", tmp_path / "merged"
+    assert main(["reproduce", "--out", str(a), "--max-trials", "1", "--only", "pour"]) == 0
+    assert main(["reproduce", "--out", str(b), "--max-trials", "1", "--only", "memory"]) == 0
+    assert main(["reproduce", "--out", str(out), "--merge", str(a / "results.json"), str(b / "results.json")]) == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert {r["experiment"] for r in doc["rows"]} == {"pour", "memory"}
+    assert len(doc["parts"]) == 2 and set(doc["summary"]) == {"pour", "memory"}
+    report = (out / "report.md").read_text()
+    assert "Merged from these runs" in report and "--only pour" in report and "--only memory" in report
+    assert "## Memory after a mixed stream" in report and "success by task" in report
+    (tmp_path / "junk.json").write_text("[1, 2]")
+    assert main(["reproduce", "--out", str(out), "--merge", str(tmp_path / "junk.json")]) == 2
+    assert "not a reproduce results.json" in capsys.readouterr().err
