@@ -216,7 +216,9 @@ class PourController:
             st["rate"] += (((reading - st["prev"]) / dt) - st["rate"]) * min(1.0, dt / RATE_FILTER_S)
             st["prev"] = reading
             if st["onset"] is None and reading > 0.05:
-                st["onset"] = st["theta"]
+                # The first liquid the balance sees left the lip FLOW_LATENCY_S ago: the tilt
+                # then is where the flow began (at the tilt now, a fast wrist is well past it).
+                st["onset"] = tilts[0]
             st["flow_peak"] = max(st["flow_peak"], st["rate"])
             q_now, dq = q_at(st["theta"])
             w_lim = tilt_speed_limit(dq)
@@ -341,7 +343,7 @@ class PourController:
             "tilt_reach_rad": round(theta_reach, 3),
             "pour_s": round(st["t"], 2),
             # What the balance measured of the flow (the robot's own sensing): the tilt at
-            # which it first saw liquid arrive, the peak flow, and what still arrived after
+            # which the first liquid it saw left the lip, the peak flow, and what still arrived after
             # the wrist began to turn back (in flight, on the lip, the balance's lag).
             "onset_tilt_rad": None if st["onset"] is None else round(st["onset"], 3),
             "flow_peak_g_s": round(st["flow_peak"], 3),

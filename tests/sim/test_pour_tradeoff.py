@@ -73,3 +73,13 @@ def test_a_short_drain_hold_saves_time_and_says_what_dripped(lab):
     _, fb_short = _pour(lab, "water", kp=0.02, kd=0.05, drain_s=0.6)
     assert fb_long["drip_g"] is not None and abs(fb_long["drip_g"]) < 0.05
     assert fb_short["pour_s"] < fb_long["pour_s"] - 0.5 and fb_short["drain_s"] == 0.6
+
+
+def test_the_onset_is_where_the_flow_left_the_lip_however_fast_the_wrist_crossed_it(lab):
+    """The balance sees the first liquid late; the reported onset is the tilt one flow latency
+    earlier, so a wrist crossing at 0.8 rad/s (kp x 40 g) reports what one at 0.4 rad/s does."""
+    lab.reset(seed=1, scenario="pour:water")
+    assert lab.execute({"action": "grasp", "args": {"object": "source_beaker", "at": lab.site_pos("source_beaker_grasp").tolist()}}).ok
+    fast = lab.execute({"action": "pour", "args": {"target": "beaker", "mass_g": 40.0, "kp": 0.02, "kd": 0.05}}).feedback
+    _, slow = _pour(lab, "water", kp=0.02, kd=0.05)
+    assert abs(fast["onset_tilt_rad"] - slow["onset_tilt_rad"]) < 0.03
