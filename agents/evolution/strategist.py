@@ -202,6 +202,11 @@ class Strategist:
             if delivered is None:
                 continue
             err = float(delivered) - float(args.get("mass_g", 0.0))
+            settled, after = traj.state.O.balance_g, fb.get("balance_g")
+            if sum(1 for b in traj.actions if b.ok and b.action.get("action") == "pour") == 1 and settled is not None and isinstance(after, (int, float)):
+                # The only pour: what the balance read once it settled at the end of the trial
+                # (drops still falling, the filter's lag) belongs to its error too.
+                err += float(settled) - float(after)
             gains = {g: float(args[g]) for g in ("kp", "kd", "pre_stop_g", "approach_tilt_rad", "drain_s") if g in args}
             payload = {"gains": gains, "_error_g": round(err, 3), "_rtol": 0.02, "_mass_g": float(args.get("mass_g", 0.0))}
             # What the pour measured of the flow (the balance): how long it took, the tilt at

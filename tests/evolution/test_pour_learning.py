@@ -17,6 +17,7 @@ from agents.policies.planner.pour import (
     APPROACH_MARGIN_RAD,
     KP_STEP,
     MAX_FLOW_SHARE,
+    PRE_STOP_GAIN,
     SHORT_DRAIN_S,
     TAU_STEP,
 )
@@ -47,8 +48,13 @@ def test_an_accurate_pour_is_built_on_one_step_faster_below_the_measured_onset(p
     assert gains["kp"] == pytest.approx(0.02 * KP_STEP, abs=1e-4)
     assert gains["kd"] / gains["kp"] == pytest.approx(2.5 * TAU_STEP, rel=1e-2)
     assert gains["approach_tilt_rad"] == pytest.approx(1.2 - APPROACH_MARGIN_RAD)
-    assert gains["pre_stop_g"] == pytest.approx(0.01) and "faster" in why["gains"]
+    assert gains["pre_stop_g"] == pytest.approx(PRE_STOP_GAIN * 0.01, abs=1e-3) and "faster" in why["gains"]
     assert planner.used == [], "the explored gains are not the base record's"
+
+
+def test_a_faster_pour_stops_earlier_by_the_overrun_it_will_grow(planner):
+    gains, _ = _learn(planner, _record(0.0, dict(DEFAULT), _overrun_g=0.05))
+    assert gains["pre_stop_g"] == pytest.approx(0.05 * (1 / TAU_STEP**2 - 1), abs=1e-3)
 
 
 def test_exploring_asks_no_more_flow_than_the_surge_the_balance_measured(planner):
@@ -67,7 +73,7 @@ def test_a_missed_faster_pour_is_a_ceiling_the_accurate_one_is_exploited(planner
 def test_a_near_miss_is_repeated_with_its_early_stop_corrected(planner):
     near = {"kp": 0.012, "kd": 0.0105, "pre_stop_g": 0.02}
     gains, why = _learn(planner, _record(0.01, dict(DEFAULT)), _record(0.08, near))
-    assert (gains["kp"], gains["kd"]) == (0.012, 0.0105) and gains["pre_stop_g"] == pytest.approx(0.1)
+    assert (gains["kp"], gains["kd"]) == (0.012, 0.0105) and gains["pre_stop_g"] == pytest.approx(0.02 + PRE_STOP_GAIN * 0.08)
     assert "near miss" in why["gains"]
 
 

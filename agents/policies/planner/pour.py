@@ -25,8 +25,8 @@ POUR_GAINS: dict[str, dict[str, float]] = {
 
 
 #: Experience (labevolver): the approach tilt stays this far below the lowest tilt at which the
-#: balance saw this liquid arrive, rad (the balance sees the onset late, never early).
-APPROACH_MARGIN_RAD = 0.15
+#: remembered pours saw this liquid begin to flow, rad.
+APPROACH_MARGIN_RAD = 0.08
 #: One exploration step from the fastest accurate pour: kp times KP_STEP (the wrist crosses the
 #: onset more gently, so the surge when the lip wets is smaller) and the PD's time constant
 #: kd / kp times TAU_STEP (a faster approach to the target).
@@ -43,9 +43,12 @@ MIN_LOOP_SEPARATION = 3.0
 #: A pour whose balance dropped by more than this after the stop (overrun below minus this)
 #: stopped on a reading the stream's impact inflated: the onset surge was still running, g.
 SURGE_OVERRUN_G = -0.3
-#: The lip film's drip the balance can see: below it a short drain hold loses nothing, g.
-DRIP_READABLE_G = 0.01
+#: The lip film's drip the balance can tell from its noise (two readings in the dosing filter
+#: differ by about 0.014 g sd): below it a short drain hold loses nothing it could see, g.
+DRIP_READABLE_G = 0.03
 SHORT_DRAIN_S = 0.6
+#: Share of a remembered pour's error its early stop moves by.
+PRE_STOP_GAIN = 0.5
 #: Remembered pours at another target mass count as this one's within this, g.
 SAME_TARGET_G = 0.5
 
@@ -210,7 +213,13 @@ class PourSteps:
         # The early stop moves by the error of an accurate or near pour at this mass only.
         pre_stop = gain(base, "pre_stop_g")
         if same and outcome(base) != "missed":
-            pre_stop = max(0.0, pre_stop + err_of(base))
+            # Half the error: the balance's noise (0.01 g) is in every error, and correcting
+            # all of it every time rings.
+            pre_stop = max(0.0, pre_stop + PRE_STOP_GAIN * err_of(base))
+        if step[1] < 1.0:
+            # A faster approach stops at a higher flow: the overrun grows about with the square
+            # of the speed-up (the flow at the stop and the time it takes to end it).
+            pre_stop += max(num(base, "_overrun_g") or 0.0, 0.0) * (1.0 / step[1] ** 2 - 1.0)
         gains: dict[str, Any] = {"kp": round(kp, 5), "kd": round(kd, 5), "pre_stop_g": round(pre_stop, 3)}
         onsets = [v for v in (num(e, "_onset_tilt_rad") for e in pours) if v is not None]
         if onsets:
