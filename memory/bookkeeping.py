@@ -90,9 +90,24 @@ def _judge_used(
             exp.failures += 1
             votes.vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA,
                        f"used in trial {trial_id}, whose own measurements contradict it", False)
+        elif _kept_its_rule(ch, exp, trial_id):
+            # A safety record warns of one gate rule; a trial that failed for another reason (a
+            # tube out of reach: nothing to do but stop) without tripping that rule is not its
+            # failure. Weakening it would forget the lesson that kept the block away.
+            votes.vote(exp, "UPVOTE", maintenance.UPVOTE_DELTA,
+                       f"used in trial {trial_id}, which failed without tripping its rule {exp.condition['code']}", True)
         else:
             exp.failures += 1
             votes.vote(exp, "DOWNVOTE", maintenance.DOWNVOTE_DELTA, f"used in failed trial {trial_id}", False)
+
+
+def _kept_its_rule(ch: Change, exp: Experience, trial_id: str) -> bool:
+    """A safety record naming a gate rule, used in a trial none of whose steps that rule blocked."""
+    code = exp.condition.get("code") if exp.kind == "safety" else None
+    if not code:
+        return False
+    rows = ch.con.execute("SELECT count(*) FROM steps WHERE trial_id = ? AND blocked AND gate_code = ?", [trial_id, code]).fetchall()
+    return bool(rows) and rows[0][0] == 0
 
 
 def _add_new(ch: Change, votes: _Votes, new: Sequence[Experience], trial_id: str) -> None:
@@ -165,8 +180,8 @@ def forget_unused(ch: Change, trial_id: str) -> list[MemoryChange]:
     the number of that task's trials since the record was last useful. (A trial the bank has
     no row for, e.g. a bare `maintain` call, counts every trial, as one task would.)
     """
-    row = ch.con.execute("SELECT task FROM trials WHERE trial_id = ?", [trial_id]).fetchone()
-    task = row[0] if row else None
+    found = ch.con.execute("SELECT task FROM trials WHERE trial_id = ?", [trial_id]).fetchall()
+    task = found[0][0] if found else None
     if task is None:
         rows = ch.con.execute(
             "SELECT id, score, reinforcements, ? - last_useful_tick FROM experiences "

@@ -163,3 +163,25 @@ def test_store_all_bank_adds_every_experience_without_merging() -> None:
     assert ops(changes) == [("ADD", second.id)]
     assert bank.stats()["experiences"] == 2 and bank.stats()["merge"] is False
     bank.close()
+
+
+def _safety_rule(code: str = "phys.overflow") -> Experience:
+    from memory import Experience
+
+    return Experience(kind="safety", task="ph", condition={"task": "ph", "lab_id": "lab-1", "action": "add_reagent", "code": code},
+                      payload={"check": "beaker volume after the addition", "remedy": "add at most 40 g"},
+                      text="before add_reagent: the beaker must hold the addition", goal_text="pH 5")
+
+
+@pytest.mark.parametrize("tripped, op", [(False, "UPVOTE"), (True, "DOWNVOTE")])
+def test_a_safety_record_is_judged_by_its_own_rule_in_a_failed_trial(bank: ExperienceBank, tripped: bool, op: str) -> None:
+    """A failed trial weakens the records it used, except a safety record whose rule no step
+    tripped: the trial failed for another reason, and that record kept its block away."""
+    rule = _safety_rule()
+    bank.maintain([rule], [], True, "t1")
+    bank.record_trial("t2", "ph", "labevolver", "scripted", 2, "lab-1", {"task": "ph"})
+    code = "phys.overflow" if tripped else "phys.reach"
+    bank.record_step("t2", 1, {"name": "add_reagent"}, {"allowed": False, "layer": "physical", "code": code}, {})
+    bank.finish_trial("t2", False, {})
+    changes = bank.maintain([], [rule.id], False, "t2")
+    assert [c.op for c in changes if c.experience_id == rule.id][0] == op
