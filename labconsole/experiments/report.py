@@ -250,9 +250,10 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         lines += ["## Pouring 20 g of water", "", "| method | trials | MAE (g) | pour time (s) | within +-0.2 g | MAE after trial 1 | pour time after trial 1 |", "|---|---|---|---|---|---|---|"]
         lines += [f"| {METHOD_NAMES.get(m, m)} | {v['trials']} | {_f(v['mae_g'])} | {_f(v['pour_s'], '{:.2f}')} | {v['within_0_2']}/{v['trials']} | {_f(v['mae_g_after_first'])} | {_f(v['pour_s_after_first'], '{:.2f}')} |" for m, v in s["pour"].items()]
         lines += ["", "Inner-only pours with the planner's one gain set for every liquid (kp 0.02, kd 0.05): the paper's fixed-gain PD. "
-                  "Adaptive PD pours half the mass with those gains, then the rest with gains and an approach tilt adapted to what that pour "
-                  "measured (no memory). LabEvolver builds each pour on its remembered pour of the liquid (approach tilt below the measured "
-                  "onset, one safe step faster from an accurate pour, gentler after an overshoot, early stop moved by the error). Pour time is "
+                  "Adaptive PD pours once and re-sets its gains online from the liquid's flow gain that it fits to the balance after the "
+                  "onset surge (the same design for every liquid, no memory). LabEvolver builds each pour on its remembered first pours of "
+                  "the liquid: a fast tilt to just below the remembered onset, one step faster than its fastest accurate pour within the "
+                  "surge it measured, a missed pour taken as a ceiling, a near one repeated with its early stop corrected. Pour time is "
                   "the pour skill's own time summed over a trial's pours; MAE is from the beaker's true mass after settling.", ""]
     if "transfer" in s:
         lines += ["## Liquid transfer (LabEvolver, bank carried over)", "", "| liquid | pours | within +-0.2 g | MAE (g) |", "|---|---|---|---|"]
