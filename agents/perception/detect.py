@@ -124,10 +124,17 @@ def clusters(rgb: np.ndarray, depth_m: np.ndarray, fx: float, fy: float, cx: flo
 
     counts = np.bincount(region_of, minlength=n_regions)
     med_range = np.bincount(region_of, weights=rng, minlength=n_regions) / np.maximum(counts, 1)
-    owner: dict[int, int] = {}
-    for c, r in zip(cell.tolist(), region_of.tolist()):
-        o = owner.setdefault(c, r)
-        if o != r:
+    # A cell's owner is the region of its first point; every later point of another region in
+    # it proposes merging the two. Only the first proposal of each (owner, region) pair can
+    # merge anything (a repeat finds the same roots, or fails the same range test), so those
+    # are taken in the order of their first points: the same unions in the same order as
+    # visiting every point, without a Python loop over ~15k points.
+    _, first_in_cell, cell_of = np.unique(cell, return_index=True, return_inverse=True)
+    owner_of = region_of[first_in_cell][cell_of.ravel()]
+    crossing = np.flatnonzero(owner_of != region_of)
+    if len(crossing):
+        _, first_pair = np.unique(owner_of[crossing] * n_regions + region_of[crossing], return_index=True)
+        for o, r in zip(owner_of[crossing[np.sort(first_pair)]].tolist(), region_of[crossing[np.sort(first_pair)]].tolist()):
             a, b = find(o), find(r)
             if a != b and abs(med_range[o] - med_range[r]) < 0.02:
                 parent[b] = a
