@@ -101,7 +101,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     for _ in range(5):  # interleaved, best of 5 each: the machine may be shared
         mujoco.mj_copyData(lab.data, lab.model, state)
         t0 = time.perf_counter()
-        lab.actions.motion.follow(traj)
+        # on_tick keeps the motion on the physics (a quiet bench would play it back kinematically).
+        lab.actions.motion.follow(traj, on_tick=lambda dt: None)
         lab_times.append(time.perf_counter() - t0)
         steps = round((traj.duration_s + 0.25) / lab.model.opt.timestep)
         mujoco.mj_copyData(lab.data, lab.model, state)
