@@ -23,7 +23,7 @@ from sim.faults import FaultConfig, FaultInjector, FaultKind
 from sim.instruments import Balance, Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
 from sim.motion import ActionError
-from sim.physics import BenchPhysics
+from sim.physics import BenchPhysics, model_arrays
 from sim.profile import LabProfile, ProfileChange, SampleBuffer
 from sim.robot import ArmKinematics, tool_rotation
 from sim.camera import RGBDFrame, capture, offscreen_renderer
@@ -102,7 +102,8 @@ class Lab(BenchPhysics):
             self.profile = LabProfile.load_or_create(self.cfg.profile_dir, self.cfg.lab_id, self.cfg.profile_seed)
         else:
             self.profile = LabProfile.generate(self.cfg.lab_id, self.cfg.profile_seed)
-        self._models: dict[str, tuple[mujoco.MjModel, sc.SceneCfg, mujoco.MjSpec]] = {}
+        # Compiled models by scene key, with their writable arrays as compiled (``model_arrays``).
+        self._models: dict[str, tuple[mujoco.MjModel, sc.SceneCfg, mujoco.MjSpec, dict[str, np.ndarray]]] = {}
         self._scene_key: str | None = None
         self._renderer: mujoco.Renderer | None = None
         self.kin = ArmKinematics(self.cfg.scene.arm)
@@ -118,9 +119,9 @@ class Lab(BenchPhysics):
         if key not in self._models:
             scene = scene_for(self.cfg.scene, scenario)
             model, spec = sc.compile_scene(scene)
-            self._models[key] = (model, scene, spec)
-        model, scene, self._spec = self._models[key]
-        self.bind(model, scene, self.cfg.control_dt_s)
+            self._models[key] = (model, scene, spec, model_arrays(model))
+        model, scene, self._spec, compiled = self._models[key]
+        self.bind(model, scene, self.cfg.control_dt_s, compiled)
         self._scene_key = key
         self.close()
 
@@ -376,7 +377,7 @@ class Lab(BenchPhysics):
         other = copy.copy(self)
         other.model = copy.deepcopy(self.model)
         other.data = copy.deepcopy(self.data)
-        other._models = {self._scene_key: (other.model, self.scene, self._spec)}
+        other._models = {self._scene_key: (other.model, self.scene, self._spec, self._compiled)}
         other._renderer = None
         for attr in ("rng", "balance", "meter", "vessels", "dispensers", "stock_left_ml", "faults", "fault_log", "profile"):
             setattr(other, attr, copy.deepcopy(getattr(self, attr)))

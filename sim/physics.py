@@ -28,6 +28,15 @@ LOAD_MEAN_S = 0.5  # window of the load-cell mean used while physics is skipped,
 REST_SPEED = 0.02  # below this (m/s or rad/s) a body counts as at rest (labware standing on the pan
 # chatters at up to ~0.01 on its contacts)
 REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settling on the pan, g
+# The model arrays the bench writes while it runs (vessel masses and inertias, fill columns, sleep
+# policies, weld poses). ``reset_data`` puts them back as compiled: a model is reused trial after
+# trial, and masses or sleep policies read off a used one grew at every scene switch.
+MUTABLE_MODEL_FIELDS = ("body_mass", "body_inertia", "geom_size", "geom_pos", "geom_rgba", "tree_sleep_policy", "eq_data")
+
+
+def model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    """Copies of the model arrays the bench writes (``MUTABLE_MODEL_FIELDS``)."""
+    return {f: getattr(model, f).copy() for f in MUTABLE_MODEL_FIELDS}
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
@@ -72,8 +81,16 @@ class BenchPhysics:
 
     # ------------------------------------------------------------------ binding a model
 
-    def bind(self, model: mujoco.MjModel, scene: sc.SceneCfg, control_dt_s: float) -> None:
-        """Use ``model`` (of ``scene``) with fresh data; look up the ids the bench needs."""
+    def bind(self, model: mujoco.MjModel, scene: sc.SceneCfg, control_dt_s: float, compiled: dict[str, np.ndarray] | None = None) -> None:
+        """Use ``model`` (of ``scene``) with fresh data; look up the ids the bench needs.
+
+        ``compiled``: ``model_arrays`` of the model as compiled, for a model that earlier trials
+        used (default: the model is as compiled now). The model gets them back here and at
+        every ``reset_data``.
+        """
+        self._compiled = model_arrays(model) if compiled is None else compiled
+        for f, a in self._compiled.items():
+            getattr(model, f)[:] = a
         self.model, self.scene = model, scene
         self.data = mujoco.MjData(model)
         self.control_dt_s = control_dt_s
@@ -117,7 +134,10 @@ class BenchPhysics:
         return False
 
     def reset_data(self) -> None:
-        """MuJoCo's state back to the model's initial one, every weld off."""
+        """MuJoCo's state back to the model's initial one, every weld off; the arrays the bench
+        writes (masses, fill columns, sleep policies, weld poses) back as compiled."""
+        for f, a in self._compiled.items():
+            getattr(self.model, f)[:] = a
         mujoco.mj_resetData(self.model, self.data)
         self.data.eq_active[:] = 0
         self._synced: dict[str, tuple[Any, ...]] = {}  # vessel -> contents its mass was set for

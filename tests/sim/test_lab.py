@@ -237,6 +237,26 @@ def test_clone_is_independent():
     assert math.isclose(lab.clock(), 0.0)
 
 
+def test_switching_scenes_in_one_lab_leaves_every_model_the_same_as_at_its_first_reset():
+    """One lab runs trial after trial (a session); each scene's model is reused. The arrays the
+    bench writes (vessel masses, fill columns, sleep policies, welds) must be as compiled at
+    every reset: once, the masses at a scene switch were read off the used model, so the
+    sample beaker gained its sample's 50 g and the pour's source beaker 120 g at every switch
+    until the physics blew up ~70 mixed trials into a stream."""
+    from sim.physics import model_arrays
+
+    lab = Lab(LabCfg(camera=False), seed=5)
+    first = {"ph": model_arrays(lab.model)}
+    for scenario in ("pour:water", "ph", "pour:water", "ph", "pour:water"):
+        # A carried vessel is lightened and a weld written before the lab is reset.
+        assert _grasp(lab, "source_beaker" if scenario == "ph" else "beaker").ok
+        lab.reset(seed=5, scenario=scenario)
+        now = model_arrays(lab.model)
+        seen = first.setdefault(scenario, now)
+        for name, a in seen.items():
+            assert np.array_equal(now[name], a), (scenario, name)
+
+
 def test_rgbd_frame_has_d435_intrinsics_and_metric_depth():
     lab = Lab(LabCfg(camera=True))
     try:
