@@ -91,7 +91,10 @@ class HouseholdPlayer:
         if held is not None and kind_of(held) != g.obj:
             return self._put_down(s, held)
         if held is None:
-            return self._acquire(s, g.obj, last=g.target)
+            # The target type is searched last (an object already there is not taken back), except
+            # for a task that transforms it: a knife lying on the countertop it must end on can
+            # be taken, cleaned and put back.
+            return self._acquire(s, g.obj, last=None if g.appliance else g.target)
         if g.appliance and s.transformed.get(held) != g.task_type:
             return self._transform(s, held)
         return self._place(s, held)
