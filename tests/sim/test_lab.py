@@ -257,6 +257,16 @@ def test_switching_scenes_in_one_lab_leaves_every_model_the_same_as_at_its_first
             assert np.array_equal(now[name], a), (scenario, name)
 
 
+def test_a_used_labs_trial_after_a_scene_switch_reads_as_a_fresh_labs():
+    """What the agent sees in trial N of a session is what a fresh process shows for the same
+    seed: nothing the earlier trials wrote into the reused models carries over."""
+    used = Lab(LabCfg(camera=False), seed=11)
+    _script(used)
+    used.reset(seed=12, scenario="pour:water")
+    used.reset(seed=12, scenario="ph")
+    assert _script(used) == _script(Lab(LabCfg(camera=False), seed=12))
+
+
 def test_rgbd_frame_has_d435_intrinsics_and_metric_depth():
     lab = Lab(LabCfg(camera=True))
     try:
