@@ -26,7 +26,9 @@ _SEMANTIC_NAMES = {s.name for s in SEMANTIC}
 
 
 @dataclass
-class _Readings:
+class NominalReadings:
+    """What a nominal execution would show the Observer (no lab)."""
+
     balance_g: float | None
     balance_stable: bool
     ph: float | None
@@ -79,7 +81,7 @@ class DryRun:
         if act["action"] in _TOOL_NAMES or act["action"] not in ATOMIC_NAMES:
             return state
         fb = nominal_feedback(state, act, self.inventory)
-        readings = _Readings(fb.get("balance_g"), True, None, None, state.t_lab)
+        readings = NominalReadings(fb.get("balance_g"), True, None, None, state.t_lab)
         return self.observer.update(state, act, True, fb, None, readings)
 
 

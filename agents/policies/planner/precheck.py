@@ -24,12 +24,11 @@ yields is what the Strategist turns into the record.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 from typing import Any, Callable
 
 from agents.perception.observer import Observer
 from agents.policies.operator import OperatorContext, RetrievedExperience
-from agents.safety.dryrun import nominal_feedback
+from agents.safety.dryrun import NominalReadings, nominal_feedback
 from agents.safety.gate import RULES, GateContext, GateVerdict, RuleSpec, check
 from agents.skills.labskill import ATOMIC_NAMES, action, expand
 from agents.state import LabState
@@ -42,17 +41,6 @@ REMEDY_STEPS: dict[str, Callable[[LabState], list[dict[str, Any]]]] = {
 }
 #: Bisection steps when a recorded rule limits an amount (g): 2^-12 of the dose.
 DOSE_BISECT_STEPS = 12
-
-
-@dataclass
-class _Readings:
-    """What a nominal execution would show the Observer (no lab)."""
-
-    balance_g: float | None
-    balance_stable: bool
-    ph: float | None
-    ec_us_cm: float | None
-    t_lab: float
 
 
 def known_rules(experience: list[RetrievedExperience]) -> list[tuple[RetrievedExperience, RuleSpec]]:
@@ -93,7 +81,7 @@ def dry_block(steps: list[dict[str, Any]], state: LabState, inventory: dict[str,
             return hit
         if act["action"] in ATOMIC_NAMES:
             fb = nominal_feedback(state, act, inventory)
-            state = observer.update(state, act, True, fb, None, _Readings(fb.get("balance_g"), True, None, None, state.t_lab))
+            state = observer.update(state, act, True, fb, None, NominalReadings(fb.get("balance_g"), True, None, None, state.t_lab))
     return None
 
 
