@@ -109,7 +109,7 @@ def test_skills_lists_every_action_with_level_and_schema(capsys):
         assert names[atomic]["level"] == "atomic" and names[atomic]["schema"]["type"] == "object"
     assert {"dose_calculator", "records", "note"} <= {s["name"] for s in skills if s["level"] == "tool"}
     assert {"add_reagent", "measure_solution"} <= {s["name"] for s in skills if s["level"] == "semantic"}
-    assert set(names["pour"]["schema"]["properties"]) == {"target", "mass_g", "kp", "kd", "pre_stop_g", "approach_tilt_rad"}
+    assert set(names["pour"]["schema"]["properties"]) == {"target", "mass_g", "kp", "kd", "pre_stop_g", "approach_tilt_rad", "adapt", "drain_s"}
 
 
 @pytest.mark.parametrize("scenario", ["ph", "pour"])
