@@ -195,7 +195,7 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
     s, cfg = doc["summary"], doc["config"]
     lines = [f"# The paper's experiments, measured ({'quick' if cfg['quick'] else 'full'} run)", "",
              f"Commit `{doc['commit']}`, lab `{cfg['lab_id']}` (profile seed {cfg['profile_seed']}), executor `{doc['cluster']}`, "
-             f"wall time {doc['wall_s']:.0f} s. Command: `{doc['command']}`.", "",
+             f"wall time {doc['wall_s']:.0f} s{' summed over the runs below' if doc.get('parts') else ''}. Command: `{doc['command']}`.", "",
              "Every figure below is measured by that command on the MuJoCo lab with the planner policy; the paper's figure and "
              "the issue's target stand beside it. Lab time is the simulated lab's clock.", ""]
     if doc.get("parts"):
