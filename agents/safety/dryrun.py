@@ -73,11 +73,12 @@ class DryRun:
                 if len(steps) > 1:
                     verdict = GateVerdict(False, verdict.layer, verdict.code, verdict.field, f"step {atomic['action']} of {act['action']}: {verdict.message}", verdict.remedy)
                 return verdict
-            state = self._predict(state, atomic)
+            state = self.predict(state, atomic)
         self.state = state
         return first
 
-    def _predict(self, state: LabState, act: dict[str, Any]) -> LabState:
+    def predict(self, state: LabState, act: dict[str, Any]) -> LabState:
+        """The state ``act`` would leave if it went exactly as asked (tools change nothing)."""
         if act["action"] in _TOOL_NAMES or act["action"] not in ATOMIC_NAMES:
             return state
         fb = nominal_feedback(state, act, self.inventory)

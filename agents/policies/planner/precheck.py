@@ -28,9 +28,9 @@ from typing import Any, Callable
 
 from agents.perception.observer import Observer
 from agents.policies.operator import OperatorContext, RetrievedExperience
-from agents.safety.dryrun import NominalReadings, nominal_feedback
+from agents.safety.dryrun import DryRun
 from agents.safety.gate import RULES, GateContext, GateVerdict, RuleSpec, check
-from agents.skills.labskill import ATOMIC_NAMES, action, expand
+from agents.skills.labskill import action, expand
 from agents.state import LabState
 
 #: Remedies the planner can take from its state, as atomic actions.
@@ -74,14 +74,12 @@ def first_block(act: dict[str, Any], state: LabState, inventory: dict[str, dict[
 def dry_block(steps: list[dict[str, Any]], state: LabState, inventory: dict[str, dict[str, Any]],
               rules: list[tuple[RetrievedExperience, RuleSpec]], limits: dict[str, Any]) -> tuple[RetrievedExperience, GateVerdict] | None:
     """``first_block`` of each step on the state the steps before it would leave (a dry run)."""
-    observer = Observer(list(inventory.values()))
+    dry = DryRun(Observer(list(inventory.values())), state, inventory, limits)
     for act in steps:
         hit = first_block(act, state, inventory, rules, limits)
         if hit is not None:
             return hit
-        if act["action"] in ATOMIC_NAMES:
-            fb = nominal_feedback(state, act, inventory)
-            state = observer.update(state, act, True, fb, None, NominalReadings(fb.get("balance_g"), True, None, None, state.t_lab))
+        state = dry.predict(state, act)
     return None
 
 
