@@ -110,15 +110,20 @@ def _kept_its_rule(ch: Change, exp: Experience, trial_id: str) -> bool:
     return bool(rows) and rows[0][0] == 0
 
 
+def _add(ch: Change, votes: _Votes, rec: Experience, reason: str, trial_id: str) -> None:
+    """ADD ``rec`` as a fresh record of this tick."""
+    rec.score = maintenance.INITIAL_SCORE
+    rec.created_tick = rec.last_useful_tick = ch.tick
+    rec.trial_id = rec.trial_id or trial_id
+    votes.touched[rec.id] = rec
+    votes.events.append({"experience_id": rec.id, "op": "ADD", "delta": rec.score, "score_after": rec.score,
+                         "reason": reason, "trial_id": trial_id, "after": rec.to_dict()})
+
+
 def _add_new(ch: Change, votes: _Votes, new: Sequence[Experience], trial_id: str) -> None:
     """ADD every new experience as it is: the store-all bank the paper compares against."""
     for rec in new:
-        rec.trial_id = rec.trial_id or trial_id
-        rec.score = maintenance.INITIAL_SCORE
-        rec.created_tick = rec.last_useful_tick = ch.tick
-        votes.touched[rec.id] = rec
-        votes.events.append({"experience_id": rec.id, "op": "ADD", "delta": rec.score, "score_after": rec.score,
-                             "reason": "store-all: added without merging", "trial_id": trial_id, "after": rec.to_dict()})
+        _add(ch, votes, rec, "store-all: added without merging", trial_id)
 
 
 def _merge_new(ch: Change, votes: _Votes, new: Sequence[Experience], trial_id: str) -> None:
@@ -136,14 +141,8 @@ def _merge_new(ch: Change, votes: _Votes, new: Sequence[Experience], trial_id: s
             votes.vote(votes.remember(by_id[old_id]), "DOWNVOTE", maintenance.DOWNVOTE_DELTA,
                        f"contradicted by trial {trial_id}", False)
         if decision.add is not None:
-            rec = decision.add
-            rec.score = maintenance.INITIAL_SCORE
-            rec.created_tick = rec.last_useful_tick = ch.tick
-            rec.trial_id = rec.trial_id or trial_id
-            votes.touched[rec.id] = rec
-            pool.append(rec)
-            votes.events.append({"experience_id": rec.id, "op": "ADD", "delta": rec.score, "score_after": rec.score,
-                                 "reason": decision.reason, "trial_id": trial_id, "after": rec.to_dict()})
+            _add(ch, votes, decision.add, decision.reason, trial_id)
+            pool.append(decision.add)
         elif decision.upvote is not None:
             votes.vote(votes.remember(by_id[decision.upvote]), "UPVOTE", maintenance.UPVOTE_DELTA, decision.reason, True)
         elif decision.update is not None:
