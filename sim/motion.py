@@ -8,7 +8,6 @@ instruments report a fault; ``Lab.execute`` turns it into a faulted ``ActionResu
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np

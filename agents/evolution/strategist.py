@@ -102,7 +102,7 @@ class Strategist:
                 # (confounded with it) from a short move. Not worth remembering.
                 continue
             payload = self._strength_payload(t, reagent, labels, traj, goal, first if first and first["reagent"] == reagent else None)
-            k, label = payload["k"], payload["label_molar"]
+            label = payload["label_molar"]
             text = f"In {lab_id}, {reagent} acts as {t.model.k[reagent] * label:.4f} M ({t.model.k[reagent]:.3f} x its {label:g} M label)"
             if "_replaces_k" in payload:
                 text += f", not {payload['_replaces_k']:.3f} x as its first dose assumed (a new bottle?)"
