@@ -178,8 +178,10 @@ async def test_preview_runs_the_pending_action_on_a_copy_and_leaves_the_lab_unto
 
 
 async def test_pause_takes_effect_at_the_next_checkpoint_resume_continues_and_stop_ends_the_trial(lab):
+    # Paced at 30x: at max speed a whole pH trial can end between the resume and the stop key
+    # (it did on a CI run), and then there is nothing left to stop.
     posted = Posted()
-    app = _app(lab, approval="never", max_steps=60)
+    app = _app(lab, approval="never", max_steps=60, speed=30.0)
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         await wait_until(pilot, lambda: posted.events("trial.start"), what="the trial")
         await pilot.press("z")
@@ -217,9 +219,9 @@ async def test_new_trial_dialog_starts_the_trial_it_describes(lab_session):
 
 
 async def test_the_ui_answers_keys_while_the_lab_runs_in_its_worker(lab):
-    """A key's effect shows while the trial is busy (at 100x real time)."""
+    """A key's effect shows while the trial is busy (at 30x real time, slow enough that it cannot end first)."""
     posted = Posted()
-    app = _app(lab, approval="never", max_steps=60, speed=100.0)
+    app = _app(lab, approval="never", max_steps=60, speed=30.0)
     async with app.run_test(size=SIZE, message_hook=posted) as pilot:
         await wait_until(pilot, lambda: len(posted.events("dispatch")) >= 2, what="the trial running")
         pane = app.screen.query_one(ProposalPane)
