@@ -1,9 +1,9 @@
-"""Numeric models of the lab's instruments: balance, pH/EC meter, dispenser.
+"""Numeric models of the pH/EC meter and the reagent dispensers (the balance: ``sim.balance``).
 
-The physics (MuJoCo) supplies the truth each step: the load on the balance pan in grams, the
-composition at the probe tip. These models turn truth into what the instrument displays: lag,
-noise, quantisation, stability flags, calibration error, carry-over and faults. All randomness
-comes from a ``numpy.random.Generator`` passed in, so a seeded run is reproducible.
+The physics supplies the truth each step: the composition at the probe tip, the dose a tube is
+asked for. These models turn truth into what the instrument displays or delivers: lag, noise,
+quantisation, stability flags, calibration error, carry-over and faults. All randomness comes
+from a ``numpy.random.Generator`` passed in, so a seeded run is reproducible.
 """
 
 from __future__ import annotations
@@ -14,178 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.lag import lowpass, t95_to_tau
 from sim.reagents import get_reagent, stock_density_g_ml
-
-#: Standard gravity, m/s2.
-G_M_S2 = 9.80665
 
 #: Nernst slope at 25 C, mV per pH unit.
 NERNST_MV_PER_PH = 59.16
-
-
-def _lowpass(y: float, x: float, dt_s: float, tau_s: float) -> float:
-    """One exact step of a first-order lag (stable for any dt)."""
-    if tau_s <= 0:
-        return x
-    return x + (y - x) * _decay(dt_s, tau_s)
-
-
-_DECAYS: dict[tuple[float, float], float] = {}
-
-
-def _decay(dt_s: float, tau_s: float) -> float:
-    """``exp(-dt_s / tau_s)``, remembered: the instruments tick with the same few (dt, tau)
-    pairs 50 times a lab second."""
-    key = (dt_s, tau_s)
-    k = _DECAYS.get(key)
-    if k is None:
-        if len(_DECAYS) > 4096:
-            _DECAYS.clear()
-        k = _DECAYS[key] = math.exp(-dt_s / tau_s)
-    return k
-
-
-def t95_to_tau(t95_s: float) -> float:
-    """First-order time constant from a t95 response time: t95 = tau * ln(20), s."""
-    return t95_s / math.log(20.0)
-
-
-def stream_impact_g(flow_g_s: float, fall_height_m: float) -> float:
-    """Extra apparent load from a falling stream, g.
-
-    The momentum flux of a stream hitting the pan, ``mdot * sqrt(2 g h)``, expressed in grams of
-    force. It appears while the stream lands (at the start of a pour, before the liquid that has
-    already arrived accounts for it, and it vanishes at the end): a balance read mid-pour
-    over-reads by this much.
-    """
-    if flow_g_s <= 0 or fall_height_m <= 0:
-        return 0.0
-    return flow_g_s * math.sqrt(2.0 * G_M_S2 * fall_height_m) / G_M_S2
-
-
-# -- balance -----------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class BalanceSpec:
-    """A precision balance with 0.01 g readability.
-
-    Attributes:
-        capacity_g: Maximum load; above it (plus 9 digits) the display shows overload.
-        readability_g: Display digit, g.
-        repeatability_g: Repeatability as a +/- band, g; the noise sd is half of it.
-        lag_tau_s: Time constant of the weighing filter in normal mode, s (per lab: profile).
-        dosing_tau_s: Time constant in dosing mode (faster, noisier response), s.
-        display_interval_s: How often the display updates, s.
-        stable_window_s: The reading must stay within one digit this long to be flagged stable, s.
-    """
-
-    capacity_g: float = 620.0
-    readability_g: float = 0.01
-    repeatability_g: float = 0.01
-    lag_tau_s: float = 0.35
-    dosing_tau_s: float = 0.08
-    display_interval_s: float = 0.1
-    stable_window_s: float = 1.0
-
-
-@dataclass(frozen=True)
-class BalanceReading:
-    """What the balance shows.
-
-    Attributes:
-        value_g: Displayed net mass, g; ``None`` while overloaded.
-        stable: The stability indicator.
-        overloaded: Gross load beyond capacity.
-    """
-
-    value_g: float | None
-    stable: bool
-    overloaded: bool
-
-
-class Balance:
-    """An electronic balance fed the true pan load every physics step.
-
-    Args:
-        rng: Source of repeatability noise.
-        spec: Instrument constants.
-    """
-
-    FILTER_MODES = ("normal", "dosing")
-
-    def __init__(self, rng: np.random.Generator, spec: BalanceSpec | None = None) -> None:
-        self.spec = spec or BalanceSpec()
-        self._rng = rng
-        self._filtered_g = 0.0
-        self._tare_g = 0.0
-        self._mode = "normal"
-        self._since_display_s = math.inf
-        self._display_g = 0.0
-        n = max(1, round(self.spec.stable_window_s / self.spec.display_interval_s))
-        self._history: deque[float] = deque(maxlen=n + 1)
-        self._steady = False  # the history is full and within one digit (changes with it only)
-        self._overload_g = self.spec.capacity_g + 9 * self.spec.readability_g
-        self._reading = BalanceReading(0.0, False, False)
-
-    @property
-    def filter_mode(self) -> str:
-        """``"normal"`` or ``"dosing"``."""
-        return self._mode
-
-    def set_filter_mode(self, mode: str) -> None:
-        """Select the weighing filter; dosing reacts faster while liquid is added."""
-        if mode not in self.FILTER_MODES:
-            raise ValueError(f"unknown filter mode {mode!r}; valid: {', '.join(self.FILTER_MODES)}")
-        self._mode = mode
-
-    def settle(self, load_g: float) -> None:
-        """Start from a steady ``load_g`` on the pan (a balance that has been on for a while)."""
-        self._filtered_g = float(load_g)
-
-    def tare(self) -> None:
-        """Zero the display on the present (filtered) load."""
-        self._tare_g = self._filtered_g
-        self._history.clear()
-        self._steady = False
-        self._display_g = self._quantise(self._filtered_g - self._tare_g)
-        self._reading = BalanceReading(self._display_g, False, self._reading.overloaded)
-
-    def _quantise(self, x: float) -> float:
-        d = self.spec.readability_g
-        return round(round(x / d) * d, 6)
-
-    def step(self, load_g: float, dt_s: float) -> BalanceReading:
-        """Advance by ``dt_s`` with ``load_g`` (gross, g, including stream impact) on the pan."""
-        spec = self.spec
-        tau = spec.lag_tau_s if self._mode == "normal" else spec.dosing_tau_s
-        self._filtered_g = _lowpass(self._filtered_g, load_g, dt_s, tau)
-        overloaded = self._filtered_g > self._overload_g
-        self._since_display_s += dt_s
-        shown = False
-        if self._since_display_s >= spec.display_interval_s:
-            shown = True
-            self._since_display_s = 0.0
-            noise_sd = spec.repeatability_g / 2.0
-            if self._mode == "dosing":
-                noise_sd *= 2.0  # less averaging, more noise: the price of a fast response
-            raw = self._filtered_g - self._tare_g + self._rng.normal(0.0, noise_sd)
-            self._display_g = self._quantise(raw)
-            history = self._history
-            history.append(self._display_g)
-            self._steady = len(history) == history.maxlen and max(history) - min(history) <= spec.readability_g + 1e-9
-        stable = not overloaded and self._steady
-        r = self._reading
-        # A new record only when something shown changed (between display updates the digits
-        # stand still); tare() sets its own.
-        if shown or r.stable != stable or r.overloaded != overloaded or r.value_g is not (None if overloaded else self._display_g):
-            self._reading = BalanceReading(None if overloaded else self._display_g, stable, overloaded)
-        return self._reading
-
-    @property
-    def reading(self) -> BalanceReading:
-        """The latest reading."""
-        return self._reading
 
 
 # -- pH / EC meter -----------------------------------------------------------------------------
@@ -346,7 +179,7 @@ class WaterQualityMeter:
         self._t += dt_s
         self.offset_ph += self.drift_ph_per_h * dt_s / 3600.0
         if not self._immersed or ph is None or ec_us_cm is None:
-            self._ec = _lowpass(self._ec, 0.0, dt_s, self._ec_tau_s)
+            self._ec = lowpass(self._ec, 0.0, dt_s, self._ec_tau_s)
             if self._window:
                 self._window.clear()
             self._reading = _IN_AIR
@@ -355,8 +188,8 @@ class WaterQualityMeter:
         target_ph = ph if self._carry_ph is None else (1 - w) * ph + w * self._carry_ph
         target_ec = (1 - w) * ec_us_cm + w * self._carry_ec
         self._carry_w = w * math.exp(-dt_s / self.spec.carryover_tau_s)
-        self._ph = _lowpass(self._ph, target_ph, dt_s, self._ph_tau_s(ec_us_cm))
-        self._ec = _lowpass(self._ec, target_ec, dt_s, self._ec_tau_s)
+        self._ph = lowpass(self._ph, target_ph, dt_s, self._ph_tau_s(ec_us_cm))
+        self._ec = lowpass(self._ec, target_ec, dt_s, self._ec_tau_s)
 
         shown_ph = 7.0 + self.slope_fraction * (self._ph - 7.0) + self.offset_ph
         shown_ph += self._rng.normal(0.0, self.spec.ph_noise_sd)

@@ -20,7 +20,8 @@ import numpy as np
 from sim import scene as sc
 from sim.actions import LabActions
 from sim.faults import FaultConfig, FaultInjector, FaultKind
-from sim.instruments import Balance, Dispenser, WaterQualityMeter
+from sim.balance import Balance
+from sim.instruments import Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
 from sim.motion import ActionError
 from sim.physics import BenchPhysics, model_arrays

@@ -169,7 +169,7 @@ class Motion:
         if v is not None and v.liquid_g > 0:
             # A falling open vessel loses what it held.
             ph.spilled_g += v.liquid_g
-            ph.remove_liquid(v, v.liquid_g)
+            v.remove_liquid(v.liquid_g)
         ph.sync_masses()
         ph.advance(1.0)
         ph.keep_awake_on_pan()

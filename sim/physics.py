@@ -2,8 +2,8 @@
 
 The MuJoCo model and data of the bench in use, the ids the bench's code looks up (bodies, welds,
 actuators, the tool centre point, the balance's load cell), stepping in control ticks with the
-instruments and the clock, vessel masses that follow their contents, and the liquid moved
-between vessels. ``sim.lab.Lab`` builds and resets it; ``sim.actions``, ``sim.motion`` and
+instruments and the clock, and vessel masses that follow their contents (what a vessel holds,
+and liquid moved in and out of it, is ``sim.scenarios.Vessel``'s). ``sim.lab.Lab`` builds and resets it; ``sim.actions``, ``sim.motion`` and
 ``sim.pour_controller`` act through it and nothing else, so none of them reaches into the Lab.
 """
 
@@ -18,7 +18,8 @@ import numpy as np
 
 from sim import scene as sc
 from sim.faults import FaultInjector
-from sim.instruments import Balance, Dispenser, WaterQualityMeter
+from sim.balance import Balance
+from sim.instruments import Dispenser, WaterQualityMeter
 from sim.pouring import Liquid
 from sim.profile import LabProfile
 from sim.robot import FINGERS, JOINTS, ArmKinematics
@@ -381,36 +382,6 @@ class BenchPhysics:
         if v.stock_reagent is not None and v.stock_reagent in self.dispensers:
             density = self.dispensers[v.stock_reagent].density_g_ml()
         return dataclasses.replace(flow, name=name, density_g_ml=density)
-
-    def remove_liquid(self, src: Vessel, g: float) -> None:
-        """Take ``g`` of what ``src`` holds out of it."""
-        if src.solution is not None:
-            # What is left has the same composition, less of it.
-            src.solution = src.solution.scaled(max(src.solution.mass_g - g, 0.0) / src.solution.mass_g)
-        elif src.bulk_liquid is not None and src.stock_reagent is None:
-            src.bulk_g = max(0.0, src.bulk_g - g)
-        else:
-            src.stock_g = max(0.0, src.stock_g - g)
-
-    def deliver_liquid(self, dst: Vessel, g: float, src: Vessel, template: Any = None) -> None:
-        """Add ``g`` of what ``src`` holds to ``dst``.
-
-        ``template`` is the source's solution at the start of the pour (its composition, which
-        pouring does not change), for sources that hold a chemistry sample.
-        """
-        if dst.solution is not None:
-            before = dst.solution.copy()
-            if template is not None:
-                dst.solution.add_solution(template.scaled(g / template.mass_g))
-            elif src.stock_reagent in (None, "water"):
-                dst.solution.add("water", g=g)
-            else:
-                dst.solution.add(src.stock_reagent, molar=src.stock_molar, g=g)
-            dst.mixing.add(before)
-        else:
-            # A target without chemistry (the pour scenario) just gains the liquid.
-            dst.bulk_liquid = dst.bulk_liquid or src.bulk_liquid or "water"
-            dst.bulk_g += g
 
     # ------------------------------------------------------------------ time
 

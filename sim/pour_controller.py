@@ -305,11 +305,11 @@ class PourController:
             source_now = model.ledger.source_g + model.ledger.film_g
             out = source_before - source_now
             if out > 0:
-                lab.remove_liquid(self.src, out)
+                self.src.remove_liquid(out)
             source_before = source_now
             landed = model.ledger.poured_g - poured0
             if landed > 0:
-                lab.deliver_liquid(self.dst, landed, self.src, template)
+                self.dst.receive_liquid(landed, self.src, template)
             spilled = model.ledger.spilled_g - spilled0
             if spilled > 0:
                 lab.spilled_g += spilled

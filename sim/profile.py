@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.chemistry import Solution
-from sim.instruments import BalanceSpec
+from sim.balance import BalanceSpec
 from sim.mixing import MixingParams
 from sim.pouring import Liquid
 from sim.reagents import get_reagent
@@ -239,7 +239,7 @@ class LabProfile:
         )
 
     def balance_spec(self, **overrides: float) -> BalanceSpec:
-        """A :class:`~sim.instruments.BalanceSpec` with this lab's balance lag."""
+        """A :class:`~sim.balance.BalanceSpec` with this lab's balance lag."""
         return BalanceSpec(**{"lag_tau_s": self.balance_lag_tau_s, **overrides})
 
     def on_trial(self, n: int) -> list[ProfileChange]:

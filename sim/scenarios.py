@@ -64,6 +64,36 @@ class Vessel:
             return self.solution.mass_g
         return self.stock_g + self.bulk_g
 
+    def remove_liquid(self, g: float) -> None:
+        """Take ``g`` of what this vessel holds out of it."""
+        if self.solution is not None:
+            # What is left has the same composition, less of it.
+            self.solution = self.solution.scaled(max(self.solution.mass_g - g, 0.0) / self.solution.mass_g)
+        elif self.bulk_liquid is not None and self.stock_reagent is None:
+            self.bulk_g = max(0.0, self.bulk_g - g)
+        else:
+            self.stock_g = max(0.0, self.stock_g - g)
+
+    def receive_liquid(self, g: float, src: Vessel, template: Solution | None = None) -> None:
+        """Add ``g`` of what ``src`` holds to this vessel.
+
+        ``template`` is the source's solution at the start of the pour (its composition, which
+        pouring does not change), for sources that hold a chemistry sample.
+        """
+        if self.solution is not None:
+            before = self.solution.copy()
+            if template is not None:
+                self.solution.add_solution(template.scaled(g / template.mass_g))
+            elif src.stock_reagent in (None, "water"):
+                self.solution.add("water", g=g)
+            else:
+                self.solution.add(src.stock_reagent, molar=src.stock_molar, g=g)
+            self.mixing.add(before)
+        else:
+            # A target without chemistry (the pour scenario) just gains the liquid.
+            self.bulk_liquid = self.bulk_liquid or src.bulk_liquid or "water"
+            self.bulk_g += g
+
 
 def scene_for(base: sc.SceneCfg, scenario: str) -> sc.SceneCfg:
     """The bench of a scenario: pH/EC use ``base``; ``pour`` puts an empty 100 mL beaker on the

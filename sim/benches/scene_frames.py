@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass, replace
 
 import mujoco
-import numpy as np
 
 from sim import scene as sc
 from sim.camera import RGBDFrame, capture, offscreen_renderer

@@ -5,15 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from sim.instruments import (
-    Balance,
-    BalanceSpec,
-    Dispenser,
-    MeterSpec,
-    WaterQualityMeter,
-    stream_impact_g,
-    t95_to_tau,
-)
+from sim.balance import Balance, BalanceSpec, stream_impact_g
+from sim.instruments import Dispenser, MeterSpec, WaterQualityMeter
+from sim.lag import t95_to_tau
 
 DT = 0.002  # a 500 Hz physics step, s
 
