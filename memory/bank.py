@@ -16,7 +16,6 @@ from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 import duckdb
 import numpy as np
-import pyarrow as pa
 
 from . import bookkeeping, changes, maintenance
 from .changes import Change

@@ -235,7 +235,7 @@ def _valid_record_at(data: bytes, i: int) -> bool:
         records, why = _chunk_records(body)
         return not why
     try:
-        record = _PARSED[opcode].read(ReadDataStream(io.BytesIO(body)))
+        _PARSED[opcode].read(ReadDataStream(io.BytesIO(body)))
     except Exception:  # noqa: BLE001 - not a record here
         return False
     if opcode == Opcode.ATTACHMENT:

@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from cli_testkit import no_traceback
 
 SHORT = ("--max-steps", "3", "--no-camera-events")

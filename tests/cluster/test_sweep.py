@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-from dataclasses import replace
-from pathlib import Path
 
 import pytest
 

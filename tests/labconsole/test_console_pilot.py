@@ -14,7 +14,7 @@ from textual.widgets import Input, TextArea
 
 from agents.safety.approval import ApprovalRule, action_hash
 from labconsole.app.app import LabConsoleApp
-from labconsole.app.messages import ApprovalRequested, ApprovalResolved, LabEvent, PreviewReady, TrialFinished, TrialStarted
+from labconsole.app.messages import ApprovalRequested, ApprovalResolved, PreviewReady, TrialFinished, TrialStarted
 from labconsole.app.screens.rule_editor import RuleEditor
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.lab_state import LabStatePane

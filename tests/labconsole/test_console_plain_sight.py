@@ -12,7 +12,6 @@ from console_snapshot_apps import run_screen_app
 from labconsole.app.event_text import outcome_text, summarise
 from labconsole.app.widgets.event_log import EventLog
 from labconsole.app.widgets.key_footer import KeyFooter
-from labconsole.app.widgets.proposal import ProposalPane
 from labconsole.app.widgets.status_bar import StatusBar
 
 COMPACT = (100, 30)

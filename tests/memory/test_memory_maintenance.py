@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from memory import BankError, ExperienceBank, UnknownExperience
+from memory import BankError, Experience, ExperienceBank, UnknownExperience
 from memory import forgetting, maintenance as m
 
 from memory_testkit import ops, ph_skill
@@ -166,8 +166,6 @@ def test_store_all_bank_adds_every_experience_without_merging() -> None:
 
 
 def _safety_rule(code: str = "phys.overflow") -> Experience:
-    from memory import Experience
-
     return Experience(kind="safety", task="ph", condition={"task": "ph", "lab_id": "lab-1", "action": "add_reagent", "code": code},
                       payload={"check": "beaker volume after the addition", "remedy": "add at most 40 g"},
                       text="before add_reagent: the beaker must hold the addition", goal_text="pH 5")

@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from recordings import RecordingError, RecordingWriter, read_events, recording_info, recover
-from recordings.scan import ScanStats, scan_records
 
 
 def _records(data: bytes) -> list[tuple[int, int, int]]:

@@ -14,7 +14,6 @@ import pytest
 
 from recordings import export_rerun, read_events, recover
 from recordings.check import check, rerun_cli
-from recordings.synthetic import synthetic_frames
 
 JS_DIR = Path(__file__).parent / "js"
 
