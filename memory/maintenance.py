@@ -6,7 +6,8 @@ For each new experience, the existing records of the same kind and task whose co
 matches (no differing string feature such as reagent or lab_id, and every shared numeric
 feature within the kernel similarity `MATCH_STATE`: for initial pH, about 0.33 pH apart) are compared by payload (`similarity.payload_agreement`):
 
-- ``same``        -> UPVOTE the best match (nothing new to store);
+- ``same``        -> UPVOTE the best match (nothing new to store), or UPDATE it when the new
+                     record's informational (``_...``) values differ: they take the newest;
 - ``similar``     -> UPDATE the best match: numeric payload and condition values become running
                      means weighted by how many observations were merged;
 - ``contradicts`` -> DOWNVOTE that record (the lab may have changed: a new reagent bottle);
@@ -104,13 +105,25 @@ def plan(new: Experience, candidates: list[Experience]) -> Plan:
     if agreeing is None:
         result.add = new
         result.reason = "new experience" if not result.downvote else "contradicts " + ", ".join(result.downvote)
-    elif agreeing[0] == "same":
+    elif agreeing[0] == "same" and not _news(agreeing[1].payload, new.payload):
         result.upvote = agreeing[1].id
         result.reason = f"confirmed by trial {new.trial_id}"
+    elif agreeing[0] == "same":
+        # The same finding with a newer observation in its informational keys (the latest
+        # first pour's loss, counts so far): an UPDATE, which confirms like an upvote and also
+        # carries the newest informational values over. An upvote alone kept the first
+        # trial's values for ever.
+        result.update = (agreeing[1].id, merge(agreeing[1], new))
+        result.reason = f"confirmed by trial {new.trial_id}, with its newer observations"
     else:
         result.update = (agreeing[1].id, merge(agreeing[1], new))
         result.reason = f"merged observation from trial {new.trial_id}"
     return result
+
+
+def _news(old: Mapping[str, Any], new: Mapping[str, Any]) -> bool:
+    """Whether ``new`` holds an informational (``_...``) value that ``old`` does not."""
+    return any(str(k).startswith("_") and (k not in old or old[k] != v) for k, v in new.items())
 
 
 def merge(old: Experience, new: Experience) -> Experience:

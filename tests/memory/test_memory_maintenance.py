@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from memory import BankError, Experience, ExperienceBank, UnknownExperience
@@ -26,6 +28,25 @@ def test_same_condition_and_payload_upvotes_instead_of_duplicating(bank: Experie
     assert ops(changes) == [("UPVOTE", first.id)]
     assert bank.get(first.id).score == m.INITIAL_SCORE + m.UPVOTE_DELTA
     assert bank.stats()["experiences"] == 1
+
+
+def test_the_same_finding_with_a_newer_informational_value_carries_it_over(bank: ExperienceBank) -> None:
+    """The same strength confirmed by a trial whose first pour lost less: the record keeps one
+    copy, is reinforced as by an upvote, and its informational keys are the newest trial's."""
+    first = replace(ph_skill(), payload={"g_per_ph": 4.0, "_first_pour_loss_g": 0.16})
+    bank.maintain([first], [], True, "t1")
+    newer = replace(ph_skill(initial_ph=6.85), payload={"g_per_ph": 4.02, "_first_pour_loss_g": 0.07})
+    changes = bank.maintain([newer], [], True, "t2")
+    assert ops(changes) == [("UPDATE", first.id)]
+    stored = bank.get(first.id)
+    assert stored.payload["_first_pour_loss_g"] == 0.07
+    assert stored.score == m.INITIAL_SCORE + m.UPVOTE_DELTA
+    assert bank.stats()["experiences"] == 1
+    # Nothing new in it: a plain upvote, the record as it was.
+    again = replace(ph_skill(initial_ph=6.9), payload={"g_per_ph": stored.payload["g_per_ph"], "_first_pour_loss_g": 0.07})
+    assert ops(bank.maintain([again], [], True, "t3")) == [("UPVOTE", first.id)]
+    assert bank.get(first.id).payload == stored.payload
+    bank.close()
 
 
 def test_similar_payload_updates_with_running_mean(bank: ExperienceBank) -> None:
