@@ -91,13 +91,6 @@ def _procedure(ep: Episode) -> list[str]:
     return ["find", *out]
 
 
-#: Records of this revision are merged (UPDATE) at every confirmation: the bank upvotes without
-#: merging a payload within 2 % of the old one, and counts in `_found`/`_looked` (newest value
-#: wins) must be carried over each time. `revision` alternates 1/2 and `_rtol` 1.0 makes every
-#: difference "similar", never "contradicts".
-_MERGE = {"_rtol": 1.0}
-
-
 def _counts(payload: dict[str, Any] | None, key: str) -> dict[str, int]:
     return {str(k): int(v) for k, v in ((payload or {}).get(key) or {}).items()}
 
@@ -110,7 +103,7 @@ def strategy_record(obj: str, found: dict[str, int], looked: dict[str, int], epi
     where = ", ".join(f"{r} {found.get(r, 0)}/{looked[r]}" for r in best if found.get(r, 0))[:300]
     label = "wanted objects" if obj == ANY else f"a {obj}"
     return Experience(kind="strategy", task=TASK, condition={"object": obj},
-                      payload={"object": obj, "revision": 1 + episodes % 2, **_MERGE, "_episodes": episodes,
+                      payload={"object": obj, "_episodes": episodes,
                                "_found": dict(sorted(found.items())), "_looked": dict(sorted(looked.items()))},
                       text=f"{label} found at (instances with it / looked into): {where or 'nowhere yet'}",
                       goal_text=f"find a {obj}" if obj != ANY else "find an object", **common)
