@@ -43,7 +43,16 @@ class LabObject:
     location: str | None = None  # where it stands: "rack", "holder", "balance", "gripper"
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        # asdict's generic recursion, field by field, was ~1/3 of the trial loop's own time
+        # (the gate's fingerprint turns every object into a dict at every check); the fields
+        # are scalars and one pose list, so a copy of that list is all the depth it needs.
+        d = {name: getattr(self, name) for name in _OBJECT_FIELDS}
+        if self.pose is not None:
+            d["pose"] = list(self.pose)
+        return d
+
+
+_OBJECT_FIELDS = tuple(f.name for f in fields(LabObject))
 
 
 @dataclass
