@@ -6,7 +6,9 @@ records itself and the trial loop turns `MemoryChange` into `memory` events.
 
 from __future__ import annotations
 
-import uuid
+import secrets
+import threading
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
 
@@ -36,9 +38,24 @@ class UnknownExperience(BankError, KeyError):
         return str(self.args[0]) if self.args else "unknown experience"
 
 
+_last_us = 0
+_id_lock = threading.Lock()
+
+
 def new_experience_id() -> str:
-    """A fresh, globally unique experience id (``exp-`` + 12 hex digits)."""
-    return "exp-" + uuid.uuid4().hex[:12]
+    """A fresh experience id that sorts in creation order: ``exp-`` + 13 hex digits of a
+    monotonic microsecond clock + 4 random ones (unique across processes).
+
+    Matching, retrieval and forgetting break ties between equally scored records by id. With
+    random ids the winner of a tie differed from one run of the same seeded stream to the next
+    (a 500-trial stream parted at trial 280 or 300); in creation order it is the older record,
+    in every run.
+    """
+    global _last_us
+    with _id_lock:
+        _last_us = max(time.time_ns() // 1000, _last_us + 1)
+        us = _last_us
+    return f"exp-{us:013x}{secrets.randbits(16):04x}"
 
 
 @dataclass(kw_only=True)
