@@ -108,16 +108,14 @@ def plan(new: Experience, candidates: list[Experience]) -> Plan:
     elif agreeing[0] == "same" and not _news(agreeing[1].payload, new.payload):
         result.upvote = agreeing[1].id
         result.reason = f"confirmed by trial {new.trial_id}"
-    elif agreeing[0] == "same":
-        # The same finding with a newer observation in its informational keys (the latest
-        # first pour's loss, counts so far): an UPDATE, which confirms like an upvote and also
-        # carries the newest informational values over. An upvote alone kept the first
+    else:
+        # "similar", or the same finding with a newer observation in its informational keys
+        # (the latest first pour's loss, counts so far): an UPDATE confirms like an upvote and
+        # also carries the newest informational values over; an upvote alone kept the first
         # trial's values for ever.
         result.update = (agreeing[1].id, merge(agreeing[1], new))
-        result.reason = f"confirmed by trial {new.trial_id}, with its newer observations"
-    else:
-        result.update = (agreeing[1].id, merge(agreeing[1], new))
-        result.reason = f"merged observation from trial {new.trial_id}"
+        result.reason = (f"confirmed by trial {new.trial_id}, with its newer observations" if agreeing[0] == "same"
+                         else f"merged observation from trial {new.trial_id}")
     return result
 
 

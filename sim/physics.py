@@ -3,8 +3,9 @@
 The MuJoCo model and data of the bench in use, the ids the bench's code looks up (bodies, welds,
 actuators, the tool centre point, the balance's load cell), stepping in control ticks with the
 instruments and the clock, and vessel masses that follow their contents (what a vessel holds,
-and liquid moved in and out of it, is ``sim.scenarios.Vessel``'s). ``sim.lab.Lab`` builds and resets it; ``sim.actions``, ``sim.motion`` and
-``sim.pour_controller`` act through it and nothing else, so none of them reaches into the Lab.
+and liquid moved in and out of it, is ``sim.scenarios.Vessel``'s). ``sim.lab.Lab`` builds and
+resets it; ``sim.actions``, ``sim.motion`` and ``sim.pour_controller`` act through it and
+nothing else, so none of them reaches into the Lab.
 """
 
 from __future__ import annotations

@@ -134,7 +134,8 @@ def clusters(rgb: np.ndarray, depth_m: np.ndarray, fx: float, fy: float, cx: flo
     crossing = np.flatnonzero(owner_of != region_of)
     if len(crossing):
         _, first_pair = np.unique(owner_of[crossing] * n_regions + region_of[crossing], return_index=True)
-        for o, r in zip(owner_of[crossing[np.sort(first_pair)]].tolist(), region_of[crossing[np.sort(first_pair)]].tolist()):
+        firsts = crossing[np.sort(first_pair)]
+        for o, r in zip(owner_of[firsts].tolist(), region_of[firsts].tolist()):
             a, b = find(o), find(r)
             if a != b and abs(med_range[o] - med_range[r]) < 0.02:
                 parent[b] = a
