@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import threading
 
-
 from agents.safety.approval import ApprovalPolicy, ApprovalRule, AutoApprover, Decision, InteractiveApprover, action_hash
 from agents.goals import Goal
 from agents.methods import get_method

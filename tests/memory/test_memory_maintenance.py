@@ -8,6 +8,7 @@ import pytest
 
 from memory import BankError, Experience, ExperienceBank, UnknownExperience
 from memory import forgetting, maintenance as m
+from memory.records import new_experience_id
 
 from memory_testkit import ops, ph_skill
 
@@ -209,10 +210,7 @@ def test_a_safety_record_is_judged_by_its_own_rule_in_a_failed_trial(bank: Exper
 def test_new_ids_sort_in_creation_order_so_ties_break_the_same_way_in_every_run() -> None:
     """Matching, retrieval and forgetting break ties by id: the order must be the records'
     creation order (the same in every run of a seeded stream), not a random one."""
-    from memory.records import new_experience_id
-
     ids = [new_experience_id() for _ in range(2000)]
     assert ids == sorted(ids) and len(set(ids)) == len(ids)
     first, second = ph_skill(), ph_skill()
     assert first.id < second.id
-
