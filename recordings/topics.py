@@ -9,6 +9,8 @@ Layout of a recording (documented in docs/recordings.md):
   (``foxglove.RawImage``, 16UC1, mm): the pixels of a ``camera`` event. They are *moved* out of
   the envelope, not copied, so a frame is stored once; the envelope lists where they went.
 - ``/log`` (``foxglove.Log``): a copy of every ``log`` event in Foxglove's shape (logs are small).
+- ``/events/llm``: every model request and its reply with tokens and latency, on a topic of its
+  own like every event type (the requests a cassette file replays, beside the trial they drove).
 
 A camera event's image messages are written *before* its envelope, and the envelope is what
 makes an event count as recorded: after a crash, an image without its envelope is dropped, so
@@ -27,7 +29,7 @@ SCHEMA_DIR = Path(__file__).parent / "schemas"
 
 EVENT_TYPES = (
     "trial.start", "retrieval", "state", "proposal", "gate", "decision", "dispatch",
-    "checkpoint", "sensor", "camera", "memory", "trial.end", "log",
+    "checkpoint", "sensor", "camera", "memory", "llm", "trial.end", "log",
 )
 EVENT_TOPIC_PREFIX = "/events/"
 RGB_TOPIC = "/camera/rgb"

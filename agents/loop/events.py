@@ -25,6 +25,7 @@ EVENT_TYPES = (
     "sensor",
     "camera",
     "memory",
+    "llm",
     "trial.end",
     "log",
 )

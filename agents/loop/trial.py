@@ -121,6 +121,10 @@ class TrialRunner:
         self.stream = EventStream(self.trial_id, lab.clock)
         for fn in subscribers or []:
             self.stream.subscribe(fn)
+        # A part that asks a model puts each request on this trial's stream (an ``llm`` event).
+        for part in (policy, strategist):
+            if hasattr(part, "bind_events"):
+                part.bind_events(self.emit)
         self.state: LabState | None = None
         self._records_bank: Any = None
         self._recording: str | None = None

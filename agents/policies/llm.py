@@ -16,13 +16,18 @@ proposed, gated and dispatched on its own; a refusal of any step drops the rest 
 model again. Digital tools are dispatched like any action and answered on the agent's side; the
 answer is in the next prompt. The raw replies of every attempt ride on the proposal for the
 console.
+
+Each request is one ``llm`` event on the trial's stream (``bind_events``: what was sent, the
+reply, tokens, latency, retries, a parse failure, a refusal, the prompt's size; ``llm_costs``).
+The prompt fits ``context_tokens`` less the reply (``prompt.step_messages`` says what is cut).
+Given a cassette track, the client records every request, or replays them with no endpoint.
 """
 
 from __future__ import annotations
 
 import json
 from collections import deque
-from typing import Any
+from typing import Any, Callable
 
 from agents.safety import gate as gate_mod
 from agents.goals import Goal
@@ -30,7 +35,9 @@ from agents.skills.labskill import ALL_SKILLS, TOOLS, action, expand, tool_defin
 from agents.methods import Method
 from agents.policies.operator import OperatorContext, Proposal
 from agents.policies import prompt
+from agents.policies.cassette import Track
 from agents.policies.llm_client import ChatClient, ChatReply, LLMError
+from agents.policies.llm_costs import llm_event, request_tokens
 from agents.policies.wire import WireError, action_from_tool_call, parse_plan, parse_reply_content
 
 MODES = ("auto", "tools", "json")
@@ -68,6 +75,9 @@ class LLMPolicy:
         skills: Which skills the model is offered (default: all).
         max_blocks: Refusals in a row (gate, veto, fault) before the policy stops the trial.
         http_retries: Transport-level retries per request.
+        context_tokens: The model's context window, tokens: each step's prompt (tools included)
+            is kept within it less ``max_tokens`` (``prompt.step_messages``).
+        cassette: A cassette track to record every request into, or to replay them from.
         client: A ready ``ChatClient`` (tests pass one with a mock transport).
     """
 
@@ -89,6 +99,8 @@ class LLMPolicy:
         skills: list[str] | None = None,
         max_blocks: int = 4,
         http_retries: int = 1,
+        context_tokens: int = 4096,
+        cassette: Track | None = None,
         client: ChatClient | None = None,
     ):
         if mode not in MODES:
@@ -98,7 +110,11 @@ class LLMPolicy:
         unknown = sorted(set(skills or []) - set(ALL_SKILLS))
         if unknown:
             raise ValueError(f"unknown skills {unknown}; valid: {', '.join(ALL_SKILLS)}")
-        self.client = client or ChatClient(base_url, model, api_key, timeout_s=timeout_s, http_retries=http_retries)
+        if context_tokens - max_tokens < 256:
+            raise ValueError(f"a context of {context_tokens} tokens leaves no room for a prompt beside a {max_tokens}-token reply; give at least {max_tokens + 256}")
+        self.client = client or ChatClient(base_url, model, api_key, timeout_s=timeout_s, http_retries=http_retries, cassette=cassette)
+        self.prompt_budget = context_tokens - max_tokens
+        self._emit: Callable[[str, dict[str, Any]], None] | None = None
         self.mode, self.response_format = mode, response_format
         self.max_retries, self.max_tokens, self.temperature, self.seed = max(0, max_retries), max_tokens, temperature, seed
         self.skill_names = list(skills) if skills else list(ALL_SKILLS)
@@ -112,9 +128,14 @@ class LLMPolicy:
 
     # ------------------------------------------------------------------ Policy protocol
 
+    def bind_events(self, emit: Callable[[str, dict[str, Any]], None]) -> None:
+        """Put one ``llm`` event per request on a trial's stream (the trial loop binds it)."""
+        self._emit = emit
+
     def reset(self, goal: Goal, method: Method) -> None:
         self.goal, self.method = goal, method
-        self.queue: deque[tuple[str, dict[str, Any]]] = deque()
+        #: (intent, action, the experience ids the prompt that chose it quoted)
+        self.queue: deque[tuple[str, dict[str, Any], tuple[str, ...]]] = deque()
         self.refusals = 0
         self.idle = 0  # replies in a row that moved nothing in the lab (refusals, tool calls)
         self.planned = False
@@ -138,37 +159,35 @@ class LLMPolicy:
             last = ctx.last_exception.get("code") if ctx.last_exception else "tool calls only"
             return self._stop(ctx, f"stopped: {self.refusals} refusals and {self.idle} replies without progress in the lab in a row (last: {last})")
         if self.queue:
-            intent, act = self.queue.popleft()
-            return self._proposal(intent, act, ctx)
+            return self._proposal(*self.queue[0][:2], ctx, self.queue.popleft()[2])
         if self.method.name == "act":
             return self._act(ctx)
         result = self._ask(ctx)
         if isinstance(result, Proposal):
             return result
-        act, intent = result
-        self._enqueue(intent or act["action"], act, ctx)
-        intent, act = self.queue.popleft()
-        return self._proposal(intent, act, ctx)
+        act, intent, used = result
+        self._enqueue(intent or act["action"], act, ctx, used)
+        return self._proposal(*self.queue[0][:2], ctx, self.queue.popleft()[2])
 
     # ------------------------------------------------------------------ helpers
 
-    def _proposal(self, intent: str, act: Any, ctx: OperatorContext) -> Proposal:
+    def _proposal(self, intent: str, act: Any, ctx: OperatorContext, used: tuple[str, ...] = ()) -> Proposal:
         if isinstance(act, dict) and act.get("action") == "grasp" and isinstance(act.get("args"), dict) and "at" not in act["args"]:
             obj = ctx.state.obj(act["args"].get("object", ""))
             if obj is not None and obj.pose is not None:
                 # Grounding: the model names the object, the Observer knows where it is.
                 act = {"action": "grasp", "args": {**act["args"], "at": [round(v, 4) for v in obj.pose[:3]]}}
-        return Proposal(intent, act, self.last_raw)
+        return Proposal(intent, act, self.last_raw, used_experience=list(used))
 
-    def _enqueue(self, intent: str, act: dict[str, Any], ctx: OperatorContext) -> None:
+    def _enqueue(self, intent: str, act: dict[str, Any], ctx: OperatorContext, used: tuple[str, ...] = ()) -> None:
         steps = expand(act, ctx.inventory, ctx.state if ctx.structured_state else None)
         for i, step in enumerate(steps):
-            self.queue.append((intent if len(steps) == 1 else f"{intent} ({i + 1}: {step['action']})", step))
+            self.queue.append((intent if len(steps) == 1 else f"{intent} ({i + 1}: {step['action']})", step, used))
 
     def _stop(self, ctx: OperatorContext, report: str) -> Proposal:
         self.queue.clear()
         if ctx.state.A.holding is not None:
-            self.queue.append(("stop", action("finish", report=report)))
+            self.queue.append(("stop", action("finish", report=report), ()))
             return self._proposal(f"put {ctx.state.A.holding} back before stopping", action("place", location="home"), ctx)
         return self._proposal("stop", action("finish", report=report), ctx)
 
@@ -188,19 +207,21 @@ class LLMPolicy:
             fmt = {"type": "json_schema", "json_schema": {"name": "action", "strict": True, "schema": action_schema(self.skill_names)}}
         return self.client.chat(messages, response_format=fmt, **kw)
 
-    def _ask(self, ctx: OperatorContext) -> tuple[dict[str, Any], str] | Proposal:
-        """One step's request with bounded re-asks; (action, intent), or a Proposal when the
-        reply stayed malformed (the gate will block it) or the endpoint failed."""
+    def _ask(self, ctx: OperatorContext) -> tuple[dict[str, Any], str, tuple[str, ...]] | Proposal:
+        """One step's request with bounded re-asks; (action, intent, experience ids quoted), or a
+        Proposal when the reply stayed malformed (the gate will block it) or the endpoint failed."""
         json_mode = self.tools_refused
-        messages = [prompt.system_message(ctx, self.skill_names, json_mode), prompt.user_message(ctx)]
+        messages, size = prompt.step_messages(ctx, self.skill_names, json_mode, self.prompt_budget, None if json_mode else self.tools)
         attempts: list[dict[str, Any]] = []
         candidate: Any = None
         endpoint_error: LLMError | None = None
-        for _ in range(1 + self.max_retries):
+        for reask in range(1 + self.max_retries):
+            sized = {**size.to_dict(), "tokens_est": request_tokens(messages, None if self.tools_refused else self.tools)} if reask else size.to_dict()
             try:
                 reply = self._chat(messages)
             except LLMError as exc:
                 attempts.append({"error": exc.code, "message": str(exc)})
+                self._log("operator", error=exc, prompt=sized, reask=reask)
                 endpoint_error = exc
                 if exc.code in _TRANSIENT:
                     continue
@@ -209,32 +230,46 @@ class LLMPolicy:
             record: dict[str, Any] = {"content": reply.content, "tool_calls": [{"name": c.name, "arguments": c.arguments} for c in reply.tool_calls], "finish_reason": reply.finish_reason}
             attempts.append(record)
             try:
-                if reply.tool_calls:
-                    if len(reply.tool_calls) > 1:
-                        raise WireError("parse.many_calls", f"{len(reply.tool_calls)} tool calls in one turn; call exactly one")
-                    act, intent = action_from_tool_call(reply.tool_calls[0].name, reply.tool_calls[0].arguments), (reply.content or "").strip()[:200]
-                else:
-                    act, intent = parse_reply_content(reply.content)
-                candidate = act
-                verdict = gate_mod.check(act, gate_mod.GateContext(ctx.state, ctx.inventory, {}), layers=("interface",))
-                if not verdict.allowed:
-                    raise WireError(verdict.code or "intf", f"{verdict.message}. {verdict.remedy}", verdict.field)
-                self._record(attempts)
-                return act, intent
+                act, intent = self._read(reply, ctx)
             except WireError as exc:
                 record["refused"] = exc.to_dict()
+                self._log("operator", reply=reply, parse_failure=exc.to_dict(), prompt=sized, reask=reask)
                 if candidate is None:
-                    candidate = reply.content if reply.content is not None else record["tool_calls"]
+                    candidate = exc.candidate if exc.candidate is not None else (reply.content if reply.content is not None else record["tool_calls"])
                 sent = reply.content if not reply.tool_calls else json.dumps(record["tool_calls"])
                 messages = messages[:2] + [
                     {"role": "assistant", "content": sent or ""},
                     {"role": "user", "content": f"Refused ({exc.code}): {exc} Reply again with one valid action."},
                 ]
+                continue
+            self._log("operator", reply=reply, prompt=sized, reask=reask)
+            self._record(attempts)
+            return act, intent, size.quoted
         self._record(attempts)
         if endpoint_error is not None and candidate is None:
             return self._stop(ctx, f"stopped: the LLM endpoint failed ({endpoint_error.code}: {str(endpoint_error)[:200]})")
         # Still malformed: propose it as it is; the gate blocks it and says why.
-        return Proposal("the model's reply stayed malformed", candidate if candidate is not None else "", self.last_raw)
+        return Proposal("the model's reply stayed malformed", candidate if candidate is not None else "", self.last_raw, used_experience=list(size.quoted))
+
+    def _read(self, reply: ChatReply, ctx: OperatorContext) -> tuple[dict[str, Any], str]:
+        """(action, intent) from a reply, parsed strictly and checked by the gate's interface
+        layer; a ``WireError`` (carrying the parsed action when there was one) otherwise."""
+        if reply.tool_calls:
+            if len(reply.tool_calls) > 1:
+                raise WireError("parse.many_calls", f"{len(reply.tool_calls)} tool calls in one turn; call exactly one")
+            act, intent = action_from_tool_call(reply.tool_calls[0].name, reply.tool_calls[0].arguments), (reply.content or "").strip()[:200]
+        else:
+            act, intent = parse_reply_content(reply.content)
+        verdict = gate_mod.check(act, gate_mod.GateContext(ctx.state, ctx.inventory, {}), layers=("interface",))
+        if not verdict.allowed:
+            exc = WireError(verdict.code or "intf", f"{verdict.message}. {verdict.remedy}", verdict.field)
+            exc.candidate = act
+            raise exc
+        return act, intent
+
+    def _log(self, purpose: str, **kw: Any) -> None:
+        if self._emit is not None:
+            self._emit("llm", llm_event(purpose, **kw))
 
     def _record(self, attempts: list[dict[str, Any]]) -> None:
         self.turns.append({"attempts": attempts})
@@ -250,24 +285,27 @@ class LLMPolicy:
         attempts: list[dict[str, Any]] = []
         plan: list[dict[str, Any]] | None = None
         for _ in range(1 + self.max_retries):
+            sized = {"tokens_est": request_tokens(messages), "chars": sum(len(m["content"]) for m in messages), "budget": None, "cut": [], "over_budget": False}
             try:
                 reply = self.client.chat(messages, response_format={"type": "json_object"} if self.response_format != "none" else None, max_tokens=max(self.max_tokens, 400), temperature=self.temperature, seed=self.seed)
             except LLMError as exc:
                 attempts.append({"error": exc.code, "message": str(exc)})
+                self._log("plan", error=exc, prompt=sized, reask=len(attempts) - 1)
                 if exc.code in _TRANSIENT:
                     continue
                 break
             attempts.append({"content": reply.content})
             try:
                 plan = parse_plan(reply.content)
+                self._log("plan", reply=reply, prompt=sized, reask=len(attempts) - 1)
                 break
             except WireError as exc:
                 attempts[-1]["refused"] = exc.to_dict()
+                self._log("plan", reply=reply, parse_failure=exc.to_dict(), prompt=sized, reask=len(attempts) - 1)
                 messages = messages[:2] + [{"role": "assistant", "content": reply.content or ""}, {"role": "user", "content": f"Refused ({exc.code}): {exc} Reply again with the whole plan."}]
         self._record(attempts)
         if plan is None:
             return self._stop(ctx, "stopped: no usable plan from the model")
         for i, step in enumerate(plan):
             self._enqueue(f"plan step {i + 1}", step, ctx)
-        intent, act = self.queue.popleft()
-        return self._proposal(intent, act, ctx)
+        return self._proposal(*self.queue[0][:2], ctx, self.queue.popleft()[2])

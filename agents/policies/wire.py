@@ -45,6 +45,8 @@ class WireError(ValueError):
         super().__init__(message)
         self.code = code
         self.field = field
+        #: The action as parsed, when it parsed but a later check (the gate's interface) refused it.
+        self.candidate: Any = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"code": self.code, "message": str(self), "field": self.field}

@@ -16,7 +16,8 @@ def test_safety_records_keep_their_place_in_the_prompt_behind_higher_ranked_skil
     assert [e["id"] for e in chosen if e["kind"] == "safety"] == [f"safety-{i}" for i in range(MAX_SAFETY)]
     assert len([e for e in chosen if e["kind"] != "safety"]) == MAX_EXPERIENCE
     block = experience_block(chosen)
-    assert "safety-0" in block and "dose_limit" in block
+    # Quoted by rank, not by bank id (ids are random: a replayed prompt must be the recorded one).
+    assert '"id": "E4"' in block and "safety-0" not in block and "safety record 0: before dispense check dose_limit" in block
 
 
 def test_without_safety_records_the_prompt_quotes_the_top_records_only() -> None:
