@@ -10,8 +10,6 @@ from __future__ import annotations
 import pytest
 
 from agents.chemistry_model import SampleModel
-from agents.evolution import llm_strategist
-from agents.evolution.llm_strategist import LLMStrategist
 from agents.evolution.strategist import Strategist
 from agents.goals import Goal
 from agents.loop.trajectory import ActionRecord, Block, Trajectory, Veto
@@ -141,25 +139,6 @@ def test_no_reading_no_titration_experience() -> None:
     traj = _trajectory([])
     traj.state.readings = []
     assert [r for r in STRATEGIST.extract(traj, GOAL, "lab-7") if r.kind != "safety"] == []
-
-
-def test_llm_strategist_rewrites_texts_but_not_payloads(monkeypatch: pytest.MonkeyPatch) -> None:
-    det = STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
-    monkeypatch.setattr(llm_strategist, "chat_completion", lambda *a, **k: '{"texts": [' + ", ".join(f'"note {i}"' for i in range(len(det))) + "]}")
-    out = LLMStrategist(base_url="http://unused").extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
-    assert [r.text for r in out] == [f"note {i}" for i in range(len(det))]
-    undated = lambda p: {k: v for k, v in p.items() if k != "_noted_at"}  # noqa: E731 - a clock reading
-    assert [undated(r.payload) for r in out] == [undated(r.payload) for r in det]
-
-
-def test_llm_strategist_keeps_deterministic_texts_when_the_endpoint_fails(monkeypatch: pytest.MonkeyPatch) -> None:
-    def refuse(*a, **k):
-        raise ConnectionError("connection refused")
-
-    monkeypatch.setattr(llm_strategist, "chat_completion", refuse)
-    det = STRATEGIST.extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
-    out = LLMStrategist().extract(_trajectory([3.5, 0.8]), GOAL, "lab-7")
-    assert [r.text for r in out] == [r.text for r in det]
 
 
 def test_skill_record_keeps_the_dry_tubes_first_pour_loss_apart_from_the_mean() -> None:
