@@ -15,6 +15,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 import httpx
+import pytest
 
 from agents.goals import Goal
 from agents.methods import get_method
@@ -108,3 +109,74 @@ def test_tools_are_offered_and_a_text_answer_falls_back_to_json(server_url, stat
     assert "proc.nothing_held" in first["messages"][-1]["content"] and "grasp the rod first" in first["messages"][-1]["content"]
     # Whatever the tiny model said, it became an action or went to the gate as it was.
     assert prop.raw and (isinstance(prop.action, (dict, str, list)))
+
+
+# --------------------------------------------------------------------------- cassettes and serving
+
+
+def _comparable(events: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A trial's events without what differs between runs of the same trial: its random id and
+    the wall clock (a replay reports the recorded latencies, so those stay)."""
+    out = []
+    for e in events:
+        data = {k: v for k, v in e["data"].items() if k not in ("trial_id", "wall_time_s")}
+        out.append({k: v for k, v in e.items() if k not in ("t_wall", "trial_id")} | {"data": data})
+    return out
+
+
+def test_a_real_models_trial_replays_from_its_cassette_with_no_endpoint(server_url, tmp_path):
+    from agents.policies.cassette import Cassette
+    from sim.benches.chemistry import ChemistryBench
+
+    def trial(url: str, track: Any) -> tuple[Any, list[dict[str, Any]]]:
+        events: list[dict[str, Any]] = []
+        pol = LLMPolicy(base_url=url, model="smollm2", api_key="", timeout_s=120, skills=SKILLS, max_tokens=24, mode="json", max_retries=0, cassette=track)
+        cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=2, camera_events=False)
+        return TrialRunner(ChemistryBench(), pol, cfg, subscribers=[events.append]).run(), events
+
+    recording = Cassette.record(tmp_path / "smollm2-trial.json")
+    live, live_events = trial(server_url, recording.track("trial"))
+    recording.save()
+    assert recording.requests() >= 1 and any(e["type"] == "llm" for e in live_events)
+    replay = Cassette.replay(tmp_path / "smollm2-trial.json")
+    # Port 9 (discard) has no server here: a replay that tried to reach it would fail.
+    again, again_events = trial("http://127.0.0.1:9/v1", replay.track("trial"))
+    replay.check_played()
+    assert _comparable(again_events) == _comparable(live_events)
+    drop = ("trial_id", "wall_time_s")
+    assert {k: v for k, v in again.to_dict().items() if k not in drop} == {k: v for k, v in live.to_dict().items() if k not in drop}
+
+
+@pytest.mark.parametrize("model", ["smollm2", "gemma3"])
+def test_llm_serve_prints_its_loopback_url_serves_and_stops_on_sigterm(model):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from agents.policies.llm_client import ChatClient
+    from agents.policies.local_model import LocalModelUnavailable, gguf_path
+
+    pytest.importorskip("xllamacpp", reason="xllamacpp (prebuilt llama.cpp server wheel) is not installed")
+    try:
+        gguf_path(model)
+    except LocalModelUnavailable as e:
+        pytest.skip(str(e))
+    proc = subprocess.Popen([sys.executable, "-m", "labconsole.cli", "llm", "serve", "--model", model, "--threads", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+    try:
+        url = proc.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:") and url.endswith("/v1"), url
+        assert model in json.dumps(httpx.get(f"{url}/models", timeout=30).json())
+        reply = ChatClient(url, model, "", timeout_s=120).chat([{"role": "user", "content": "Say OK."}], max_tokens=4)
+        assert not reply.usage.counted and reply.usage.prompt_tokens > 0, "a real server's usage, not counted"
+        proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 30
+        while proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert proc.returncode == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
