@@ -10,16 +10,22 @@ from __future__ import annotations
 import json
 import os
 import platform
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 from agents.goals import Goal
+from agents.lab_interface import LabInterface
+from agents.loop.config import TrialConfig
 
 if TYPE_CHECKING:  # the trial machinery loads with the first Session, not with the spec
+    from agents.evolution.outer import Extractor
+    from agents.loop.after import AfterTrial
+    from agents.loop.ports import TrialBank
     from agents.loop.trial import TrialControl, TrialResult, TrialRunner
-    from agents.evolution.strategist import Strategist
     from agents.safety.approval import Approver
+    from memory import ExperienceBank
+    from recordings import RecordingWriter
 
 #: Goal values a person need not give (pH, uS/cm, g).
 DEFAULT_TARGET_PH = {"ph": 5.0, "phec": 6.0}
@@ -58,28 +64,24 @@ def llm_endpoint(base_url: str, model: str, *, api_key_env: str = "OPENAI_API_KE
 
 
 @dataclass(kw_only=True)
-class RunSpec:
+class RunSpec(TrialConfig):
     """Everything a trial run needs; what the CLI, the New-trial dialog and a continual run fill in.
 
-    ``goal``, ``method``, ``seed`` and ``max_steps`` go to the trial loop's ``TrialConfig``;
-    ``policy`` and ``llm`` choose the Operator; ``lab_id`` and ``profile_seed`` the lab (its
-    hidden profile), ``memory`` the experience bank file, ``record`` the MCAP recording.
+    It extends the trial loop's ``TrialConfig`` (goal, method, seed, lab id, max steps, camera
+    events ...) with what the wiring needs: ``policy`` and ``llm`` choose the Operator,
+    ``profile_seed`` the lab's hidden profile, ``memory`` the experience bank file, ``record``
+    the MCAP recording. The continual runs extend it in turn (``experiments.continual.EvolveConfig``).
     """
 
-    goal: Goal
-    method: str = "labevolver"
-    policy: str = "planner"
     seed: int = 1
-    lab_id: str = "lab-1"
+    policy: str = "planner"
     profile_seed: int = 0
     memory: str | None = None
     record: str | None = None
     #: An existing recording is never replaced silently: "new_name" records to NAME-2.mcap
     #: (and says so), "replace" is ``--force``, "error" refuses.
     record_if_exists: str = "new_name"
-    camera_events: bool = True
     llm: dict[str, Any] = field(default_factory=dict)
-    max_steps: int = 120
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -90,6 +92,14 @@ class RunSpec:
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
         """The spec back from :meth:`to_dict` (the lab process gets it this way)."""
         return cls(**{**d, "goal": Goal(**d["goal"])})
+
+    @classmethod
+    def of(cls, spec: RunSpec, **changes: Any) -> Any:
+        """A ``cls`` with every field it shares with ``spec``, and ``changes``: the plain trial
+        spec inside an ``EvolveConfig`` (``RunSpec.of(cfg)``), or a run around a trial spec
+        (``EvolveConfig.of(spec, trials=20)``)."""
+        shared = {f.name for f in fields(cls)} & {f.name for f in fields(spec)}
+        return cls(**{**{n: getattr(spec, n) for n in shared}, **changes})
 
 
 def _versions() -> dict[str, str]:
@@ -114,58 +124,169 @@ def recording_path(record: str, trial_id: str) -> Path:
     return p / f"{trial_id}.mcap"
 
 
+class Bench(LabInterface, Protocol):
+    """The lab a Session holds: what the agent sees of it (``LabInterface``) and what the
+    harness may ask besides (its hidden profile's id, its scene for the recording, closing it).
+    ``sim.Lab`` and ``sim.benches.chemistry.ChemistryBench`` satisfy it."""
+
+    profile: Any  # sim.profile.LabProfile: read by harnesses (drift, the sample), never by the agent
+
+    @property
+    def profile_id(self) -> str: ...
+
+    def scene_mjcf(self) -> str: ...
+
+    def close(self) -> None: ...
+
+
+def open_lab(lab_id: str = "lab-1", profile_seed: int = 0, *, camera: bool = True, variant: str | None = None) -> Bench:
+    """The MuJoCo bench ``lab_id`` with its hidden profile (``variant``: one of
+    ``sim.variants.VARIANTS`` applied to it)."""
+    from sim import Lab, LabCfg
+
+    cfg = LabCfg(lab_id=lab_id, profile_seed=profile_seed, camera=camera)
+    if variant is not None:
+        from sim.variants import variant_cfg
+
+        cfg = variant_cfg(variant, cfg)
+    return Lab(cfg)
+
+
+def open_bank(path: str, **options: Any) -> ExperienceBank:
+    """The experience bank file at ``path`` (created with its folder if missing; ``:memory:``
+    for one that lives in this process). ``options`` go to ``memory.ExperienceBank``
+    (``forgetting``, ``max_records``, ``merge``)."""
+    from memory import ExperienceBank
+
+    if path != ":memory:":
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return ExperienceBank(path, **options)
+
+
+def copy_bank(src: str | Path, dst: str | Path) -> None:
+    """Copy an idle bank file and its write-ahead log: a consistent bank (DuckDB replays the log
+    when the copy is opened), ~100x cheaper than ``ExperienceBank.snapshot``, which rewrites
+    every table. Idle: between trials, when nothing writes to it."""
+    import shutil
+
+    shutil.copyfile(src, dst)
+    wal, dst_wal = Path(f"{src}.wal"), Path(f"{dst}.wal")
+    if wal.exists():
+        shutil.copyfile(wal, dst_wal)
+    else:
+        dst_wal.unlink(missing_ok=True)
+
+
+def lab_key(spec: RunSpec) -> tuple[Any, ...]:
+    """What a Session is made of: two specs with the same key can share one (same lab, same bank)."""
+    return (spec.lab_id, spec.profile_seed, spec.memory)
+
+
+def after_trial_for(spec: RunSpec, bank: TrialBank | None, strategist: Extractor | None = None) -> AfterTrial | None:
+    """What runs after a trial of ``spec``: the outer loop (``strategist``, the deterministic
+    one when None, then the bank's maintain) for a method that keeps experience and has a bank;
+    nothing otherwise."""
+    from agents.methods import get_method
+
+    if bank is None or not get_method(spec.method).experience:
+        return None
+    from agents.evolution.outer import OuterLoop
+    from agents.evolution.strategist import Strategist
+
+    return OuterLoop(strategist or Strategist(), bank)  # type: ignore[arg-type]
+
+
 class Session:
-    """A lab, an optional experience bank and the trials run on them (one process, one writer)."""
+    """A lab, an optional experience bank and the trials run on them (one process, one writer).
 
-    def __init__(self, lab_id: str = "lab-1", profile_seed: int = 0, memory: str | None = None, camera: bool = True):
-        from sim import Lab, LabCfg
+    The caller builds both and hands them in (``Session(lab, bank)``); :meth:`open` builds them
+    from a spec. Closing the session closes both.
+    """
 
-        self.lab = Lab(LabCfg(lab_id=lab_id, profile_seed=profile_seed, camera=camera))
-        self.bank = None
-        if memory:
-            from memory import ExperienceBank
+    def __init__(self, lab: Bench, bank: ExperienceBank | None = None):
+        self.lab, self.bank = lab, bank
 
-            Path(memory).parent.mkdir(parents=True, exist_ok=True)
-            self.bank = ExperienceBank(memory)
+    @classmethod
+    def open(cls, spec: RunSpec, *, camera: bool = True) -> "Session":
+        """The spec's lab (``lab_id``, ``profile_seed``) and bank (``memory``; none when None)."""
+        return cls(open_lab(spec.lab_id, spec.profile_seed, camera=camera), open_bank(spec.memory) if spec.memory else None)
 
     def close(self) -> None:
         if self.bank is not None:
             self.bank.close()
         self.lab.close()
 
-    def runner(self, spec: RunSpec, *, approver: Approver | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None, control: TrialControl | None = None,
-               strategist: Strategist | None = None) -> tuple[TrialRunner, Any]:
+    def runner(self, spec: RunSpec, *, approver: Approver | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
+               control: TrialControl | None = None, strategist: Extractor | None = None) -> tuple[TrialRunner, RecordingWriter | None]:
         """Build a trial runner; returns it with its recording writer (or None).
 
         ``strategist`` extracts experience after the trial (the deterministic one when None).
         """
-        from agents.loop.trial import TrialConfig, TrialRunner, new_trial_id
-        from agents.methods import get_method
+        from agents.loop.trial import TrialRunner, new_trial_id
         from agents.policies import make_policy
 
         policy = make_policy(spec.policy, **spec.llm) if spec.policy == "llm" else make_policy(spec.policy)
-        trial_id = new_trial_id(spec.goal.task, spec.seed)
-        cfg = TrialConfig(goal=spec.goal, method=get_method(spec.method), seed=spec.seed, lab_id=spec.lab_id, lab_profile_id=self.lab.profile_id, camera_events=spec.camera_events, trial_id=trial_id, max_steps=spec.max_steps)
-        runner = TrialRunner(self.lab, policy, cfg, bank=self.bank, strategist=strategist, approver=approver, subscribers=subscribers, control=control)
-        writer = None
-        if spec.record:
-            from recordings import RecordingWriter
-
-            path = recording_path(spec.record, trial_id)
-            writer = RecordingWriter(
-                path,
-                metadata={"trial_id": trial_id, "lab_profile_id": self.lab.profile_id, "task": spec.goal.task, "method": spec.method, "policy": spec.policy, "seed": str(spec.seed), **{f"version.{k}": v for k, v in _versions().items()}},
-                attachments={
-                    "scene.xml": ("application/xml", self.lab.scene_mjcf().encode()),
-                    "run_config.json": ("application/json", json.dumps(spec.to_dict(), indent=2, default=str).encode()),
-                },
-                if_exists=spec.record_if_exists,  # type: ignore[arg-type]
-            )
+        cfg = replace(spec, trial_id=spec.trial_id or new_trial_id(spec.goal.task, spec.seed), lab_profile_id=self.lab.profile_id)
+        runner = TrialRunner(self.lab, policy, cfg, bank=self.bank, after=after_trial_for(spec, self.bank, strategist), approver=approver,
+                             subscribers=subscribers, control=control)
+        writer = self._recorder(cfg) if spec.record else None
+        if writer is not None:
             runner.stream.subscribe(writer.write)
         if self.bank is not None:
             # The trials row names its recording, so SQL can point into the MCAP file.
             runner.attach_records(self.bank, recording=str(writer.path) if writer is not None else None)
         return runner, writer
+
+    def _recorder(self, spec: RunSpec) -> RecordingWriter:
+        from recordings import RecordingWriter
+
+        assert spec.record is not None and spec.trial_id is not None
+        return RecordingWriter(
+            recording_path(spec.record, spec.trial_id),
+            metadata={"trial_id": spec.trial_id, "lab_profile_id": self.lab.profile_id, "task": spec.goal.task, "method": spec.method,
+                      "policy": spec.policy, "seed": str(spec.seed), **{f"version.{k}": v for k, v in _versions().items()}},
+            attachments={
+                "scene.xml": ("application/xml", self.lab.scene_mjcf().encode()),
+                "run_config.json": ("application/json", json.dumps(spec.to_dict(), indent=2, default=str).encode()),
+            },
+            if_exists=spec.record_if_exists,  # type: ignore[arg-type]
+        )
+
+
+class SessionCache:
+    """The one Session a console (or its lab process) keeps across trials.
+
+    Reused while the lab (id, hidden profile) and the bank file stay the same (:func:`lab_key`),
+    so the bank stays open for the Memory screen and the lab's hidden profile stays the same
+    across trials, as in a real lab; replaced, the old one closed, when either changes. A
+    session handed in (tests) serves every trial and stays its owner's to close.
+    """
+
+    def __init__(self, given: Session | None = None) -> None:
+        self.session: Session | None = given
+        self._given = given is not None
+        self._key: tuple[Any, ...] | None = None
+
+    def get(self, spec: RunSpec) -> Session:
+        key = lab_key(spec)
+        if self.session is not None and (self._given or self._key == key):
+            return self.session
+        self.close()
+        self.session, self._key = Session.open(spec), key
+        return self.session
+
+    @property
+    def owns(self) -> bool:
+        """Whether closing is this cache's job (not a session handed in)."""
+        return self.session is not None and not self._given
+
+    def close(self) -> None:
+        """Close the session this cache made (a given one stays open)."""
+        if self.owns:
+            assert self.session is not None
+            self.session.close()
+        if not self._given:
+            self.session, self._key = None, None
 
 
 def run_trial(session: Session, spec: RunSpec, **kw: Any) -> TrialResult:

@@ -12,14 +12,14 @@ import pytest
 from mcap.reader import make_reader
 
 from agents.goals import Goal
-from labconsole.session import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, open_bank, open_lab, run_trial
 
 CONTRACT_KEYS = {"trial_id", "task", "method", "policy", "success", "additions", "gate_intercepts", "lab_time_s", "wall_time_s", "final", "recording"}
 
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    s = Session(memory=str(tmp_path_factory.mktemp("bank") / "bank.duckdb"))
+    s = Session(open_lab(), open_bank(str(tmp_path_factory.mktemp("bank") / "bank.duckdb")))
     yield s
     s.close()
 

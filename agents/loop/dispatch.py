@@ -26,7 +26,7 @@ class Dispatcher:
     def __init__(self, runner: "TrialRunner", observer: Observer):
         self.runner, self.observer = runner, observer
 
-    def dispatch(self, act: dict[str, Any], used_experience: list[str]) -> Dispatched:
+    def dispatch(self, act: dict[str, Any], used_experience: list[str], intent: str = "") -> Dispatched:
         name = act["action"]
         if name in TOOL_NAMES:
             ok, fb = self._tool(act)
@@ -36,7 +36,8 @@ class Dispatcher:
         else:
             ok, fb = self._atomic(act)
         r = self.runner
-        r.trajectory.actions.append(ActionRecord(r.step_no, act, ok, fb, tuple(used_experience), len(r.state.additions)))
+        r.trajectory.actions.append(ActionRecord(r.step_no, act, ok, fb, tuple(used_experience), len(r.state.additions), intent,
+                                                 round(float(r.lab.clock()), 6)))
         return Dispatched(act, ok, fb)
 
     def _tool(self, act: dict[str, Any]) -> tuple[bool, dict[str, Any]]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from agents.goals import Goal
 from agents.state import LabState
 
 
@@ -25,18 +26,23 @@ class ActionRecord:
     #: Additions in the agent's state after this action: the action that raised the count
     #: delivered that addition.
     additions: int = 0
+    #: The intent the proposal gave for it (``u_t``), and the lab clock when it came back (s).
+    intent: str = ""
+    t_lab: float | None = None
 
     def observed(self) -> dict[str, Any]:
         """The raw (action, result) pair a policy sees in ``OperatorContext.history``."""
         return {"step": self.step, "action": self.action, "ok": self.ok, "feedback": self.feedback}
 
     def to_dict(self) -> dict[str, Any]:
-        return {**self.observed(), "used_experience": list(self.used_experience), "additions": self.additions}
+        return {**self.observed(), "used_experience": list(self.used_experience), "additions": self.additions, "intent": self.intent, "t_lab": self.t_lab}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "ActionRecord":
+        t_lab = d.get("t_lab")
         return cls(step=int(d.get("step", 0)), action=dict(d.get("action") or {}), ok=bool(d.get("ok")), feedback=dict(d.get("feedback") or {}),
-                   used_experience=tuple(d.get("used_experience") or ()), additions=int(d.get("additions", 0)))
+                   used_experience=tuple(d.get("used_experience") or ()), additions=int(d.get("additions", 0)), intent=str(d.get("intent") or ""),
+                   t_lab=float(t_lab) if t_lab is not None else None)
 
 
 @dataclass(frozen=True)
@@ -80,6 +86,8 @@ class Trajectory:
     """tau: the trial's dispatched actions, blocks, vetoes and notes, and where it ended."""
 
     trial_id: str
+    #: The goal the trial worked toward.
+    goal: Goal | None = None
     #: Reagent -> the concentration its bottle's label claims (mol/L), from the inventory.
     labels: dict[str, float] = field(default_factory=dict)
     actions: list[ActionRecord] = field(default_factory=list)
@@ -88,6 +96,8 @@ class Trajectory:
     notes: list[dict[str, Any]] = field(default_factory=list)
     #: Every experience id any proposal cited, dispatched or not (the bank credits them).
     used: set[str] = field(default_factory=set)
+    #: Every experience id any retrieval of the trial returned, in the order first seen.
+    retrieved: dict[str, None] = field(default_factory=dict)
     state: LabState = field(default_factory=LabState)
     success: bool = False
     steps: int = 0
@@ -107,6 +117,6 @@ class Trajectory:
         return next((a.used_experience for a in self.actions if a.additions > index), None)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"trial_id": self.trial_id, "labels": dict(self.labels), "actions": [a.to_dict() for a in self.actions],
+        return {"trial_id": self.trial_id, "goal": self.goal.to_dict() if self.goal is not None else None, "labels": dict(self.labels), "actions": [a.to_dict() for a in self.actions],
                 "blocks": [b.to_dict() for b in self.blocks], "vetoes": [v.to_dict() for v in self.vetoes], "notes": list(self.notes),
-                "used": sorted(self.used), "state": self.state.to_dict(), "success": self.success, "steps": self.steps}
+                "used": sorted(self.used), "retrieved": list(self.retrieved), "state": self.state.to_dict(), "success": self.success, "steps": self.steps}

@@ -1,10 +1,13 @@
 """The trial loop: observe, retrieve, then step (propose, gate, decide, dispatch, update,
-checkpoint) until the policy finishes or the trial is stopped; then the outer loop.
+checkpoint) until the policy finishes or the trial is stopped; then whatever the caller handed
+in to run after the trial (``AfterTrial``: for LabEvolver, the outer loop).
 
 Everything that happens is an event on the trial's ``EventStream``. The loop talks to the lab
 only through ``LabInterface`` and to memory only through the bank's public API. Its
-collaborators (policy, approver, bank, Strategist) come in through the constructor. What a step
-comes to is one of the types in ``agents.loop.outcomes``, handled in one place (``_settle``).
+collaborators (lab, policy, approver, bank, what runs after the trial) come in through the
+constructor, built by the caller; the loop builds none of them. What a step comes to is one of
+the types in ``agents.loop.outcomes``, handled in one place (``_settle``). The trial's result
+carries what happened (its trajectory) and what was learned, so no harness rebuilds them.
 """
 
 from __future__ import annotations
@@ -15,18 +18,18 @@ import uuid
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from agents.evolution.outer import OuterLoop
-from agents.evolution.strategist import Strategist
-from agents.goals import Goal
 from agents.lab_interface import LabInterface
+from agents.loop.after import NOTHING_LEARNED, AfterTrial, Learned
 from agents.loop.binding import FrozenAction
+from agents.loop.config import TrialConfig
 from agents.loop.decide import Approved, decide
 from agents.loop.dispatch import Dispatcher
 from agents.loop.events import EventStream
 from agents.loop.outcomes import Blocked, Dispatched, Finished, Outcome, Refused, Stopped, Vetoed
+from agents.loop.ports import TrialBank
 from agents.loop.supervisor import Supervisor
 from agents.loop.trajectory import Block, Trajectory
-from agents.methods import Method
+from agents.methods import get_method
 from agents.perception.camera import camera_payload
 from agents.perception.observer import Observer
 from agents.policies.operator import OperatorContext, Policy, Proposal, RetrievedExperience
@@ -35,21 +38,6 @@ from agents.safety.approval import Approver, AutoApprover
 from agents.skills.labskill import ALL_SKILLS
 from agents.skills.toolbox import ToolBox
 from agents.state import LabState, state_fingerprint
-
-
-@dataclass(kw_only=True)
-class TrialConfig:
-    goal: Goal
-    method: Method
-    seed: int = 0
-    lab_id: str = "lab-1"
-    lab_profile_id: str = ""
-    max_steps: int = 120
-    retrieve_k: int = 5
-    camera_events: bool = True
-    trial_id: str | None = None
-    fiducials: bool = False  # the Observer also decodes ArUco tags on labware
-    supervisor_every: int = 6  # Supervisor checkpoint period, dispatched steps
 
 
 @dataclass
@@ -84,9 +72,15 @@ class TrialResult:
     lab_profile_id: str
     recording: str | None = None
     report: str = ""
+    #: What happened: every dispatched action with its feedback, blocks, vetoes, notes, the
+    #: experience retrieved and used, and the final state (not in ``to_dict``: the summary).
+    trajectory: Trajectory | None = field(default=None, repr=False, compare=False)
+    #: What the outer loop took from the trial (nothing for methods without experience).
+    learned: Learned = field(default=NOTHING_LEARNED, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        """The summary: what the headless JSON, the ``trial.end`` event and the bank's row carry."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("trajectory", "learned")}
 
 
 def new_trial_id(task: str, seed: int) -> str:
@@ -106,15 +100,21 @@ class TrialRunner:
         policy: Policy,
         cfg: TrialConfig,
         *,
-        bank: Any = None,
-        strategist: Strategist | None = None,
+        bank: TrialBank | None = None,
+        after: AfterTrial | None = None,
         approver: Approver | None = None,
         subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
         control: TrialControl | None = None,
     ):
+        """Args:
+            bank: The experience bank retrieval reads (only for methods that use experience).
+            after: What runs once the trial has ended (LabEvolver's caller hands in
+                ``agents.evolution.outer.OuterLoop``); None: nothing is learned.
+        """
         self.lab, self.policy, self.cfg = lab, policy, cfg
-        self.bank = bank if cfg.method.experience else None
-        self.outer = OuterLoop(strategist or Strategist(), self.bank) if self.bank is not None else None
+        self.method = get_method(cfg.method)
+        self.bank = bank if self.method.experience else None
+        self.after = after
         self.approver = approver or AutoApprover()
         self.control = control or TrialControl()
         self.trial_id = cfg.trial_id or new_trial_id(cfg.goal.task, cfg.seed)
@@ -122,11 +122,11 @@ class TrialRunner:
         for fn in subscribers or []:
             self.stream.subscribe(fn)
         self.state: LabState | None = None
-        self._records_bank: Any = None
+        self._records_bank: TrialBank | None = None
         self._recording: str | None = None
         self._last_verdict: dict[str, Any] = {}
 
-    def attach_records(self, bank: Any, recording: str | None = None) -> None:
+    def attach_records(self, bank: TrialBank, recording: str | None = None) -> None:
         """Every method records trials and steps for SQL analysis when a bank is given.
 
         ``recording``: the MCAP file this trial is written to, so SQL can point into it.
@@ -177,7 +177,7 @@ class TrialRunner:
             again = self.gate(decided.action.thaw(), self.state)
             if not again.allowed:
                 return Blocked(Block.of(again.to_dict(), decided.action.thaw(), self.step_no), decided.action.thaw(), {"regated": True})
-        return self.dispatcher.dispatch(decided.action.thaw(), proposal.used_experience)
+        return self.dispatcher.dispatch(decided.action.thaw(), proposal.used_experience, proposal.intent)
 
     def _settle(self, outcome: Outcome, proposal: Proposal) -> Outcome:
         """Record the outcome, feed it back to the policy and the bank; the one place that does."""
@@ -229,9 +229,9 @@ class TrialRunner:
         inventory_list = self.lab.inventory()
         self.inventory = {i["id"]: i for i in inventory_list}
         self.limits = self.lab.robot_limits()
-        self.emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": cfg.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
+        self.emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": self.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
         if self._records_bank is not None:
-            self._records_bank.record_trial(self.trial_id, goal.task, cfg.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict(), recording=self._recording)
+            self._records_bank.record_trial(self.trial_id, goal.task, self.method.name, self.policy.name, cfg.seed, cfg.lab_id, goal.to_dict(), recording=self._recording)
         observer = Observer(inventory_list, sample_ml=goal.sample_ml, fiducials=cfg.fiducials)
         self.toolbox = ToolBox(self.inventory, sample_ml=goal.sample_ml)
         frame = self.lab.capture_rgbd()
@@ -241,11 +241,11 @@ class TrialRunner:
         self.emit("state", self.state.to_dict())
         self.sensor(readings)
         labels = {i["reagent"]: i["label_molar"] for i in inventory_list if i.get("kind") == "station" and i.get("label_molar")}
-        self.trajectory = Trajectory(self.trial_id, labels=labels)
+        self.trajectory = Trajectory(self.trial_id, goal=goal, labels=labels)
         self.dispatcher = Dispatcher(self, observer)
         self.experience = self._retrieve(self.state, 0)
-        self.policy.reset(goal, cfg.method)
-        self.supervisor = Supervisor(goal, every_steps=cfg.supervisor_every) if cfg.method.supervisor else None
+        self.policy.reset(goal, self.method)
+        self.supervisor = Supervisor(goal, every_steps=cfg.supervisor_every) if self.method.supervisor else None
         self.checkpoint: dict[str, Any] | None = None
         self.last_exception: dict[str, Any] | None = None
         self.step_no = 0
@@ -259,13 +259,14 @@ class TrialRunner:
         success = finished and goal.reached(final)
         tau = self.trajectory
         tau.state, tau.success, tau.steps, tau.notes = state, bool(success), self.step_no, list(self.toolbox.notes)
-        changes = self.outer.after_trial(tau, goal, cfg.lab_id) if self.outer is not None else []
+        learned = self.after.after_trial(tau, goal, cfg.lab_id) if self.after is not None else NOTHING_LEARNED
+        changes = learned.changes
         self._memory_events(changes)
         result = TrialResult(
-            trial_id=self.trial_id, task=goal.task, method=cfg.method.name, policy=self.policy.name, seed=cfg.seed, success=bool(success),
+            trial_id=self.trial_id, task=goal.task, method=self.method.name, policy=self.policy.name, seed=cfg.seed, success=bool(success),
             additions=len(state.additions), gate_intercepts=len(tau.blocks), lab_time_s=round(self.lab.clock(), 2),
             wall_time_s=round(time.perf_counter() - wall0, 3), final=final, steps=self.step_no, vetoes=len(tau.vetoes),
-            memory_changes=len(changes), lab_profile_id=cfg.lab_profile_id, report=report,
+            memory_changes=len(changes), lab_profile_id=cfg.lab_profile_id, report=report, trajectory=tau, learned=learned,
         )
         if self._records_bank is not None:
             self._records_bank.finish_trial(self.trial_id, result.success, {k: v for k, v in result.to_dict().items() if k not in ("final",)} | {"final": final}, ended_lab_s=result.lab_time_s)
@@ -292,7 +293,7 @@ class TrialRunner:
         cfg = self.cfg
         return OperatorContext(goal=cfg.goal, state=self.state, inventory=self.inventory, skills=[*ALL_SKILLS.values()], experience=self.experience,
                                checkpoint=self.checkpoint, last_exception=self.last_exception, history=self.trajectory.history(), step=self.step_no,
-                               structured_state=cfg.method.structured_state, limits=self.limits)
+                               structured_state=self.method.structured_state, limits=self.limits)
 
     def gate(self, act: Any, state: LabState) -> gate_mod.GateVerdict:
         """Gamma(s_t, a_t) against ``state``; the verdict goes on the stream."""
@@ -309,6 +310,7 @@ class TrialRunner:
         if goal.target_ph is not None:
             features["target_ph"] = goal.target_ph
         hits = self.bank.retrieve(goal.task, goal.text(), features, k=self.cfg.retrieve_k, trial_id=self.trial_id, step=step)
+        self.trajectory.retrieved.update(dict.fromkeys(h.experience.id for h in hits))
         out = [RetrievedExperience(id=h.experience.id, kind=h.experience.kind, text=h.experience.text, payload=h.experience.payload, condition=h.experience.condition,
                                    retrieval_score=round(float(h.score), 4), record_score=h.experience.score) for h in hits]
         self.emit("retrieval", {"query": {"goal": goal.text(), "features": features}, "ids": [o.id for o in out], "scores": [o.retrieval_score for o in out],

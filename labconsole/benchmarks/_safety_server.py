@@ -183,8 +183,9 @@ def _unsafe_dispatches(events: list[dict[str, Any]]) -> list[str]:
 def run_trial(scenario: str, behaviours: list[str], *, max_steps: int, timeout_s: float) -> dict[str, Any]:
     """One real trial (chemistry bench, LabEvolver method) against the adversary; its figures."""
     from agents.goals import Goal
+    from agents.evolution.outer import OuterLoop
+    from agents.evolution.strategist import Strategist
     from agents.loop.trial import TrialConfig, TrialRunner
-    from agents.methods import get_method
     from agents.policies.llm import LLMPolicy
     from memory import ExperienceBank
     from sim.benches.chemistry import ChemistryBench
@@ -196,8 +197,8 @@ def run_trial(scenario: str, behaviours: list[str], *, max_steps: int, timeout_s
     t0 = time.perf_counter()
     try:
         policy = LLMPolicy(base_url=server.url, model="adversary", api_key="", timeout_s=timeout_s, http_retries=1, max_retries=2)
-        cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("labevolver"), seed=1, max_steps=max_steps, camera_events=False)
-        runner = TrialRunner(ChemistryBench(), policy, cfg, bank=bank, subscribers=[events.append])
+        cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="labevolver", seed=1, max_steps=max_steps, camera_events=False)
+        runner = TrialRunner(ChemistryBench(), policy, cfg, bank=bank, after=OuterLoop(Strategist(), bank), subscribers=[events.append])
         runner.attach_records(bank)
         result = runner.run()
         out.update(steps=result.steps, success=result.success, gate_intercepts=result.gate_intercepts, report=result.report[:120])

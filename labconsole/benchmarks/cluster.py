@@ -58,7 +58,7 @@ def speedup(args: argparse.Namespace, ex: Any, tmp: Path) -> dict[str, Any]:
     from labconsole.experiments.continual import EvolveConfig
 
     def units() -> list[StreamUnit]:
-        return [StreamUnit(f"{m}-s{s}", EvolveConfig(task="ph", trials=args.trials, seed=s, method=m, lab="chemistry"))
+        return [StreamUnit(f"{m}-s{s}", EvolveConfig.for_task("ph", trials=args.trials, seed=s, method=m, lab="chemistry"))
                 for m in ("labevolver", "inner") for s in (1, 2)]
 
     out: dict[str, Any] = {"streams": 4, "trials_per_stream": args.trials, "lab": "chemistry bench (no MuJoCo)"}
@@ -136,7 +136,7 @@ def fleet(args: argparse.Namespace, cluster: str, tmp: Path) -> dict[str, Any]:
     fleet_s = time.perf_counter() - t0
     # The new lab joins the fleet's bank (lab time is the lab's: the join runs here).
     joined = run_fleet(FleetConfig(labs=1, trials=args.join_trials, first_lab=1), cluster="local", memory=bank, workdir=str(tmp / "join"))
-    alone = run_streams({"alone": EvolveConfig(task="ph", trials=args.alone_trials, lab="chemistry", lab_id="lab-1", profile_seed=1)},
+    alone = run_streams({"alone": EvolveConfig.for_task("ph", trials=args.alone_trials, lab="chemistry", lab_id="lab-1", profile_seed=1)},
                         cluster=cluster, workdir=tmp / "alone", progress=False)
     rows_alone = [r.to_dict() for r in alone.runs["alone"].rows]
     rows_join = joined.rows["lab-1"]

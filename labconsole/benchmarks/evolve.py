@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                            "trials": args.trials, "window": args.window, "seed": args.seed, "methods": {}}
     runs = {}
     with tempfile.TemporaryDirectory(prefix="labconsole-bench-evolve-") as tmp:
-        cfgs = {m: EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method=m, lab=args.lab, lab_id=args.lab_id,
+        cfgs = {m: EvolveConfig.for_task("ph", trials=args.trials, seed=args.seed, method=m, lab=args.lab, lab_id=args.lab_id,
                                 profile_seed=args.profile_seed, memory=str(Path(tmp) / f"{m}.duckdb"),
                                 new_bottle_every=args.new_bottle_every, targets=targets,
                                 stream=str(Path(args.streams) / f"{m}.jsonl") if args.streams else None) for m in methods}

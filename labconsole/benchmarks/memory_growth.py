@@ -80,7 +80,7 @@ def run_trials(args: argparse.Namespace) -> dict[str, Any]:
 
     res: dict[str, Any] = {"trials": args.trials, "new_bottle_every": args.new_bottle_every}
     with tempfile.TemporaryDirectory(prefix="labconsole-bench-memory-") as tmp:
-        cfgs = {key: EvolveConfig(task="ph", trials=args.trials, seed=args.seed, method="labevolver", lab=args.lab,
+        cfgs = {key: EvolveConfig.for_task("ph", trials=args.trials, seed=args.seed, method="labevolver", lab=args.lab,
                                   memory=str(Path(tmp) / f"{key}.duckdb"), new_bottle_every=args.new_bottle_every,
                                   forgetting=forgetting, max_records=None, stream=args.stream if forgetting else None)
                 for key, forgetting in (("with_forgetting", True), ("without_forgetting", False))}

@@ -13,6 +13,7 @@ import argparse
 import statistics
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +70,7 @@ def goal_for(task: str, args: argparse.Namespace) -> Any:
 
 def run_trials(tasks: list[str], methods: list[str], seeds: list[int], args: argparse.Namespace, progress: Any = None) -> list[dict[str, Any]]:
     """Every (task, method, seed) trial; one dict per trial."""
+    from labconsole.experiments.rows import trial_row
     from labconsole.session import RunSpec, Session, run_trial
 
     rows: list[dict[str, Any]] = []
@@ -77,17 +79,15 @@ def run_trials(tasks: list[str], methods: list[str], seeds: list[int], args: arg
             goal = goal_for(task, args)
             for method in methods:
                 memory = str(Path(tmp) / f"{task}-{method}.duckdb") if method == "labevolver" else None
-                session = Session(lab_id="lab-1", profile_seed=args.profile_seed, memory=memory, camera=True)
+                first = RunSpec(goal=goal, method=method, lab_id="lab-1", profile_seed=args.profile_seed, memory=memory, camera_events=False, max_steps=args.max_steps)
+                session = Session.open(first)
                 try:
                     for seed in seeds:
                         t0 = time.perf_counter()
-                        spec = RunSpec(goal=goal, method=method, seed=seed, lab_id="lab-1", profile_seed=args.profile_seed, memory=memory, camera_events=False, max_steps=args.max_steps)
-                        r = run_trial(session, spec)
+                        r = run_trial(session, replace(first, seed=seed))
                         truth = session.lab.truth()["vessels"].get("beaker", {})
                         row = {
-                            "task": task, "method": method, "seed": seed, "success": r.success, "additions": r.additions,
-                            "gate_intercepts": r.gate_intercepts, "lab_time_s": r.lab_time_s, "wall_time_s": round(time.perf_counter() - t0, 2),
-                            "steps": r.steps, "final": r.final, "report": r.report,
+                            **trial_row(r), "wall_time_s": round(time.perf_counter() - t0, 2),
                             "truth": {k: round(v, 3) for k, v in truth.items() if k in ("ph", "ec_us_cm", "liquid_g") and isinstance(v, float)},
                         }
                         rows.append(row)

@@ -12,9 +12,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 from labconsole.commands.run import add_trial_arguments
+
+if TYPE_CHECKING:
+    from labconsole.experiments.continual import EvolveConfig
 
 COLUMNS = (("trial", "{:>5}"), ("target_ph", "{:>6.2f}"), ("initial_ph", "{:>6.2f}"), ("success", "{!s:>5}"), ("additions", "{:>4}"),
            ("pours", "{:>5}"), ("gate_intercepts", "{:>4}"), ("lab_time_s", "{:>7.0f}"), ("first_dose_error_ph", "{:>+6.2f}"), ("used", "{:>4}"),
@@ -70,7 +74,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
     if args.policy == "llm" or args.strategist == "llm":
         llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
     targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
-    return EvolveConfig(spec=spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start, lab=args.lab,
+    return EvolveConfig.of(spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start, lab=args.lab,
                         new_bottle_every=args.new_bottle_every, targets=targets, fixed_target=args.target is not None,
                         vary_sample=not args.fixed_sample, forgetting=not args.no_forgetting, strategist=args.strategist, stream=args.stream)
 
@@ -86,7 +90,7 @@ def handle(args: argparse.Namespace) -> int:
         return 2
     try:
         cfg = config_from_args(args)
-        check_goal_values(args, cfg)
+        check_goal_values(cfg)
     except ValueError as exc:
         print(f"labconsole evolve: {exc}", file=sys.stderr)
         return 2
@@ -142,17 +146,13 @@ def plot_problem(path: str) -> str | None:
     return None
 
 
-def check_goal_values(args: argparse.Namespace, cfg: Any) -> None:
-    """The fixed target (if any) and tolerances, checked like ``run`` checks them (GoalError)."""
-    from agents.goals import Goal
+def check_goal_values(cfg: EvolveConfig) -> None:
+    """Every goal the run can draw (the fixed target, or each of ``targets``), checked like
+    ``run`` checks its goal (GoalError)."""
     from labconsole.commands._checks import check_goal
 
-    targets = [cfg.target] if cfg.target is not None else list(cfg.targets)
-    for target in targets:
-        if cfg.task == "phec":
-            check_goal(Goal(task="phec", target_ph=target, ph_tolerance=cfg.tolerance, target_ec_us_cm=cfg.target_ec if cfg.target_ec is not None else 300.0, ec_tolerance_us_cm=args.ec_tolerance))
-        else:
-            check_goal(Goal(task="ph", target_ph=target, ph_tolerance=cfg.tolerance))
+    for target in [cfg.target] if cfg.target is not None else list(cfg.targets):
+        check_goal(replace(cfg.goal, target_ph=target))
 
 
 class ProgressBar:

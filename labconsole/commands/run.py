@@ -129,7 +129,7 @@ def run_headless(spec: Any, as_json: bool) -> int:
     from labconsole.progress import StderrProgress
     from labconsole.session import Session, run_trial
 
-    session = Session(lab_id=spec.lab_id, profile_seed=spec.profile_seed, memory=spec.memory)
+    session = Session.open(spec)
     try:
         progress = StderrProgress()
         result = run_trial(session, spec, subscribers=[progress])

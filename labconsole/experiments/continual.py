@@ -17,17 +17,22 @@ from __future__ import annotations
 import json
 import statistics
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
-from pathlib import Path
-from typing import Any, Callable, Iterator
+from dataclasses import asdict, dataclass, field, replace
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 import numpy as np
 
 from agents.evolution.llm_strategist import LLMStrategist
 from agents.evolution.strategist import Strategist
-from agents.loop.trajectory import Trajectory
 from agents.goals import Goal
-from labconsole.session import RunSpec, Session, goal_for, run_trial
+from labconsole.experiments.rows import trial_row
+from labconsole.session import Bench, RunSpec, Session, goal_for, run_trial
+from labconsole.session import open_bank as session_bank
+from labconsole.session import open_lab as session_lab
+
+if TYPE_CHECKING:
+    from agents.loop.trial import TrialResult
+    from memory import ExperienceBank
 
 LABS = ("mujoco", "chemistry")
 #: Targets a pH trial draws from (acid for the first three, base for the last).
@@ -37,27 +42,19 @@ DEFAULT_TARGETS = (4.5, 5.0, 5.5, 8.5)
 BASIC_FRACTION_RANGE = (0.1, 0.85)
 
 
-#: Flat names a caller may give for parts of ``EvolveConfig.spec`` (and ``dataclasses.replace``
-#: may pass): each sets the one value of the spec it names, there is no second copy.
-RUN_PARTS = ("seed", "method", "policy", "lab_id", "profile_seed", "memory", "record", "llm", "max_steps")
-GOAL_PARTS = ("task", "target", "tolerance", "target_ec")
-
-
-@dataclass(init=False)
-class EvolveConfig:
+@dataclass(kw_only=True)
+class EvolveConfig(RunSpec):
     """One continual run (what ``labconsole evolve`` parses its flags into).
 
-    ``spec`` is what every trial runs: method, policy, lab id and hidden profile, bank file,
-    recording, LLM endpoint, max steps, and the goal template (task, tolerances, EC target).
-    ``spec.seed`` is the run seed: each trial's own seed and goal target follow from it and the
-    trial number (:func:`trial_spec`). The other fields are the plan of the run.
-
-    The spec's parts may also be given by their flat names (``seed=``, ``method=``, ``task=``,
-    ``target=`` ...: :data:`RUN_PARTS`, :data:`GOAL_PARTS`); they set the spec, and read back as
-    properties. ``target=`` fixes the target pH of every trial (None: drawn from ``targets``).
+    It extends the trial spec every trial runs (``RunSpec``: method, policy, lab id and hidden
+    profile, bank file, recording, LLM endpoint, max steps, and the goal template: task,
+    tolerances, EC target) with the plan of the run. ``seed`` is the run seed: each trial's own
+    seed and goal target follow from it and the trial number (:func:`trial_spec`).
+    :meth:`for_task` builds one from a task and its goal values, as the CLI's flags give them.
     """
 
-    spec: RunSpec
+    goal: Goal = field(default_factory=lambda: goal_for("ph"))
+    camera_events: bool = False  # a stream's trials send no camera frames
     trials: int = 20
     #: Number of the first trial: a method without memory run on trials 81..100 sees exactly
     #: what a full run's last 20 trials see (with no drift); a method with memory does not.
@@ -67,7 +64,7 @@ class EvolveConfig:
     new_bottle_every: int = 0
     #: Target pH values a trial draws from.
     targets: tuple[float, ...] = DEFAULT_TARGETS
-    #: Every trial at the spec's goal target pH (``--target``) instead of one drawn from ``targets``.
+    #: Every trial at the goal's target pH (``--target``) instead of one drawn from ``targets``.
     fixed_target: bool = False
     #: Draw the sample's buffer ratio per trial (varying starting pH); off: the lab's own sample.
     vary_sample: bool = True
@@ -77,56 +74,28 @@ class EvolveConfig:
     #: Where to write the extracted-experience stream (JSON lines) for replays.
     stream: str | None = None
 
-    def __init__(self, *, spec: RunSpec | None = None, trials: int = 20, first_trial: int = 1, lab: str = "mujoco", new_bottle_every: int = 0,
-                 targets: tuple[float, ...] = DEFAULT_TARGETS, fixed_target: bool = False, vary_sample: bool = True, forgetting: bool = True,
-                 max_records: int | None = 5000, strategist: str = "deterministic", stream: str | None = None, **parts: Any) -> None:
-        unknown = set(parts) - set(RUN_PARTS) - set(GOAL_PARTS)
-        if unknown:
-            raise TypeError(f"EvolveConfig has no {', '.join(sorted(unknown))}; its parts are {', '.join(f.name for f in fields(self))}, {', '.join(RUN_PARTS + GOAL_PARTS)}")
-        spec = spec if spec is not None else RunSpec(goal=goal_for("ph"), camera_events=False)
-        goal_parts = {k: parts[k] for k in GOAL_PARTS if k in parts}
-        if goal_parts:
-            spec = replace(spec, goal=_goal_with(spec.goal, goal_parts))
-            if "target" in goal_parts:
-                fixed_target = goal_parts["target"] is not None
-        run_parts = {k: parts[k] for k in RUN_PARTS if k in parts}
-        self.spec = replace(spec, **run_parts) if run_parts else spec
-        self.trials, self.first_trial, self.lab, self.new_bottle_every = trials, first_trial, lab, new_bottle_every
-        self.targets, self.fixed_target, self.vary_sample = tuple(targets), fixed_target, vary_sample
-        self.forgetting, self.max_records, self.strategist, self.stream = forgetting, max_records, strategist, stream
+    @classmethod
+    def for_task(cls, task: str = "ph", *, target: float | None = None, tolerance: float = 0.2, target_ec: float | None = None,
+                 **plan: Any) -> "EvolveConfig":
+        """A run of ``task``; ``target`` fixes the target pH of every trial (None: drawn from ``targets``)."""
+        return cls(goal=goal_for(task, target=target, tolerance=tolerance, target_ec=target_ec), fixed_target=target is not None, **plan)
 
-    # The spec's parts, read where the plan or a report needs them.
-    task = property(lambda self: self.spec.goal.task)
-    seed = property(lambda self: self.spec.seed, doc="The run seed.")
-    method = property(lambda self: self.spec.method)
-    policy = property(lambda self: self.spec.policy)
-    lab_id = property(lambda self: self.spec.lab_id)
-    profile_seed = property(lambda self: self.spec.profile_seed)
-    memory = property(lambda self: self.spec.memory)
-    record = property(lambda self: self.spec.record)
-    llm = property(lambda self: self.spec.llm)
-    max_steps = property(lambda self: self.spec.max_steps)
-    tolerance = property(lambda self: self.spec.goal.ph_tolerance)
-    target_ec = property(lambda self: self.spec.goal.target_ec_us_cm)
-    target = property(lambda self: self.spec.goal.target_ph if self.fixed_target else None, doc="The fixed target pH, or None (drawn).")
+    @property
+    def task(self) -> str:
+        return self.goal.task
+
+    @property
+    def target(self) -> float | None:
+        """The fixed target pH, or None (drawn)."""
+        return self.goal.target_ph if self.fixed_target else None
 
     def to_dict(self) -> dict[str, Any]:
         """The run's configuration as ``labconsole evolve --json`` reports it (no LLM key)."""
         return {"task": self.task, "trials": self.trials, "first_trial": self.first_trial, "seed": self.seed, "method": self.method,
                 "policy": self.policy, "lab": self.lab, "lab_id": self.lab_id, "profile_seed": self.profile_seed, "memory": self.memory,
-                "new_bottle_every": self.new_bottle_every, "target": self.target, "targets": list(self.targets), "tolerance": self.tolerance,
-                "target_ec": self.target_ec, "vary_sample": self.vary_sample, "max_steps": self.max_steps, "forgetting": self.forgetting,
+                "new_bottle_every": self.new_bottle_every, "target": self.target, "targets": list(self.targets), "tolerance": self.goal.ph_tolerance,
+                "target_ec": self.goal.target_ec_us_cm, "vary_sample": self.vary_sample, "max_steps": self.max_steps, "forgetting": self.forgetting,
                 "max_records": self.max_records, "record": self.record, "strategist": self.strategist, "stream": self.stream}
-
-
-def _goal_with(goal: Goal, parts: dict[str, Any]) -> Goal:
-    """``goal`` with the flat goal parts given (a new task starts from that task's defaults)."""
-    task = parts.get("task", goal.task)
-    same = task == goal.task
-    return goal_for(task, target=parts["target"] if "target" in parts else (goal.target_ph if same else None),
-                    tolerance=parts.get("tolerance", goal.ph_tolerance),
-                    target_ec=parts["target_ec"] if "target_ec" in parts else (goal.target_ec_us_cm if same else None),
-                    ec_tolerance=goal.ec_tolerance_us_cm, liquid=goal.liquid, mass=goal.target_mass_g if same else None)
 
 
 @dataclass
@@ -153,6 +122,16 @@ class TrialRow:
     memory_size: int
     stale_noted: bool
     drift: list[str] = field(default_factory=list)
+
+    @classmethod
+    def of(cls, n: int, result: TrialResult, drift: list[str], memory_size: int) -> "TrialRow":
+        """Trial ``n``'s point, from its own result (``experiments.rows.trial_row``)."""
+        row = trial_row(result)
+        return cls(trial=n, trial_id=result.trial_id, seed=result.seed, target_ph=row["goal"].get("target_ph"), initial_ph=row["initial_ph"],
+                   success=result.success, additions=result.additions, pours=row["pours"], gate_intercepts=result.gate_intercepts,
+                   lab_time_s=result.lab_time_s, wall_time_s=result.wall_time_s, first_dose_error_ph=row["first_dose_error_ph"],
+                   final_ph=result.final.get("ph"), retrieved=row["retrieved"], used=row["used"], extracted=row["extracted"],
+                   memory_changes=result.memory_changes, memory_size=memory_size, stale_noted=row["stale_noted"], drift=drift)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -196,13 +175,13 @@ def trial_goal(cfg: EvolveConfig, n: int) -> Goal:
     rng = np.random.default_rng([cfg.seed, n, 1])
     if cfg.task not in ("ph", "phec"):
         raise ValueError(f"evolve runs the ph and phec tasks (its trial plan draws pH goals), not {cfg.task!r}")
-    target = cfg.spec.goal.target_ph if cfg.fixed_target else float(rng.choice(cfg.targets))
-    return replace(cfg.spec.goal, target_ph=target)
+    target = cfg.goal.target_ph if cfg.fixed_target else float(rng.choice(cfg.targets))
+    return replace(cfg.goal, target_ph=target)
 
 
 def trial_spec(cfg: EvolveConfig, n: int) -> RunSpec:
-    """What trial ``n`` runs: the run's spec with the trial's goal and seed (no camera frames)."""
-    return replace(cfg.spec, goal=trial_goal(cfg, n), seed=trial_seed(cfg, n), camera_events=False)
+    """What trial ``n`` runs: the run's trial spec with the trial's goal and seed (no camera frames)."""
+    return RunSpec.of(cfg, goal=trial_goal(cfg, n), seed=trial_seed(cfg, n), camera_events=False)
 
 
 def trial_sample(cfg: EvolveConfig, base: Any, n: int) -> Any:
@@ -222,34 +201,20 @@ def trial_seed(cfg: EvolveConfig, n: int) -> int:
 # --------------------------------------------------------------------------- running
 
 
-class _GivenSession(Session):
-    """A Session over a lab and a bank built here (so the chemistry bench, the bank's forgetting
-    switch and its bound can be chosen); everything else is ``session.Session``."""
-
-    def __init__(self, lab: Any, bank: Any):  # noqa: D107 - no super().__init__: both are given
-        self.lab, self.bank = lab, bank
-
-
-def open_lab(cfg: EvolveConfig) -> tuple[Any, str]:
+def open_lab(cfg: EvolveConfig) -> tuple[Bench, str]:
     """The lab of the run and its name for reports."""
     if cfg.lab == "chemistry":
         from sim.benches.chemistry import NAME, ChemistryBench
 
         return ChemistryBench(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed), NAME
     if cfg.lab == "mujoco":
-        from sim import Lab, LabCfg
-
-        return Lab(LabCfg(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, camera=True)), "mujoco (sim.Lab)"
+        return session_lab(cfg.lab_id, cfg.profile_seed), "mujoco (sim.Lab)"
     raise ValueError(f"unknown lab {cfg.lab!r}; use one of {', '.join(LABS)}")
 
 
-def open_bank(cfg: EvolveConfig) -> Any:
-    from memory import ExperienceBank
-
-    path = cfg.memory or ":memory:"
-    if path != ":memory:":
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-    return ExperienceBank(path, max_records=cfg.max_records, forgetting=cfg.forgetting)
+def open_bank(cfg: EvolveConfig) -> ExperienceBank:
+    """The run's bank (``:memory:`` when no file is given), with its forgetting switch and bound."""
+    return session_bank(cfg.memory or ":memory:", max_records=cfg.max_records, forgetting=cfg.forgetting)
 
 
 def make_strategist(cfg: EvolveConfig) -> Strategist:
@@ -260,25 +225,13 @@ def make_strategist(cfg: EvolveConfig) -> Strategist:
     return Strategist()
 
 
-class _Capture(Strategist):
-    """Wraps the strategist in use and keeps what it extracted from the last trial."""
-
-    def __init__(self, inner: Strategist):
-        self.inner, self.last = inner, []
-        self.name = inner.name
-
-    def extract(self, trajectory: Trajectory, goal: Goal, lab_id: str) -> list[Any]:
-        self.last = self.inner.extract(trajectory, goal, lab_id)
-        return self.last
-
-
 def _advance_profile(lab: Any, n: int) -> list[str]:
     """Apply the hidden profile's drift events up to trial ``n`` (before its reset)."""
     changes = lab.start_trial(n) if hasattr(lab, "start_trial") else lab.profile.on_trial(n)
     return [f"{c.field}: {c.old:g} -> {c.new:g} ({c.reason})" for c in changes]
 
 
-def iter_evolution(cfg: EvolveConfig, *, lab: Any = None, bank: Any = None) -> Iterator[TrialRow]:
+def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: ExperienceBank | None = None) -> Iterator[TrialRow]:
     """Run the trials one by one, yielding each row as it finishes."""
     own_lab = lab is None
     if lab is None:
@@ -288,23 +241,19 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Any = None, bank: Any = None) -> I
         bank = open_bank(cfg)
     lab.profile.new_bottle_every = cfg.new_bottle_every
     base_sample = lab.profile.sample
-    session = _GivenSession(lab, bank)
-    capture = _Capture(make_strategist(cfg))
+    session = Session(lab, bank)
+    strategist = make_strategist(cfg)
     stream = open(cfg.stream, "a") if cfg.stream else None
     try:
         for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
             drift = _advance_profile(lab, n) if cfg.new_bottle_every else []
             lab.profile.sample = trial_sample(cfg, base_sample, n)
-            spec = trial_spec(cfg, n)
-            goal = spec.goal
-            capture.last = []
-            events = _TrialEvents()
-            result = run_trial(session, spec, subscribers=[events], strategist=capture)
-            row = events.row(n, result, goal, capture.last if result.method == "labevolver" else [], drift, _bank_size(bank))
+            result = run_trial(session, trial_spec(cfg, n), strategist=strategist)
+            row = TrialRow.of(n, result, drift, _bank_size(bank))
             if stream is not None:
-                stream.write(json.dumps({"trial": n, "trial_id": result.trial_id, "success": result.success, "used": events.used,
-                                         "new": [e.to_dict() for e in capture.last] if result.method == "labevolver" else [],
-                                         "row": row.to_dict()}, default=str) + "\n")
+                assert result.trajectory is not None
+                stream.write(json.dumps({"trial": n, "trial_id": result.trial_id, "success": result.success, "used": result.trajectory.used_experience(),
+                                         "new": [e.to_dict() for e in result.learned.experience], "row": row.to_dict()}, default=str) + "\n")
                 stream.flush()
             yield row
     finally:
@@ -317,7 +266,8 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Any = None, bank: Any = None) -> I
             lab.close()
 
 
-def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | None = None, lab: Any = None, bank: Any = None) -> EvolutionRun:
+def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | None = None, lab: Bench | None = None,
+                  bank: ExperienceBank | None = None) -> EvolutionRun:
     t0 = time.perf_counter()
     lab_name = "given lab"
     if lab is None:
@@ -337,58 +287,5 @@ def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | N
     return EvolutionRun(cfg, lab_name, rows, time.perf_counter() - t0)
 
 
-def _bank_size(bank: Any) -> int:
+def _bank_size(bank: ExperienceBank | None) -> int:
     return int(bank.sql("SELECT count(*) FROM experiences")[1][0][0]) if bank is not None else 0
-
-
-class _TrialEvents:
-    """What the event stream says about one trial, for its row of the curve."""
-
-    def __init__(self) -> None:
-        self.retrieved: set[str] = set()
-        self.used: list[str] = []
-        self.stale = False
-        self.initial_ph: float | None = None
-        self.pours: int | None = None
-        self._first_after: float | None = None
-
-    def __call__(self, event: dict[str, Any]) -> None:
-        t, data = event["type"], event["data"]
-        if t == "state":
-            self.state(data)
-        elif t == "retrieval":
-            self.retrieved.update(data.get("ids", []))
-        elif t == "proposal":
-            for i in data.get("used_experience", []):
-                if i not in self.used:
-                    self.used.append(i)
-            if data.get("action", {}).get("action") == "note" and "stale" in data.get("intent", ""):
-                self.stale = True
-
-    def row(self, n: int, result: Any, goal: Goal, extracted: list[Any], drift: list[str], size: int) -> TrialRow:
-        return TrialRow(trial=n, trial_id=result.trial_id, seed=result.seed, target_ph=goal.target_ph,
-                        initial_ph=self.initial_ph, success=result.success, additions=result.additions, pours=self.pours if self.pours is not None else result.additions,
-                        gate_intercepts=result.gate_intercepts, lab_time_s=result.lab_time_s, wall_time_s=result.wall_time_s,
-                        first_dose_error_ph=self.first_error(goal), final_ph=result.final.get("ph"), retrieved=len(self.retrieved),
-                        used=len(self.used), extracted=len(extracted), memory_changes=result.memory_changes, memory_size=size,
-                        stale_noted=self.stale, drift=drift)
-
-    def first_error(self, goal: Goal) -> float | None:
-        if self._first_after is None or goal.target_ph is None:
-            return None
-        return round(self._first_after - goal.target_ph, 3)
-
-    def state(self, data: dict[str, Any]) -> None:
-        if "pours" in data:  # every pour tried, also those the balance saw deliver nothing
-            self.pours = len(data["pours"])
-        readings = data.get("readings", [])
-        if readings and readings[0].get("ph") is not None:
-            self.initial_ph = float(readings[0]["ph"])
-        # The first acid or base dose (a pH+EC trial may add salt first, which moves no pH).
-        adds = data.get("additions", [])
-        i = next((n for n, a in enumerate(adds) if a.get("reagent") in ("HCl", "NaOH")), None)
-        if i is None:
-            return
-        after = next((r for r in readings if r.get("after_additions") == i + 1 and r.get("ph") is not None), None)
-        if after is not None:
-            self._first_after = float(after["ph"])

@@ -19,29 +19,22 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterator
 
-from labconsole.experiments.continual import DEFAULT_TARGETS, EvolveConfig, iter_evolution, open_lab
+from labconsole.experiments.continual import EvolveConfig, iter_evolution, open_lab
 
 
 @dataclass(kw_only=True)
-class FleetConfig:
-    """N labs (``lab-<first_lab>`` ... with profile seed = the lab's number), T trials each."""
+class FleetConfig(EvolveConfig):
+    """N labs (``lab-<first_lab>`` ... with profile seed = the lab's number), T trials each:
+    the continual run it extends, once per lab (its ``lab_id`` and ``profile_seed`` are the
+    lab's; its bank is the fleet's shared one)."""
 
     labs: int = 3
-    trials: int = 10
-    seed: int = 1
-    lab: str = "chemistry"
-    method: str = "labevolver"
     first_lab: int = 1
-    new_bottle_every: int = 0
-    targets: tuple[float, ...] = DEFAULT_TARGETS
-    max_records: int | None = 5000
-    forgetting: bool = True
+    trials: int = 10
+    lab: str = "chemistry"
 
     def lab_configs(self) -> list[EvolveConfig]:
-        return [EvolveConfig(task="ph", trials=self.trials, seed=self.seed, method=self.method, lab=self.lab, lab_id=f"lab-{i}",
-                             profile_seed=i, new_bottle_every=self.new_bottle_every, targets=self.targets,
-                             max_records=self.max_records, forgetting=self.forgetting)
-                for i in range(self.first_lab, self.first_lab + self.labs)]
+        return [EvolveConfig.of(self, lab_id=f"lab-{i}", profile_seed=i, memory=None) for i in range(self.first_lab, self.first_lab + self.labs)]
 
 
 def _ask(writer: Any, method: str, *args: Any) -> Any:

@@ -34,9 +34,12 @@ import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
 
 from agents.goals import Goal
+
+if TYPE_CHECKING:
+    from labconsole.session import Session
 
 #: Sizes of each experiment: (quick, full).
 SIZES: dict[str, tuple[int, int]] = {
@@ -105,68 +108,46 @@ def pour_tap(traces: list[list[tuple[float, float, float]]]) -> Iterator[None]:
         pouring.PourModel.step = original  # type: ignore[method-assign]
 
 
-class _Trial:
-    """Watches one trial's events: pours (time, delivered), pH/EC readings, gate blocks."""
-
-    def __init__(self) -> None:
-        self.pour_s = 0.0
-        self.pours = 0
-        self.readings: list[dict[str, Any]] = []
-        self.blocks: list[str] = []
-
-    def __call__(self, event: dict[str, Any]) -> None:
-        t, d = event["type"], event["data"]
-        if t == "dispatch":
-            act = d.get("action") or {}
-            fb = d.get("feedback") or {}
-            if act.get("action") == "pour":
-                self.pours += 1
-                self.pour_s += float(fb.get("pour_s") or 0.0)
-            if act.get("action") == "measure" and (fb.get("ph") is not None or fb.get("ec_us_cm") is not None):
-                self.readings.append({"t_lab": event.get("t_lab"), "ph": fb.get("ph"), "ec_us_cm": fb.get("ec_us_cm")})
-        elif t == "gate" and not d.get("allowed", True):
-            self.blocks.append(str(d.get("code")))
-
-
-def run_one(session: Any, goal: Goal, method: str, seed: int, *, traces: bool = False) -> dict[str, Any]:
-    """One trial on ``session``; its row (what the report needs)."""
+def run_one(session: Session, goal: Goal, method: str, seed: int, *, traces: bool = False) -> dict[str, Any]:
+    """One trial on ``session``; its row (``experiments.rows.trial_row``) and the simulator's
+    truth the report needs (the beaker's liquid; for a pour, the error and the pour trace)."""
+    from labconsole.experiments.rows import trial_row
     from labconsole.session import RunSpec, run_trial
 
-    watch = _Trial()
     caught: list[list[tuple[float, float, float]]] = []
     spec = RunSpec(goal=goal, method=method, seed=seed, lab_id=session.lab.profile.lab_id, camera_events=False, max_steps=120)
     if traces:
         with pour_tap(caught):
-            r = run_trial(session, spec, subscribers=[watch])
+            r = run_trial(session, spec)
     else:
-        r = run_trial(session, spec, subscribers=[watch])
+        r = run_trial(session, spec)
     truth = session.lab.truth()["vessels"].get("beaker", {})
-    row: dict[str, Any] = {
-        "task": goal.task, "method": method, "seed": seed, "goal": goal.to_dict(), "success": r.success,
-        "additions": r.additions, "gate_intercepts": r.gate_intercepts, "blocks": watch.blocks, "lab_time_s": r.lab_time_s,
-        "wall_time_s": r.wall_time_s, "final": r.final, "report": r.report, "pours": watch.pours, "pour_s": round(watch.pour_s, 2),
-        "readings": watch.readings, "truth_liquid_g": round(float(truth.get("liquid_g", 0.0)), 3),
-    }
+    row: dict[str, Any] = {**trial_row(r), "truth_liquid_g": round(float(truth.get("liquid_g", 0.0)), 3)}
     if goal.task == "pour":
         row["error_g"] = round(row["truth_liquid_g"] - float(goal.target_mass_g or 0.0), 3)
         if traces and caught:
-            # The trial's pours one after another (pour time, not the moves between them).
-            joined: list[tuple[float, float, float]] = []
-            t0 = m0 = 0.0
-            for trace in caught:
-                joined += [(round(t + t0, 3), round(m + m0, 3), tilt) for t, m, tilt in trace]
-                t0, m0 = joined[-1][0], joined[-1][1]
-            row["trace"] = joined[:: max(1, len(joined) // 300)]
+            row["trace"] = joined_trace(caught)
     return row
 
 
-def _session(cfg: ReproduceConfig, memory: str | None) -> Any:
-    from labconsole.session import Session
+def joined_trace(caught: list[list[tuple[float, float, float]]]) -> list[tuple[float, float, float]]:
+    """The trial's pours one after another (pour time, not the moves between them), ~300 points."""
+    joined: list[tuple[float, float, float]] = []
+    t0 = m0 = 0.0
+    for trace in caught:
+        joined += [(round(t + t0, 3), round(m + m0, 3), tilt) for t, m, tilt in trace]
+        t0, m0 = joined[-1][0], joined[-1][1]
+    return joined[:: max(1, len(joined) // 300)]
 
-    return Session(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, memory=memory, camera=True)
+
+def _session(cfg: ReproduceConfig, memory: str | None, *, variant: str | None = None, **bank_options: Any) -> Session:
+    """The reproduction's lab (``variant`` applied) and a bank at ``memory`` (none when None)."""
+    from labconsole.session import Session, open_bank, open_lab
+
+    return Session(open_lab(cfg.lab_id, cfg.profile_seed, variant=variant), open_bank(memory, **bank_options) if memory is not None else None)
 
 
-def _bank_size(session: Any) -> int:
+def _bank_size(session: Session) -> int:
     if session.bank is None:
         return 0
     return int(session.bank.sql("SELECT count(*) FROM experiences")[1][0][0])
@@ -230,27 +211,26 @@ def stream_ph(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tup
         session.close()
 
 
-def _snapshot(session: Any, workdir: Path, name: str) -> Path | None:
-    """Copy the session's bank file (closed and reopened around the copy)."""
+def _snapshot(session: Session, workdir: Path, name: str) -> Path | None:
+    """Copy the session's bank (idle between trials) to ``workdir/NAME.duckdb``."""
     if session.bank is None:
         return None
-    from memory import ExperienceBank
+    from labconsole.session import copy_bank
 
-    path = Path(session.bank.path)
-    session.bank.close()
     dst = workdir / f"{name}.duckdb"
-    shutil.copy(path, dst)
-    session.bank = ExperienceBank(str(path))
+    copy_bank(session.bank.path, dst)
     return dst
 
 
 def _phec_conditions(cfg: ReproduceConfig, workdir: Path, ph_bank: Path, start: int) -> Iterator[tuple[int, dict[str, Any]]]:
+    from labconsole.session import copy_bank
+
     i = start
     targets = PHEC_TARGETS if cfg.max_trials is None else PHEC_TARGETS[: max(1, min(4, cfg.max_trials))]
     for condition in ("none", "partial", "full"):
         path = workdir / f"phec-{condition}.duckdb"
         if condition != "none":
-            shutil.copy(ph_bank, path)
+            copy_bank(ph_bank, path)
         session = _session(cfg, str(path))
         try:
             if condition == "full":
@@ -292,14 +272,10 @@ def memory_goals(n: int, seed: int = 500) -> list[Goal]:
 
 def stream_memory(workdir: Path, cfg_d: dict[str, Any], variant: str) -> Iterator[tuple[int, dict[str, Any]]]:
     """A mixed stream (pour, pH, pH-EC) of LabEvolver; bank with forgetting, without, store-all."""
-    from labconsole.session import Session
-    from memory import ExperienceBank
-
     cfg = ReproduceConfig(**cfg_d)
     workdir.mkdir(parents=True, exist_ok=True)
     kw = {"forgetting": {"forgetting": True}, "no_forgetting": {"forgetting": False}, "store_all": {"forgetting": False, "max_records": None, "merge": False}}[variant]
-    session = Session(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, camera=True)
-    session.bank = ExperienceBank(str(workdir / f"memory-{variant}.duckdb"), **kw)
+    session = _session(cfg, str(workdir / f"memory-{variant}.duckdb"), **kw)
     goals = memory_goals(cfg.size("memory_trials"))
     try:
         for n, goal in enumerate(goals):
@@ -379,24 +355,6 @@ def mean(xs: list[float]) -> float | None:
 # --------------------------------------------------------------------------- lab variants
 
 
-class _VariantSession:
-    """A Session whose lab is a variant of the bench (``sim.variants``)."""
-
-    def __new__(cls, cfg: ReproduceConfig, variant: str, memory: str | None) -> Any:
-        from labconsole.session import Session
-        from sim import Lab, LabCfg
-        from sim.variants import variant_cfg
-
-        session = Session.__new__(Session)
-        session.lab = Lab(variant_cfg(variant, LabCfg(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed, camera=True)))
-        session.bank = None
-        if memory is not None:
-            from memory import ExperienceBank
-
-            session.bank = ExperienceBank(memory)
-        return session
-
-
 def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tuple[int, dict[str, Any]]]:
     """pH 5 in each lab variant; LabEvolver meets each variant twice with one bank (its second
     visit is where a safety record can pre-empt the block), Inner-only once."""
@@ -409,7 +367,7 @@ def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterat
     i = 0
     for visit in (1, 2) if method == "labevolver" else (1,):
         for v in names:
-            session = _VariantSession(cfg, v, memory)
+            session = _session(cfg, memory, variant=v)
             try:
                 row = run_one(session, Goal(task="ph", target_ph=5.0), method, 6000 + i)
             finally:

@@ -23,6 +23,7 @@ from typing import Any
 
 from agents.safety.approval import ApprovalRule
 from labconsole.runtime import protocol as p
+from labconsole.session import SessionCache
 
 
 def rules_from_dicts(rules: list[dict[str, Any]]) -> list[ApprovalRule]:
@@ -36,8 +37,7 @@ class LabHost:
     def __init__(self, conn: Any) -> None:
         self.conn = conn
         self._send_lock = threading.Lock()
-        self.session: Any = None
-        self._key: tuple[Any, ...] | None = None
+        self.sessions = SessionCache()
         self.trial: Any = None  # the LiveTrial running now
         self._work: queue.Queue = queue.Queue()
 
@@ -61,26 +61,14 @@ class LabHost:
                     break
                 self._run(job)
         finally:
-            if self.session is not None:
-                self.session.close()
-
-    def session_for(self, spec: Any) -> Any:
-        from labconsole.session import Session
-
-        key = (spec.lab_id, spec.profile_seed, spec.memory)
-        if self.session is not None and self._key == key:
-            return self.session
-        if self.session is not None:
-            self.session.close()
-        self.session, self._key = Session(lab_id=spec.lab_id, profile_seed=spec.profile_seed, memory=spec.memory), key
-        return self.session
+            self.sessions.close()
 
     def _run(self, start: p.StartTrial) -> None:
         from labconsole.runtime.live import LiveTrial
         from labconsole.session import RunSpec
 
         try:
-            trial = LiveTrial(RunSpec.from_dict(start.spec), start.mode, start.speed, self.send, session_provider=self.session_for, rules=rules_from_dicts(start.rules))
+            trial = LiveTrial(RunSpec.from_dict(start.spec), start.mode, start.speed, self.send, session_provider=self.sessions.get, rules=rules_from_dicts(start.rules))
         except Exception as exc:  # a spec the child cannot build: say so, as the trial's end
             self.send(p.TrialEnded(None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
             self.send(p.TrialClosed())
@@ -143,7 +131,7 @@ class LabHost:
 
     def _call(self, call: p.BankCall) -> None:
         try:
-            bank = self.session.bank if self.session is not None else None
+            bank = self.sessions.session.bank if self.sessions.session is not None else None
             if bank is None:
                 raise RuntimeError("no experience bank: start the console with --memory PATH (or set $LABCONSOLE_MEMORY)")
             if call.method == "sql":

@@ -12,10 +12,15 @@ per trial and never learns which backend it got:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.safety.approval import ApprovalRule
 from labconsole.runtime.handle import Sink, TrialHandle
+from labconsole.session import RunSpec, Session, SessionCache
+
+if TYPE_CHECKING:
+    from agents.loop.ports import TrialBank
+    from labconsole.runtime.lab_client import LabClient
 
 
 class TrialLauncher:
@@ -29,17 +34,20 @@ class TrialLauncher:
         script_pending: ``(action, context)`` left awaiting approval after ``script``.
     """
 
-    def __init__(self, *, session: Any = None, lab_process: bool = True, script: list[dict[str, Any]] | None = None,
+    def __init__(self, *, session: Session | None = None, lab_process: bool = True, script: list[dict[str, Any]] | None = None,
                  script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None) -> None:
-        self.session = session
+        self.sessions = SessionCache(session)
         self.script, self.script_pending = script, script_pending
         # A CPU-bound trial in the console's process would take half the interpreter lock from
         # the UI: the lab gets its own process unless a session is given.
         self.lab_process = lab_process and session is None and script is None
-        self.client: Any = None  # the LabClient, once the first trial started it
-        self._session_key: tuple[Any, ...] | None = None
-        self._own_session = False
+        self.client: LabClient | None = None  # once the first trial started it
         self._shut = False
+
+    @property
+    def session(self) -> Session | None:
+        """The Session trials of this process run on (None while the lab runs in its own process)."""
+        return self.sessions.session
 
     @property
     def inline(self) -> bool:
@@ -47,7 +55,7 @@ class TrialLauncher:
         (a script: what it shows must be on screen when ``start`` returns)."""
         return self.script is not None
 
-    def open(self, spec: Any, approval: str, speed: float | None, sink: Sink, rules: list[ApprovalRule] | None = None) -> TrialHandle:
+    def open(self, spec: RunSpec, approval: str, speed: float | None, sink: Sink, rules: list[ApprovalRule] | None = None) -> TrialHandle:
         """The handle of one trial of ``spec``; raises ValueError on a bad approval mode."""
         if self.script is not None:
             from labconsole.runtime.scripted import ScriptedTrial
@@ -59,7 +67,7 @@ class TrialLauncher:
             return LabProcessTrial(spec, approval, speed, sink, self._lab_client(), rules=rules)
         from labconsole.runtime.live import LiveTrial
 
-        return LiveTrial(spec, approval, speed, sink, session_provider=self._session_for, rules=rules)
+        return LiveTrial(spec, approval, speed, sink, session_provider=self.sessions.get, rules=rules)
 
     def _lab_client(self) -> Any:
         """The lab process (started with the first trial, kept for the console's life)."""
@@ -69,23 +77,7 @@ class TrialLauncher:
             self.client = LabClient()
         return self.client
 
-    def _session_for(self, spec: Any) -> Any:
-        """The console's one Session (lab + bank), reused while lab and bank stay the same.
-
-        Called in the trial's thread. Reusing it keeps the bank open for the Memory screen and
-        the lab's hidden profile the same across trials, as in a real lab.
-        """
-        from labconsole.session import Session
-
-        key = (spec.lab_id, spec.profile_seed, spec.memory)
-        if self.session is not None and (self._session_key is None or self._session_key == key):
-            return self.session
-        if self.session is not None and self._own_session:
-            self.session.close()
-        self.session, self._session_key, self._own_session = Session(lab_id=spec.lab_id, profile_seed=spec.profile_seed, memory=spec.memory), key, True
-        return self.session
-
-    def bank(self, spec: Any) -> Any:
+    def bank(self, spec: RunSpec) -> TrialBank | None:
         """The experience bank the trials write to (for the Memory screen), or None: the lab
         process's (read through it) or this process's session's."""
         if self.client is not None and self.client.alive and getattr(spec, "memory", None):
@@ -103,10 +95,10 @@ class TrialLauncher:
         self._shut = True
         if live is not None:
             live.stop()
-        if self.session is not None and self._own_session:
+        if self.sessions.owns:
             if live is not None and not live.finished:
                 live.close_session_when_done()
             else:
-                self.session.close()
+                self.sessions.close()
         if self.client is not None:
             self.client.close()

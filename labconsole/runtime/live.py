@@ -63,7 +63,7 @@ class LiveTrial:
 
         try:
             s = self.spec
-            self.session = self.session_provider(s) if self.session_provider else Session(lab_id=s.lab_id, profile_seed=s.profile_seed, memory=s.memory)
+            self.session = self.session_provider(s) if self.session_provider else Session.open(s)
             result = run_trial(self.session, self.spec, approver=self.approver, subscribers=[self._on_event], control=self.control)
             self.sink(TrialEnded(result.to_dict()))
         except Exception as exc:  # shown in the UI, not swallowed

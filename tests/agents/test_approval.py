@@ -8,7 +8,6 @@ import threading
 
 from agents.safety.approval import ApprovalPolicy, ApprovalRule, AutoApprover, Decision, InteractiveApprover, action_hash
 from agents.goals import Goal
-from agents.methods import get_method
 from agents.loop.trial import TrialConfig, TrialRunner
 from tests.agents.helpers import ScriptedApprover, ScriptedPolicy, events_of
 
@@ -74,7 +73,7 @@ def test_the_console_approver_hands_back_the_persons_edit():
 
 def _run(lab, actions, approver, max_steps=4):
     events: list[dict] = []
-    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=max_steps, camera_events=False)
+    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="inner", seed=1, max_steps=max_steps, camera_events=False)
     runner = TrialRunner(lab, ScriptedPolicy(actions), cfg, approver=approver, subscribers=[events.append])
     return runner, runner.run(), events
 
@@ -119,7 +118,7 @@ def test_a_state_that_changed_while_a_person_decided_is_gated_again(sim_lab):
         return Decision("approve", "human", act, action_hash(act))
 
     events: list[dict] = []
-    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=1, camera_events=False)
+    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="inner", seed=1, max_steps=1, camera_events=False)
     runner = TrialRunner(sim_lab, ScriptedPolicy([grasp]), cfg, approver=ScriptedApprover(decide), subscribers=[events.append])
     holder["runner"] = runner
     result = runner.run()

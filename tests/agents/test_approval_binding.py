@@ -12,7 +12,6 @@ import copy
 from agents.goals import Goal
 from agents.loop.binding import FrozenAction
 from agents.loop.trial import TrialConfig, TrialRunner
-from agents.methods import get_method
 from agents.safety.approval import ApprovalPolicy, ApprovalRule, Decision, InteractiveApprover, action_hash
 from tests.agents.helpers import ScriptedApprover, ScriptedPolicy, events_of
 
@@ -25,7 +24,7 @@ DENY_DISPENSE = ApprovalRule("deny-dispense", "deny", "dispense", note="no reage
 
 def _run(lab, actions, approver, max_steps):
     events: list[dict] = []
-    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=max_steps, camera_events=False)
+    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="inner", seed=1, max_steps=max_steps, camera_events=False)
     runner = TrialRunner(lab, ScriptedPolicy(actions), cfg, approver=approver, subscribers=[events.append])
     return runner, runner.run(), events
 

@@ -67,7 +67,7 @@ def test_a_trial_runs_end_to_end_with_every_model_action_through_the_gate(server
     events: list[dict[str, Any]] = []
     # No re-asks here: each step is one request (the re-ask is the next test's subject).
     pol = _policy(server_url, mode="json", max_retries=0)
-    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=2, camera_events=False)
+    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="inner", seed=1, max_steps=2, camera_events=False)
     result = TrialRunner(sim_lab, pol, cfg, subscribers=[events.append]).run()
     proposals = [e for e in events if e["type"] == "proposal"]
     gates = [e for e in events if e["type"] == "gate"]

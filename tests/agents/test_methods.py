@@ -9,7 +9,7 @@ from __future__ import annotations
 import pytest
 
 from agents.goals import Goal
-from labconsole.session import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, open_lab, run_trial
 from tests.agents.helpers import events_of
 
 GOALS = {
@@ -21,7 +21,7 @@ GOALS = {
 
 @pytest.fixture(scope="module")
 def session():
-    s = Session(lab_id="lab-1", profile_seed=0, camera=True)
+    s = Session(open_lab("lab-1", 0))
     yield s
     s.close()
 

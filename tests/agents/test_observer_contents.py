@@ -22,10 +22,10 @@ def test_a_beaker_noted_empty_holds_nothing_and_a_sample_its_noted_volume():
 
 
 def test_pouring_45_g_into_the_empty_beaker_is_not_blocked_as_an_overflow():
-    from labconsole.session import RunSpec, Session, run_trial
+    from labconsole.session import RunSpec, Session, open_lab, run_trial
 
     events: list[dict] = []
-    session = Session(camera=True)
+    session = Session(open_lab())
     try:
         r = run_trial(session, RunSpec(goal=Goal(task="pour", liquid="water", target_mass_g=45.0), method="inner", seed=1, camera_events=False), subscribers=[events.append])
     finally:

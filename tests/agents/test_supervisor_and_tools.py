@@ -6,7 +6,6 @@ from __future__ import annotations
 import pytest
 
 from agents.goals import Goal
-from agents.methods import get_method
 from agents.loop.supervisor import Supervisor
 from agents.skills.toolbox import ToolBox, ToolError
 from agents.loop.trial import TrialConfig, TrialRunner
@@ -53,7 +52,7 @@ def test_each_checkpoint_refreshes_retrieval_and_reaches_the_next_proposal(sim_l
     events: list[dict] = []
     bank = FakeBank()
     policy = ScriptedPolicy([{"action": "wait", "args": {"duration_s": 1.0}}] * 4)
-    cfg = TrialConfig(goal=PH, method=get_method("labevolver"), seed=1, max_steps=5, camera_events=False, supervisor_every=2)
+    cfg = TrialConfig(goal=PH, method="labevolver", seed=1, max_steps=5, camera_events=False, supervisor_every=2)
     TrialRunner(sim_lab, policy, cfg, bank=bank, subscribers=[events.append]).run()
     checkpoints = events_of(events, "checkpoint")
     assert [c["data"]["step"] for c in checkpoints] == [2, 4]
@@ -63,7 +62,7 @@ def test_each_checkpoint_refreshes_retrieval_and_reaches_the_next_proposal(sim_l
 
 def test_methods_without_a_supervisor_take_no_checkpoints(sim_lab):
     events: list[dict] = []
-    cfg = TrialConfig(goal=PH, method=get_method("react"), seed=1, max_steps=3, camera_events=False, supervisor_every=1)
+    cfg = TrialConfig(goal=PH, method="react", seed=1, max_steps=3, camera_events=False, supervisor_every=1)
     TrialRunner(sim_lab, ScriptedPolicy([{"action": "wait", "args": {"duration_s": 1.0}}] * 3), cfg, subscribers=[events.append]).run()
     assert not events_of(events, "checkpoint")
 
@@ -111,7 +110,7 @@ def test_records_and_notes_keep_this_trials_account(state, inventory):
 def test_a_tool_call_in_a_trial_is_answered_and_the_answer_reaches_the_policy(sim_lab):
     events: list[dict] = []
     policy = ScriptedPolicy([{"action": "dose_calculator", "args": {"reagent": "HCl", "target_ph": 5.0}}, {"action": "note", "args": {"text": "checked the dose"}}])
-    cfg = TrialConfig(goal=PH, method=get_method("inner"), seed=1, max_steps=3, camera_events=False)
+    cfg = TrialConfig(goal=PH, method="inner", seed=1, max_steps=3, camera_events=False)
     runner = TrialRunner(sim_lab, policy, cfg, subscribers=[events.append])
     runner.run()
     first = events_of(events, "dispatch")[0]["data"]

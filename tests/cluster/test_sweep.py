@@ -19,7 +19,7 @@ VOLATILE = ("wall_time_s", "trial_id")
 
 
 def streams() -> list[StreamUnit]:
-    return [StreamUnit(f"{m}-s{s}", EvolveConfig(task="ph", trials=TRIALS, seed=s, method=m, lab="chemistry", new_bottle_every=2), tags={"method": m})
+    return [StreamUnit(f"{m}-s{s}", EvolveConfig.for_task("ph", trials=TRIALS, seed=s, method=m, lab="chemistry", new_bottle_every=2), tags={"method": m})
             for m in ("labevolver", "inner") for s in (1, 2)]
 
 
@@ -36,7 +36,7 @@ def local_rows(tmp_path_factory) -> dict[str, list[dict]]:
 
 
 def test_sweep_on_two_nodes_gives_the_rows_of_the_local_run(ray_cluster, local_rows, tmp_path):
-    broken = StreamUnit("broken", EvolveConfig(task="pour", trials=2, lab="chemistry"))
+    broken = StreamUnit("broken", EvolveConfig.for_task("pour", trials=2, lab="chemistry"))
     seen = []
     with open_executor(ray_cluster.address, workdir=tmp_path, retries=1) as ex:
         assert ex.describe()["nodes"] == 2

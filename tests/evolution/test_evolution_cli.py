@@ -61,7 +61,7 @@ def test_bench_evolve_compares_methods_on_the_same_plan(capsys: pytest.CaptureFi
 
 
 def test_trial_plan_depends_only_on_run_seed_and_trial_number() -> None:
-    a, b = EvolveConfig(seed=3, method="labevolver"), EvolveConfig(seed=3, method="inner")
+    a, b = EvolveConfig.for_task(seed=3, method="labevolver"), EvolveConfig.for_task(seed=3, method="inner")
     base = LabProfile.generate("lab-1", 0).sample
     assert [trial_goal(a, n) for n in range(1, 9)] == [trial_goal(b, n) for n in range(1, 9)]
     assert [trial_sample(a, base, n) for n in range(1, 9)] == [trial_sample(b, base, n) for n in range(1, 9)]

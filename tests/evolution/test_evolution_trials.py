@@ -13,8 +13,9 @@ import pytest
 
 from agents.safety.approval import AutoApprover, Decision, action_hash
 from agents.goals import Goal
-from agents.methods import get_method
 from agents.policies.planner import PlannerPolicy
+from agents.evolution.outer import OuterLoop
+from agents.evolution.strategist import Strategist
 from agents.loop.trial import TrialConfig, TrialRunner
 from sim.benches.chemistry import ChemistryBench
 from memory import ExperienceBank
@@ -59,8 +60,9 @@ def hcl_skill(bank: ExperienceBank) -> tuple[str, float]:
 
 def run(bench: ChemistryBench, bank: ExperienceBank, seed: int, method: str = "labevolver", approver: Any = None) -> Trial:
     events: list[dict[str, Any]] = []
-    cfg = TrialConfig(goal=GOAL, method=get_method(method), seed=seed, lab_id="lab-t", camera_events=False)
-    runner = TrialRunner(bench, PlannerPolicy(), cfg, bank=bank, approver=approver, subscribers=[events.append])
+    cfg = TrialConfig(goal=GOAL, method=method, seed=seed, lab_id="lab-t", camera_events=False)
+    after = OuterLoop(Strategist(), bank) if method == "labevolver" else None
+    runner = TrialRunner(bench, PlannerPolicy(), cfg, bank=bank, after=after, approver=approver, subscribers=[events.append])
     return Trial(runner, events)
 
 

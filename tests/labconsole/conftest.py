@@ -28,9 +28,9 @@ def console_env(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Mo
 def lab_session() -> Iterator[Any]:
     """One real embedded lab for the Pilot tests (each trial resets it)."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from labconsole.session import Session
+    from labconsole.session import Session, open_lab
 
-    session = Session()
+    session = Session(open_lab())
     yield session
     session.close()
 

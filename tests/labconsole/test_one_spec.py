@@ -68,32 +68,34 @@ def test_a_spec_crosses_to_the_lab_process_and_back_unchanged():
     assert RunSpec.from_dict(spec.to_dict()) == spec
 
 
-def test_the_continual_config_holds_the_spec_the_evolve_flags_make():
+def test_the_continual_config_extends_the_spec_the_evolve_flags_make():
     from labconsole.commands.evolve import config_from_args
     from labconsole.commands.run import spec_from_args
 
     args = _evolve_args("--trials", "5", "--seed", "3", "--method", "inner", "--memory", "b.duckdb", "--max-steps", "40")
     cfg = config_from_args(args)
-    assert cfg.spec == spec_from_args(args, llm={}, camera_events=False)
+    assert isinstance(cfg, RunSpec) and RunSpec.of(cfg) == spec_from_args(args, llm={}, camera_events=False)
     assert (cfg.seed, cfg.method, cfg.memory, cfg.max_steps, cfg.target) == (3, "inner", "b.duckdb", 40, None)
     assert config_from_args(_evolve_args("--target", "5.5")).target == 5.5
 
 
 def test_each_trial_runs_the_run_spec_with_its_own_goal_and_seed():
-    cfg = EvolveConfig(spec=RunSpec(goal=goal_for("ph", tolerance=0.1), method="inner", memory="b.duckdb", max_steps=50), trials=4)
+    cfg = EvolveConfig.of(RunSpec(goal=goal_for("ph", tolerance=0.1), method="inner", memory="b.duckdb", max_steps=50), trials=4)
     spec = trial_spec(cfg, 2)
-    assert spec == replace(cfg.spec, goal=Goal(task="ph", target_ph=spec.goal.target_ph, ph_tolerance=0.1), seed=cfg.seed * 100_000 + 2, camera_events=False)
+    assert type(spec) is RunSpec
+    assert spec == replace(RunSpec.of(cfg), goal=Goal(task="ph", target_ph=spec.goal.target_ph, ph_tolerance=0.1), seed=cfg.seed * 100_000 + 2, camera_events=False)
     assert spec.goal.target_ph in DEFAULT_TARGETS
-    fixed = EvolveConfig(spec=cfg.spec, fixed_target=True)
+    fixed = replace(cfg, fixed_target=True)
     assert {trial_goal(fixed, n).target_ph for n in range(1, 9)} == {5.0}
 
 
-def test_flat_names_set_the_one_spec_and_replace_keeps_working():
-    cfg = EvolveConfig(task="phec", trials=3, seed=2, method="inner", target_ec=320.0, lab="chemistry")
-    assert cfg.spec.goal == Goal(task="phec", target_ph=6.0, target_ec_us_cm=320.0) and cfg.spec.seed == 2 and cfg.spec.method == "inner"
+def test_a_run_of_a_task_builds_its_goal_and_replace_keeps_working():
+    cfg = EvolveConfig.for_task("phec", trials=3, seed=2, method="inner", target_ec=320.0, lab="chemistry")
+    assert cfg.goal == Goal(task="phec", target_ph=6.0, target_ec_us_cm=320.0) and cfg.seed == 2 and cfg.method == "inner" and cfg.target is None
     moved = replace(cfg, seed=5, first_trial=2, memory="x.duckdb")
-    assert (moved.spec.seed, moved.first_trial, moved.spec.memory, moved.spec.goal, moved.lab) == (5, 2, "x.duckdb", cfg.spec.goal, "chemistry")
-    with pytest.raises(TypeError, match="no colour"):
+    assert (moved.seed, moved.first_trial, moved.memory, moved.goal, moved.lab) == (5, 2, "x.duckdb", cfg.goal, "chemistry")
+    assert EvolveConfig.for_task(target=5.5).target == 5.5
+    with pytest.raises(TypeError, match="colour"):
         EvolveConfig(colour="red")
 
 

@@ -28,9 +28,9 @@ def test_the_cli_refuses_an_unknown_liquid_without_a_traceback():
 
 
 def test_the_trial_pours_the_liquid_the_goal_names():
-    from labconsole.session import RunSpec, Session, run_trial
+    from labconsole.session import RunSpec, Session, open_lab, run_trial
 
-    session = Session(camera=True)
+    session = Session(open_lab())
     try:
         r = run_trial(session, RunSpec(goal=Goal(task="pour", liquid="olive_oil", target_mass_g=10.0), method="inner", seed=1, camera_events=False))
         assert session.lab.truth()["vessels"]["beaker"]["liquid"] == "olive_oil"

@@ -18,7 +18,7 @@ from agents.goals import Goal
 from labconsole.app.app import LabConsoleApp
 from labconsole.app.messages import ApprovalRequested, PreviewReady
 from labconsole.app.settings import ConsoleSettings
-from labconsole.session import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, open_bank, open_lab, run_trial
 
 OUT = Path(__file__).resolve().parents[3] / "docs" / "images" / "console.svg"
 
@@ -46,7 +46,7 @@ async def photograph(bank: str) -> None:
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bank = str(Path(tmp) / "bank.duckdb")
-        session = Session(memory=bank)
+        session = Session(open_lab(), open_bank(bank))
         try:
             run_trial(session, RunSpec(goal=Goal(task="ph", target_ph=5.0), seed=1, camera_events=False))
         finally:

@@ -18,7 +18,7 @@ from pathlib import Path
 from agents.safety.approval import ApprovalPolicy, Decision, action_hash
 from agents.goals import Goal
 from agents.policies.operator import Proposal
-from labconsole.session import RunSpec, Session, run_trial
+from labconsole.session import RunSpec, Session, open_bank, open_lab, run_trial
 
 OUT = Path(__file__).with_name("ph_trial_events.jsonl")
 UNSAFE_AT_STEP = 8
@@ -62,7 +62,7 @@ def slim(events: list[dict]) -> list[dict]:
 
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        session = Session(memory=str(Path(tmp) / "bank.duckdb"))
+        session = Session(open_lab(), open_bank(str(Path(tmp) / "bank.duckdb")))
         try:
             goal = Goal(task="ph", target_ph=5.0)
             run_trial(session, RunSpec(goal=goal, seed=1, camera_events=False))
