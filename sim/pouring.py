@@ -294,19 +294,11 @@ class PourModel:
         Landed mass that hit the target is in ``ledger.poured_g``, the rest in ``spilled_g``;
         ``impact_g`` holds the stream's momentum flux on the landing surface in grams-force.
         """
-        h = dt_s / substeps
-        released = 0.0
+        # What leaves the lip this step, g, summed in this order: drops a tap shakes loose, the
+        # flow over the lip, then what the lip film drips.
+        released = self._tap_drops_g(tilt_rad)
         flowing = False
-        if self.accel_g > 1.0 and tilt_rad < math.pi:
-            # A tap: what stands above the (now lower) meniscus threshold pinches off as drops
-            # at once instead of creeping over the lip.
-            frac = self.params.wet_lip_fraction if self.wet_lip else self.params.dry_lip_fraction
-            thr = frac * self.liquid.capillary_length_m / math.sqrt(self.accel_g)
-            excess_head = self.head_m(tilt_rad) - thr
-            if excess_head > 0:
-                drop_g = min(excess_head * surface_area_m2(tilt_rad, self.height_m, self.radius_m) * 1e6 * self.liquid.density_g_ml, self.ledger.source_g)
-                self.ledger.source_g -= drop_g
-                released += drop_g
+        h = dt_s / substeps
         for _ in range(substeps):
             flow = self.outflow_g_s(tilt_rad)
             if flow > 0:
@@ -316,6 +308,30 @@ class PourModel:
                 self.ledger.source_g -= out
                 released += out
                 self.max_flow_g_s = max(self.max_flow_g_s, flow)
+        released += self._lip_film_g(flowing, tilt_rad, dt_s)
+        self._flowing = flowing
+        self.flow_g_s = (released / dt_s) if flowing else 0.0
+        if released > 0:
+            self._launch(released, tilt_rad, fall_m, into_target)
+        return self._land(dt_s)
+
+    def _tap_drops_g(self, tilt_rad: float) -> float:
+        """While the wrist taps: what stands above the (now lower) meniscus threshold pinches off
+        as drops at once instead of creeping over the lip; returns their mass, g."""
+        if not (self.accel_g > 1.0 and tilt_rad < math.pi):
+            return 0.0
+        frac = self.params.wet_lip_fraction if self.wet_lip else self.params.dry_lip_fraction
+        thr = frac * self.liquid.capillary_length_m / math.sqrt(self.accel_g)
+        excess_head = self.head_m(tilt_rad) - thr
+        if excess_head <= 0:
+            return 0.0
+        drop_g = min(excess_head * surface_area_m2(tilt_rad, self.height_m, self.radius_m) * 1e6 * self.liquid.density_g_ml, self.ledger.source_g)
+        self.ledger.source_g -= drop_g
+        return drop_g
+
+    def _lip_film_g(self, flowing: bool, tilt_rad: float, dt_s: float) -> float:
+        """The film on the outside of the lip: laid down while liquid runs over it, dripping off
+        while the vessel still overhangs, running back in once upright. Returns the drip, g."""
         if flowing:
             # Liquid running over the lip leaves a film on it; a fresh film replaces the old one.
             target_film_g = min(self._film_mass_g(), self.ledger.source_g)
@@ -334,20 +350,25 @@ class PourModel:
             f_now = 1.0 - math.sqrt(t0 / (t0 + self._since_back_s))
             drip = min((f_now - f_before) * self._film_at_back_g, self.ledger.film_g)
             self.ledger.film_g -= drip
-            released += drip
+            return drip
         elif self.ledger.film_g > 0:
             # Upright again: what is left of the film runs back into the vessel.
             self.ledger.source_g += self.ledger.film_g
             self.ledger.film_g = 0.0
-        self._flowing = flowing
-        self.flow_g_s = (released / dt_s) if flowing else 0.0
-        if released > 0:
-            v0 = self.stream_speed_m_s(tilt_rad)
-            # The stream leaves the lip roughly horizontally, so it falls from rest vertically.
-            t_fall = math.sqrt(2 * max(fall_m, 0.0) / G)
-            v_impact = math.sqrt(v0 * v0 + 2 * G * max(fall_m, 0.0))
-            self._parcels.append(_Parcel(t_fall, released, into_target, v_impact))
-            self.ledger.in_flight_g += released
+        return 0.0
+
+    def _launch(self, released_g: float, tilt_rad: float, fall_m: float, into_target: bool) -> None:
+        """Put what left the lip in flight as one parcel, landing after its fall."""
+        v0 = self.stream_speed_m_s(tilt_rad)
+        # The stream leaves the lip roughly horizontally, so it falls from rest vertically.
+        t_fall = math.sqrt(2 * max(fall_m, 0.0) / G)
+        v_impact = math.sqrt(v0 * v0 + 2 * G * max(fall_m, 0.0))
+        self._parcels.append(_Parcel(t_fall, released_g, into_target, v_impact))
+        self.ledger.in_flight_g += released_g
+
+    def _land(self, dt_s: float) -> float:
+        """Land the parcels whose fall ended this step: into the target or spilled. Sets
+        ``impact_g``; returns the mass that landed in the target, g."""
         landed = 0.0
         impact_n = 0.0
         for p in self._parcels:

@@ -145,90 +145,122 @@ class PourSteps:
         - the early stop moves by the error the base pour ended with; the drain hold is short
           when the balance saw nothing drip in the base pour's hold.
         """
-        pours = [e for e in ctx.experience if e.kind == "skill" and isinstance(e.payload.get("gains"), dict) and e.condition.get("liquid") in (None, liquid)]
+        tol = self.goal.mass_tolerance_g
+        pours = [RememberedPour(e, default, tol) for e in ctx.experience
+                 if e.kind == "skill" and isinstance(e.payload.get("gains"), dict) and e.condition.get("liquid") in (None, liquid)]
         if not pours:
             return None
-        tol = self.goal.mass_tolerance_g
         target = float(self.goal.target_mass_g or mass_g)
+        same = [p for p in pours if p.target_g is not None and abs(p.target_g - target) <= SAME_TARGET_G]
+        step = next_pour_step(same or pours, bool(same), mass_g)
+        gains = step.gains(bool(same), mass_g, pours)
+        if step.cite:
+            self.used.append(step.base.id)
+        base = step.base
+        at = "" if same else f" at {base.target_g} g"
+        return gains, {"gains": f"{step.how} from experience {base.id}{at} (ended {base.error_g:+.3f} g in {base.payload.get('_pour_s', '?')} s)"}
 
-        def num(e: RetrievedExperience, key: str) -> float | None:
-            v = e.payload.get(key)
-            return float(v) if isinstance(v, (int, float)) else None
 
-        def err_of(e: RetrievedExperience) -> float:
-            return num(e, "_error_g") or 0.0
+class RememberedPour:
+    """A remembered pour of the liquid: its skill record read with the defaults for what it
+    lacks, ``tol`` (g) deciding its outcome where the Strategist did not label one."""
 
-        def outcome(e: RetrievedExperience) -> str:
-            o = e.condition.get("outcome")
-            return o if o in ("accurate", "near", "missed") else "accurate" if abs(err_of(e)) <= tol / 4 else "near" if abs(err_of(e)) <= tol / 2 else "missed"
+    def __init__(self, record: RetrievedExperience, default: dict[str, Any], tol: float) -> None:
+        self.record, self.default, self.tol = record, default, tol
+        self.id, self.payload = record.id, record.payload
 
-        def gain(e: RetrievedExperience, k: str) -> float:
-            return float(e.payload["gains"].get(k, default.get(k, 0.0)))
+    def num(self, key: str) -> float | None:
+        v = self.payload.get(key)
+        return float(v) if isinstance(v, (int, float)) else None
 
-        def tau_of(e: RetrievedExperience) -> float:
-            return gain(e, "kd") / max(gain(e, "kp"), 1e-6)
+    @property
+    def error_g(self) -> float:
+        """What the pour ended off its target by, g (0 when it was not recorded)."""
+        return self.num("_error_g") or 0.0
 
-        def target_of(e: RetrievedExperience) -> float | None:
-            t = e.condition.get("target_g")
-            return float(t) if isinstance(t, (int, float)) else None
+    @property
+    def outcome(self) -> str:
+        o = self.record.condition.get("outcome")
+        if o in ("accurate", "near", "missed"):
+            return o
+        err = abs(self.error_g)
+        return "accurate" if err <= self.tol / 4 else "near" if err <= self.tol / 2 else "missed"
 
-        same = [e for e in pours if target_of(e) is not None and abs(target_of(e) - target) <= SAME_TARGET_G]
-        pool = same or pours
-        good = [e for e in pool if outcome(e) in ("accurate", "near")]
-        cite = True
-        if good:
-            # The fastest pour that ended within half the tolerance: a near one is repeated
-            # with its early stop corrected, an accurate one is explored from.
-            base = min(good, key=lambda e: (tau_of(e), outcome(e) != "accurate", num(e, "_pour_s") or 1e9))
-            tau = tau_of(base) * TAU_STEP
-            peak = num(base, "_flow_peak_g_s")
-            if peak:
-                tau = max(tau, mass_g / (MAX_FLOW_SHARE * peak))
-            # The weakest flow gain fitted for this liquid at this mass: the fit is noisy, and
-            # a flow loop that is fast enough for the weakest is fast enough.
-            fitted = [v for v in (num(e, "_flow_gain_g_s_rad") for e in pool) if v]
-            flow_gain = min(fitted) if fitted else None
-            if flow_gain:
-                tau = max(tau, (MIN_LOOP_SEPARATION / (gain(base, "kp") * KP_STEP * flow_gain)) ** 0.5)
-            missed_at = [tau_of(e) for e in pool if outcome(e) == "missed"]
-            explore = bool(same) and outcome(base) == "accurate" and tau < tau_of(base) * 0.98 and not any(t <= tau * 1.02 for t in missed_at)
-            if explore:
-                step, how = (KP_STEP, tau / tau_of(base)), "explore one step faster"
-                cite = False  # new gains: the base record is not what this pour uses
-            else:
-                step, how = (1.0, 1.0), "exploit" if outcome(base) == "accurate" else "exploit a near miss"
-        else:
-            base = min(pool, key=lambda e: abs(err_of(e)))
-            if (num(base, "_overrun_g") or 0.0) < SURGE_OVERRUN_G:
-                step, how = (KP_STEP, 1.0), "one step gentler onto the onset (a surge)"
-            else:
-                step, how = (1.0, 1.0 / TAU_STEP), "one step gentler"
-            cite = False
-        kp = gain(base, "kp") * step[0]
+    def gain(self, key: str) -> float:
+        return float(self.payload["gains"].get(key, self.default.get(key, 0.0)))
+
+    @property
+    def tau(self) -> float:
+        """The PD's time constant kd / kp, s."""
+        return self.gain("kd") / max(self.gain("kp"), 1e-6)
+
+    @property
+    def target_g(self) -> float | None:
+        t = self.record.condition.get("target_g")
+        return float(t) if isinstance(t, (int, float)) else None
+
+
+class PourStep:
+    """The next pour as a step from a remembered one: kp times ``kp_factor``, the time constant
+    times ``tau_factor``; ``cite`` when the pour uses the base record's gains as they were."""
+
+    def __init__(self, base: RememberedPour, kp_factor: float, tau_factor: float, how: str, cite: bool) -> None:
+        self.base, self.kp_factor, self.tau_factor, self.how, self.cite = base, kp_factor, tau_factor, how, cite
+
+    def gains(self, same: bool, mass_g: float, pours: list[RememberedPour]) -> dict[str, Any]:
+        """kp, kd, early stop, approach tilt and drain hold for a pour of ``mass_g``; ``same``:
+        the base was poured at this target; ``pours``: every remembered pour of the liquid."""
+        base = self.base
+        kp = base.gain("kp") * self.kp_factor
         if not same:
             # Learned at another mass: the wrist crosses the onset at kp x mass, so a larger
             # pour gets a proportionally smaller kp (never a larger one).
-            kp *= min(1.0, (target_of(base) or mass_g) / mass_g)
-        kd = kp * tau_of(base) * step[1]
+            kp *= min(1.0, (base.target_g or mass_g) / mass_g)
+        kd = kp * base.tau * self.tau_factor
         # The early stop moves by the error of an accurate or near pour at this mass only.
-        pre_stop = gain(base, "pre_stop_g")
-        if same and outcome(base) != "missed":
+        pre_stop = base.gain("pre_stop_g")
+        if same and base.outcome != "missed":
             # Half the error: the balance's noise (0.01 g) is in every error, and correcting
             # all of it every time rings.
-            pre_stop = max(0.0, pre_stop + PRE_STOP_GAIN * err_of(base))
-        if step[1] < 1.0:
+            pre_stop = max(0.0, pre_stop + PRE_STOP_GAIN * base.error_g)
+        if self.tau_factor < 1.0:
             # A faster approach stops at a higher flow: the overrun grows about with the square
             # of the speed-up (the flow at the stop and the time it takes to end it).
-            pre_stop += max(num(base, "_overrun_g") or 0.0, 0.0) * (1.0 / step[1] ** 2 - 1.0)
+            pre_stop += max(base.num("_overrun_g") or 0.0, 0.0) * (1.0 / self.tau_factor ** 2 - 1.0)
         gains: dict[str, Any] = {"kp": round(kp, 5), "kd": round(kd, 5), "pre_stop_g": round(pre_stop, 3)}
-        onsets = [v for v in (num(e, "_onset_tilt_rad") for e in pours) if v is not None]
+        onsets = [v for v in (p.num("_onset_tilt_rad") for p in pours) if v is not None]
         if onsets:
             gains["approach_tilt_rad"] = round(max(min(onsets) - APPROACH_MARGIN_RAD, 0.0), 3)
-        drip = num(base, "_drip_g")
+        drip = base.num("_drip_g")
         drained = base.payload["gains"].get("drain_s")
         if (drip is not None and drip <= DRIP_READABLE_G) or (drip is None and isinstance(drained, (int, float)) and drained <= SHORT_DRAIN_S):
             gains["drain_s"] = SHORT_DRAIN_S
-        if cite:
-            self.used.append(base.id)
-        at = "" if same else f" at {target_of(base)} g"
-        return gains, {"gains": f"{how} from experience {base.id}{at} (ended {err_of(base):+.3f} g in {base.payload.get('_pour_s', '?')} s)"}
+        return gains
+
+
+def next_pour_step(pool: list[RememberedPour], same: bool, mass_g: float) -> PourStep:
+    """Which remembered pour of ``pool`` the next pour of ``mass_g`` steps from, and how."""
+    good = [p for p in pool if p.outcome in ("accurate", "near")]
+    if not good:
+        base = min(pool, key=lambda p: abs(p.error_g))
+        if (base.num("_overrun_g") or 0.0) < SURGE_OVERRUN_G:
+            return PourStep(base, KP_STEP, 1.0, "one step gentler onto the onset (a surge)", cite=False)
+        return PourStep(base, 1.0, 1.0 / TAU_STEP, "one step gentler", cite=False)
+    # The fastest pour that ended within half the tolerance: a near one is repeated with its
+    # early stop corrected, an accurate one is explored from.
+    base = min(good, key=lambda p: (p.tau, p.outcome != "accurate", p.num("_pour_s") or 1e9))
+    tau = base.tau * TAU_STEP
+    peak = base.num("_flow_peak_g_s")
+    if peak:
+        tau = max(tau, mass_g / (MAX_FLOW_SHARE * peak))
+    # The weakest flow gain fitted for this liquid at this mass: the fit is noisy, and a flow
+    # loop that is fast enough for the weakest is fast enough.
+    fitted = [v for v in (p.num("_flow_gain_g_s_rad") for p in pool) if v]
+    flow_gain = min(fitted) if fitted else None
+    if flow_gain:
+        tau = max(tau, (MIN_LOOP_SEPARATION / (base.gain("kp") * KP_STEP * flow_gain)) ** 0.5)
+    missed_at = [p.tau for p in pool if p.outcome == "missed"]
+    if same and base.outcome == "accurate" and tau < base.tau * 0.98 and not any(t <= tau * 1.02 for t in missed_at):
+        # New gains: the base record is not what this pour uses, so it is not cited.
+        return PourStep(base, KP_STEP, tau / base.tau, "explore one step faster", cite=False)
+    return PourStep(base, 1.0, 1.0, "exploit" if base.outcome == "accurate" else "exploit a near miss", cite=True)
