@@ -40,6 +40,12 @@ class OuterLoop:
     def __init__(self, strategist: Extractor, bank: ExperienceBank):
         self.strategist, self.bank = strategist, bank
 
+    def bind_events(self, emit: Any) -> None:
+        """A Strategist that asks a model puts its request on the trial's stream (an ``llm`` event)."""
+        bind = getattr(self.strategist, "bind_events", None)
+        if bind is not None:
+            bind(emit)
+
     def after_trial(self, trajectory: Trajectory, goal: Any, lab_id: str) -> Learned:
         """Extract experience from ``trajectory`` and maintain the bank."""
         new = self.strategist.extract(trajectory, goal, lab_id)

@@ -122,7 +122,7 @@ class TrialRunner:
         for fn in subscribers or []:
             self.stream.subscribe(fn)
         # A part that asks a model puts each request on this trial's stream (an ``llm`` event).
-        for part in (policy, strategist):
+        for part in (policy, after):
             if hasattr(part, "bind_events"):
                 part.bind_events(self.emit)
         self.state: LabState | None = None

@@ -49,7 +49,7 @@ def _scripted_trial(events: list[dict[str, Any]], replies: list[dict[str, Any]])
     client = ChatClient("http://llm.test/v1", "tiny", "", timeout_s=5, http_retries=0,
                         transport=httpx.MockTransport(lambda request: httpx.Response(200, json=answers.pop(0))))
     policy = LLMPolicy(client=client, mode="json", max_retries=1, max_tokens=64)
-    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=6, camera_events=False)
+    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="inner", seed=1, max_steps=6, camera_events=False)
     return TrialRunner(ChemistryBench(), policy, cfg, subscribers=[events.append])
 
 
@@ -88,7 +88,7 @@ def test_an_endpoint_that_fails_is_costed_as_an_error_with_its_retries() -> None
     client = ChatClient("http://llm.test/v1", "tiny", "", timeout_s=5, http_retries=1,
                         transport=httpx.MockTransport(lambda request: httpx.Response(503, text="overloaded")))
     events: list[dict[str, Any]] = []
-    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=3, camera_events=False)
+    cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="inner", seed=1, max_steps=3, camera_events=False)
     TrialRunner(ChemistryBench(), LLMPolicy(client=client, mode="json", max_retries=0), cfg, subscribers=[events.append]).run()
     (first, *_) = [e["data"] for e in events if e["type"] == "llm"]
     assert first["error"]["code"] == "llm.http" and first["http_retries"] == 1 and first["reply"] is None

@@ -131,7 +131,7 @@ def test_a_real_models_trial_replays_from_its_cassette_with_no_endpoint(server_u
     def trial(url: str, track: Any) -> tuple[Any, list[dict[str, Any]]]:
         events: list[dict[str, Any]] = []
         pol = LLMPolicy(base_url=url, model="smollm2", api_key="", timeout_s=120, skills=SKILLS, max_tokens=24, mode="json", max_retries=0, cassette=track)
-        cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method=get_method("inner"), seed=1, max_steps=2, camera_events=False)
+        cfg = TrialConfig(goal=Goal(task="ph", target_ph=5.0), method="inner", seed=1, max_steps=2, camera_events=False)
         return TrialRunner(ChemistryBench(), pol, cfg, subscribers=[events.append]).run(), events
 
     recording = Cassette.record(tmp_path / "smollm2-trial.json")
