@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import functools
 import os
+import secrets
+import shutil
+import tempfile
 import threading
 import time
 from contextlib import contextmanager
@@ -17,7 +20,7 @@ from typing import Any, Iterable, Iterator, Mapping, Sequence
 import duckdb
 import numpy as np
 
-from . import bookkeeping, changes, maintenance
+from . import bookkeeping, changes, guard, maintenance
 from .changes import Change
 from .embedding import EMBEDDING_DIM, embed
 from .index import RetrievalIndex
@@ -74,20 +77,34 @@ class ExperienceBank:
         self.forgetting = forgetting
         self.merge = merge
         self._lock = threading.RLock()
-        self._con = open_connection(self.path, read_only)
-        if read_only:
-            version = schema_version(self._con)
-            if version is None:
-                self._con.close()
-                raise BankError(f"{self.path} is a DuckDB file but not an experience bank (no bank_meta table)")
-        else:
-            ensure_schema(self._con)
+        # The one folder besides its own file this connection may write: its snapshots
+        # (created on first use, private to this process; the name is not guessable).
+        self._snapshot_dir = None if read_only else os.path.join(tempfile.gettempdir(), f"labbank-snap-{os.getpid()}-{secrets.token_hex(8)}")
+        self._con = open_connection(self.path, read_only, private_dir=self._snapshot_dir)
+        try:
+            self._check_and_prepare()
+        except BaseException:
+            self._con.close()
+            raise
         self._trial_log = TrialLog(lambda: self.connection)
         # Built on first retrieval: `labconsole sql` and maintenance never need it.
         self._index: RetrievalIndex | None = None
         self._load_counters()
 
     # ----------------------------------------------------------------- plumbing
+
+    def _check_and_prepare(self) -> None:
+        """Refuse a file that is not a usable bank (memory/guard.py); create or migrate the schema."""
+        con, where = self._con, self.path
+        state = guard.verify_catalogue(con, where, writable=not self.read_only)
+        if self.read_only:
+            guard.shadow_views(con)  # the file's own views are never run
+        elif state == "new":
+            ensure_schema(con)
+        else:
+            guard.verify_rows(con, where)  # before a migration touches the rows
+            ensure_schema(con)
+        guard.verify_rows(con, where)
 
     @_serialised
     def close(self) -> None:
@@ -98,6 +115,8 @@ class ExperienceBank:
             self.flush()
         self._con.close()
         self._con = None  # type: ignore[assignment]
+        if self._snapshot_dir is not None:
+            shutil.rmtree(self._snapshot_dir, ignore_errors=True)
 
     def __enter__(self) -> "ExperienceBank":
         return self
@@ -295,14 +314,25 @@ class ExperienceBank:
         target = Path(path)
         if target.exists():
             raise BankError(f"snapshot target {target} exists; choose a new file name")
+        self._writable()
         self.flush()
         con = self.connection
         current = first_row(con.execute("SELECT current_database()"))[0]
-        con.execute(f"ATTACH '{sql_str(str(target))}' AS lab_snapshot")
+        # External access is off (memory/guard.py) but for this one private folder: copy the
+        # database there, then move the finished file to where it was asked for.
+        assert self._snapshot_dir is not None
+        os.makedirs(self._snapshot_dir, mode=0o700, exist_ok=True)
+        staged = Path(self._snapshot_dir) / f"snapshot-{secrets.token_hex(4)}.duckdb"
+        con.execute(f"ATTACH '{sql_str(str(staged))}' AS lab_snapshot")
         try:
             con.execute(f'COPY FROM DATABASE "{current}" TO lab_snapshot')
         finally:
             con.execute("DETACH lab_snapshot")
+        try:
+            shutil.move(str(staged), str(target))
+        finally:
+            for leftover in Path(self._snapshot_dir).iterdir():
+                leftover.unlink(missing_ok=True)
         return target
 
     # ----------------------------------------------------------------- changing records (bookkeeping)

@@ -6,7 +6,7 @@ here, never on the writer's connection:
 - exactly one statement, and only a query (``SELECT``/``WITH``/``FROM``/``VALUES``/``TABLE``,
   ``DESCRIBE``/``SHOW``/``SUMMARIZE``, ``EXPLAIN``): ``SELECT 1; DELETE FROM experiences`` and
   ``WITH x AS (SELECT 1) DELETE ...`` are refused before DuckDB runs anything;
-- on a separate connection opened ``read_only`` with external access disabled
+- on a separate connection opened ``read_only`` through the guarded path (memory/guard.py) with external access disabled
   (``enable_external_access = false``: no files read or written, no ``COPY``/``EXPORT``, no
   ``read_csv``/``glob``, no ``ATTACH``, no ``INSTALL``/``LOAD``; extension autoload and
   autoinstall off) and then the configuration locked (``SET lock_configuration = true``: no ``SET``
@@ -29,15 +29,9 @@ from typing import Any, Iterator, Sequence
 
 import duckdb
 
+from . import guard
 from .records import BankError
 
-#: DuckDB settings of every read connection (docs: "Securing DuckDB").
-READ_CONFIG: dict[str, Any] = {
-    "enable_external_access": False,
-    "autoinstall_known_extensions": False,
-    "autoload_known_extensions": False,
-    "allow_community_extensions": False,
-}
 #: Statement types a read may be (DESCRIBE, SHOW and SUMMARIZE parse as SELECT).
 QUERY_TYPES = frozenset({duckdb.StatementType.SELECT, duckdb.StatementType.EXPLAIN})
 #: Longest query text accepted, characters.
@@ -64,23 +58,26 @@ def check_query(query: str) -> None:
 
 
 def connect_read_only(path: str | os.PathLike[str]) -> duckdb.DuckDBPyConnection:
-    """A read-only connection to a bank file with external access off and settings locked."""
+    """A read-only connection to a bank (or sweep) file through the guarded path (memory/guard.py):
+    external access off, settings locked, the catalogue verified, this code's views in front."""
     spath = str(path)
     if not Path(spath).exists():
         raise BankError(f"no experience bank at {spath}: check the --memory path, or run a trial with that path to create one")
     try:
-        con = duckdb.connect(spath, read_only=True, config=dict(READ_CONFIG))
-        # The progress bar writes to stdout, which belongs to the results; then nothing more
-        # may be changed by a query.
-        con.execute("SET enable_progress_bar = false")
-        con.execute("SET lock_configuration = true")
-        return con
+        con = guard.connect(spath, read_only=True)
     except duckdb.IOException as exc:
         if "lock" in str(exc).lower():
             raise BankError(f"{spath} is locked by another process that has it open for writing (DuckDB allows one writer). DuckDB said: {exc}") from exc
         raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
     except duckdb.Error as exc:
         raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
+    try:
+        if guard.verify_catalogue(con, spath, writable=False, allow_sweep=True) == "bank":
+            guard.shadow_views(con)
+    except BaseException:
+        con.close()
+        raise
+    return con
 
 
 def query_file(path: str | os.PathLike[str], query: str, params: Sequence[Any] | None = None) -> tuple[list[str], list[tuple]]:

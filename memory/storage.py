@@ -10,6 +10,7 @@ from typing import Any, Mapping
 
 import duckdb
 
+from . import guard
 from .records import BankError, Experience
 
 #: Columns of `experiences` that map one-to-one onto `Experience` fields (order of SELECTs).
@@ -35,8 +36,9 @@ def loads(value: Any) -> Any:
     return json.loads(value) if isinstance(value, str) else value
 
 
-def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.DuckDBPyConnection:
-    """Connect to a bank file, turning DuckDB's lock and missing-file errors into advice."""
+def open_connection(path: str | os.PathLike[str], read_only: bool, private_dir: str | None = None) -> duckdb.DuckDBPyConnection:
+    """Connect to a bank file through the guarded path (memory/guard.py), turning DuckDB's lock
+    and missing-file errors into advice. ``private_dir``: the writer's snapshot folder."""
     spath = str(path)
     if read_only and spath != ":memory:" and not Path(spath).exists():
         raise BankError(
@@ -44,7 +46,7 @@ def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.Duc
             "path to create one"
         )
     try:
-        con = duckdb.connect(spath, read_only=read_only)
+        con = guard.connect(spath, read_only=read_only, private_dir=private_dir)
     except duckdb.IOException as exc:
         if "lock" in str(exc).lower():
             raise BankError(
@@ -56,8 +58,6 @@ def open_connection(path: str | os.PathLike[str], read_only: bool) -> duckdb.Duc
         raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
     except duckdb.Error as exc:  # a checksum-damaged or truncated file
         raise BankError(f"cannot open experience bank {spath}: {exc}") from exc
-    # DuckDB's progress bar writes to stdout, which belongs to the CLI's results.
-    con.execute("SET enable_progress_bar = false")
     return con
 
 

@@ -111,7 +111,6 @@ def measure(n: int, queries: int, sql_queries: int, k: int, seed: int, workdir: 
         t0 = time.perf_counter()
         bank.retrieve(*qs[0], k=k, log=False)
         first_query_s = time.perf_counter() - t0
-        bank.connection.execute("SET enable_progress_bar = false")
         for task, goal, feats in qs[:10]:  # warm caches (embedding n-grams, DuckDB plans)
             bank.retrieve(task, goal, feats, k=k, log=False)
         logged, unlogged, sql = [], [], []

@@ -40,22 +40,27 @@ def check_goal(goal: object) -> None:
 
 
 def check_bank(path: str | None) -> None:
-    """Fail now, not at the end of a trial, on a bank that will not open or read whole.
+    """Fail now, not at the end of a trial, on a bank that will not open, is not a bank, or is malformed.
 
-    A file that is not DuckDB, a bank another process holds, a checksum-damaged or truncated bank:
-    each raises a DuckDB or bank error here, before the lab starts and before anything is written.
-    Reading every table once touches every block, so a damaged block is found (ms for a bank of
-    thousands of records). A missing file is fine: the trial creates it.
+    The bank is opened the one guarded way (memory/guard.py: no external access, no extensions,
+    its catalogue compared with the bank's, its values checked), so a file that is not DuckDB, a
+    foreign DuckDB file, a bank another process holds, a bank with views or macros of its own or
+    malformed rows each raise a one-line error here, before the lab starts and before anything is
+    written. Reading every table once touches every block, so a damaged block is found (ms for a
+    bank of thousands of records). A missing file is fine: the trial creates it.
     """
     if not path or path == ":memory:" or not Path(path).exists():
         return
     if Path(path).is_dir():
         raise IsADirectoryError(21, "is a folder; give --memory a .duckdb file", path)
-    import duckdb
+    from memory import guard
 
-    con = duckdb.connect(path, read_only=True)  # a writer's lock raises here, naming its PID
+    con = guard.connect(path, read_only=True)  # a writer's lock raises here, naming its PID
     try:
-        tables = con.execute("SELECT table_name FROM information_schema.tables WHERE table_type = 'BASE TABLE'").fetchall()
+        if guard.verify_catalogue(con, path, writable=True) == "new":
+            return
+        guard.verify_rows(con, path)
+        tables = con.execute("SELECT table_name FROM duckdb_tables() WHERE database_name = current_database()").fetchall()
         for (table,) in tables:
             cur = con.execute(f'SELECT * FROM "{table}"')
             while cur.fetchmany(4096):

@@ -31,7 +31,7 @@ def history(bank: ExperienceBank) -> tuple[ExperienceBank, str]:
 
 
 def test_every_documented_view_exists(bank: ExperienceBank) -> None:
-    _, rows = bank.sql("SELECT view_name FROM duckdb_views() WHERE NOT internal ORDER BY view_name")
+    _, rows = bank.sql("SELECT DISTINCT view_name FROM duckdb_views() WHERE NOT internal ORDER BY view_name")  # the file's and the reader's own copies
     assert sorted(VIEWS) == [r[0] for r in rows]
 
 
