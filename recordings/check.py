@@ -8,7 +8,6 @@ with rerun-sdk) asks Rerun's independent Rust MCAP implementation (``rerun mcap 
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -19,7 +18,10 @@ from typing import Any
 
 from mcap.records import Channel, Message, Schema
 
+from .decode import check_event, decode_body
+from .errors import RecordingError
 from .scan import ScanStats, scan_records
+from .text import printable
 from .topics import EVENT_TOPIC_PREFIX, FOXGLOVE_SCHEMA_OF_TOPIC, RGB_TOPIC, DEPTH_TOPIC
 
 _MAX_REPORTED = 20   # per kind of problem; a broken file should not print a million lines
@@ -60,9 +62,9 @@ def check(path: str | os.PathLike[str], *, use_rerun: bool = True) -> CheckRepor
         if isinstance(record, Schema):
             schemas[record.id] = record
             try:
-                parsed_schemas[record.id] = json.loads(record.data)
-            except ValueError as exc:
-                report.add(f"schema {record.name!r} is not valid JSON: {exc}")
+                parsed_schemas[record.id] = decode_body(record.data, f"schema {printable(record.name)}")
+            except RecordingError as exc:
+                report.add(str(exc))
         elif isinstance(record, Channel):
             channels[record.id] = record
             schema = schemas.get(record.schema_id)
@@ -79,24 +81,30 @@ def check(path: str | os.PathLike[str], *, use_rerun: bool = True) -> CheckRepor
             if channel is None:
                 report.add(f"message before its channel (channel id {record.channel_id})")
                 continue
+            where = f"{printable(channel.topic)} seq {record.sequence}"
             try:
-                body = json.loads(record.data)
-            except ValueError as exc:
-                report.add(f"{channel.topic} seq {record.sequence}: not JSON ({exc})")
+                body = decode_body(record.data, where)
+            except RecordingError as exc:
+                report.add(str(exc))
                 continue
             schema = parsed_schemas.get(channel.schema_id)
             if schema is not None:
                 for error in validate(body, schema)[:3]:
-                    report.add(f"{channel.topic} seq {record.sequence}: {error}")
+                    report.add(f"{where}: {printable(error)}")
             if channel.topic.startswith(EVENT_TOPIC_PREFIX):
                 report.events += 1
-                seqs.append(int(body.get("seq", -1)))
-                step = int(body.get("step", 0))
+                try:
+                    check_event(body, where)  # against this code's schema, not only the file's
+                except RecordingError as exc:
+                    report.add(printable(str(exc)))
+                    continue
+                seqs.append(body["seq"])
+                step = body.get("step", 0)
                 if step < last_step:
-                    report.add(f"seq {body.get('seq')}: step went back from {last_step} to {step}")
+                    report.add(f"seq {body['seq']}: step went back from {last_step} to {step}")
                 last_step = max(last_step, step)
-                if int(record.sequence) != int(body.get("seq", -1)) & 0xFFFFFFFF:
-                    report.add(f"{channel.topic}: MCAP sequence {record.sequence} != event seq")
+                if int(record.sequence) != body["seq"] & 0xFFFFFFFF:
+                    report.add(f"{where}: MCAP sequence {record.sequence} != event seq")
             elif channel.topic == RGB_TOPIC and isinstance(body.get("data"), str):
                 image = _decode_jpeg(cv2, np, body["data"])
                 if image is None:
@@ -104,7 +112,11 @@ def check(path: str | os.PathLike[str], *, use_rerun: bool = True) -> CheckRepor
                 else:
                     report.frames_decoded += 1
             elif channel.topic == DEPTH_TOPIC and isinstance(body.get("data"), str):
-                expected = body.get("step", 0) * body.get("height", 0)
+                step, height = body.get("step", 0), body.get("height", 0)
+                if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**31 for v in (step, height)):
+                    report.add(f"{DEPTH_TOPIC} seq {record.sequence}: step/height are not whole numbers")
+                    continue
+                expected = step * height
                 got = _b64_len(body["data"])
                 if got != expected:
                     report.add(f"{DEPTH_TOPIC} seq {record.sequence}: {got} bytes, "

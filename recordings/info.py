@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 from mcap.records import Attachment, Channel, Metadata, Schema
 
+from .decode import check_event, decode_body
 from .scan import ScanStats, scan_records
+from .text import printable
 from .topics import EVENT_TOPIC_PREFIX
 from .writer import METADATA_NAME
 
@@ -61,7 +62,8 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
                 event_types[topic[len(EVENT_TOPIC_PREFIX):]] = (
                     event_types.get(topic[len(EVENT_TOPIC_PREFIX):], 0) + 1)
                 # Envelopes are small (camera pixels live on their own topics): cheap to parse.
-                body = json.loads(record.data)
+                where = f"{path}: message on {printable(topic)} (MCAP seq {record.sequence})"
+                body = check_event(decode_body(record.data, where), where)
                 widen("seq", body["seq"])
                 widen("step", body.get("step", 0))
                 widen("t_lab", float(body["t_lab"]))

@@ -7,7 +7,7 @@ The replay screen uses :class:`Recording`; scripts use :func:`read_events`. Both
 from __future__ import annotations
 
 import base64
-import json
+import binascii
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,9 +15,13 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
+from .decode import check_event, check_image, decode_body, finite, image_side
 from .errors import RecordingError
 from .scan import ScanStats, iter_messages
-from .topics import EventAssembler
+from .text import printable
+from .topics import DEPTH_TOPIC, EVENT_TOPIC_PREFIX, RGB_TOPIC, EventAssembler
+
+IMAGE_TOPICS = (RGB_TOPIC, DEPTH_TOPIC)
 
 Event = dict[str, Any]
 
@@ -32,12 +36,12 @@ def read_events(path: str | os.PathLike[str], types: Iterable[str] | None = None
     wanted = set(types) if types is not None else None
     assembler = EventAssembler()
     for channel, message in iter_messages(path):
-        try:
-            body = json.loads(message.data)
-        except ValueError as exc:
-            raise RecordingError(
-                f"{path}: message on {channel.topic} (seq {message.sequence}) is not JSON: {exc}"
-            ) from exc
+        where = f"{path}: message on {printable(channel.topic)} (MCAP seq {message.sequence})"
+        body = decode_body(message.data, where)
+        if channel.topic in IMAGE_TOPICS:
+            check_image(body, where)
+        elif channel.topic.startswith(EVENT_TOPIC_PREFIX):
+            check_event(body, where)
         event = assembler.feed(channel.topic, message.sequence, body)
         if event is not None and (wanted is None or event.get("type") in wanted):
             yield event
@@ -97,18 +101,29 @@ class Frame:
 
 
 def frame_of(event: Event) -> Frame:
-    """The :class:`Frame` of a ``camera`` event dict."""
-    data = event["data"]
-    rgb = data.get("rgb_jpeg_b64")
-    depth = data.get("depth_u16_b64")
+    """The :class:`Frame` of a ``camera`` event dict (RecordingError if its fields do not fit)."""
+    where = f"camera event seq={event.get('seq')}"
+    data = event.get("data")
+    if not isinstance(data, dict):
+        raise RecordingError(f"{where}: no frame data")
     return Frame(
-        seq=event["seq"], step=event.get("step", 0), t_lab=float(event["t_lab"]),
-        t_wall=float(event["t_wall"]), width=int(data["width"]), height=int(data["height"]),
-        intrinsics=(float(data.get("fx", 0.0)), float(data.get("fy", 0.0)),
-                    float(data.get("cx", 0.0)), float(data.get("cy", 0.0))),
-        rgb_jpeg=base64.b64decode(rgb) if rgb is not None else None,
-        depth_u16=base64.b64decode(depth) if depth is not None else None,
+        seq=event["seq"], step=event.get("step", 0), t_lab=finite(event.get("t_lab"), "t_lab", where),
+        t_wall=finite(event.get("t_wall"), "t_wall", where), width=image_side(data.get("width"), "width", where),
+        height=image_side(data.get("height"), "height", where),
+        intrinsics=tuple(finite(data.get(k, 0.0), k, where) for k in ("fx", "fy", "cx", "cy")),  # type: ignore[arg-type]
+        rgb_jpeg=_b64(data.get("rgb_jpeg_b64"), where), depth_u16=_b64(data.get("depth_u16_b64"), where),
     )
+
+
+def _b64(value: Any, where: str) -> bytes | None:
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise RecordingError(f"{where}: image data is not base64 text")
+    try:
+        return base64.b64decode(value, validate=True)
+    except (binascii.Error, ValueError) as exc:
+        raise RecordingError(f"{where}: image data is not base64 ({exc})") from None
 
 
 class Recording:

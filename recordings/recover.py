@@ -26,7 +26,11 @@ class RecoveryReport:
     metadata: int = 0
     first_seq: int | None = None
     last_seq: int | None = None
-    missing_seqs: list[int] = field(default_factory=list)   # gaps inside first..last
+    #: Gaps inside first..last as (first, last) spans, at most MAX_SPANS of them; ``missing``
+    #: counts every missing seq. Never one list entry per seq: a crafted file with seqs 0 and
+    #: 2**32-1 would need billions.
+    missing_spans: list[tuple[int, int]] = field(default_factory=list)
+    missing: int = 0
     source_was_complete: bool = False   # the source had its footer (it was closed normally)
     bytes_total: int = 0
     bytes_dropped: int = 0           # the unreadable tail
@@ -36,9 +40,19 @@ class RecoveryReport:
     stopped_because: str = ""
 
     @property
+    def missing_seqs(self) -> list[int]:
+        """The missing seqs one by one (the first MAX_LISTED of them)."""
+        out: list[int] = []
+        for a, b in self.missing_spans:
+            out.extend(range(a, min(b, a + MAX_LISTED - len(out) - 1) + 1))
+            if len(out) >= MAX_LISTED:
+                break
+        return out
+
+    @property
     def events_lost(self) -> bool:
         """Whether damage inside the file cost events (a gap in seq, or a skipped chunk)."""
-        return bool(self.missing_seqs or self.chunks_skipped)
+        return bool(self.missing or self.chunks_skipped)
 
     @property
     def damaged_inside(self) -> bool:
@@ -51,8 +65,7 @@ class RecoveryReport:
                  f"{self.attachments} attachments) from {self.source} into {self.output}"]
         if self.first_seq is not None:
             lines.append(f"seq {self.first_seq}..{self.last_seq}"
-                         + (f", {len(self.missing_seqs)} missing" if self.missing_seqs else
-                            ", no gaps"))
+                         + (f", {self.missing} missing" if self.missing else ", no gaps"))
         if self.source_was_complete and not self.damaged_inside:
             lines.append("the source was closed normally; nothing was lost")
         elif not self.source_was_complete:
@@ -62,25 +75,37 @@ class RecoveryReport:
             lines.append(f"repaired: {reason}")
         for reason in self.chunks_skipped:
             lines.append(f"skipped damaged {reason}")
-        if self.missing_seqs:
-            lines.append(f"WARNING: {len(self.missing_seqs)} events lost inside the recording "
-                         f"(seq {_ranges(self.missing_seqs)})")
+        if self.missing:
+            lines.append(f"WARNING: {self.missing} events lost inside the recording "
+                         f"(seq {_ranges(self.missing_spans)})")
         elif self.chunks_skipped:
             lines.append("WARNING: damaged chunks were skipped; messages in them are lost "
                          "(no event envelope is missing)")
         return "\n".join(lines)
 
 
-def _ranges(values: list[int], limit: int = 8) -> str:
-    """``[3, 4, 5, 9]`` -> ``"3..5, 9"`` (at most ``limit`` ranges, then how many more)."""
-    spans: list[list[int]] = []
-    for v in values:
-        if spans and v == spans[-1][1] + 1:
-            spans[-1][1] = v
-        else:
-            spans.append([v, v])
+#: Most gap spans a report keeps, and most seqs ``missing_seqs`` lists.
+MAX_SPANS = 1000
+MAX_LISTED = 100_000
+
+
+def _ranges(spans: list[tuple[int, int]], limit: int = 8) -> str:
+    """``[(3, 5), (9, 9)]`` -> ``"3..5, 9"`` (at most ``limit`` ranges, then how many more)."""
     text = ", ".join(f"{a}..{b}" if a != b else f"{a}" for a, b in spans[:limit])
     return text + (f" and {len(spans) - limit} more stretches" if len(spans) > limit else "")
+
+
+def gaps(seqs: list[int]) -> tuple[list[tuple[int, int]], int]:
+    """The missing stretches of ``seqs`` (first MAX_SPANS) and how many seqs are missing in all."""
+    spans: list[tuple[int, int]] = []
+    missing = 0
+    ordered = sorted(set(seqs))
+    for a, b in zip(ordered, ordered[1:]):
+        if b > a + 1:
+            missing += b - a - 1
+            if len(spans) < MAX_SPANS:
+                spans.append((a + 1, b - 1))
+    return spans, missing
 
 
 def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> RecoveryReport:
@@ -127,9 +152,7 @@ def recover(path: str | os.PathLike[str], out_path: str | os.PathLike[str]) -> R
     report.stopped_because = stats.stopped_because
     if seqs:
         report.first_seq, report.last_seq = min(seqs), max(seqs)
-        present = set(seqs)
-        report.missing_seqs = [s for s in range(report.first_seq, report.last_seq + 1)
-                               if s not in present]
+        report.missing_spans, report.missing = gaps(seqs)
     return report
 
 

@@ -44,7 +44,12 @@ def export_rerun(mcap_path: str | os.PathLike[str], rrd_path: str | os.PathLike[
     for field in SENSOR_FIELDS:
         rec.log(f"sensors/{field}", rr.SeriesLines(names=field), static=True)
     for event in read_events(mcap_path):
-        _log_event(rr, rec, event)
+        try:
+            _log_event(rr, rec, event)
+        except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as exc:
+            # read_events checked the envelope; a payload field of an unexpected shape ends here.
+            raise RecordingError(f"{mcap_path}: {event.get('type')} event seq {event.get('seq')} cannot be exported "
+                                 f"({type(exc).__name__}: {exc})") from None
     rec.flush()
     rec.disconnect()
 

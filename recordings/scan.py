@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import io
 import os
+import stat
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ from mcap.records import (
 )
 from mcap.stream_reader import CRCValidationError, breakup_chunk
 
+from .decode import MAX_CHUNK_BYTES
 from .errors import RecordingError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -66,13 +68,28 @@ class ScanStats:
 
 
 def open_recording(path: str | os.PathLike[str]) -> BinaryIO:
-    """Open ``path`` for reading with an error message a user can act on."""
+    """Open ``path`` for reading with an error message a user can act on.
+
+    Only a regular file is read: a FIFO, device or socket named ``x.mcap`` would block a reader
+    for ever or never end, so it is refused before anything is read (opened non-blocking, then
+    checked on the descriptor itself, so the path cannot be swapped in between).
+    """
     p = Path(path)
-    if not p.exists():
-        raise RecordingError(f"{p}: no such recording")
-    if p.is_dir():
-        raise RecordingError(f"{p} is a directory; give the path of a .mcap file")
-    f = open(p, "rb")
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise RecordingError(f"{p}: no such recording") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{p} is a directory; give the path of a .mcap file") from None
+    except OSError as exc:
+        raise RecordingError(f"cannot read {p}: {exc.strerror}") from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        what = "a directory" if stat.S_ISDIR(mode) else "not a regular file (a pipe, device or socket)"
+        raise RecordingError(f"{p} is {what}; give the path of a .mcap file")
+    os.set_blocking(fd, True)
+    f = os.fdopen(fd, "rb")
     magic = f.read(len(MAGIC))
     if magic != MAGIC:
         f.close()
@@ -94,10 +111,8 @@ def scan_records(path: str | os.PathLike[str], stats: ScanStats | None = None,
     with f:
         f.seek(0, io.SEEK_END)
         stats.bytes_total = f.tell()
-        f.seek(len(MAGIC))
         crc = zlib.crc32(MAGIC)
-        pos = len(MAGIC)
-        stats.bytes_used = pos
+        pos = stats.bytes_used = len(MAGIC)
         while True:
             f.seek(pos)
             head = f.read(_RECORD_HEAD.size)
@@ -106,39 +121,7 @@ def scan_records(path: str | os.PathLike[str], stats: ScanStats | None = None,
                                          else f"record header cut at byte {pos}")
                 return
             opcode, length = _RECORD_HEAD.unpack(head)
-            problem = ""
-            remaining = stats.bytes_total - pos - _RECORD_HEAD.size
-            if opcode == Opcode.CHUNK:
-                own = _chunk_own_length(f.read(min(remaining, 64)))
-                f.seek(pos + _RECORD_HEAD.size)
-                if own is not None and own != length and own <= remaining:
-                    # A damaged length field: the chunk's own fields say where it ends (its
-                    # CRC, checked below, vouches for the content).
-                    stats.resyncs.append(f"chunk at byte {pos}: record length {length} is damaged; "
-                                         f"used the chunk's own length {own}")
-                    length = own
-            if opcode not in _OPCODES:
-                problem = f"unknown record type 0x{opcode:02x} at byte {pos}"
-            elif length > remaining:
-                problem = (f"record (opcode 0x{opcode:02x}) at byte {pos} needs {length} bytes, "
-                           f"file has {remaining}")
-            records: list[McapRecord] = []
-            if not problem:
-                body = f.read(length)
-                if opcode == Opcode.CHUNK:
-                    records, why = _chunk_records(body)
-                    if why:
-                        stats.chunks_bad.append(f"chunk at byte {pos}: {why}")
-                        problem = f"damaged chunk at byte {pos} ({why})"
-                    else:
-                        stats.chunks_ok += 1
-                elif opcode in _PARSED:
-                    try:
-                        records = [_PARSED[opcode].read(ReadDataStream(io.BytesIO(body)))]
-                    except (McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
-                        problem = f"garbled record (opcode 0x{opcode:02x}) at byte {pos}: {exc}"
-                    if opcode == Opcode.ATTACHMENT and not problem and not _attachment_crc_ok(body):
-                        problem = f"attachment at byte {pos}: CRC mismatch"
+            length, body, records, problem = _read_record(f, pos, opcode, length, stats)
             if problem:
                 found = _resync(f, pos + 1, stats.bytes_total)
                 if found is None:
@@ -168,6 +151,44 @@ def scan_records(path: str | os.PathLike[str], stats: ScanStats | None = None,
                 crc = zlib.crc32(body, zlib.crc32(head, crc))
 
 
+def _read_record(f: BinaryIO, pos: int, opcode: int, length: int, stats: ScanStats,
+                 ) -> tuple[int, bytes, list[McapRecord], str]:
+    """Read the record whose header is at ``pos``: (its length, body, parsed records, problem)."""
+    remaining = stats.bytes_total - pos - _RECORD_HEAD.size
+    if opcode == Opcode.CHUNK:
+        own = _chunk_own_length(f.read(min(remaining, 64)))
+        f.seek(pos + _RECORD_HEAD.size)
+        if own is not None and own != length and own <= remaining:
+            # A damaged length field: the chunk's own fields say where it ends (its CRC,
+            # checked below, vouches for the content).
+            stats.resyncs.append(f"chunk at byte {pos}: record length {length} is damaged; "
+                                 f"used the chunk's own length {own}")
+            length = own
+    if opcode not in _OPCODES:
+        return length, b"", [], f"unknown record type 0x{opcode:02x} at byte {pos}"
+    if length > remaining:
+        return length, b"", [], (f"record (opcode 0x{opcode:02x}) at byte {pos} needs {length} bytes, "
+                                 f"file has {remaining}")
+    body = f.read(length)
+    records: list[McapRecord] = []
+    problem = ""
+    if opcode == Opcode.CHUNK:
+        records, why = _chunk_records(body)
+        if why:
+            stats.chunks_bad.append(f"chunk at byte {pos}: {why}")
+            problem = f"damaged chunk at byte {pos} ({why})"
+        else:
+            stats.chunks_ok += 1
+    elif opcode in _PARSED:
+        try:
+            records = [_PARSED[opcode].read(ReadDataStream(io.BytesIO(body)))]
+        except (McapError, struct.error, UnicodeDecodeError, ValueError, OverflowError, MemoryError) as exc:
+            problem = f"garbled record (opcode 0x{opcode:02x}) at byte {pos}: {exc}"
+        if opcode == Opcode.ATTACHMENT and not problem and not _attachment_crc_ok(body):
+            problem = f"attachment at byte {pos}: CRC mismatch"
+    return length, body, records, problem
+
+
 def _chunk_own_length(prefix: bytes) -> int | None:
     """A chunk record's length as its own fields give it (start, end, sizes, compression, data)."""
     if len(prefix) < 32:
@@ -184,6 +205,9 @@ def _chunk_records(body: bytes) -> tuple[list[McapRecord], str]:
     """The records of a chunk, or why it cannot be used (CRC mismatch, undecodable)."""
     try:
         chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
+        if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+            # Checked before decompressing: a chunk may claim any size (a decompression bomb).
+            return [], f"claims {chunk.uncompressed_size} bytes uncompressed, more than a reader accepts ({MAX_CHUNK_BYTES})"
         return list(breakup_chunk(chunk, validate_crc=True)), ""
     except CRCValidationError:
         return [], "CRC mismatch"

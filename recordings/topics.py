@@ -36,6 +36,8 @@ LOG_TOPIC = "/log"
 # Keys of a camera payload that travel on their own Foxglove topic.
 MOVED_CAMERA_FIELDS = {"rgb_jpeg_b64": RGB_TOPIC, "depth_u16_b64": DEPTH_TOPIC}
 PAYLOAD_TOPICS_KEY = "_payload_topics"
+#: Images held for an envelope still to come (the writer puts them right before it).
+MAX_PENDING_IMAGES = 8
 
 # Foxglove's LogLevel enum.
 FOXGLOVE_LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
@@ -132,14 +134,20 @@ class EventAssembler:
         """Feed one message; returns the completed event when ``topic`` is an envelope."""
         if topic in (RGB_TOPIC, DEPTH_TOPIC):
             self._pending[(topic, sequence)] = body["data"]
+            # An image whose envelope never came is dropped, not kept for ever.
+            if len(self._pending) > MAX_PENDING_IMAGES:
+                self._pending.pop(next(iter(self._pending)))
             return None
         if not topic.startswith(EVENT_TOPIC_PREFIX):
             return None
         moved = body.pop(PAYLOAD_TOPICS_KEY, None)
-        if moved:
+        if moved and isinstance(moved, dict) and isinstance(body.get("data"), dict):
             data = dict(body["data"])
             for field, field_topic in moved.items():
-                value = self._pending.pop((field_topic, int(body["seq"])), None)
+                if field not in MOVED_CAMERA_FIELDS or field_topic != MOVED_CAMERA_FIELDS[field]:
+                    continue  # only the camera's own pixel fields travel on their own topics
+                seq = body.get("seq")
+                value = self._pending.pop((field_topic, seq & 0xFFFFFFFF), None) if isinstance(seq, int) else None
                 if value is not None:
                     data[field] = value
             body["data"] = data

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import platform
+import stat
 import time
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -202,8 +203,12 @@ def create_recording_file(path: Path, if_exists: IfExists = "error") -> tuple[Pa
     if if_exists == "new_name":
         candidates += [path.with_name(f"{path.stem}-{n}{path.suffix}") for n in range(2, 10_000)]
     for candidate in candidates:
+        if if_exists == "replace" and candidate.is_symlink():
+            raise RecordingError(f"{candidate} is a symbolic link; a recording is never written through one: give the real path")
         try:
-            return candidate, open(candidate, "wb" if if_exists == "replace" else "xb")
+            if if_exists == "replace":
+                return candidate, _replacing(candidate)
+            return candidate, open(candidate, "xb")  # O_EXCL: never follows a symlink either
         except FileExistsError:
             if candidate.is_dir():
                 raise RecordingError(f"{candidate} is a folder; give a .mcap file name, or the folder to get one file per trial") from None
@@ -216,6 +221,17 @@ def create_recording_file(path: Path, if_exists: IfExists = "error") -> tuple[Pa
         except OSError as exc:
             raise RecordingError(f"cannot create recording {candidate}: {exc.strerror}; record to a folder you can write") from exc
     raise RecordingError(f"{path}: no free name left beside it; choose another name")
+
+
+def _replacing(path: Path) -> BinaryIO:
+    """Open ``path`` to replace a regular file (``--force``): never a link, FIFO or device."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0), 0o666)
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise RecordingError(f"{path} is not a regular file (a pipe, device or socket); give a .mcap file name")
+    os.set_blocking(fd, True)
+    os.ftruncate(fd, 0)
+    return os.fdopen(fd, "wb")
 
 
 _REQUIRED = {"type": str, "trial_id": str, "seq": int, "step": int,

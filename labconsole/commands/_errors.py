@@ -66,12 +66,13 @@ def guarded(*errors: Callable[[], type[BaseException]]) -> Callable[[Callable[[a
             try:
                 return fn(args)
             except types as exc:
-                print(f"error: {explain_bank_error(str(exc), getattr(args, 'memory', None))}", file=sys.stderr)
+                message = explain_bank_error(str(exc), getattr(args, 'memory', None))
+                print(f"error: {user_error_message(exc, args) if type(exc).__name__ == 'RecordingError' else message}", file=sys.stderr)
                 return 1
             except BrokenPipeError:
                 raise  # the reader of stdout left: labconsole.cli ends quietly
             except OSError as exc:
-                print(f"error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
+                print(f"error: {exc.filename}: {exc.strerror}" if exc.filename else f"error: {exc.strerror or exc}", file=sys.stderr)
                 return 1
 
         return run
@@ -91,7 +92,9 @@ def user_error_message(exc: BaseException, args: argparse.Namespace | None = Non
     if name == "BankError" or module.startswith(("duckdb", "_duckdb")):
         return explain_bank_error(str(exc), memory)
     if name == "RecordingError":
-        return str(exc)
+        from recordings.text import printable
+
+        return printable(str(exc), limit=4000)  # names from the file: no raw control characters
     if name == "GoalError":
         return str(exc)
     if isinstance(exc, OSError):

@@ -36,7 +36,8 @@ def register(subparsers: Any) -> None:
                                     "  1  recovered, but damage inside the source was skipped or repaired (events may be lost: see "
                                     "the WARNING), or nothing could be recovered (no output is written)")
     recover.add_argument("file", metavar="FILE", help="the damaged or unclosed .mcap recording")
-    recover.add_argument("-o", "--output", required=True, metavar="OUT", help="the new .mcap file (must not exist; FILE is never changed)")
+    recover.add_argument("-o", "--output", required=True, metavar="OUT", help="the new .mcap file (must not exist unless --force; never FILE, never through a symlink)")
+    recover.add_argument("--force", action="store_true", help="replace OUT if it exists (written whole, then renamed into place)")
     recover.add_argument("--json", action="store_true", help="print the report as JSON")
     recover.set_defaults(func=_recover)
 
@@ -44,7 +45,9 @@ def register(subparsers: Any) -> None:
                             description="Convert a recording to a Rerun .rrd file: camera frames, depth, sensor series and the "
                                         "event log on the recording's lab-time timeline. Open it with `rerun FILE.rrd`.")
     export.add_argument("file", metavar="FILE.mcap", help="the recording to convert")
-    export.add_argument("-o", "--output", required=True, metavar="FILE.rrd", help="the .rrd file to write (its folder must exist)")
+    export.add_argument("-o", "--output", required=True, metavar="FILE.rrd", help="the .rrd file to write (its folder must exist; "
+                        "an existing file is kept unless --force; never the input, never through a symlink)")
+    export.add_argument("--force", action="store_true", help="replace FILE.rrd if it exists (written whole, then renamed into place)")
     export.set_defaults(func=_export)
 
     check = sub.add_parser("check", help="validate structure, CRCs, schemas, seq and images (and run `rerun mcap check`)",
@@ -67,6 +70,12 @@ def _info(args: argparse.Namespace) -> int:
         return 0
     print(_format_info(info))
     return 0
+
+
+def _shown(line: str) -> str:
+    from recordings.text import printable
+
+    return printable(line, limit=10_000)
 
 
 def _format_info(info: dict[str, Any]) -> str:
@@ -96,7 +105,8 @@ def _format_info(info: dict[str, Any]) -> str:
         lines.append(f"damaged     {problem}")
     for problem in info.get("resyncs", []):
         lines.append(f"damaged     {problem}")
-    return "\n".join(lines)
+    # Names, metadata and ids are the file's: escape control characters before the terminal sees them.
+    return "\n".join(_shown(line) for line in lines)
 
 
 def _closed_state(info: dict[str, Any]) -> str:
@@ -123,12 +133,19 @@ def _dates(span: list[float] | None) -> str:
 @recording_errors
 def _recover(args: argparse.Namespace) -> int:
     from recordings import recover
+    from recordings.scan import open_recording
 
-    report = recover(args.file, args.output)
+    from labconsole.outputs import atomic_output
+
+    open_recording(args.file).close()  # not a recording: say so before any output is considered
+    with atomic_output(args.output, inputs=[args.file], force=args.force) as staged:
+        report = recover(args.file, staged)
+    report.output = args.output
     if args.json:
         from dataclasses import asdict
 
-        print(json.dumps({**asdict(report), "events_lost": report.events_lost, "damaged_inside": report.damaged_inside}, indent=2))
+        print(json.dumps({**asdict(report), "missing_seqs": report.missing_seqs[:1000], "events_lost": report.events_lost,
+                          "damaged_inside": report.damaged_inside}, indent=2))
     else:
         print(report.summary())
     return 1 if report.damaged_inside else 0
@@ -136,20 +153,16 @@ def _recover(args: argparse.Namespace) -> int:
 
 @recording_errors
 def _export(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from recordings import RecordingError
     from recordings.rerun_export import export_rerun
     from recordings.scan import open_recording
 
+    from labconsole.outputs import atomic_output
+
     open_recording(args.file).close()
-    out = Path(args.output)
-    if not out.parent.is_dir():
-        raise RecordingError(f"cannot write {out}: folder {out.parent} does not exist (create it, or give -o a path in an existing folder)")
-    if out.is_dir():
-        raise RecordingError(f"{out} is a folder; give -o a file name ending in .rrd")
-    export_rerun(args.file, args.output)
-    print(f"wrote {args.output}; open it with `rerun {args.output}`")
+    # Written whole in a private folder, then renamed: a failed export leaves no partial file.
+    with atomic_output(args.output, inputs=[args.file], force=args.force) as staged:
+        export_rerun(args.file, staged)
+    print(_shown(f"wrote {args.output}; open it with `rerun {args.output}`"))
     return 0
 
 
@@ -167,7 +180,7 @@ def _check(args: argparse.Namespace) -> int:
         print(f"{args.file}: {status} ({report.events} events, "
               f"{report.frames_decoded} JPEG frames decoded)")
         for problem in report.problems:
-            print(f"  problem: {problem}")
+            print(_shown(f"  problem: {problem}"))
         for note in report.notes:
-            print(f"  note:    {note}")
+            print(_shown(f"  note:    {note}"))
     return 0 if report.ok else 1
