@@ -88,6 +88,13 @@ class RunSpec(TrialConfig):
         d["goal"] = self.goal.to_dict()
         return d
 
+    def public_dict(self) -> dict[str, Any]:
+        """:meth:`to_dict` for what is written down (recordings, logs, JSON): no LLM key."""
+        d = self.to_dict()
+        if isinstance(d.get("llm"), dict):
+            d["llm"] = {k: v for k, v in d["llm"].items() if k != "api_key"}
+        return d
+
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
         """The spec back from :meth:`to_dict` (the lab process gets it this way)."""
@@ -247,7 +254,7 @@ class Session:
                       "policy": spec.policy, "seed": str(spec.seed), **{f"version.{k}": v for k, v in _versions().items()}},
             attachments={
                 "scene.xml": ("application/xml", self.lab.scene_mjcf().encode()),
-                "run_config.json": ("application/json", json.dumps(spec.to_dict(), indent=2, default=str).encode()),
+                "run_config.json": ("application/json", json.dumps(spec.public_dict(), indent=2, default=str).encode()),
             },
             if_exists=spec.record_if_exists,  # type: ignore[arg-type]
         )
