@@ -18,7 +18,7 @@ from typing import Any
 
 from mcap.records import Channel, Message, Schema
 
-from .decode import check_event, decode_body
+from .decode import check_event, decode_body, validate
 from .errors import RecordingError
 from .scan import ScanStats, scan_records
 from .text import printable
@@ -77,55 +77,68 @@ def check(path: str | os.PathLike[str], *, use_rerun: bool = True) -> CheckRepor
                 report.add(f"{record.topic}: message encoding {record.message_encoding!r}, "
                            "expected 'json'")
         elif isinstance(record, Message):
-            channel = channels.get(record.channel_id)
-            if channel is None:
-                report.add(f"message before its channel (channel id {record.channel_id})")
-                continue
-            where = f"{printable(channel.topic)} seq {record.sequence}"
-            try:
-                body = decode_body(record.data, where)
-            except RecordingError as exc:
-                report.add(str(exc))
-                continue
-            schema = parsed_schemas.get(channel.schema_id)
-            if schema is not None:
-                for error in validate(body, schema)[:3]:
-                    report.add(f"{where}: {printable(error)}")
-            if channel.topic.startswith(EVENT_TOPIC_PREFIX):
-                report.events += 1
-                try:
-                    check_event(body, where)  # against this code's schema, not only the file's
-                except RecordingError as exc:
-                    report.add(printable(str(exc)))
-                    continue
-                seqs.append(body["seq"])
-                step = body.get("step", 0)
-                if step < last_step:
-                    report.add(f"seq {body['seq']}: step went back from {last_step} to {step}")
-                last_step = max(last_step, step)
-                if int(record.sequence) != body["seq"] & 0xFFFFFFFF:
-                    report.add(f"{where}: MCAP sequence {record.sequence} != event seq")
-            elif channel.topic == RGB_TOPIC and isinstance(body.get("data"), str):
-                image = _decode_jpeg(cv2, np, body["data"])
-                if image is None:
-                    report.add(f"{RGB_TOPIC} seq {record.sequence}: data is not a decodable JPEG")
-                else:
-                    report.frames_decoded += 1
-            elif channel.topic == DEPTH_TOPIC and isinstance(body.get("data"), str):
-                step, height = body.get("step", 0), body.get("height", 0)
-                if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**31 for v in (step, height)):
-                    report.add(f"{DEPTH_TOPIC} seq {record.sequence}: step/height are not whole numbers")
-                    continue
-                expected = step * height
-                got = _b64_len(body["data"])
-                if got != expected:
-                    report.add(f"{DEPTH_TOPIC} seq {record.sequence}: {got} bytes, "
-                               f"step*height = {expected}")
+            last_step = _check_message(report, record, channels, parsed_schemas, seqs, last_step, cv2, np)
     _check_structure(report, stats)
     _check_seqs(report, seqs)
     if use_rerun:
         _check_with_rerun(report, Path(path))
     return report
+
+
+def _check_message(report: CheckReport, record: Message, channels: dict[int, Channel], parsed_schemas: dict[int, Any],
+                   seqs: list[int], last_step: int, cv2: Any, np: Any) -> int:
+    """Check one message; returns the highest step seen so far."""
+    channel = channels.get(record.channel_id)
+    if channel is None:
+        report.add(f"message before its channel (channel id {record.channel_id})")
+        return last_step
+    where = f"{printable(channel.topic)} seq {record.sequence}"
+    try:
+        body = decode_body(record.data, where)
+    except RecordingError as exc:
+        report.add(str(exc))
+        return last_step
+    schema = parsed_schemas.get(channel.schema_id)
+    if schema is not None:
+        try:
+            errors = validate(body, schema)
+        except (TypeError, AttributeError, ValueError, RecursionError):
+            # The file's own schema is as untrusted as its messages.
+            errors = ["the file's schema for this channel is not a usable JSON schema"]
+            parsed_schemas[channel.schema_id] = None
+        for error in errors[:3]:
+            report.add(f"{where}: {printable(error)}")
+    if channel.topic.startswith(EVENT_TOPIC_PREFIX):
+        report.events += 1
+        try:
+            check_event(body, where)  # against this code's schema, not only the file's
+        except RecordingError as exc:
+            report.add(printable(str(exc)))
+            return last_step
+        seqs.append(body["seq"])
+        step = body.get("step", 0)
+        if step < last_step:
+            report.add(f"seq {body['seq']}: step went back from {last_step} to {step}")
+        last_step = max(last_step, step)
+        if int(record.sequence) != body["seq"] & 0xFFFFFFFF:
+            report.add(f"{where}: MCAP sequence {record.sequence} != event seq")
+    elif channel.topic == RGB_TOPIC and isinstance(body.get("data"), str):
+        image = _decode_jpeg(cv2, np, body["data"])
+        if image is None:
+            report.add(f"{RGB_TOPIC} seq {record.sequence}: data is not a decodable JPEG")
+        else:
+            report.frames_decoded += 1
+    elif channel.topic == DEPTH_TOPIC and isinstance(body.get("data"), str):
+        step, height = body.get("step", 0), body.get("height", 0)
+        if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 2**31 for v in (step, height)):
+            report.add(f"{DEPTH_TOPIC} seq {record.sequence}: step/height are not whole numbers")
+            return last_step
+        expected = step * height
+        got = _b64_len(body["data"])
+        if got != expected:
+            report.add(f"{DEPTH_TOPIC} seq {record.sequence}: {got} bytes, "
+                       f"step*height = {expected}")
+    return last_step
 
 
 def _check_structure(report: CheckReport, stats: ScanStats) -> None:
@@ -177,50 +190,6 @@ def rerun_cli() -> str | None:
 def quiet_rerun_env() -> dict[str, str]:
     """Environment for rerun subprocesses: no analytics."""
     return {**os.environ, "RERUN_ANALYTICS": "0"}
-
-
-def validate(value: Any, schema: dict[str, Any], where: str = "") -> list[str]:
-    """The subset of JSON Schema our schemas use: type, const, enum, required, properties,
-    additionalProperties, minimum, maximum. Returns error strings (empty: valid)."""
-    errors: list[str] = []
-    kinds = schema.get("type")
-    if kinds is not None:
-        kinds = [kinds] if isinstance(kinds, str) else kinds
-        if not any(_is_type(value, k) for k in kinds):
-            return [f"{where or '.'}: expected {'/'.join(kinds)}, got {type(value).__name__}"]
-    if "const" in schema and value != schema["const"]:
-        errors.append(f"{where or '.'}: must be {schema['const']!r}")
-    if "enum" in schema and value not in schema["enum"]:
-        errors.append(f"{where or '.'}: {value!r} not one of {schema['enum']}")
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        if "minimum" in schema and value < schema["minimum"]:
-            errors.append(f"{where or '.'}: {value} < minimum {schema['minimum']}")
-        if "maximum" in schema and value > schema["maximum"]:
-            errors.append(f"{where or '.'}: {value} > maximum {schema['maximum']}")
-    if isinstance(value, dict):
-        for key in schema.get("required", []):
-            if key not in value:
-                errors.append(f"{where}.{key}: required")
-        props = schema.get("properties", {})
-        extra = schema.get("additionalProperties")
-        for key, sub in value.items():
-            if key in props:
-                errors += validate(sub, props[key], f"{where}.{key}")
-            elif isinstance(extra, dict):
-                errors += validate(sub, extra, f"{where}.{key}")
-            elif extra is False:
-                errors.append(f"{where}.{key}: not allowed")
-    return errors
-
-
-def _is_type(value: Any, kind: str) -> bool:
-    return {
-        "object": isinstance(value, dict), "array": isinstance(value, list),
-        "string": isinstance(value, str), "boolean": isinstance(value, bool),
-        "null": value is None,
-        "integer": isinstance(value, int) and not isinstance(value, bool),
-        "number": isinstance(value, (int, float)) and not isinstance(value, bool),
-    }.get(kind, True)
 
 
 def _decode_jpeg(cv2: Any, np: Any, b64: str) -> Any:

@@ -96,8 +96,6 @@ def check_event(body: dict[str, Any], where: str) -> dict[str, Any]:
     if not isinstance(body.get("data", {}), dict):
         problems.append("data is not an object")
     if not problems:
-        from .check import validate
-
         problems = validate(body, _schema(kind))
     if problems:
         raise RecordingError(f"{where}: {kind} event does not match its schema: {problems[0]}")
@@ -124,3 +122,47 @@ def finite(value: Any, name: str, where: str) -> float:
     if not _number(value):
         raise RecordingError(f"{where}: {name} {value!r} is not a finite number")
     return float(value)
+
+
+def validate(value: Any, schema: dict[str, Any], where: str = "") -> list[str]:
+    """The subset of JSON Schema our schemas use: type, const, enum, required, properties,
+    additionalProperties, minimum, maximum. Returns error strings (empty: valid)."""
+    errors: list[str] = []
+    kinds = schema.get("type")
+    if kinds is not None:
+        kinds = [kinds] if isinstance(kinds, str) else kinds
+        if not any(_is_type(value, k) for k in kinds):
+            return [f"{where or '.'}: expected {'/'.join(kinds)}, got {type(value).__name__}"]
+    if "const" in schema and value != schema["const"]:
+        errors.append(f"{where or '.'}: must be {schema['const']!r}")
+    if "enum" in schema and value not in schema["enum"]:
+        errors.append(f"{where or '.'}: {value!r} not one of {schema['enum']}")
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if "minimum" in schema and value < schema["minimum"]:
+            errors.append(f"{where or '.'}: {value} < minimum {schema['minimum']}")
+        if "maximum" in schema and value > schema["maximum"]:
+            errors.append(f"{where or '.'}: {value} > maximum {schema['maximum']}")
+    if isinstance(value, dict):
+        for key in schema.get("required", []):
+            if key not in value:
+                errors.append(f"{where}.{key}: required")
+        props = schema.get("properties", {})
+        extra = schema.get("additionalProperties")
+        for key, sub in value.items():
+            if key in props:
+                errors += validate(sub, props[key], f"{where}.{key}")
+            elif isinstance(extra, dict):
+                errors += validate(sub, extra, f"{where}.{key}")
+            elif extra is False:
+                errors.append(f"{where}.{key}: not allowed")
+    return errors
+
+
+def _is_type(value: Any, kind: str) -> bool:
+    return {
+        "object": isinstance(value, dict), "array": isinstance(value, list),
+        "string": isinstance(value, str), "boolean": isinstance(value, bool),
+        "null": value is None,
+        "integer": isinstance(value, int) and not isinstance(value, bool),
+        "number": isinstance(value, (int, float)) and not isinstance(value, bool),
+    }.get(kind, True)

@@ -37,15 +37,26 @@ def handle(args: argparse.Namespace) -> int:
 
 
 def unreadable(path: Path) -> str | None:
-    """Why ``path`` cannot be replayed (not MCAP, no event readable), or None: checked before the
-    console opens, so a bad file gives an error and a non-zero exit, not a console in ERROR."""
+    """Why ``path`` cannot be replayed (not MCAP, an event that does not decode or fit its schema,
+    no event readable), or None. Checked before the console opens, on every event and through the
+    same fold the replay screen uses, so a bad file gives an error and a non-zero exit, never a
+    console that fails later."""
+    from labconsole.app.model import TrialModel
     from recordings import RecordingError, read_events
 
+    model, count = TrialModel(), 0
     try:
-        first = next(iter(read_events(path)), None)
+        for event in read_events(path):  # decoded and checked against this code's schemas
+            count += 1
+            try:
+                model.apply(event)
+            except (TypeError, ValueError, KeyError, AttributeError) as exc:
+                return f"{path}: {event.get('type')} event seq {event.get('seq')} cannot be shown ({type(exc).__name__}: {exc})"
     except RecordingError as exc:
-        return str(exc)
-    if first is None:
+        from recordings.text import printable
+
+        return printable(str(exc), limit=4000)
+    if count == 0:
         return (f"{path}: no event could be read from it (damaged from the start?); "
                 f"`labconsole recordings check {path}` says what is wrong")
     return None
