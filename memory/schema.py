@@ -10,7 +10,7 @@ from .embedding import EMBEDDING_DIM
 from .records import BankError
 
 SCHEMA_VERSION = 1
-VIEWS = ("experience_usefulness", "memory_growth", "gate_intercepts", "retrieval_hit_rates", "experience_provenance")
+VIEWS = ("experience_usefulness", "memory_growth", "gate_intercepts", "retrieval_hit_rates", "experience_provenance", "model_costs")
 
 #: version -> statements that bring a bank from version-1 to version. Empty so far; add an entry
 #: (never edit schema.sql in place for a shipped version) when the schema changes.

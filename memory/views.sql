@@ -84,3 +84,27 @@ FROM experiences e
 LEFT JOIN trials t ON t.trial_id = e.trial_id
 LEFT JOIN steps s ON s.trial_id = e.trial_id AND s.step BETWEEN e.step_first AND e.step_last
 ORDER BY e.id, s.step;
+
+-- What each trial's model requests cost (the LLM policy's steps and re-asks, the LLM Strategist;
+-- docs/agents.md), from the trial row's metrics. Trials that asked no model are not listed.
+CREATE OR REPLACE VIEW model_costs AS
+WITH c AS (
+    SELECT t.trial_id, t.task, t.method, t.policy, t.seed, t.lab_id, t.success,
+           CAST(t.metrics->>'steps' AS INTEGER) AS steps, t.metrics->'llm' AS llm
+    FROM trials t
+    WHERE t.metrics IS NOT NULL AND json_type(t.metrics->'llm') = 'OBJECT'
+)
+SELECT trial_id, task, method, policy, seed, lab_id, success, steps,
+       CAST(llm->>'requests' AS INTEGER)          AS requests,
+       CAST(llm->>'prompt_tokens' AS BIGINT)      AS prompt_tokens,
+       CAST(llm->>'completion_tokens' AS BIGINT)  AS completion_tokens,
+       CAST(llm->>'tokens' AS BIGINT)             AS tokens,
+       CAST(llm->>'counted_requests' AS INTEGER)  AS counted_requests,
+       CAST(llm->>'latency_s' AS DOUBLE)          AS latency_s,
+       CAST(llm->>'latency_s' AS DOUBLE) / nullif(steps, 0) AS model_s_per_step,
+       CAST(llm->>'http_retries' AS INTEGER)      AS http_retries,
+       CAST(llm->>'parse_failures' AS INTEGER)    AS parse_failures,
+       CAST(llm->>'refusals' AS INTEGER)          AS refusals,
+       CAST(llm->>'errors' AS INTEGER)            AS errors,
+       CAST(llm->>'max_prompt_tokens' AS INTEGER) AS max_prompt_tokens
+FROM c;

@@ -32,6 +32,7 @@ from agents.loop.trajectory import Block, Trajectory
 from agents.methods import get_method
 from agents.perception.camera import camera_payload
 from agents.perception.observer import Observer
+from agents.policies.llm_costs import ModelCosts
 from agents.policies.operator import OperatorContext, Policy, Proposal, RetrievedExperience
 from agents.safety import gate as gate_mod
 from agents.safety.approval import Approver, AutoApprover
@@ -72,6 +73,9 @@ class TrialResult:
     lab_profile_id: str
     recording: str | None = None
     report: str = ""
+    #: What the trial's model requests cost (``agents.policies.llm_costs.ModelCosts.to_dict``:
+    #: requests, tokens, latency, retries, parse failures, refusals); None when no model was asked.
+    llm: dict[str, Any] | None = None
     #: What happened: every dispatched action with its feedback, blocks, vetoes, notes, the
     #: experience retrieved and used, and the final state (not in ``to_dict``: the summary).
     trajectory: Trajectory | None = field(default=None, repr=False, compare=False)
@@ -125,6 +129,8 @@ class TrialRunner:
         for part in (policy, after):
             if hasattr(part, "bind_events"):
                 part.bind_events(self.emit)
+        self.model_costs = ModelCosts()  # the trial's totals, summed from its own llm events
+        self.stream.subscribe(self.model_costs)
         self.state: LabState | None = None
         self._records_bank: TrialBank | None = None
         self._recording: str | None = None
@@ -271,6 +277,7 @@ class TrialRunner:
             additions=len(state.additions), gate_intercepts=len(tau.blocks), lab_time_s=round(self.lab.clock(), 2),
             wall_time_s=round(time.perf_counter() - wall0, 3), final=final, steps=self.step_no, vetoes=len(tau.vetoes),
             memory_changes=len(changes), lab_profile_id=cfg.lab_profile_id, report=report, trajectory=tau, learned=learned,
+            llm=self.model_costs.to_dict() if self.model_costs.requests else None,
         )
         if self._records_bank is not None:
             self._records_bank.finish_trial(self.trial_id, result.success, {k: v for k, v in result.to_dict().items() if k not in ("final",)} | {"final": final}, ended_lab_s=result.lab_time_s)

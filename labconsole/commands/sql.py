@@ -27,7 +27,7 @@ MEMORY_ENV = "LABCONSOLE_MEMORY"
 TABLE_CELL_CHARS = 60
 TABLES_HINT = (
     "tables: trials, steps, experiences, experience_events, retrievals, bank_meta; views: "
-    "experience_usefulness, memory_growth, gate_intercepts, retrieval_hit_rates, experience_provenance "
+    "experience_usefulness, memory_growth, gate_intercepts, retrieval_hit_rates, experience_provenance, model_costs "
     "(docs/memory.md)"
 )
 

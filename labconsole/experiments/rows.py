@@ -37,6 +37,8 @@ def trial_row(result: TrialResult) -> dict[str, Any]:
         "readings": measured(tau), "initial_ph": initial_ph(tau), "first_dose_error_ph": first_dose_error(tau),
         "retrieved": len(tau.retrieved), "used": len(tau.used), "extracted": len(result.learned.experience),
         "memory_changes": result.memory_changes, "stale_noted": stale_noted(tau),
+        # What the trial's model requests cost (None for the planner): tokens, latency, parse failures.
+        "llm": result.llm,
     }
 
 
