@@ -23,6 +23,7 @@ if TYPE_CHECKING:  # the trial machinery loads with the first Session, not with 
     from agents.loop.after import AfterTrial
     from agents.loop.ports import TrialBank
     from agents.loop.trial import TrialControl, TrialResult, TrialRunner
+    from agents.policies.cassette import Track
     from agents.safety.approval import Approver
     from memory import ExperienceBank
     from recordings import RecordingWriter
@@ -58,9 +59,10 @@ def goal_for(task: str, *, target: float | None = None, tolerance: float = 0.2, 
     return Goal(task=task, liquid=liquid or "water", target_mass_g=DEFAULT_MASS_G if mass is None else mass)
 
 
-def llm_endpoint(base_url: str, model: str, *, api_key_env: str = "OPENAI_API_KEY", timeout_s: float = 60.0) -> dict[str, Any]:
-    """The ``llm`` settings of a spec: an OpenAI-compatible endpoint, its key read from ``api_key_env``."""
-    return {"base_url": base_url, "model": model, "api_key": os.environ.get(api_key_env, ""), "timeout_s": timeout_s}
+def llm_endpoint(base_url: str, model: str, *, api_key_env: str = "OPENAI_API_KEY", timeout_s: float = 60.0, **policy: Any) -> dict[str, Any]:
+    """The ``llm`` settings of a spec: an OpenAI-compatible endpoint, its key read from
+    ``api_key_env``; ``policy``: more of the LLM policy's settings (mode, context_tokens, ...)."""
+    return {"base_url": base_url, "model": model, "api_key": os.environ.get(api_key_env, ""), "timeout_s": timeout_s, **policy}
 
 
 @dataclass(kw_only=True)
@@ -207,16 +209,18 @@ class Session:
     """A lab, an optional experience bank and the trials run on them (one process, one writer).
 
     The caller builds both and hands them in (``Session(lab, bank)``); :meth:`open` builds them
-    from a spec. Closing the session closes both.
+    from a spec. Closing the session closes both. ``cassette``: the cassette track every model
+    request of the session's trials is recorded into or replayed from (``--llm-record``,
+    ``--llm-replay``); the caller saves or checks the cassette.
     """
 
-    def __init__(self, lab: Bench, bank: ExperienceBank | None = None):
-        self.lab, self.bank = lab, bank
+    def __init__(self, lab: Bench, bank: ExperienceBank | None = None, cassette: Track | None = None):
+        self.lab, self.bank, self.cassette = lab, bank, cassette
 
     @classmethod
-    def open(cls, spec: RunSpec, *, camera: bool = True) -> "Session":
+    def open(cls, spec: RunSpec, *, camera: bool = True, cassette: Track | None = None) -> "Session":
         """The spec's lab (``lab_id``, ``profile_seed``) and bank (``memory``; none when None)."""
-        return cls(open_lab(spec.lab_id, spec.profile_seed, camera=camera), open_bank(spec.memory) if spec.memory else None)
+        return cls(open_lab(spec.lab_id, spec.profile_seed, camera=camera), open_bank(spec.memory) if spec.memory else None, cassette)
 
     def close(self) -> None:
         if self.bank is not None:
@@ -232,7 +236,7 @@ class Session:
         from agents.loop.trial import TrialRunner, new_trial_id
         from agents.policies import make_policy
 
-        policy = make_policy(spec.policy, **spec.llm) if spec.policy == "llm" else make_policy(spec.policy)
+        policy = make_policy(spec.policy, **spec.llm, cassette=self.cassette) if spec.policy == "llm" else make_policy(spec.policy)
         cfg = replace(spec, trial_id=spec.trial_id or new_trial_id(spec.goal.task, spec.seed), lab_profile_id=self.lab.profile_id)
         runner = TrialRunner(self.lab, policy, cfg, bank=self.bank, after=after_trial_for(spec, self.bank, strategist), approver=approver,
                              subscribers=subscribers, control=control)

@@ -301,9 +301,10 @@ class Cassette:
         save_tracks(self.path, self.tracks.values())
         return self.path
 
-    def check_played(self) -> None:
-        """Raise ``CassetteMismatch`` if a replay left recorded requests unasked (it diverged)."""
-        for t in self.tracks.values():
+    def check_played(self, names: Iterable[str] | None = None) -> None:
+        """Raise ``CassetteMismatch`` if a replay left recorded requests unasked (it diverged);
+        ``names``: only these tracks (one unit of a run replays its own)."""
+        for t in (self.tracks[n] for n in names) if names is not None else self.tracks.values():
             if t.unplayed():
                 raise CassetteMismatch(
                     f"cassette track {t.name!r}: the replay asked {t.played} of {len(t.interactions)} recorded requests and ended; "

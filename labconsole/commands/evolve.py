@@ -66,13 +66,11 @@ def register(subparsers: Any) -> None:
 def config_from_args(args: argparse.Namespace) -> Any:
     """The run's config: the trial flags make its RunSpec exactly as ``run``'s do (the goal is
     the template every trial's drawn target goes into), the rest is the plan."""
+    from labconsole.commands._llm_args import llm_from_args
     from labconsole.commands.run import spec_from_args
     from labconsole.experiments.continual import DEFAULT_TARGETS, EvolveConfig
-    from labconsole.session import llm_endpoint
 
-    llm = {}
-    if args.policy == "llm" or args.strategist == "llm":
-        llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
+    llm = llm_from_args(args) if args.policy == "llm" or args.strategist == "llm" else {}
     targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
     return EvolveConfig.of(spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start, lab=args.lab,
                         new_bottle_every=args.new_bottle_every, targets=targets, fixed_target=args.target is not None,
@@ -104,14 +102,35 @@ def handle(args: argparse.Namespace) -> int:
     from labconsole.commands._checks import check_bank
 
     check_bank(cfg.memory)
+    cassettes = bool(args.llm_record or args.llm_replay)
+    if cassettes and cfg.policy != "llm" and cfg.strategist != "llm":
+        print("labconsole evolve: --llm-record/--llm-replay need a model to record: --policy llm or --strategist llm", file=sys.stderr)
+        return 2
     if args.seeds or args.cluster != "local":  # several streams, through the executor
+        if cassettes:
+            print("labconsole evolve: cassettes record one stream; run each seed on its own (without --seeds/--cluster) to record it", file=sys.stderr)
+            return 2
         from labconsole.cluster.cli import evolve_seeds
 
         return evolve_seeds(args, cfg, window, format_curve, plot_curve)
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
-    with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
-        run = run_evolution(cfg, on_trial=bar.update)
+    from agents.policies.cassette import CassetteError
+    from labconsole.commands._llm_args import close_cassette, open_cassette
+
+    try:
+        cassette = open_cassette(args, "labconsole evolve")
+    except (ValueError, CassetteError) as exc:
+        print(f"labconsole evolve: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ValueError) else 1
+    try:
+        with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
+            run = run_evolution(cfg, on_trial=bar.update, cassette=cassette.track("stream") if cassette is not None else None)
+    except CassetteError as exc:  # a replay that met a request the cassette does not hold
+        print(f"labconsole evolve: {exc}", file=sys.stderr)
+        return 1
+    if close_cassette(cassette, "labconsole evolve"):
+        return 1
     out = run.to_dict(window=window)
     if args.plot:
         out["plot"] = plot_curve(run, args.plot)

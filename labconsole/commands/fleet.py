@@ -30,6 +30,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=1, help="run seed: each trial's goal and sample (default 1)")
     p.add_argument("--lab", choices=["chemistry", "mujoco"], default="chemistry", help="chemistry (default, ~1 s a trial) or mujoco")
     p.add_argument("--method", choices=["labevolver", "inner"], default="labevolver", help="labevolver (default) or inner (no experience)")
+    p.add_argument("--policy", choices=["planner", "llm"], default="planner", help="the Operator: planner (offline, default) or llm (the --llm-* endpoint)")
+    p.add_argument("--strategist", choices=["deterministic", "llm"], default="deterministic", help="experience extractor (llm: texts by the --llm-* endpoint)")
+    p.add_argument("--max-steps", type=int, default=120, help="give up a trial after this many Operator steps (default 120)")
     p.add_argument("--new-bottle-every", type=int, default=0, metavar="K", help="drift: a new bottle every K trials in each lab (default 0)")
     p.add_argument("--memory", metavar="PATH", default=None,
                    help="the shared bank (DuckDB); an existing bank is joined (default: a temporary one)")
@@ -37,6 +40,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--curves", action="store_true", help="include every lab's per-trial rows")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from labconsole.commands._llm_args import add_llm_arguments
+
+    add_llm_arguments(p)
     add_cluster_argument(p)
     p.set_defaults(func=handle)
 
@@ -53,8 +59,22 @@ def handle(args: argparse.Namespace) -> int:
         from labconsole.commands._checks import check_bank
 
         check_bank(args.memory)
+    from agents.policies.cassette import CassetteError
+    from labconsole.commands._llm_args import close_cassette, llm_from_args, open_cassette
+
+    try:
+        llm = llm_from_args(args) if args.policy == "llm" or args.strategist == "llm" else {}
+        if (args.llm_record or args.llm_replay) and not llm:
+            raise ValueError("--llm-record/--llm-replay need a model to record: --policy llm or --strategist llm")
+        if (args.llm_record or args.llm_replay) and args.cluster != "local":
+            raise ValueError("a fleet records or replays its model requests with --cluster local only: on Ray the labs reach the shared "
+                             "bank in a different order every run, so the requests would differ")
+        cassette = open_cassette(args, "labconsole fleet")
+    except (ValueError, CassetteError) as exc:
+        print(f"labconsole fleet: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ValueError) else 1
     cfg = FleetConfig(labs=args.labs, trials=args.trials, seed=args.seed, lab=args.lab, method=args.method, first_lab=args.first_lab,
-                      new_bottle_every=args.new_bottle_every)
+                      new_bottle_every=args.new_bottle_every, policy=args.policy, strategist=args.strategist, llm=llm, max_steps=args.max_steps)
     bar = None
     if not args.quiet:
         from labconsole.cluster.progress import ClusterProgress
@@ -62,13 +82,15 @@ def handle(args: argparse.Namespace) -> int:
         bar = ClusterProgress(cfg.labs * cfg.trials, cfg.labs, label="trials")
     try:
         run = run_fleet(cfg, cluster=args.cluster, memory=args.memory, workdir=args.cluster_dir,
-                        on_row=bar.row if bar is not None else None)
+                        on_row=bar.row if bar is not None else None, cassette=cassette)
     except ClusterError as exc:
         print(f"labconsole fleet: {exc}", file=sys.stderr)
         return 1
     finally:
         if bar is not None:
             bar.close()
+    if close_cassette(cassette, "labconsole fleet"):
+        return 1
     out = run.to_dict(window=args.window, curves=args.curves)
     if not args.memory:
         out["memory"] = None  # it was temporary

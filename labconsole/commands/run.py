@@ -10,9 +10,10 @@ from typing import Any
 
 from agents.goals import MAX_POUR_G, POUR_LIQUIDS, REACHABLE_EC_US_CM, REACHABLE_PH, TASKS, Goal
 from agents.methods import METHODS
-from labconsole.commands._errors import EXIT_GOAL_NOT_REACHED, EXIT_USAGE
+from labconsole.commands._errors import EXIT_ERROR, EXIT_GOAL_NOT_REACHED, EXIT_USAGE
 # Default goal values when a flag is left out (shown in --help): the one goal builder's.
-from labconsole.session import DEFAULT_MASS_G, DEFAULT_TARGET_EC, DEFAULT_TARGET_PH, RunSpec, goal_for, llm_endpoint
+from labconsole.commands._llm_args import add_llm_arguments, close_cassette, llm_from_args, open_cassette
+from labconsole.session import DEFAULT_MASS_G, DEFAULT_TARGET_EC, DEFAULT_TARGET_PH, RunSpec, goal_for
 
 EXIT_CODES = """exit codes:
   0  the trial reached its goal (or the console was closed)
@@ -39,11 +40,7 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile-seed", type=int, default=0, help="seed of the lab's hidden profile (default 0)")
     p.add_argument("--memory", metavar="PATH", default=os.environ.get("LABCONSOLE_MEMORY"), help="DuckDB experience bank (created if missing; default $LABCONSOLE_MEMORY)")
     p.add_argument("--max-steps", type=int, default=120, help="give up after this many Operator steps (default 120)")
-    llm = p.add_argument_group("LLM policy (any OpenAI-compatible chat-completions endpoint)")
-    llm.add_argument("--llm-base-url", default=os.environ.get("LABCONSOLE_LLM_BASE_URL", "http://127.0.0.1:8080/v1"), help="base URL (default $LABCONSOLE_LLM_BASE_URL or http://127.0.0.1:8080/v1)")
-    llm.add_argument("--llm-model", default=os.environ.get("LABCONSOLE_LLM_MODEL", "default"), help="model name (default $LABCONSOLE_LLM_MODEL)")
-    llm.add_argument("--llm-api-key-env", default="OPENAI_API_KEY", help="environment variable that holds the API key (default OPENAI_API_KEY)")
-    llm.add_argument("--llm-timeout", type=float, default=60.0, help="seconds per request (default 60)")
+    add_llm_arguments(p)
 
 
 def goal_from_args(args: argparse.Namespace) -> Goal:
@@ -57,9 +54,7 @@ def goal_from_args(args: argparse.Namespace) -> Goal:
 
 
 def spec_from_args(args: argparse.Namespace, **overrides: Any) -> RunSpec:
-    llm = {}
-    if args.policy == "llm":
-        llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
+    llm = llm_from_args(args) if args.policy == "llm" else {}
     fields = dict(goal=goal_from_args(args), method=args.method, policy=args.policy, seed=args.seed, lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory, record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps)
     fields.update(overrides)
     return RunSpec(**fields)
@@ -98,6 +93,10 @@ def handle(args: argparse.Namespace) -> int:
     if headless and args.approval not in (None, "never"):
         print("labconsole run: a headless trial has no one to ask; use --approval never (the default) or run it in a terminal without --headless/--json", file=sys.stderr)
         return EXIT_USAGE
+    if (args.llm_record or args.llm_replay) and (spec.policy != "llm" or not headless):
+        print("labconsole run: --llm-record/--llm-replay go with --policy llm and a headless run (--headless or --json): a cassette "
+              "replays what the model was asked, and a person's decisions in the console are not in it", file=sys.stderr)
+        return EXIT_USAGE
     check_bank(spec.memory)  # not a bank, held by another process, damaged: say so before the lab starts
     note = memory_note(spec.memory)
     if not headless:
@@ -109,7 +108,22 @@ def handle(args: argparse.Namespace) -> int:
         return rc
     if note:
         print(f"labconsole run: {note}", file=sys.stderr)
-    return run_headless(spec, as_json=args.json)
+    from agents.policies.cassette import CassetteError
+
+    try:
+        cassette = open_cassette(args, "labconsole run")
+    except ValueError as exc:
+        print(f"labconsole run: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except CassetteError as exc:
+        print(f"labconsole run: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    try:
+        rc = run_headless(spec, as_json=args.json, cassette=cassette)
+    except CassetteError as exc:  # a replay that met a request the cassette does not hold
+        print(f"labconsole run: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    return close_cassette(cassette, "labconsole run") or rc
 
 
 def memory_note(memory: str | None) -> str:
@@ -124,12 +138,13 @@ def memory_note(memory: str | None) -> str:
     return ""
 
 
-def run_headless(spec: Any, as_json: bool) -> int:
-    """Run ``spec`` without UI; 0 when the goal was reached, 3 when the trial ended without it."""
+def run_headless(spec: Any, as_json: bool, cassette: Any = None) -> int:
+    """Run ``spec`` without UI; 0 when the goal was reached, 3 when the trial ended without it.
+    ``cassette``: the model's requests are recorded into it or replayed from it (track ``trial``)."""
     from labconsole.progress import StderrProgress
     from labconsole.session import Session, run_trial
 
-    session = Session.open(spec)
+    session = Session.open(spec, cassette=cassette.track("trial") if cassette is not None else None)
     try:
         progress = StderrProgress()
         result = run_trial(session, spec, subscribers=[progress])

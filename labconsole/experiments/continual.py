@@ -32,6 +32,7 @@ from labconsole.session import open_lab as session_lab
 
 if TYPE_CHECKING:
     from agents.loop.trial import TrialResult
+    from agents.policies.cassette import Track
     from memory import ExperienceBank
 
 LABS = ("mujoco", "chemistry")
@@ -217,9 +218,11 @@ def open_bank(cfg: EvolveConfig) -> ExperienceBank:
     return session_bank(cfg.memory or ":memory:", max_records=cfg.max_records, forgetting=cfg.forgetting)
 
 
-def make_strategist(cfg: EvolveConfig) -> Strategist:
+def make_strategist(cfg: EvolveConfig, cassette: Track | None = None) -> Strategist:
+    """The run's Strategist (``llm``: texts by the ``cfg.llm`` endpoint, its request recorded
+    into or replayed from ``cassette``)."""
     if cfg.strategist == "llm":
-        return LLMStrategist(**{k: v for k, v in cfg.llm.items() if k in ("base_url", "model", "api_key", "timeout_s")})
+        return LLMStrategist(**{k: v for k, v in cfg.llm.items() if k in ("base_url", "model", "api_key", "timeout_s")}, cassette=cassette)
     if cfg.strategist != "deterministic":
         raise ValueError(f"unknown strategist {cfg.strategist!r}; use deterministic or llm")
     return Strategist()
@@ -231,8 +234,9 @@ def _advance_profile(lab: Any, n: int) -> list[str]:
     return [f"{c.field}: {c.old:g} -> {c.new:g} ({c.reason})" for c in changes]
 
 
-def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: ExperienceBank | None = None) -> Iterator[TrialRow]:
-    """Run the trials one by one, yielding each row as it finishes."""
+def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: ExperienceBank | None = None, cassette: Track | None = None) -> Iterator[TrialRow]:
+    """Run the trials one by one, yielding each row as it finishes; every model request of the
+    stream (Operator and Strategist) goes into, or comes from, the ``cassette`` track."""
     own_lab = lab is None
     if lab is None:
         lab, _ = open_lab(cfg)
@@ -241,8 +245,8 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: Experie
         bank = open_bank(cfg)
     lab.profile.new_bottle_every = cfg.new_bottle_every
     base_sample = lab.profile.sample
-    session = Session(lab, bank)
-    strategist = make_strategist(cfg)
+    session = Session(lab, bank, cassette)
+    strategist = make_strategist(cfg, cassette)
     stream = open(cfg.stream, "a") if cfg.stream else None
     try:
         for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
@@ -267,7 +271,7 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: Experie
 
 
 def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | None = None, lab: Bench | None = None,
-                  bank: ExperienceBank | None = None) -> EvolutionRun:
+                  bank: ExperienceBank | None = None, cassette: Track | None = None) -> EvolutionRun:
     t0 = time.perf_counter()
     lab_name = "given lab"
     if lab is None:
@@ -277,7 +281,7 @@ def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | N
         owned = False
     rows = []
     try:
-        for row in iter_evolution(cfg, lab=lab, bank=bank):
+        for row in iter_evolution(cfg, lab=lab, bank=bank, cassette=cassette):
             rows.append(row)
             if on_trial is not None:
                 on_trial(row)

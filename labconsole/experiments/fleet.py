@@ -46,8 +46,9 @@ def _ask(writer: Any, method: str, *args: Any) -> Any:
     return fn(*args)
 
 
-def run_fleet_lab(cfg: EvolveConfig, writer: Any) -> Iterator[tuple[int, dict[str, Any]]]:
-    """One lab of the fleet, resuming after its last committed trial; yields ``(trial, row)``."""
+def run_fleet_lab(cfg: EvolveConfig, writer: Any, cassette: Any = None) -> Iterator[tuple[int, dict[str, Any]]]:
+    """One lab of the fleet, resuming after its last committed trial; yields ``(trial, row)``.
+    ``cassette``: the lab's cassette track (its model requests recorded or replayed)."""
     from labconsole.cluster.shared_bank import ActorBank
 
     state = _ask(writer, "resume", cfg.lab_id, cfg.seed)
@@ -74,7 +75,7 @@ def run_fleet_lab(cfg: EvolveConfig, writer: Any) -> Iterator[tuple[int, dict[st
         if k and cfg.new_bottle_every:
             lab.profile.new_bottle_every = cfg.new_bottle_every
             lab.start_trial(nxt - 1) if hasattr(lab, "start_trial") else lab.profile.on_trial(nxt - 1)
-        for row in iter_evolution(run_cfg, lab=lab, bank=bank):
+        for row in iter_evolution(run_cfg, lab=lab, bank=bank, cassette=cassette):
             d = {**row.to_dict(), "lab_id": cfg.lab_id}
             bank.close()  # pending step rows reach the bank before the trial commits
             _ask(writer, "commit_row", cfg.lab_id, d["trial"], d)
@@ -156,8 +157,16 @@ def bank_summary(writer: Any) -> dict[str, Any]:
 
 
 def run_fleet(cfg: FleetConfig, *, cluster: str = "local", memory: str | None = None, workdir: str | None = None,
-              progress: bool = False, on_row: Any = None, retries: int = 2) -> FleetRun:
-    """Run the fleet; ``memory`` is the shared bank file (default: one in the work folder)."""
+              progress: bool = False, on_row: Any = None, retries: int = 2, cassette: Any = None) -> FleetRun:
+    """Run the fleet; ``memory`` is the shared bank file (default: one in the work folder).
+
+    ``cassette`` (``agents.policies.cassette.Cassette``, local only): every lab's model requests
+    in a track of its own (the lab id). On Ray the labs' trials interleave in the shared bank in
+    an order no two runs share, so a replay could not send the recorded requests.
+    """
+    if cassette is not None and cluster != "local":
+        raise ValueError("a fleet records or replays its model requests on the local executor only (--cluster local): on Ray the labs "
+                         "reach the shared bank in a different order every run, so the requests would differ")
     from labconsole.cluster import open_executor
     from labconsole.cluster.shared_bank import BankWriter
 
@@ -168,7 +177,7 @@ def run_fleet(cfg: FleetConfig, *, cluster: str = "local", memory: str | None = 
         if ex.name == "local":
             writer = BankWriter(path, max_records=cfg.max_records, forgetting=cfg.forgetting)
             try:
-                rows, failed = _round_robin(labs, writer, on_row)
+                rows, failed = _round_robin(labs, writer, on_row, cassette)
                 bank, stats = bank_summary(writer), writer.writer_stats()
             finally:
                 writer.close()
@@ -188,11 +197,12 @@ def run_fleet(cfg: FleetConfig, *, cluster: str = "local", memory: str | None = 
     return FleetRun(cfg, rows, failed, bank, stats, info, time.perf_counter() - t0, path)
 
 
-def _round_robin(labs: list[EvolveConfig], writer: Any, on_row: Any) -> tuple[dict[str, list[dict[str, Any]]], dict[str, str]]:
-    """The labs in this process, one trial of each in turn."""
+def _round_robin(labs: list[EvolveConfig], writer: Any, on_row: Any, cassette: Any = None) -> tuple[dict[str, list[dict[str, Any]]], dict[str, str]]:
+    """The labs in this process, one trial of each in turn (each lab's model requests in the
+    cassette track named after it)."""
     from labconsole.cluster.executor import RowEvent
 
-    streams = {c.lab_id: run_fleet_lab(c, writer) for c in labs}
+    streams = {c.lab_id: run_fleet_lab(c, writer, cassette.track(c.lab_id) if cassette is not None else None) for c in labs}
     rows: dict[str, list[dict[str, Any]]] = {k: [] for k in streams}
     failed: dict[str, str] = {}
     while streams:
