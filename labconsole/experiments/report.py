@@ -7,6 +7,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from labconsole.experiments import backbones
+
 #: What the paper reports and what this issue targets, per row of the report's table.
 PAPER = {
     "pour": ("fixed PD 0.500 g / 21.0 s; adaptive PD 0.133 / 20.36; LabEvolver 0.083 / 11.18", "LabEvolver <= 0.05 g and <= 11 s, faster than both baselines at equal or better error"),
@@ -97,6 +99,9 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             out["memory"][v] = {"trials": len(rs), "memory_size": rs[-1]["memory_size"], "success_rate": round(sum(r["success"] for r in rs) / len(rs), 3),
                                 "memory_at": {n: rs[n - 1]["memory_size"] for n in MEMORY_CHECKPOINTS if n <= len(rs)},
                                 "success_by_task": {t: round(sum(r["success"] for r in g) / len(g), 3) for t, g in _by(rs, "task").items()}}
+    table = backbones.summarise(exp)
+    if table:
+        out["backbones"] = table
     return out
 
 
@@ -196,7 +201,8 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
     lines = [f"# The paper's experiments, measured ({'quick' if cfg['quick'] else 'full'} run)", "",
              f"Commit `{doc['commit']}`, lab `{cfg['lab_id']}` (profile seed {cfg['profile_seed']}), executor `{doc['cluster']}`, "
              f"wall time {doc['wall_s']:.0f} s{' summed over the runs below' if doc.get('parts') else ''}. Command: `{doc['command']}`.", "",
-             "Every figure below is measured by that command on the MuJoCo lab with the planner policy; the paper's figure and "
+             f"Every figure below is measured by that command on the MuJoCo lab with the {cfg.get('policy', 'planner')} policy"
+             f"{' (and, in the backbone table, each model named by --models)' if cfg.get('models') else ''}; the paper's figure and "
              "the issue's target stand beside it. Lab time is the simulated lab's clock.", ""]
     if doc.get("parts"):
         lines += ["Merged from these runs:", ""]
@@ -265,6 +271,7 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
             name = METHOD_NAMES.get(m, "LabEvolver, trials 2..n" if m == "labevolver_after_first" else m)
             lines.append(f"| {name} | {v['trials']} | {v['success']}/{v['trials']} | {v['additions']} | {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} | {v['gate_intercepts']} |")
         lines += ["", "Gate intercepts here are on the default lab; the lab variants (below) are where an Operator without experience trips the gate.", ""]
+    lines += backbones.markdown(s.get("backbones"), cfg.get("endpoints"))
     if "ph_transfer" in s:
         lines += ["## pH transfer from pH-5 experience", "", "| method | target | success | additions |", "|---|---|---|---|"]
         for m, v in s["ph_transfer"].items():

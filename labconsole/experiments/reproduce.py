@@ -32,11 +32,12 @@ import statistics
 import subprocess
 import time
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
 
 from agents.goals import Goal
+from labconsole.experiments.backbones import PLANNER, Backbone, merge_cassettes, unit_backbone
 
 if TYPE_CHECKING:
     from labconsole.session import Session
@@ -68,6 +69,23 @@ class ReproduceConfig:
     max_trials: int | None = None
     #: Only these experiments (None: all).
     only: tuple[str, ...] | None = None
+    #: The Operator of every trial: ``planner``, or ``llm`` (the ``llm`` endpoint, as ``run --policy llm``).
+    policy: str = "planner"
+    #: The LLM policy's settings (``RunSpec.llm``) for ``policy="llm"`` and the LLM Strategist.
+    llm: dict[str, Any] = field(default_factory=dict)
+    #: The LabEvolver streams' experience extractor: ``deterministic`` or ``llm`` (the stream's model).
+    strategist: str = "deterministic"
+    #: ``--models``: name -> the LLM policy's settings; the pH experiment runs once more per model
+    #: (rows of experiment ``ph_backbone``), beside the planner's.
+    models: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: The models' endpoint configs for the report (``labconsole.llm_endpoints.Endpoint``, no key).
+    endpoints: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: Operator steps a model's trial may take (the planner's trials may take 120).
+    llm_max_steps: int = 120
+    #: A cassette file to record every model request into (each unit's track merged into it), or
+    #: to replay the run from (no endpoint; a request that differs stops the unit).
+    llm_record: str | None = None
+    llm_replay: str | None = None
 
     def size(self, name: str) -> int:
         n = SIZES[name][0 if self.quick else 1]
@@ -77,7 +95,15 @@ class ReproduceConfig:
         return self.only is None or name in self.only
 
     def to_dict(self) -> dict[str, Any]:
+        """Everything, keys included: what the units get (``public_dict`` is what is written down)."""
         return asdict(self)
+
+    def public_dict(self) -> dict[str, Any]:
+        """:meth:`to_dict` for results.json and the report: no API key."""
+        d = self.to_dict()
+        d["llm"] = {k: v for k, v in d["llm"].items() if k != "api_key"}
+        d["models"] = {n: {k: v for k, v in o.items() if k != "api_key"} for n, o in d["models"].items()}
+        return d
 
 
 # --------------------------------------------------------------------------- one trial
@@ -108,21 +134,23 @@ def pour_tap(traces: list[list[tuple[float, float, float]]]) -> Iterator[None]:
         pouring.PourModel.step = original  # type: ignore[method-assign]
 
 
-def run_one(session: Session, goal: Goal, method: str, seed: int, *, traces: bool = False) -> dict[str, Any]:
-    """One trial on ``session``; its row (``experiments.rows.trial_row``) and the simulator's
-    truth the report needs (the beaker's liquid; for a pour, the error and the pour trace)."""
+def run_one(session: Session, goal: Goal, method: str, seed: int, *, traces: bool = False, by: Backbone = PLANNER) -> dict[str, Any]:
+    """One trial on ``session`` operated ``by`` the planner or a model; its row
+    (``experiments.rows.trial_row``, with the backbone's name) and the simulator's truth the
+    report needs (the beaker's liquid; for a pour, the error and the pour trace)."""
     from labconsole.experiments.rows import trial_row
     from labconsole.session import RunSpec, run_trial
 
     caught: list[list[tuple[float, float, float]]] = []
-    spec = RunSpec(goal=goal, method=method, seed=seed, lab_id=session.lab.profile.lab_id, camera_events=False, max_steps=120)
+    spec = RunSpec(goal=goal, method=method, seed=seed, lab_id=session.lab.profile.lab_id, camera_events=False, max_steps=by.max_steps,
+                   policy=by.policy, llm=by.llm)
     if traces:
         with pour_tap(caught):
-            r = run_trial(session, spec)
+            r = run_trial(session, spec, strategist=by.strategist)
     else:
-        r = run_trial(session, spec)
+        r = run_trial(session, spec, strategist=by.strategist)
     truth = session.lab.truth()["vessels"].get("beaker", {})
-    row: dict[str, Any] = {**trial_row(r), "truth_liquid_g": round(float(truth.get("liquid_g", 0.0)), 3)}
+    row: dict[str, Any] = {**trial_row(r), "backbone": by.name, "truth_liquid_g": round(float(truth.get("liquid_g", 0.0)), 3)}
     if goal.task == "pour":
         row["error_g"] = round(row["truth_liquid_g"] - float(goal.target_mass_g or 0.0), 3)
         if traces and caught:
@@ -140,11 +168,12 @@ def joined_trace(caught: list[list[tuple[float, float, float]]]) -> list[tuple[f
     return joined[:: max(1, len(joined) // 300)]
 
 
-def _session(cfg: ReproduceConfig, memory: str | None, *, variant: str | None = None, **bank_options: Any) -> Session:
-    """The reproduction's lab (``variant`` applied) and a bank at ``memory`` (none when None)."""
+def _session(cfg: ReproduceConfig, memory: str | None, *, variant: str | None = None, by: Backbone = PLANNER, **bank_options: Any) -> Session:
+    """The reproduction's lab (``variant`` applied), a bank at ``memory`` (none when None), and
+    the backbone's cassette track for the model's requests."""
     from labconsole.session import Session, open_bank, open_lab
 
-    return Session(open_lab(cfg.lab_id, cfg.profile_seed, variant=variant), open_bank(memory, **bank_options) if memory is not None else None)
+    return Session(open_lab(cfg.lab_id, cfg.profile_seed, variant=variant), open_bank(memory, **bank_options) if memory is not None else None, by.track)
 
 
 def _bank_size(session: Session) -> int:
@@ -160,53 +189,72 @@ def stream_pour(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[t
     """20 g of water, ``size('pour_trials')`` trials of one method (LabEvolver with its bank)."""
     cfg = ReproduceConfig(**cfg_d)
     memory = str(workdir / "pour.duckdb") if method == "labevolver" else None
-    session = _session(cfg, memory)
-    try:
-        for i in range(cfg.size("pour_trials")):
-            row = run_one(session, Goal(task="pour", liquid="water", target_mass_g=20.0), method, 1000 + i, traces=i in (0, cfg.size("pour_trials") - 1))
-            yield i, {**row, "experiment": "pour", "trial": i + 1}
-    finally:
-        session.close()
+    with unit_backbone(cfg, workdir) as by:
+        session = _session(cfg, memory, by=by)
+        try:
+            for i in range(cfg.size("pour_trials")):
+                row = run_one(session, Goal(task="pour", liquid="water", target_mass_g=20.0), method, 1000 + i, traces=i in (0, cfg.size("pour_trials") - 1), by=by)
+                yield i, {**row, "experiment": "pour", "trial": i + 1}
+        finally:
+            session.close()
 
 
 def stream_transfer(workdir: Path, cfg_d: dict[str, Any]) -> Iterator[tuple[int, dict[str, Any]]]:
     """LabEvolver over the three liquids x four masses, rounds of all twelve, one bank."""
     cfg = ReproduceConfig(**cfg_d)
-    session = _session(cfg, str(workdir / "transfer.duckdb"))
+    with unit_backbone(cfg, workdir) as by:
+        session = _session(cfg, str(workdir / "transfer.duckdb"), by=by)
+        try:
+            yield from _transfer_rounds(cfg, session, by)
+        finally:
+            session.close()
+
+
+def _transfer_rounds(cfg: ReproduceConfig, session: Session, by: Backbone) -> Iterator[tuple[int, dict[str, Any]]]:
     i = 0
-    try:
-        for rnd in range(cfg.size("transfer_rounds")):
-            for liquid in LIQUIDS:
-                for mass in POUR_MASSES:
-                    row = run_one(session, Goal(task="pour", liquid=liquid, target_mass_g=mass), "labevolver", 2000 + i, traces=rnd == 0 and mass == 20.0)
-                    yield i, {**row, "experiment": "transfer", "round": rnd + 1}
-                    i += 1
-                    if cfg.max_trials is not None and i >= cfg.max_trials:
-                        return
-    finally:
-        session.close()
+    for rnd in range(cfg.size("transfer_rounds")):
+        for liquid in LIQUIDS:
+            for mass in POUR_MASSES:
+                row = run_one(session, Goal(task="pour", liquid=liquid, target_mass_g=mass), "labevolver", 2000 + i, traces=rnd == 0 and mass == 20.0, by=by)
+                yield i, {**row, "experiment": "transfer", "round": rnd + 1}
+                i += 1
+                if cfg.max_trials is not None and i >= cfg.max_trials:
+                    return
 
 
 def stream_ph(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tuple[int, dict[str, Any]]]:
     """pH 5 over seeds for one method. LabEvolver then keeps going: transfer targets from its
     pH-5 bank, and the pH-EC conditions partial (that bank) and full (after a pH-EC warm-up)."""
     cfg = ReproduceConfig(**cfg_d)
+    with unit_backbone(cfg, workdir) as by:
+        yield from _ph_stream(cfg, workdir, method, by)
+
+
+def stream_ph_backbone(workdir: Path, cfg_d: dict[str, Any], method: str, model: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    """pH 5 over seeds for one method, operated by ``model`` (one of ``--models``): the
+    backbone table's rows (experiment ``ph_backbone``), on the same seeds as the planner's."""
+    cfg = ReproduceConfig(**cfg_d)
+    with unit_backbone(cfg, workdir, model) as by:
+        yield from _ph_stream(cfg, workdir, method, by, experiment="ph_backbone")
+
+
+def _ph_stream(cfg: ReproduceConfig, workdir: Path, method: str, by: Backbone, experiment: str = "ph") -> Iterator[tuple[int, dict[str, Any]]]:
     memory = str(workdir / "ph.duckdb") if method == "labevolver" else None
-    session = _session(cfg, memory)
+    session = _session(cfg, memory, by=by)
     i = 0
     try:
         for s in range(cfg.size("ph_seeds")):
-            row = run_one(session, Goal(task="ph", target_ph=5.0), method, 1 + s)
-            yield i, {**row, "experiment": "ph", "trial": s + 1, "memory_size": _bank_size(session)}
+            row = run_one(session, Goal(task="ph", target_ph=5.0), method, 1 + s, by=by)
+            yield i, {**row, "experiment": experiment, "trial": s + 1, "memory_size": _bank_size(session)}
             i += 1
-        if method in ("inner", "labevolver") and (cfg.wants("ph_transfer") or cfg.wants("phec")):
+        if experiment == "ph" and method in ("inner", "labevolver") and (cfg.wants("ph_transfer") or cfg.wants("phec")):
             ph_bank = _snapshot(session, workdir, "ph-experience")
             for target in PH_TRANSFER_TARGETS[cfg.quick] if cfg.wants("ph_transfer") else ():
-                row = run_one(session, Goal(task="ph", target_ph=target), method, 3000 + int(target * 10))
+                row = run_one(session, Goal(task="ph", target_ph=target), method, 3000 + int(target * 10), by=by)
                 yield i, {**row, "experiment": "ph_transfer"}
                 i += 1
             if method == "labevolver" and ph_bank is not None and cfg.wants("phec"):
-                yield from _phec_conditions(cfg, workdir, ph_bank, start=i)
+                yield from _phec_conditions(cfg, workdir, ph_bank, start=i, by=by)
     finally:
         session.close()
 
@@ -222,7 +270,7 @@ def _snapshot(session: Session, workdir: Path, name: str) -> Path | None:
     return dst
 
 
-def _phec_conditions(cfg: ReproduceConfig, workdir: Path, ph_bank: Path, start: int) -> Iterator[tuple[int, dict[str, Any]]]:
+def _phec_conditions(cfg: ReproduceConfig, workdir: Path, ph_bank: Path, start: int, by: Backbone = PLANNER) -> Iterator[tuple[int, dict[str, Any]]]:
     from labconsole.session import copy_bank
 
     i = start
@@ -231,19 +279,19 @@ def _phec_conditions(cfg: ReproduceConfig, workdir: Path, ph_bank: Path, start: 
         path = workdir / f"phec-{condition}.duckdb"
         if condition != "none":
             copy_bank(ph_bank, path)
-        session = _session(cfg, str(path))
+        session = _session(cfg, str(path), by=by)
         try:
             if condition == "full":
                 for k, (ph, ec) in enumerate(targets):  # the warm-up pass that gathers pH-EC experience
-                    row = run_one(session, Goal(task="phec", target_ph=ph, target_ec_us_cm=ec), "labevolver", 4100 + k)
+                    row = run_one(session, Goal(task="phec", target_ph=ph, target_ec_us_cm=ec), "labevolver", 4100 + k, by=by)
                     yield i, {**row, "experiment": "phec_warmup", "condition": condition}
                     i += 1
             for k, (ph, ec) in enumerate(targets):
                 if condition == "none":  # no experience at all: a fresh bank per target
                     session.close()
                     path.unlink(missing_ok=True)
-                    session = _session(cfg, str(path))
-                row = run_one(session, Goal(task="phec", target_ph=ph, target_ec_us_cm=ec), "labevolver", 4000 + k)
+                    session = _session(cfg, str(path), by=by)
+                row = run_one(session, Goal(task="phec", target_ph=ph, target_ec_us_cm=ec), "labevolver", 4000 + k, by=by)
                 yield i, {**row, "experiment": "phec", "condition": condition}
                 i += 1
         finally:
@@ -275,14 +323,15 @@ def stream_memory(workdir: Path, cfg_d: dict[str, Any], variant: str) -> Iterato
     cfg = ReproduceConfig(**cfg_d)
     workdir.mkdir(parents=True, exist_ok=True)
     kw = {"forgetting": {"forgetting": True}, "no_forgetting": {"forgetting": False}, "store_all": {"forgetting": False, "max_records": None, "merge": False}}[variant]
-    session = _session(cfg, str(workdir / f"memory-{variant}.duckdb"), **kw)
     goals = memory_goals(cfg.size("memory_trials"))
-    try:
-        for n, goal in enumerate(goals):
-            row = run_one(session, goal, "labevolver", 5000 + n)
-            yield n, {**row, "experiment": "memory", "variant": variant, "trial": n + 1, "memory_size": _bank_size(session)}
-    finally:
-        session.close()
+    with unit_backbone(cfg, workdir) as by:
+        session = _session(cfg, str(workdir / f"memory-{variant}.duckdb"), by=by, **kw)
+        try:
+            for n, goal in enumerate(goals):
+                row = run_one(session, goal, "labevolver", 5000 + n, by=by)
+                yield n, {**row, "experiment": "memory", "variant": variant, "trial": n + 1, "memory_size": _bank_size(session)}
+        finally:
+            session.close()
 
 
 # --------------------------------------------------------------------------- running all
@@ -303,6 +352,10 @@ def units(cfg: ReproduceConfig) -> list[Any]:
     if cfg.wants("ph") or cfg.wants("ph_transfer") or cfg.wants("phec"):
         for m in PH_METHODS:
             out.append(FnStreamUnit(f"ph-{m}", stream_ph, cfg.size("ph_seeds"), (d, m)))
+    if cfg.wants("ph"):
+        for model in cfg.models:  # the backbone table: the same pH 5 seeds per model
+            for m in PH_METHODS:
+                out.append(FnStreamUnit(f"ph-{m}@{model}", stream_ph_backbone, cfg.size("ph_seeds"), (d, m, model)))
     if cfg.wants("variants"):
         from sim.variants import VARIANTS
 
@@ -335,9 +388,11 @@ def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str 
     results = executor.run(units(cfg), on_row=progress)
     rows = [r for u in results for r in u.rows]
     failed = [u.to_dict() for u in results if not u.ok]
+    if cfg.llm_record:
+        merge_cassettes([Path(u.workdir) for u in results if u.workdir], Path(cfg.llm_record))
     wall = time.perf_counter() - t0
     summary = report.summarise(rows)
-    doc = {"config": cfg.to_dict(), "commit": at_commit, "cluster": cluster, "wall_s": round(wall, 1), "failed_units": failed,
+    doc = {"config": cfg.public_dict(), "commit": at_commit, "cluster": cluster, "wall_s": round(wall, 1), "failed_units": failed,
            "summary": summary, "rows": rows, "command": "labconsole " + " ".join(argv or [])}
     (out / "results.json").write_text(json.dumps(doc, indent=1, default=str))
     plots = report.plots(rows, out)
@@ -365,12 +420,13 @@ def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterat
     memory = str(workdir / "variants.duckdb") if method == "labevolver" else None
     names = list(VARIANTS)[: cfg.max_trials] if cfg.max_trials is not None else list(VARIANTS)
     i = 0
-    for visit in (1, 2) if method == "labevolver" else (1,):
-        for v in names:
-            session = _session(cfg, memory, variant=v)
-            try:
-                row = run_one(session, Goal(task="ph", target_ph=5.0), method, 6000 + i)
-            finally:
-                session.close()
-            yield i, {**row, "experiment": "variants", "variant": v, "visit": visit}
-            i += 1
+    with unit_backbone(cfg, workdir) as by:
+        for visit in (1, 2) if method == "labevolver" else (1,):
+            for v in names:
+                session = _session(cfg, memory, variant=v, by=by)
+                try:
+                    row = run_one(session, Goal(task="ph", target_ph=5.0), method, 6000 + i, by=by)
+                finally:
+                    session.close()
+                yield i, {**row, "experiment": "variants", "variant": v, "visit": visit}
+                i += 1

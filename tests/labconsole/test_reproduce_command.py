@@ -37,10 +37,10 @@ def test_the_ph_stream_runs_only_the_experiments_asked_for(tmp_path, monkeypatch
         def close(self):
             pass
 
-    monkeypatch.setattr(rp, "_session", lambda cfg, memory: _Session())
+    monkeypatch.setattr(rp, "_session", lambda cfg, memory, **kw: _Session())
     monkeypatch.setattr(rp, "run_one", lambda session, goal, method, seed, **kw: {"task": goal.task, "method": method, "seed": seed})
     monkeypatch.setattr(rp, "_snapshot", lambda session, workdir, name: tmp_path / f"{name}.duckdb")
-    monkeypatch.setattr(rp, "_phec_conditions", lambda cfg, workdir, bank, start: iter([(start, {"experiment": "phec"})]))
+    monkeypatch.setattr(rp, "_phec_conditions", lambda cfg, workdir, bank, start, **kw: iter([(start, {"experiment": "phec"})]))
 
     def experiments(only):
         cfg = rp.ReproduceConfig(out=str(tmp_path), quick=True, only=only)
