@@ -55,6 +55,9 @@ class TrialModel:
     step: int = 0
     seq: int = -1
     events: int = 0
+    #: The trial's running model cost: tokens (prompt and completion) and requests so far.
+    llm_tokens: int = 0
+    llm_requests: int = 0
 
     def apply(self, event: dict[str, Any]) -> set[str]:
         """Fold one event in; returns the parts that changed (``state``, ``proposal``, ``gate``,
@@ -88,6 +91,9 @@ class TrialModel:
             changed.add("camera")
         elif t == "checkpoint":
             self.checkpoint = data
+        elif t == "llm":
+            self.llm_tokens += int(data.get("prompt_tokens") or 0) + int(data.get("completion_tokens") or 0)
+            self.llm_requests += 1
         elif t == "trial.end":
             self.result = data
         if self.series.observe(event):

@@ -56,8 +56,12 @@ def build_spec(fields: dict[str, str], base: RunSpec | None = None) -> RunSpec:
     policy = fields.get("policy", "planner")
     llm = {}
     if policy == "llm":
+        key_env = fields.get("llm_key_env", "").strip() or "OPENAI_API_KEY"
+        if not key_env.replace("_", "a").isalnum() or key_env[0].isdigit():
+            raise ValueError(f"LLM key variable: {key_env!r} is not the name of an environment variable (give its name, never the key)")
         llm = llm_endpoint(fields.get("llm_base_url") or os.environ.get("LABCONSOLE_LLM_BASE_URL", "http://127.0.0.1:8080/v1"),
-                           fields.get("llm_model") or os.environ.get("LABCONSOLE_LLM_MODEL", "default"))
+                           fields.get("llm_model") or os.environ.get("LABCONSOLE_LLM_MODEL", "default"), api_key_env=key_env,
+                           mode=fields.get("llm_mode") or "auto")
     chosen = dict(goal=goal, method=fields.get("method", "labevolver"), policy=policy, seed=1 if seed is None else seed,
                   max_steps=120 if max_steps is None else max_steps, llm=llm)
     return replace(base, **chosen) if base is not None else RunSpec(**chosen)
@@ -106,6 +110,10 @@ class NewTrialScreen(Dialog[NewTrial | None]):
                 yield Input((getattr(s, "llm", None) or {}).get("base_url", ""), id="nt-llm-base-url", placeholder="http://127.0.0.1:8080/v1")
                 yield Label("LLM model")
                 yield Input((getattr(s, "llm", None) or {}).get("model", ""), id="nt-llm-model", placeholder="model name")
+                yield Label("LLM key variable")
+                yield Input("", id="nt-llm-key-env", placeholder="OPENAI_API_KEY (the variable's name)")
+                yield Label("LLM mode")
+                yield Select([(m, m) for m in ("auto", "tools", "json")], value=(getattr(s, "llm", None) or {}).get("mode", "auto"), allow_blank=False, id="nt-llm-mode")
                 yield Label("seed")
                 yield Input(val(getattr(s, "seed", 1)), id="nt-seed")
                 yield Label("max steps")

@@ -260,6 +260,8 @@ class RunScreen(Screen):
         fields = [("task", s.goal.task), ("", s.goal.text()), ("method", s.method), ("policy", s.policy), ("seed", s.seed),
                   ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step), ("speed", speed_label(self.live.speed if self.live else self.speed)),
                   ("approval", mode), ("memory", memory_label(s.memory))]
+        if s.policy == "llm" or self.model.llm_requests:
+            fields.insert(4, ("tokens", f"{self.model.llm_tokens} ({self.model.llm_requests} requests)"))
         self.state_text = self.trial_state()
         ended = self.live is not None and (self.error is not None or self.model.result is not None)
         outcome = outcome_text(self.model.result, (self.model.start or {}).get("goal"), error=self.error, stopped=self.live.stop_requested) if ended else ""

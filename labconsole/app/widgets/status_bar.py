@@ -1,5 +1,5 @@
-"""The status bar: what the trial waits for (or how it ended), then task, method, policy, lab time,
-speed, approval mode and bank. On a narrow terminal it leaves out the least useful fields first,
+"""The status bar: what the trial waits for (or how it ended), then task, method, policy, the
+model's running token total (LLM trials), lab time, speed, approval mode and bank. On a narrow terminal it leaves out the least useful fields first,
 so it is never cut in the middle of a word."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from rich.text import Text
 from textual.widgets import Static
 
 #: Fields a narrow status bar leaves out, first to last (the goal text is in the header too).
-DROP_ORDER = ("", "seed", "task", "policy", "memory", "speed", "method", "approval")
+DROP_ORDER = ("", "seed", "task", "tokens", "policy", "memory", "speed", "method", "approval")
 
 
 class StatusBar(Static):
