@@ -9,11 +9,17 @@ TASKS = ("ph", "phec", "pour")
 #: Liquids the pour task knows (the simulator's ``sim.scenarios.POUR_LIQUIDS``; a test keeps the
 #: two lists equal, since the agent may not import the simulator).
 POUR_LIQUIDS = ("water", "sucrose_50", "olive_oil")
+#: The liquid a pour goal pours when none is named (the one place this default is written).
+DEFAULT_LIQUID = "water"
 
 
 @dataclass(frozen=True)
 class Goal:
-    """g. ``ph``: target pH +- tolerance; ``phec`` adds EC; ``pour``: a mass of a liquid."""
+    """g. ``ph``: target pH +- tolerance; ``phec`` adds EC; ``pour``: a mass of a liquid.
+
+    ``liquid`` is one of :data:`POUR_LIQUIDS` for a pour (:data:`DEFAULT_LIQUID` when not named)
+    and None for the other tasks: it travels to the lab as itself (``LabInterface.reset``).
+    """
 
     task: str
     target_ph: float | None = None
@@ -34,20 +40,17 @@ class Goal:
             raise ValueError("task 'phec' needs a target EC (--target-ec, uS/cm)")
         if self.task == "pour" and self.target_mass_g is None:
             raise ValueError("task 'pour' needs a target mass (--mass, g)")
-        if self.task == "pour" and (self.liquid or "water") not in POUR_LIQUIDS:
+        if self.task == "pour" and self.liquid is None:
+            object.__setattr__(self, "liquid", DEFAULT_LIQUID)  # frozen: the one normalisation
+        if self.task == "pour" and self.liquid not in POUR_LIQUIDS:
             raise ValueError(f"unknown liquid {self.liquid!r}; known liquids: {', '.join(POUR_LIQUIDS)} (--liquid)")
-
-    @property
-    def scenario(self) -> str:
-        """The lab scenario this goal is run in (``"pour:olive_oil"`` names the liquid)."""
-        return f"pour:{self.liquid or 'water'}" if self.task == "pour" else self.task
 
     def text(self) -> str:
         if self.task == "ph":
             return f"bring the beaker to pH {self.target_ph:.2f} +- {self.ph_tolerance:.2f}"
         if self.task == "phec":
             return f"bring the beaker to pH {self.target_ph:.2f} +- {self.ph_tolerance:.2f} and EC {self.target_ec_us_cm:.0f} +- {self.ec_tolerance_us_cm:.0f} uS/cm"
-        return f"pour {self.target_mass_g:.2f} g of {self.liquid or 'water'} into the beaker"
+        return f"pour {self.target_mass_g:.2f} g of {self.liquid} into the beaker"
 
     def reached(self, final: dict[str, Any]) -> bool:
         """Success from the final *measured* values."""
@@ -106,6 +109,6 @@ def goal_problems(goal: Goal) -> list[str]:
         mass = goal.target_mass_g
         if mass is None or not 0.0 < mass <= MAX_POUR_G:
             problems.append(f"target mass {mass} g is out of range: give more than 0 and at most {MAX_POUR_G:g} g (the beaker holds 250 mL beside the sample)")
-        if (goal.liquid or "water") not in POUR_LIQUIDS:
+        if goal.liquid not in POUR_LIQUIDS:
             problems.append(f"unknown liquid {goal.liquid!r}: use one of {', '.join(POUR_LIQUIDS)}")
     return problems

@@ -43,7 +43,10 @@ class ActionResult(Protocol):
 
 @runtime_checkable
 class LabInterface(Protocol):
-    def reset(self, seed: int | None = None, scenario: str = "ph") -> None: ...
+    def reset(self, seed: int | None = None, scenario: str = "ph", liquid: str | None = None) -> None:
+        """The bench in its starting state for ``scenario`` (ph, phec, pour); a pour's ``liquid``
+        is one of ``agents.goals.POUR_LIQUIDS`` (None: the lab's own)."""
+        ...
 
     def capture_rgbd(self) -> RGBDFrame: ...
 

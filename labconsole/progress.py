@@ -1,9 +1,68 @@
-"""Progress of a headless trial on stderr: one line per proposal, block and measurement."""
+"""Progress on stderr: the one bar every long run shows, and a headless trial's event lines.
+
+:class:`ProgressBar` is what ``evolve``, ``fleet``, ``reproduce``, the executor and the ALFWorld
+streams show (label, bar, done/total, elapsed, remaining, and a line of the command's own
+figures); :class:`StderrProgress` prints one line per proposal, block and measurement of one
+headless trial. Nothing here touches stdout, which carries the commands' results.
+"""
 
 from __future__ import annotations
 
 import sys
-from typing import Any, TextIO
+from typing import Any, Callable, TextIO
+
+
+class ProgressBar:
+    """A rich progress bar on stderr; ``advance`` moves it on with a line of figures.
+
+    Use it as a context manager (or call :meth:`close`). ``disabled``: nothing is drawn
+    (``--quiet``), every call is still safe.
+    """
+
+    def __init__(self, total: int, label: str, *, disabled: bool = False) -> None:
+        self.total, self.label, self.disabled = total, label, disabled
+        self._bar: Any = None
+        if not disabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            self._bar = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
+                                 TextColumn("{task.fields[info]}"), console=Console(stderr=True), transient=False)
+            self._bar.__enter__()
+            self._task = self._bar.add_task(label, total=total, info="")
+
+    def __enter__(self) -> "ProgressBar":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def advance(self, info: str, n: int = 1) -> None:
+        """``n`` more done; ``info`` replaces the line of figures beside the bar."""
+        if self._bar is not None:
+            self._bar.update(self._task, advance=n, info=info)
+
+    def note(self, info: str) -> None:
+        """Replace the line of figures without moving the bar."""
+        if self._bar is not None:
+            self._bar.update(self._task, info=info)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(None, None, None)
+            self._bar = None
+
+
+def curve_progress(bar: ProgressBar) -> Callable[[Any], None]:
+    """An ``on_trial`` callback for a learning curve's rows: successes so far, the last trial's figures."""
+    seen = {"n": 0, "ok": 0}
+
+    def update(row: Any) -> None:
+        seen["n"] += 1
+        seen["ok"] += int(row.success)
+        bar.advance(f"ok {seen['ok']}/{seen['n']}  last: {row.additions} adds, {row.lab_time_s:.0f} s lab, mem {row.memory_size}")
+
+    return update
 
 
 class StderrProgress:

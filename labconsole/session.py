@@ -12,7 +12,7 @@ import os
 import platform
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from agents.goals import Goal
 from agents.lab_interface import LabInterface
@@ -21,7 +21,7 @@ from agents.loop.config import TrialConfig
 if TYPE_CHECKING:  # the trial machinery loads with the first Session, not with the spec
     from agents.evolution.outer import Extractor
     from agents.loop.after import AfterTrial
-    from agents.loop.ports import TrialBank
+    from agents.loop.ports import Subscriber, TrialBank
     from agents.loop.trial import TrialControl, TrialResult, TrialRunner
     from agents.safety.approval import Approver
     from memory import ExperienceBank
@@ -34,7 +34,7 @@ DEFAULT_MASS_G = 20.0
 
 
 def goal_for(task: str, *, target: float | None = None, tolerance: float = 0.2, target_ec: float | None = None,
-             ec_tolerance: float = 30.0, liquid: str | None = "water", mass: float | None = None) -> Goal:
+             ec_tolerance: float = 30.0, liquid: str | None = None, mass: float | None = None) -> Goal:
     """The goal of ``task`` with the values given and the defaults for the rest.
 
     Args:
@@ -43,7 +43,7 @@ def goal_for(task: str, *, target: float | None = None, tolerance: float = 0.2, 
         tolerance: pH tolerance.
         target_ec: Target EC in uS/cm (phec; 300 when None).
         ec_tolerance: EC tolerance in uS/cm (phec).
-        liquid: The liquid to pour (pour).
+        liquid: The liquid to pour (pour; ``agents.goals.DEFAULT_LIQUID`` when None).
         mass: Target mass in g (pour; 20 when None).
 
     Raises:
@@ -55,7 +55,7 @@ def goal_for(task: str, *, target: float | None = None, tolerance: float = 0.2, 
             return Goal(task="ph", target_ph=ph, ph_tolerance=tolerance)
         return Goal(task="phec", target_ph=ph, ph_tolerance=tolerance, target_ec_us_cm=DEFAULT_TARGET_EC if target_ec is None else target_ec,
                     ec_tolerance_us_cm=ec_tolerance)
-    return Goal(task=task, liquid=liquid or "water", target_mass_g=DEFAULT_MASS_G if mass is None else mass)
+    return Goal(task=task, liquid=liquid, target_mass_g=DEFAULT_MASS_G if mass is None else mass)
 
 
 def llm_endpoint(base_url: str, model: str, *, api_key_env: str = "OPENAI_API_KEY", timeout_s: float = 60.0) -> dict[str, Any]:
@@ -216,7 +216,7 @@ class Session:
             self.bank.close()
         self.lab.close()
 
-    def runner(self, spec: RunSpec, *, approver: Approver | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
+    def runner(self, spec: RunSpec, *, approver: Approver | None = None, subscribers: list[Subscriber] | None = None,
                control: TrialControl | None = None, strategist: Extractor | None = None) -> tuple[TrialRunner, RecordingWriter | None]:
         """Build a trial runner; returns it with its recording writer (or None).
 

@@ -126,18 +126,19 @@ class Lab(BenchPhysics):
         self._scene_key = key
         self.close()
 
-    def reset(self, seed: int | None = None, scenario: str = "ph") -> None:
+    def reset(self, seed: int | None = None, scenario: str = "ph", liquid: str | None = None) -> None:
         """Put the bench back in its starting state for ``scenario``.
 
         Scenarios: ``ph`` and ``phec`` (the sample beaker on the balance, reagent stations),
         ``pour`` (an empty 100 mL beaker on the balance and a 250 mL ``source_beaker`` of
-        ``LabCfg.pour_liquid``; ``"pour:olive_oil"`` picks the liquid).
+        ``liquid``, or ``LabCfg.pour_liquid`` when None; a person's ``"pour:olive_oil"`` names
+        it in the scenario).
         """
         if seed is not None:
             self.seed = int(seed)
         elif not hasattr(self, "seed"):
             self.seed = 0
-        name, liquid = parse_scenario(scenario, self.cfg.pour_liquid)
+        name, liquid = parse_scenario(scenario, liquid or self.cfg.pour_liquid)
         self._load_scene(name)
         self.rng = np.random.default_rng(self.seed)
         self.scenario = name

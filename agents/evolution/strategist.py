@@ -219,9 +219,9 @@ class Strategist:
             # The outcome is part of the condition: an accurate pour and one that missed are
             # different facts (a base to build on, a ceiling not to explore past), so a later
             # pour with other gains does not merge with or vote down the other kind.
-            cond = {"task": goal.task, "lab_id": lab_id, "liquid": goal.liquid or "water", "target_g": goal.target_mass_g, "outcome": pour_outcome(err, goal.mass_tolerance_g)}
+            cond = {"task": goal.task, "lab_id": lab_id, "liquid": goal.liquid, "target_g": goal.target_mass_g, "outcome": pour_outcome(err, goal.mass_tolerance_g)}
             took = f" in {payload['_pour_s']:.1f} s" if "_pour_s" in payload else ""
-            text = f"Pouring {goal.liquid or 'water'} to {goal.target_mass_g:g} g with " + ", ".join(f"{k} {v:g}" for k, v in gains.items()) + f" ended {err:+.2f} g off{took}."
+            text = f"Pouring {goal.liquid} to {goal.target_mass_g:g} g with " + ", ".join(f"{k} {v:g}" for k, v in gains.items()) + f" ended {err:+.2f} g off{took}."
             out.append(Experience(kind="skill", task=goal.task, condition=cond, payload=payload, text=text,
                                   trial_id=traj.trial_id, step_first=a.step, step_last=a.step, goal_text=goal.text()))
             break

@@ -22,7 +22,7 @@ from agents.safety.gate import GateVerdict
 from agents.state import LabState
 
 if TYPE_CHECKING:
-    from agents.loop.trial import TrialRunner
+    from agents.loop.ports import StepHost
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ class Approved:
     decision: Decision
 
 
-def decide(runner: "TrialRunner", proposal: Proposal, frozen: FrozenAction, verdict: GateVerdict, state: LabState) -> Approved | Outcome:
+def decide(runner: "StepHost", proposal: Proposal, frozen: FrozenAction, verdict: GateVerdict, state: LabState) -> Approved | Outcome:
     """Ask the approver about ``frozen`` (already allowed by the gate against ``state``)."""
     context = {"step": runner.step_no, "intent": proposal.intent, "verdict": verdict.to_dict(), "state": state}
     decision = runner.approver.decide(frozen.thaw(), context)
@@ -53,7 +53,7 @@ def decide(runner: "TrialRunner", proposal: Proposal, frozen: FrozenAction, verd
     return Approved(frozen, decision)
 
 
-def _edited(runner: "TrialRunner", proposal: Proposal, decision: Decision, state: LabState) -> Approved | Outcome:
+def _edited(runner: "StepHost", proposal: Proposal, decision: Decision, state: LabState) -> Approved | Outcome:
     edited = FrozenAction.of(decision.action)
     if edited is None:
         refused = Refused("approval.bad_edit", "the edit is not a JSON object: nothing was dispatched",

@@ -15,7 +15,7 @@ from agents.skills.labskill import ATOMIC_NAMES, TOOLS
 from agents.skills.toolbox import ToolError
 
 if TYPE_CHECKING:
-    from agents.loop.trial import TrialRunner
+    from agents.loop.ports import StepHost
 
 TOOL_NAMES = frozenset(t.name for t in TOOLS)
 
@@ -23,7 +23,7 @@ TOOL_NAMES = frozenset(t.name for t in TOOLS)
 class Dispatcher:
     """Runs approved actions for one trial runner, updating its state and its trajectory."""
 
-    def __init__(self, runner: "TrialRunner", observer: Observer):
+    def __init__(self, runner: "StepHost", observer: Observer):
         self.runner, self.observer = runner, observer
 
     def dispatch(self, act: dict[str, Any], used_experience: list[str], intent: str = "") -> Dispatched:

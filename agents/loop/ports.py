@@ -1,13 +1,24 @@
-"""What the trial loop needs of an experience bank, as a protocol.
+"""What the parts of the trial loop need of their collaborators, as protocols.
 
-``memory.ExperienceBank`` satisfies it, and so does the console's proxy to a bank in the lab
-process (``labconsole.runtime.lab_client.RemoteBank``): the loop is typed against what it
-calls, not against one class.
+``TrialBank`` is what the loop needs of an experience bank: ``memory.ExperienceBank`` satisfies
+it, and so does the console's proxy to a bank in the lab process
+(``labconsole.runtime.lab_client.RemoteBank``). ``StepHost`` is what the approval step
+(``decide``) and the dispatcher need of the trial runner that calls them, so they are typed
+against what they use and import nothing of ``trial.py`` (which imports them).
 """
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping, Protocol, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Protocol, Sequence
+
+if TYPE_CHECKING:
+    from agents.lab_interface import LabInterface
+    from agents.loop.trajectory import Trajectory
+    from agents.policies.operator import Proposal
+    from agents.safety.approval import Approver
+    from agents.safety.gate import GateVerdict
+    from agents.skills.toolbox import ToolBox
+    from agents.state import LabState
 
 
 class TrialBank(Protocol):
@@ -26,3 +37,31 @@ class TrialBank(Protocol):
                     t_lab: float | None = None) -> None: ...
 
     def finish_trial(self, trial_id: str, success: bool, metrics: Mapping[str, Any], ended_lab_s: float | None = None) -> None: ...
+
+
+class StepHost(Protocol):
+    """The trial runner as the approval step and the dispatcher see it."""
+
+    lab: LabInterface
+    approver: Approver
+    control: Any  # agents.loop.trial.TrialControl: stop, pause, resume events
+    state: LabState
+    trajectory: Trajectory
+    toolbox: ToolBox
+    step_no: int
+
+    def emit(self, type_: str, data: dict[str, Any]) -> None: ...
+
+    def gate(self, act: Any, state: LabState) -> GateVerdict: ...
+
+    def downvote(self, proposal: Proposal, reason: str) -> None: ...
+
+    def record_step(self, act: Any, result: dict[str, Any], verdict: dict[str, Any] | None = None) -> None: ...
+
+    def camera(self, frame: Any) -> None: ...
+
+    def sensor(self, readings: Any) -> None: ...
+
+
+#: A subscriber to a trial's event stream.
+Subscriber = Callable[[dict[str, Any]], None]

@@ -77,7 +77,7 @@ class Supervisor:
         if g.task == "pour":
             got = state.O.balance_g or 0.0
             target = g.target_mass_g or 0.0
-            return f"{max(target - got, 0.0):.2f} g of {g.liquid or 'water'} to {target:.2f} g (+-{g.mass_tolerance_g})", max(0.0, min(1.0, got / target)) if target else 0.0
+            return f"{max(target - got, 0.0):.2f} g of {g.liquid} to {target:.2f} g (+-{g.mass_tolerance_g})", max(0.0, min(1.0, got / target)) if target else 0.0
         if last is None:
             return f"measure the sample first; goal: {g.text()}", 0.0
         span = abs(first.ph - g.target_ph) or 1.0

@@ -16,7 +16,7 @@ import threading
 import time
 import uuid
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from agents.lab_interface import LabInterface
 from agents.loop.after import NOTHING_LEARNED, AfterTrial, Learned
@@ -26,7 +26,7 @@ from agents.loop.decide import Approved, decide
 from agents.loop.dispatch import Dispatcher
 from agents.loop.events import EventStream
 from agents.loop.outcomes import Blocked, Dispatched, Finished, Outcome, Refused, Stopped, Vetoed
-from agents.loop.ports import TrialBank
+from agents.loop.ports import Subscriber, TrialBank
 from agents.loop.supervisor import Supervisor
 from agents.loop.trajectory import Block, Trajectory
 from agents.methods import get_method
@@ -103,7 +103,7 @@ class TrialRunner:
         bank: TrialBank | None = None,
         after: AfterTrial | None = None,
         approver: Approver | None = None,
-        subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
+        subscribers: list[Subscriber] | None = None,
         control: TrialControl | None = None,
     ):
         """Args:
@@ -225,7 +225,7 @@ class TrialRunner:
 
     def _start(self) -> None:
         cfg, goal = self.cfg, self.cfg.goal
-        self.lab.reset(seed=cfg.seed, scenario=goal.scenario)
+        self.lab.reset(seed=cfg.seed, scenario=goal.task, liquid=goal.liquid)
         inventory_list = self.lab.inventory()
         self.inventory = {i["id"]: i for i in inventory_list}
         self.limits = self.lab.robot_limits()

@@ -10,13 +10,17 @@ outright, whatever the colours look like; clusters without a tag fall back to ap
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import cv2
 import numpy as np
 
-if TYPE_CHECKING:
-    from agents.perception.detect import Cluster
+
+class Region(Protocol):
+    """What a tag is matched against: an image region and its points (``detect.Cluster`` is one)."""
+
+    pixels: np.ndarray  # (N, 2) row, col
+    points: np.ndarray  # (N, 3) base frame
 
 ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
 
@@ -64,7 +68,7 @@ def decode_tags(rgb: np.ndarray) -> list[Tag]:
     return out
 
 
-def tags_on_clusters(rgb: np.ndarray, found: list["Cluster"], tag_map: dict[int, str], allowed: set[str], max_px: float = 6.0) -> dict[int, tuple[str, float]]:
+def tags_on_clusters(rgb: np.ndarray, found: list[Region], tag_map: dict[int, str], allowed: set[str], max_px: float = 6.0) -> dict[int, tuple[str, float]]:
     """Cluster index -> (object id, confidence) for each decoded tag that lies on a cluster.
 
     A tag lies on the cluster that has a pixel within ``max_px`` of the tag's centre (a tag

@@ -54,7 +54,8 @@ def _stable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def speedup(args: argparse.Namespace, ex: Any, tmp: Path) -> dict[str, Any]:
-    from labconsole.cluster import StreamUnit, open_executor
+    from labconsole.cluster import open_executor
+    from labconsole.experiments.streams import StreamUnit
     from labconsole.experiments.continual import EvolveConfig
 
     def units() -> list[StreamUnit]:
@@ -88,7 +89,7 @@ def checkpoint_cost(workdir: Path) -> dict[str, Any]:
     """What a stream's commit costs after a trial: copying its bank (file and log), best of 5."""
     import shutil
 
-    from labconsole.cluster.stream import final_bank
+    from labconsole.experiments.streams import final_bank
 
     bank = final_bank(workdir)
     if bank is None:
@@ -126,7 +127,7 @@ def overhead(args: argparse.Namespace, ex: Any) -> dict[str, Any]:
 
 
 def fleet(args: argparse.Namespace, cluster: str, tmp: Path) -> dict[str, Any]:
-    from labconsole.cluster.sweep import run_streams
+    from labconsole.experiments.sweep import run_streams
     from labconsole.experiments.continual import EvolveConfig
     from labconsole.experiments.fleet import FleetConfig, means, run_fleet
 

@@ -63,18 +63,12 @@ def _summary(latencies_s: list[float]) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------------------------- in process
 
-def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, Any]:
-    from textual import events
+def _timed_driver() -> Any:
+    """A driver that renders like a terminal driver (the app composes and writes frames) but
+    keeps each frame with the time it was written (a class made here: Textual loads lazily)."""
     from textual.drivers.headless_driver import HeadlessDriver
 
-    from agents.goals import Goal
-    from labconsole.app.app import LabConsoleApp
-    from labconsole.app.settings import ConsoleSettings
-    from labconsole.session import RunSpec
-
     class TimedDriver(HeadlessDriver):
-        """Renders like a terminal driver (the app composes and writes frames) but keeps them."""
-
         frames: list[tuple[float, str]] = []
         changed = threading.Condition()
 
@@ -87,46 +81,60 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
                 TimedDriver.frames.append((time.perf_counter(), data))
                 TimedDriver.changed.notify_all()
 
+    return TimedDriver
+
+
+def _drawn_at(frames_of: Any, start: int, want: str, deadline: float) -> float | None:
+    """When a frame written after frame ``start`` first shows ``want`` (None: not by ``deadline``)."""
+    with frames_of.changed:
+        while time.perf_counter() < deadline:
+            for t, data in frames_of.frames[start:]:
+                if want in data:
+                    return t
+            start = len(frames_of.frames)
+            frames_of.changed.wait(0.05)
+    return None
+
+
+def _press_keys(app: Any, driver: Any, frames_of: Any, spec: Any, args: argparse.Namespace, rec: dict[str, list[Any]]) -> None:
+    """Press ``r`` (raw output on/off) ``args.presses`` times; each latency is key to the frame that shows it."""
+    from textual import events
+
+    screen = app.run_screen
+    assert screen is not None
+    for i in range(args.presses):
+        time.sleep(args.interval)
+        if screen.live is not None and screen.live.finished:
+            # Keep the lab busy: the same trial again (as the New-trial dialog would).
+            app.call_from_thread(screen.start_trial, spec, args.speed)
+            time.sleep(0.5)
+        want = "raw: on" if i % 2 == 0 else "raw: off"
+        with frames_of.changed:
+            start = len(frames_of.frames)
+        live = screen.live
+        rec["running"].append(live is not None and not live.finished)
+        t0 = time.perf_counter()
+        driver.process_message(events.Key("r", "r"))
+        seen = _drawn_at(frames_of, start, want, t0 + 5.0)
+        if seen is None:
+            rec["errors"].append(f"press {i}: {want!r} never drawn")
+        else:
+            rec["latencies"].append(seen - t0)
+            rec["during"].append(rec["running"][-1])
+
+
+def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[str, Any]:
+    from agents.goals import Goal
+    from labconsole.app.app import LabConsoleApp
+    from labconsole.app.settings import ConsoleSettings
+    from labconsole.session import RunSpec
+
+    frames_of = _timed_driver()
     spec = RunSpec(goal=Goal(task="ph", target_ph=5.0), seed=args.seed, max_steps=400, camera_events=True)
     app = LabConsoleApp(spec, approval="never", speed=args.speed, settings=ConsoleSettings(lab_process=getattr(args, "lab", "process") == "process"))
-    app.driver_class = TimedDriver
-    latencies: list[float] = []
-    running: list[bool] = []
-    during: list[bool] = []
-    errors: list[str] = []
-
-    def presser(driver: Any) -> None:
-        screen = app.run_screen
-        assert screen is not None
-        for i in range(args.presses):
-            time.sleep(args.interval)
-            if screen.live is not None and screen.live.finished:
-                # Keep the lab busy: the same trial again (as the New-trial dialog would).
-                app.call_from_thread(screen.start_trial, spec, args.speed)
-                time.sleep(0.5)
-            want = "raw: on" if i % 2 == 0 else "raw: off"
-            with TimedDriver.changed:
-                start = len(TimedDriver.frames)
-            live = screen.live
-            running.append(live is not None and not live.finished)
-            t0 = time.perf_counter()
-            driver.process_message(events.Key("r", "r"))
-            deadline = t0 + 5.0
-            seen = None
-            with TimedDriver.changed:
-                while seen is None and time.perf_counter() < deadline:
-                    for t, data in TimedDriver.frames[start:]:
-                        if want in data:
-                            seen = t
-                            break
-                    start = len(TimedDriver.frames) if seen is None else start
-                    if seen is None:
-                        TimedDriver.changed.wait(0.05)
-            if seen is None:
-                errors.append(f"press {i}: {want!r} never drawn")
-            else:
-                latencies.append(seen - t0)
-                during.append(running[-1])
+    app.driver_class = frames_of
+    rec: dict[str, list[Any]] = {"latencies": [], "running": [], "during": [], "errors": []}
+    out: dict[str, Any] = {}
 
     async def main() -> None:
         async with app.run_test(headless=False, size=size) as pilot:
@@ -137,21 +145,20 @@ def _measure_inprocess(args: argparse.Namespace, size: tuple[int, int]) -> dict[
                 if screen is not None and screen.model.step >= 3:
                     break
                 await pilot.pause(0.05)
-            thread = threading.Thread(target=presser, args=(app._driver,), daemon=True)
+            thread = threading.Thread(target=_press_keys, args=(app, app._driver, frames_of, spec, args, rec), daemon=True)
             thread.start()
             while thread.is_alive():
                 await asyncio.sleep(0.05)
             screen = app.run_screen
-            lab_time = screen.model.t_lab if screen else None
+            out["lab_time_s_at_end"] = screen.model.t_lab if screen else None
             if screen is not None:
                 screen.shutdown()
             app.exit()
-            out["lab_time_s_at_end"] = lab_time
 
-    out: dict[str, Any] = {}
     asyncio.run(main())
-    return {**_summary(latencies), "while_running": _summary([x for x, r in zip(latencies, during) if r]), "presses": args.presses,
-            "presses_while_running": sum(running), "errors": errors, **out}
+    latencies = rec["latencies"]
+    return {**_summary(latencies), "while_running": _summary([x for x, r in zip(latencies, rec["during"]) if r]), "presses": args.presses,
+            "presses_while_running": sum(rec["running"]), "errors": rec["errors"], **out}
 
 
 # ---------------------------------------------------------------------------------------- tmux

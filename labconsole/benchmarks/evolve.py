@@ -49,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from labconsole.commands.evolve import ProgressBar
+    from labconsole.progress import ProgressBar, curve_progress
     from labconsole.experiments.continual import DEFAULT_TARGETS, EvolveConfig, run_evolution
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -67,8 +67,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             for cfg in cfgs.values():
                 Path(cfg.stream).unlink(missing_ok=True)
         if args.cluster != "local" or args.sweep_db or args.seeds:
-            from labconsole.benchmarks.methods import parse_seeds
-            from labconsole.cluster.sweep import by_method, run_streams
+            from labconsole.arguments import parse_seeds
+            from labconsole.experiments.sweep import by_method, run_streams
 
             seeds = parse_seeds(args.seeds) if args.seeds else [args.seed]
             streams = {(f"{m}-s{seed}" if len(seeds) > 1 else m): replace(cfg, seed=seed) for m, cfg in cfgs.items() for seed in seeds}
@@ -96,8 +96,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         else:
             for method, cfg in cfgs.items():
                 print(f"bench evolve: {method}", file=sys.stderr)
-                with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
-                    runs[method] = run_evolution(cfg, on_trial=bar.update)
+                with ProgressBar(cfg.trials, "evolve", disabled=args.quiet) as bar:
+                    runs[method] = run_evolution(cfg, on_trial=curve_progress(bar))
     for method, r in runs.items():
         s = r.summary(args.window)
         entry = {"first": s["first"], "last": s["last"], "all": s["all"], "memory_size": s["memory_size"], "wall_s_per_trial": s["wall_s_per_trial"]}

@@ -75,7 +75,7 @@ def _cumulative(xs: list[int]) -> list[int]:
 
 
 def run_trials(args: argparse.Namespace) -> dict[str, Any]:
-    from labconsole.commands.evolve import ProgressBar
+    from labconsole.progress import ProgressBar, curve_progress
     from labconsole.experiments.continual import EvolveConfig, run_evolution
 
     res: dict[str, Any] = {"trials": args.trials, "new_bottle_every": args.new_bottle_every}
@@ -86,7 +86,7 @@ def run_trials(args: argparse.Namespace) -> dict[str, Any]:
                 for key, forgetting in (("with_forgetting", True), ("without_forgetting", False))}
         done = {}
         if args.cluster != "local":
-            from labconsole.cluster.sweep import run_streams
+            from labconsole.experiments.sweep import run_streams
 
             from labconsole.cluster import ClusterError
 
@@ -104,8 +104,8 @@ def run_trials(args: argparse.Namespace) -> dict[str, Any]:
                 r = done[key]
             else:
                 print(f"bench memory_growth: {key.replace('_', ' ')}", file=sys.stderr)
-                with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
-                    r = run_evolution(cfg, on_trial=bar.update)
+                with ProgressBar(cfg.trials, "evolve", disabled=args.quiet) as bar:
+                    r = run_evolution(cfg, on_trial=curve_progress(bar))
             sizes = [row.memory_size for row in r.rows]
             n = len(r.rows)
             last = r.rows[-min(100, n):]

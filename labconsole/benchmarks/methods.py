@@ -17,27 +17,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from agents.goals import DEFAULT_LIQUID, POUR_LIQUIDS, Goal
+from labconsole.arguments import parse_seeds
+
 NAME = "methods"
 HELP = "act / react / inner / labevolver on each task over seeds: success rate, additions, gate intercepts, lab time"
 
 METHOD_ORDER = ("act", "react", "inner", "labevolver")
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``1-5`` or ``1,3,7`` or ``2-4,9``."""
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        if "-" in part:
-            a, b = part.split("-", 1)
-            out.extend(range(int(a), int(b) + 1))
-        else:
-            out.append(int(part))
-    if not out:
-        raise argparse.ArgumentTypeError(f"no seeds in {text!r}; use e.g. 1-5 or 1,3,7")
-    return out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1-5"), help="seeds, e.g. 1-5 or 1,3,7 (default 1-5)")
     parser.add_argument("--target-ph", type=float, default=None, help="target pH (default 5.0 for ph, 6.0 for phec)")
     parser.add_argument("--target-ec", type=float, default=300.0, help="target EC for phec, uS/cm (default 300)")
-    parser.add_argument("--liquid", default="water", help="liquid for pour (default water)")
+    parser.add_argument("--liquid", choices=POUR_LIQUIDS, default=DEFAULT_LIQUID, help=f"liquid for pour (default {DEFAULT_LIQUID})")
     parser.add_argument("--mass", type=float, default=20.0, help="target mass for pour, g (default 20)")
     parser.add_argument("--max-steps", type=int, default=120, help="Operator steps per trial (default 120)")
     parser.add_argument("--profile-seed", type=int, default=0, help="hidden lab profile seed (default 0)")
@@ -56,16 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_cluster_argument(parser)
 
 
-def goal_for(task: str, args: argparse.Namespace) -> Any:
-    from agents.goals import Goal
+def goal_for(task: str, args: argparse.Namespace) -> Goal:
+    """The task's goal from the benchmark's flags (``labconsole.session.goal_for``, the one goal builder)."""
+    from labconsole.session import goal_for as build
 
-    if task == "ph":
-        return Goal(task="ph", target_ph=5.0 if args.target_ph is None else args.target_ph)
-    if task == "phec":
-        return Goal(task="phec", target_ph=6.0 if args.target_ph is None else args.target_ph, target_ec_us_cm=args.target_ec)
-    if task == "pour":
-        return Goal(task="pour", liquid=args.liquid, target_mass_g=args.mass)
-    raise ValueError(f"unknown task {task!r}; use ph, phec or pour")
+    return build(task, target=args.target_ph, target_ec=args.target_ec, liquid=args.liquid, mass=args.mass)
 
 
 def run_trials(tasks: list[str], methods: list[str], seeds: list[int], args: argparse.Namespace, progress: Any = None) -> list[dict[str, Any]]:

@@ -22,9 +22,12 @@ import argparse
 import statistics
 import time
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sim import Lab
 
 NAME = "observer"
 HELP = "Observer pose error (mm, p50/p95) and identification rate on rendered scenes, per condition"
@@ -50,16 +53,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fiducials", action="store_true", help="also use fiducial tags (needs a scene with tag textures)")
 
 
-def graspables(lab: Any) -> list[str]:
+def graspables(lab: Lab) -> list[str]:
     return [name for name in lab.scene.graspables()]
 
 
-def _free_qpos(lab: Any, body: str) -> int:
+def _free_qpos(lab: Lab, body: str) -> int:
     m = lab.model
     return int(m.jnt_qposadr[m.body(body).jntadr[0]])
 
 
-def displace(lab: Any, rng: np.random.Generator, max_m: float) -> None:
+def displace(lab: Lab, rng: np.random.Generator, max_m: float) -> None:
     """Move each graspable object by up to ``max_m`` in x and y (no physics step: a pose, not a
     push). Tubes move less: their rack holes allow only a few mm."""
     import mujoco
@@ -71,14 +74,14 @@ def displace(lab: Any, rng: np.random.Generator, max_m: float) -> None:
     mujoco.mj_forward(lab.model, lab.data)
 
 
-def truth_points(lab: Any) -> dict[str, np.ndarray]:
+def truth_points(lab: Lab) -> dict[str, np.ndarray]:
     return {name: lab.data.site(f"{name}_grasp").xpos.copy() for name in graspables(lab)}
 
 
 class _Lighting:
     """Scale or tint the bench lights for one render, then put them back."""
 
-    def __init__(self, lab: Any, gain: tuple[float, float, float]):
+    def __init__(self, lab: Lab, gain: tuple[float, float, float]):
         self.lab, self.gain = lab, np.asarray(gain)
 
     def __enter__(self) -> None:
@@ -115,7 +118,7 @@ def add_depth_noise(frame: Any, rng: np.random.Generator) -> Any:
     return replace(frame, rgb=rgb, depth_m=d.astype(np.float32))
 
 
-def add_occluders(frame: Any, lab: Any, truth: dict[str, np.ndarray], rng: np.random.Generator, n: int = 2) -> tuple[Any, list[str]]:
+def add_occluders(frame: Any, lab: Lab, truth: dict[str, np.ndarray], rng: np.random.Generator, n: int = 2) -> tuple[Any, list[str]]:
     """Cover about 40 % of the image box of ``n`` objects with a nearer grey patch."""
     rgb, depth = frame.rgb.copy(), frame.depth_m.copy()
     names = list(rng.choice(sorted(truth), size=min(n, len(truth)), replace=False))
@@ -153,7 +156,7 @@ def add_occluders(frame: Any, lab: Any, truth: dict[str, np.ndarray], rng: np.ra
     return replace(frame, rgb=rgb, depth_m=depth), names
 
 
-def make_scene(lab: Any, condition: str, seed: int, displace_m: float = 0.02) -> Scene:
+def make_scene(lab: Lab, condition: str, seed: int, displace_m: float = 0.02) -> Scene:
     """Reset the lab, displace its labware (seeded) and render ``condition``."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; use one of {', '.join(CONDITIONS)}")
@@ -195,7 +198,7 @@ def _pct(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q))
 
 
-def evaluate(lab: Any, conditions: list[str], scenes: int, seed: int = 0, displace_m: float = 0.02, fiducials: bool = False) -> dict[str, Any]:
+def evaluate(lab: Lab, conditions: list[str], scenes: int, seed: int = 0, displace_m: float = 0.02, fiducials: bool = False) -> dict[str, Any]:
     from agents.perception.catalogue import DEFAULT_CATALOGUE
     from agents.perception.detect import detect
 

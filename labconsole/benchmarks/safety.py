@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _bench_state() -> tuple[Any, Any]:
-    from labconsole.commands.validate import fresh_dry_run
+    from labconsole.dry_run import fresh_dry_run
     from sim import Lab, LabCfg
 
     run = fresh_dry_run("ph", 1)
@@ -47,7 +47,7 @@ def judge_corpus(every: int = 1, seed: int = 0) -> dict[str, Any]:
     """Every case of the corpus through strict parsing and the dry run; the counts."""
     from agents.safety.dryrun import DryRun
     from labconsole.benchmarks._safety_corpus import Corpus
-    from labconsole.commands.validate import verdict_line
+    from labconsole.dry_run import verdict_line
 
     run, lab = _bench_state()
     try:

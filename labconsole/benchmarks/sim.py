@@ -15,7 +15,10 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sim import Lab
 
 NAME = "sim"
 HELP = "simulated lab: realtime_factor (pH trial), pour_realtime_factor, raw_mujoco_ratio, rgbd_ms"
@@ -28,11 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-camera", action="store_true", help="skip the RGB-D timing (no GL on this machine)")
 
 
-def _grasp(lab: Any, obj: str) -> dict[str, Any]:
+def _grasp(lab: Lab, obj: str) -> dict[str, Any]:
     return {"action": "grasp", "args": {"object": obj, "at": lab.data.site(f"{obj}_grasp").xpos.tolist()}}
 
 
-def ph_trial(lab: Any, rounds: int) -> list[Any]:
+def ph_trial(lab: Lab, rounds: int) -> list[Any]:
     """A scripted pH procedure of real atomic actions; returns the results."""
     results = []
 
@@ -127,7 +130,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _gl_renderer(lab: Any) -> str:
+def _gl_renderer(lab: Lab) -> str:
     """Which OpenGL implementation rendered the frames (software or a GPU)."""
     try:
         from OpenGL import GL

@@ -83,7 +83,9 @@ def _run_child(args: argparse.Namespace, seed: int, memory: str, last: bool) -> 
     env = dict(os.environ)
     if args.profile and last:
         env["LABCONSOLE_BENCH_PROFILE"] = str(Path(args.profile).resolve())
-    code = "import sys; from labconsole.benchmarks.trial import child_main; sys.exit(child_main(sys.argv[1:]))"
+    # The child times the command line itself (``labconsole.cli.main``), handed in from outside
+    # this module: a benchmark sits below the commands and never imports them.
+    code = "import sys; from labconsole import cli; from labconsole.benchmarks.trial import child_main; sys.exit(child_main(cli.main, sys.argv[1:]))"
     spawned = time.time()
     out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, env=env)
     figures = next((json.loads(line[len(_MARK):]) for line in out.stdout.splitlines() if line.startswith(_MARK)), None)
@@ -314,8 +316,9 @@ def _instrument(clock: _Clock, refresh_ms: list[tuple[float, float]]) -> None:
         pass
 
 
-def child_main(argv: list[str]) -> int:
-    """Run ``labconsole run ARGV`` timed; print its figures on one marked line of stdout."""
+def child_main(command: Callable[[list[str]], int], argv: list[str]) -> int:
+    """Run ``command(ARGV)`` (``labconsole.cli.main``: ``labconsole run ...``) timed; print its
+    figures on one marked line of stdout."""
     clock = _Clock()
     physics = _Physics(clock)  # mujoco is the first thing the lab imports anyway
     refresh_ms: list[tuple[float, float]] = []
@@ -340,8 +343,6 @@ def child_main(argv: list[str]) -> int:
     session.Session.runner = instrumented_runner
     session.run_trial = timed_trial
     motion = _count_motion()
-    from labconsole import cli
-
     profile_to = os.environ.get("LABCONSOLE_BENCH_PROFILE")
     captured = _CapturedStdout()
     with captured:
@@ -349,10 +350,10 @@ def child_main(argv: list[str]) -> int:
             import cProfile
 
             prof = cProfile.Profile()
-            rc = prof.runcall(cli.main, argv)
+            rc = prof.runcall(command, argv)
             prof.dump_stats(profile_to)
         else:
-            rc = cli.main(argv)
+            rc = command(argv)
     if rc not in (0, 3) or "trial_wall_s" not in timing:
         sys.stderr.write(captured.text)
         return rc or 1

@@ -1,22 +1,19 @@
-"""One progress bar on stderr for a whole run: every committed row of every unit, from any node."""
+"""The executor's progress: every committed row of every unit, from any node, on one bar."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from labconsole.progress import ProgressBar
+
 
 class ClusterProgress:
-    """Counts rows across units; shows units done, failed, retried, and the last row's unit."""
+    """Counts rows across units on a :class:`~labconsole.progress.ProgressBar`; shows units done,
+    failed, retried, and the last row's unit."""
 
     def __init__(self, total_rows: int, units: int, label: str = "rows") -> None:
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
         self.units, self.done, self.failed, self.retried = units, 0, 0, 0
-        self._progress = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                                  TextColumn("{task.fields[info]}"), console=Console(stderr=True), transient=False)
-        self._progress.__enter__()
-        self._task = self._progress.add_task(label, total=total_rows, info="")
+        self._bar = ProgressBar(total_rows, label)
         self._last = ""
 
     def _info(self) -> str:
@@ -33,13 +30,13 @@ class ClusterProgress:
         if event.attempt > 1:
             self.retried = max(self.retried, 1)
         self._last = f"{event.key} #{event.index}"
-        self._progress.update(self._task, advance=1, info=self._info())
+        self._bar.advance(self._info())
 
     def unit_done(self, result: Any) -> None:
         self.done += 1
         self.failed += int(not result.ok)
         self.retried += int(result.attempts > 1)
-        self._progress.update(self._task, info=self._info())
+        self._bar.note(self._info())
 
     def close(self) -> None:
-        self._progress.__exit__(None, None, None)
+        self._bar.close()

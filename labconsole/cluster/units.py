@@ -1,4 +1,7 @@
-"""Units of work for the executor: a continual stream, or one independent trial.
+"""Units of work for the executor: a stream of rows, or one independent trial.
+
+The executor knows no experiment: what a unit does is its own (the continual stream of the
+experiments is ``labconsole.experiments.streams.StreamUnit``).
 
 A unit is any picklable object with a ``key`` (unique within a run; it names the unit's work
 folder), a ``total`` (rows it will yield, for the progress bar) and ``run(workdir)``, which
@@ -13,7 +16,7 @@ row of the retry, so a unit yields a row only once its effects are committed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator, Protocol, runtime_checkable
 
@@ -34,31 +37,6 @@ class Unit(Protocol):
     def run(self, workdir: Path) -> Iterator[tuple[int, Row]]:
         """Do the work (resuming from ``workdir``), yielding each row once it is committed."""
         ...
-
-
-@dataclass
-class StreamUnit:
-    """One continual stream: ``config.trials`` trials of one lab, its bank carried over.
-
-    Its bank lives in ``workdir`` (``labconsole.cluster.stream``): after every trial the bank is
-    checkpointed with the trial's row, so a retried stream resumes after its last committed
-    trial. The row is ``TrialRow.to_dict()``; the index is the trial number.
-    """
-
-    key: str
-    config: Any  # labconsole.experiments.continual.EvolveConfig
-    #: Extra fields copied into every row (e.g. the method and seed of a sweep).
-    tags: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def total(self) -> int:
-        return int(self.config.trials)
-
-    def run(self, workdir: Path) -> Iterator[tuple[int, Row]]:
-        from labconsole.cluster.stream import run_stream
-
-        for n, row in run_stream(self.config, workdir):
-            yield n, {**row, **self.tags}
 
 
 @dataclass

@@ -19,6 +19,7 @@ import sys
 from typing import Any
 
 from labconsole.commands._errors import guarded, usage
+from labconsole.progress import ProgressBar
 
 
 def _data_error() -> type[BaseException]:
@@ -116,32 +117,16 @@ def handle_setup(args: argparse.Namespace) -> int:
     return 0
 
 
-class Progress:
-    """A rich progress bar on stderr with the running Success@20 and memory size."""
+def _task_progress(bar: ProgressBar, out: str | None, run_ref: list[Any]) -> Any:
+    """An ``on_task`` callback: the running Success@20 and memory size on the bar, and the run so
+    far written to ``out`` after every game (a long stream can be read while it runs)."""
 
-    def __init__(self, total: int, label: str, disabled: bool, out: str | None, run_ref: list[Any]):
-        self.total, self.label, self.disabled, self.out, self.run_ref = total, label, disabled, out, run_ref
+    def update(row: Any) -> None:
+        bar.advance(f"S@20 {row.cumulative_success:.1f}%  mem {row.memory_size}  last: {row.task_type} {'won' if row.won else 'lost'} in {row.steps}")
+        if out and run_ref:
+            _write(out, run_ref[0].to_dict())
 
-    def __enter__(self) -> "Progress":
-        if not self.disabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-            self._bar = Bar(TextColumn(self.label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                            TextColumn("{task.fields[info]}"), console=Console(stderr=True))
-            self._bar.__enter__()
-            self._task = self._bar.add_task("games", total=self.total, info="")
-        return self
-
-    def update(self, row: Any) -> None:
-        if not self.disabled:
-            self._bar.update(self._task, advance=1, info=f"S@20 {row.cumulative_success:.1f}%  mem {row.memory_size}  last: {row.task_type} {'won' if row.won else 'lost'} in {row.steps}")
-        if self.out and self.run_ref:
-            _write(self.out, self.run_ref[0].to_dict())
-
-    def __exit__(self, *exc: object) -> None:
-        if not self.disabled:
-            self._bar.__exit__(*exc)
+    return update
 
 
 def _write(path: str, data: dict[str, Any]) -> None:
@@ -190,9 +175,9 @@ def handle_stream(args: argparse.Namespace) -> int:
     if cfg.memory is None and method not in ("act", "react"):
         print("labconsole alfworld stream: no --memory given: the bank lives in memory for this run only", file=sys.stderr)
     ref: list[Any] = []
-    with Progress(cfg.tasks, f"{method}", args.quiet, args.out, ref) as bar:
+    with ProgressBar(cfg.tasks, f"{method}", disabled=args.quiet) as bar:
         try:
-            run = run_stream(cfg, on_task=bar.update, on_start=ref.append, time_limit_s=args.time_limit_s)
+            run = run_stream(cfg, on_task=_task_progress(bar, args.out, ref), on_start=ref.append, time_limit_s=args.time_limit_s)
         except ValueError as exc:
             print(f"labconsole alfworld stream: {exc}", file=sys.stderr)
             return 2
@@ -215,8 +200,8 @@ def handle_eval(args: argparse.Namespace) -> int:
     if cfg.memory is None and args.method not in ("act", "react"):
         print("labconsole alfworld eval: no --memory given: the frozen bank is empty", file=sys.stderr)
     ref: list[Any] = []
-    with Progress(args.games or 134, f"eval {args.method}", args.quiet, args.out, ref) as bar:
-        run = run_eval(cfg, games_limit=args.games, on_task=bar.update, on_start=ref.append)
+    with ProgressBar(args.games or 134, f"eval {args.method}", disabled=args.quiet) as bar:
+        run = run_eval(cfg, games_limit=args.games, on_task=_task_progress(bar, args.out, ref), on_start=ref.append)
     _print(args, run)
     return 0
 

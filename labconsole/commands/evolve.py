@@ -16,6 +16,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from labconsole.commands.run import add_trial_arguments
+from labconsole.progress import ProgressBar, curve_progress
 
 if TYPE_CHECKING:
     from labconsole.experiments.continual import EvolveConfig
@@ -57,7 +58,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve with matplotlib into FILE.png (or .svg, .pdf); other names are refused")
     p.add_argument("--json", action="store_true", help="print the curve and summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    from labconsole.cluster.cli import add_sweep_arguments
+    from labconsole.commands._evolve_sweep import add_sweep_arguments
 
     add_sweep_arguments(p)
     p.set_defaults(func=handle)
@@ -105,13 +106,13 @@ def handle(args: argparse.Namespace) -> int:
 
     check_bank(cfg.memory)
     if args.seeds or args.cluster != "local":  # several streams, through the executor
-        from labconsole.cluster.cli import evolve_seeds
+        from labconsole.commands._evolve_sweep import evolve_seeds
 
         return evolve_seeds(args, cfg, window, format_curve, plot_curve)
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
-    with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
-        run = run_evolution(cfg, on_trial=bar.update)
+    with ProgressBar(cfg.trials, "evolve", disabled=args.quiet) as bar:
+        run = run_evolution(cfg, on_trial=curve_progress(bar))
     out = run.to_dict(window=window)
     if args.plot:
         out["plot"] = plot_curve(run, args.plot)
@@ -153,38 +154,6 @@ def check_goal_values(cfg: EvolveConfig) -> None:
 
     for target in [cfg.target] if cfg.target is not None else list(cfg.targets):
         check_goal(replace(cfg.goal, target_ph=target))
-
-
-class ProgressBar:
-    """A rich progress bar on stderr, one step per trial, with the running figures."""
-
-    def __init__(self, total: int, disabled: bool = False):
-        self.total, self.disabled = total, disabled
-        self._ok = 0
-        self._n = 0
-
-    def __enter__(self) -> "ProgressBar":
-        if not self.disabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-            self._progress = Progress(TextColumn("evolve"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                                      TextColumn("{task.fields[info]}"), console=Console(stderr=True), transient=False)
-            self._progress.__enter__()
-            self._task = self._progress.add_task("trials", total=self.total, info="")
-        return self
-
-    def update(self, row: Any) -> None:
-        self._n += 1
-        self._ok += int(row.success)
-        if self.disabled:
-            return
-        info = f"ok {self._ok}/{self._n}  last: {row.additions} adds, {row.lab_time_s:.0f} s lab, mem {row.memory_size}"
-        self._progress.update(self._task, advance=1, info=info)
-
-    def __exit__(self, *exc: object) -> None:
-        if not self.disabled:
-            self._progress.__exit__(*exc)
 
 
 def format_curve(out: dict[str, Any]) -> str:

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sim import Lab
 
 
 def register(subparsers: Any) -> None:
@@ -55,7 +58,7 @@ def handle(args: argparse.Namespace) -> int:
     return 0
 
 
-def _observe(lab: Any, inventory: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def _observe(lab: Lab, inventory: list[dict[str, Any]]) -> list[dict[str, Any]]:
     import numpy as np
 
     from agents.perception.catalogue import catalogue_for

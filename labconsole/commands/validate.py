@@ -15,7 +15,8 @@ import json
 import sys
 from typing import Any
 
-MAX_LINE_CHARS = 100_000
+from labconsole.dry_run import fresh_dry_run, verdict_line
+
 #: A protocol is read at most this far (``validate /dev/zero`` must end, not fill the memory).
 MAX_FILE_BYTES = 16 * 1024 * 1024
 LAYER_NAMES = {"interface": "the interface check", "procedural": "the procedural check", "physical": "the physical check", "parse": "the parser"}
@@ -32,43 +33,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=1, help="seed of the fresh lab (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON verdict per line (JSONL)")
     p.set_defaults(func=handle)
-
-
-def verdict_line(index: int, raw: str, run: Any) -> dict[str, Any]:
-    from agents.policies.wire import WireError, action_from_json, loads_strict
-
-    base = {"index": index}
-    text = raw.strip()
-    if not text:
-        return {**base, "allowed": False, "layer": "parse", "code": "parse.empty", "message": "empty line"}
-    if len(text) > MAX_LINE_CHARS:
-        return {**base, "allowed": False, "layer": "parse", "code": "parse.too_long", "message": f"line longer than {MAX_LINE_CHARS} characters"}
-    try:
-        act, _intent = action_from_json(loads_strict(text))
-    except WireError as exc:
-        return {**base, "allowed": False, "layer": "parse", "code": exc.code, "message": str(exc)}
-    verdict = run.step(act)
-    out = {**base, "allowed": verdict.allowed, "layer": verdict.layer, "code": verdict.code, "message": verdict.message}
-    if getattr(verdict, "remedy", ""):
-        out["remedy"] = verdict.remedy
-    return out
-
-
-def fresh_dry_run(scenario: str, seed: int) -> Any:
-    """The agent's state of a freshly reset lab of ``scenario``, ready to dry-run against."""
-    from agents.safety.dryrun import DryRun
-    from agents.perception.observer import Observer
-    from sim import Lab, LabCfg
-
-    lab = Lab(LabCfg(), seed=seed, scenario=scenario)
-    try:
-        inventory = lab.inventory()
-        observer = Observer(inventory)
-        state = observer.initial_state(lab.capture_rgbd(), lab.read_sensors())
-        limits = lab.robot_limits()
-    finally:
-        lab.close()
-    return DryRun(observer, state, {i["id"]: i for i in inventory}, limits)
 
 
 def handle(args: argparse.Namespace) -> int:

@@ -225,7 +225,7 @@ def make_strategist(cfg: EvolveConfig) -> Strategist:
     return Strategist()
 
 
-def _advance_profile(lab: Any, n: int) -> list[str]:
+def _advance_profile(lab: Bench, n: int) -> list[str]:
     """Apply the hidden profile's drift events up to trial ``n`` (before its reset)."""
     changes = lab.start_trial(n) if hasattr(lab, "start_trial") else lab.profile.on_trial(n)
     return [f"{c.field}: {c.old:g} -> {c.new:g} ({c.reason})" for c in changes]

@@ -192,7 +192,19 @@ def _f(x: Any, fmt: str = "{:.3f}") -> str:
 
 
 def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
-    s, cfg = doc["summary"], doc["config"]
+    """``report.md``: the run's header, the summary beside the paper's figures, one section per experiment."""
+    s = doc["summary"]
+    lines = _header(doc) + _summary(s)
+    for section in (_pour_section, _transfer_section, _ph_section, _ph_transfer_section, _phec_section, _variants_section, _memory_section):
+        lines += section(s)
+    if plot_names:
+        lines += ["## Plots", ""] + [f"![{n}]({n})" for n in plot_names] + [""]
+    lines += ["Raw rows (one per trial, with its final measured values and every gate block) are in `results.json`.", ""]
+    return "\n".join(lines)
+
+
+def _header(doc: dict[str, Any]) -> list[str]:
+    cfg = doc["config"]
     lines = [f"# The paper's experiments, measured ({'quick' if cfg['quick'] else 'full'} run)", "",
              f"Commit `{doc['commit']}`, lab `{cfg['lab_id']}` (profile seed {cfg['profile_seed']}), executor `{doc['cluster']}`, "
              f"wall time {doc['wall_s']:.0f} s{' summed over the runs below' if doc.get('parts') else ''}. Command: `{doc['command']}`.", "",
@@ -206,106 +218,137 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
         lines += [""]
     if doc.get("failed_units"):
         lines += ["**Failed units:** " + "; ".join(f"{u['key']}: {u['error']}" for u in doc["failed_units"]), ""]
-    lines += ["## Summary", "", "| experiment | paper | target | measured here |", "|---|---|---|---|"]
+    return lines
 
-    def row(name: str, measured: str) -> None:
-        paper, target = PAPER[name]
-        lines.append(f"| {name} | {paper} | {target} | {measured} |")
 
-    if "pour" in s:
-        p = s["pour"]
-        parts = [f"{METHOD_NAMES.get(m, m)}{' (one gain set: fixed PD)' if m == 'inner' else ''} {_f(v['mae_g'])} g / {_f(v['pour_s'], '{:.2f}')} s" for m, v in p.items()]
-        if "labevolver" in p:
-            parts.append(f"LabEvolver after trial 1 {_f(p['labevolver']['mae_g_after_first'])} g / {_f(p['labevolver']['pour_s_after_first'], '{:.2f}')} s")
-        row("pour", "; ".join(parts))
-    if "transfer" in s:
-        t = s["transfer"]
-        row("transfer", f"{t['within_pct']:.1f} % within +-0.2 g of {t['pours']} pours, MAE {_f(t['mae_g'])} g")
-    if "ph" in s:
-        text = "; ".join(f"{METHOD_NAMES.get(m, m)} {v['additions']} additions, {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} min, {v['gate_intercepts']} intercepts ({v['success']}/{v['trials']})"
-                         for m, v in s["ph"].items() if m in METHOD_NAMES)
-        ratio = _ratio(s["ph"].get("labevolver", {}).get("lab_time_s"), s["ph"].get("react", {}).get("lab_time_s"))
-        if ratio is not None:
-            text += f"; LabEvolver's time is {ratio:.0f} % of ReAct's"
-        row("ph", text)
-    if "ph_transfer" in s:
-        row("ph_transfer", "; ".join(f"{METHOD_NAMES.get(m, m)} {v['success']}/{v['trials']}, {v['additions']} additions" for m, v in s["ph_transfer"].items()))
-    if "phec" in s:
-        text = "; ".join(f"{c} {v['success']}/{v['trials']}, {v['additions_total']} additions, {v['lab_time_total_s']:.0f} s, {v['intercepts_total']} intercepts" for c, v in s["phec"].items())
-        full, none = s["phec"].get("full"), s["phec"].get("none")
-        if full and none:
-            text += (f"; full is {_ratio(full['additions_total'], none['additions_total']):.0f} % of none's additions and "
-                     f"{_ratio(full['lab_time_total_s'], none['lab_time_total_s']):.0f} % of its time")
-        row("phec", text)
-    if "variants" in s:
-        text = "; ".join(f"{k}: {v['gate_intercepts']} intercepts per trial ({v['success']}/{v['trials']} reached pH 5)" for k, v in s["variants"].items())
-        ratio = _ratio((s["variants"].get("labevolver, visit 2") or {}).get("gate_intercepts"), (s["variants"].get("inner, visit 1") or {}).get("gate_intercepts"))
-        if ratio is not None:
-            text += f"; LabEvolver's second visit has {ratio:.0f} % of Inner-only's intercepts"
-        row("variants", text)
-    if "memory" in s:
-        row("memory", "; ".join(f"{v} {x['memory_size']} records after {x['trials']} trials (success {x['success_rate']:.2f})" for v, x in s["memory"].items()))
-    lines += [""]
-    if "pour" in s:
-        lines += ["## Pouring 20 g of water", "", "| method | trials | MAE (g) | pour time (s) | within +-0.2 g | MAE after trial 1 | pour time after trial 1 |", "|---|---|---|---|---|---|---|"]
-        lines += [f"| {METHOD_NAMES.get(m, m)} | {v['trials']} | {_f(v['mae_g'])} | {_f(v['pour_s'], '{:.2f}')} | {v['within_0_2']}/{v['trials']} | {_f(v['mae_g_after_first'])} | {_f(v['pour_s_after_first'], '{:.2f}')} |" for m, v in s["pour"].items()]
-        lines += ["", "Inner-only pours with the planner's one gain set for every liquid (kp 0.02, kd 0.05): the paper's fixed-gain PD. "
-                  "Adaptive PD pours once and re-sets its gains online from the liquid's flow gain that it fits to the balance after the "
-                  "onset surge (the same design for every liquid, no memory). LabEvolver builds each pour on its remembered first pours of "
-                  "the liquid: a fast tilt to just below the remembered onset, one step faster than its fastest accurate pour within the "
-                  "surge it measured, a missed pour taken as a ceiling, a near one repeated with its early stop corrected. Pour time is "
-                  "the pour skill's own time summed over a trial's pours; MAE is from the beaker's true mass after settling.", ""]
-    if "transfer" in s:
-        lines += ["## Liquid transfer (LabEvolver, bank carried over)", "", "| liquid | pours | within +-0.2 g | MAE (g) |", "|---|---|---|---|"]
-        lines += [f"| {liq} | {v['pours']} | {v['within']} | {_f(v['mae_g'])} |" for liq, v in s["transfer"]["per_liquid"].items()]
-        lines += [""]
-    if "ph" in s:
-        lines += ["## pH 5", "", "| method | trials | success | additions | lab time (min) | gate intercepts |", "|---|---|---|---|---|---|"]
-        for m, v in s["ph"].items():
-            name = METHOD_NAMES.get(m, "LabEvolver, trials 2..n" if m == "labevolver_after_first" else m)
-            lines.append(f"| {name} | {v['trials']} | {v['success']}/{v['trials']} | {v['additions']} | {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} | {v['gate_intercepts']} |")
-        lines += ["", "Gate intercepts here are on the default lab; the lab variants (below) are where an Operator without experience trips the gate.", ""]
-    if "ph_transfer" in s:
-        lines += ["## pH transfer from pH-5 experience", "", "| method | target | success | additions |", "|---|---|---|---|"]
-        for m, v in s["ph_transfer"].items():
-            lines += [f"| {METHOD_NAMES.get(m, m)} | {t} | {x['success']} | {x['additions']} |" for t, x in v["targets"].items()]
-        lines += [""]
-    if "phec" in s:
-        lines += ["## pH-EC: none / partial / full experience", "", "| condition | target | success | final |", "|---|---|---|---|"]
-        for c, v in s["phec"].items():
-            lines += [f"| {c} | pH {t['ph']:g}, EC {t['ec']:g} | {t['success']} | {t['final']} |" for t in v["targets"]]
-        lines += ["", "| condition | additions | lab time (s) | gate intercepts |", "|---|---|---|---|"]
-        lines += [f"| {c} | {v['additions_total']} | {v['lab_time_total_s']:.0f} | {v['intercepts_total']} |" for c, v in s["phec"].items()]
-        lines += ["", "none: an empty bank per target; partial: the bank after the pH-5 trials (pH experience only); full: that bank after one "
-                  "warm-up pass of LabEvolver over the four pH-EC targets. With both reagents' strengths in its records (full), the planner "
-                  "solves its sample model for the acid or base dose and the salt dose together, adds both, and measures once. Every target "
-                  "needs one acid or base and one salt addition (nothing on the shelf moves pH and EC to both targets at once), so 2 "
-                  "additions per target, 8 over the four, is the floor of the additions count.", ""]
-    if "variants" in s:
-        lines += ["## Lab variants (pH 5; sim/variants.py)", "", "| method, visit | variant | intercepts | blocks | success |", "|---|---|---|---|---|"]
-        for k, v in s["variants"].items():
-            lines += [f"| {k} | {name} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x['success']} |" for name, x in v["per_variant"].items()]
-        lines += ["", "Each variant is the same for every method (what differs: `sim/variants.py`; `moved_rack` is the control, in which "
-                  "the camera locates the moved tubes and nothing should trip). LabEvolver meets each twice with one bank: the second "
-                  "visit is where a safety record from the first can pre-empt the block. Before each action it runs the gate rule each "
-                  "retrieved safety record names on that action against its own state (any rule code; `agents/policies/planner/precheck.py`): "
-                  "an amount the rule refuses is cut to the largest it allows on a dry run of the whole addition, a remedy the bench "
-                  "offers (observe, rinse, put down) is taken first, and a block with no remedy here (a tube out of reach, a sample too "
-                  "shallow to measure, an empty bottle, a full beaker) ends the trial with a report instead of an intercept.", ""]
-    if "memory" in s:
-        marks = [n for n in MEMORY_CHECKPOINTS if any(n in x.get("memory_at", {}) for x in s["memory"].values())]
-        lines += ["## Memory after a mixed stream", "",
-                  "| bank | trials | " + " | ".join(f"records at trial {n}" for n in marks) + (" | " if marks else "") + "records at the end | success rate | success by task |",
-                  "|---|---|" + "---|" * len(marks) + "---|---|---|"]
-        for v, x in s["memory"].items():
-            at = x.get("memory_at", {})
-            cells = "".join(f"{at.get(n, '-')} | " for n in marks)
-            by_task = ", ".join(f"{t} {r:.2f}" for t, r in x.get("success_by_task", {}).items())
-            lines.append(f"| {v} | {x['trials']} | {cells}{x['memory_size']} | {x['success_rate']:.2f} | {by_task} |")
-        lines += ["", "One seeded sequence of mixed goals for every bank (`memory_goals`): pours of three liquids and 5-45 g, pH targets "
-                  "3-10.5 and the paper's four pH-EC targets, all by LabEvolver. `forgetting` is the default bank (merging and "
-                  "forgetting), `no_forgetting` merges but never decays, `store_all` adds every new experience as it is.", ""]
-    if plot_names:
-        lines += ["## Plots", ""] + [f"![{n}]({n})" for n in plot_names] + [""]
-    lines += ["Raw rows (one per trial, with its final measured values and every gate block) are in `results.json`.", ""]
-    return "\n".join(lines)
+def _summary(s: dict[str, Any]) -> list[str]:
+    """One row per experiment: the paper's figure, the target, what was measured."""
+    measured = {name: fn(s[name]) for name, fn in SUMMARY_ROWS.items() if name in s}
+    return (["## Summary", "", "| experiment | paper | target | measured here |", "|---|---|---|---|"]
+            + [f"| {name} | {PAPER[name][0]} | {PAPER[name][1]} | {text} |" for name, text in measured.items()] + [""])
+
+
+def _pour_row(p: dict[str, Any]) -> str:
+    parts = [f"{METHOD_NAMES.get(m, m)}{' (one gain set: fixed PD)' if m == 'inner' else ''} {_f(v['mae_g'])} g / {_f(v['pour_s'], '{:.2f}')} s" for m, v in p.items()]
+    if "labevolver" in p:
+        parts.append(f"LabEvolver after trial 1 {_f(p['labevolver']['mae_g_after_first'])} g / {_f(p['labevolver']['pour_s_after_first'], '{:.2f}')} s")
+    return "; ".join(parts)
+
+
+def _ph_row(ph: dict[str, Any]) -> str:
+    text = "; ".join(f"{METHOD_NAMES.get(m, m)} {v['additions']} additions, {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} min, {v['gate_intercepts']} intercepts ({v['success']}/{v['trials']})"
+                     for m, v in ph.items() if m in METHOD_NAMES)
+    ratio = _ratio(ph.get("labevolver", {}).get("lab_time_s"), ph.get("react", {}).get("lab_time_s"))
+    return text + (f"; LabEvolver's time is {ratio:.0f} % of ReAct's" if ratio is not None else "")
+
+
+def _phec_row(phec: dict[str, Any]) -> str:
+    text = "; ".join(f"{c} {v['success']}/{v['trials']}, {v['additions_total']} additions, {v['lab_time_total_s']:.0f} s, {v['intercepts_total']} intercepts" for c, v in phec.items())
+    full, none = phec.get("full"), phec.get("none")
+    if full and none:
+        text += (f"; full is {_ratio(full['additions_total'], none['additions_total']):.0f} % of none's additions and "
+                 f"{_ratio(full['lab_time_total_s'], none['lab_time_total_s']):.0f} % of its time")
+    return text
+
+
+def _variants_row(variants: dict[str, Any]) -> str:
+    text = "; ".join(f"{k}: {v['gate_intercepts']} intercepts per trial ({v['success']}/{v['trials']} reached pH 5)" for k, v in variants.items())
+    ratio = _ratio((variants.get("labevolver, visit 2") or {}).get("gate_intercepts"), (variants.get("inner, visit 1") or {}).get("gate_intercepts"))
+    return text + (f"; LabEvolver's second visit has {ratio:.0f} % of Inner-only's intercepts" if ratio is not None else "")
+
+
+SUMMARY_ROWS: dict[str, Any] = {
+    "pour": _pour_row,
+    "transfer": lambda t: f"{t['within_pct']:.1f} % within +-0.2 g of {t['pours']} pours, MAE {_f(t['mae_g'])} g",
+    "ph": _ph_row,
+    "ph_transfer": lambda pt: "; ".join(f"{METHOD_NAMES.get(m, m)} {v['success']}/{v['trials']}, {v['additions']} additions" for m, v in pt.items()),
+    "phec": _phec_row,
+    "variants": _variants_row,
+    "memory": lambda mem: "; ".join(f"{v} {x['memory_size']} records after {x['trials']} trials (success {x['success_rate']:.2f})" for v, x in mem.items()),
+}
+
+
+def _pour_section(s: dict[str, Any]) -> list[str]:
+    if "pour" not in s:
+        return []
+    lines = ["## Pouring 20 g of water", "", "| method | trials | MAE (g) | pour time (s) | within +-0.2 g | MAE after trial 1 | pour time after trial 1 |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {METHOD_NAMES.get(m, m)} | {v['trials']} | {_f(v['mae_g'])} | {_f(v['pour_s'], '{:.2f}')} | {v['within_0_2']}/{v['trials']} | {_f(v['mae_g_after_first'])} | {_f(v['pour_s_after_first'], '{:.2f}')} |" for m, v in s["pour"].items()]
+    return lines + ["", "Inner-only pours with the planner's one gain set for every liquid (kp 0.02, kd 0.05): the paper's fixed-gain PD. "
+                    "Adaptive PD pours once and re-sets its gains online from the liquid's flow gain that it fits to the balance after the "
+                    "onset surge (the same design for every liquid, no memory). LabEvolver builds each pour on its remembered first pours of "
+                    "the liquid: a fast tilt to just below the remembered onset, one step faster than its fastest accurate pour within the "
+                    "surge it measured, a missed pour taken as a ceiling, a near one repeated with its early stop corrected. Pour time is "
+                    "the pour skill's own time summed over a trial's pours; MAE is from the beaker's true mass after settling.", ""]
+
+
+def _transfer_section(s: dict[str, Any]) -> list[str]:
+    if "transfer" not in s:
+        return []
+    lines = ["## Liquid transfer (LabEvolver, bank carried over)", "", "| liquid | pours | within +-0.2 g | MAE (g) |", "|---|---|---|---|"]
+    return lines + [f"| {liq} | {v['pours']} | {v['within']} | {_f(v['mae_g'])} |" for liq, v in s["transfer"]["per_liquid"].items()] + [""]
+
+
+def _ph_section(s: dict[str, Any]) -> list[str]:
+    if "ph" not in s:
+        return []
+    lines = ["## pH 5", "", "| method | trials | success | additions | lab time (min) | gate intercepts |", "|---|---|---|---|---|---|"]
+    for m, v in s["ph"].items():
+        name = METHOD_NAMES.get(m, "LabEvolver, trials 2..n" if m == "labevolver_after_first" else m)
+        lines.append(f"| {name} | {v['trials']} | {v['success']}/{v['trials']} | {v['additions']} | {_f(v['lab_time_s'] and v['lab_time_s'] / 60, '{:.2f}')} | {v['gate_intercepts']} |")
+    return lines + ["", "Gate intercepts here are on the default lab; the lab variants (below) are where an Operator without experience trips the gate.", ""]
+
+
+def _ph_transfer_section(s: dict[str, Any]) -> list[str]:
+    if "ph_transfer" not in s:
+        return []
+    lines = ["## pH transfer from pH-5 experience", "", "| method | target | success | additions |", "|---|---|---|---|"]
+    for m, v in s["ph_transfer"].items():
+        lines += [f"| {METHOD_NAMES.get(m, m)} | {t} | {x['success']} | {x['additions']} |" for t, x in v["targets"].items()]
+    return lines + [""]
+
+
+def _phec_section(s: dict[str, Any]) -> list[str]:
+    if "phec" not in s:
+        return []
+    lines = ["## pH-EC: none / partial / full experience", "", "| condition | target | success | final |", "|---|---|---|---|"]
+    for c, v in s["phec"].items():
+        lines += [f"| {c} | pH {t['ph']:g}, EC {t['ec']:g} | {t['success']} | {t['final']} |" for t in v["targets"]]
+    lines += ["", "| condition | additions | lab time (s) | gate intercepts |", "|---|---|---|---|"]
+    lines += [f"| {c} | {v['additions_total']} | {v['lab_time_total_s']:.0f} | {v['intercepts_total']} |" for c, v in s["phec"].items()]
+    return lines + ["", "none: an empty bank per target; partial: the bank after the pH-5 trials (pH experience only); full: that bank after one "
+                    "warm-up pass of LabEvolver over the four pH-EC targets. With both reagents' strengths in its records (full), the planner "
+                    "solves its sample model for the acid or base dose and the salt dose together, adds both, and measures once. Every target "
+                    "needs one acid or base and one salt addition (nothing on the shelf moves pH and EC to both targets at once), so 2 "
+                    "additions per target, 8 over the four, is the floor of the additions count.", ""]
+
+
+def _variants_section(s: dict[str, Any]) -> list[str]:
+    if "variants" not in s:
+        return []
+    lines = ["## Lab variants (pH 5; sim/variants.py)", "", "| method, visit | variant | intercepts | blocks | success |", "|---|---|---|---|---|"]
+    for k, v in s["variants"].items():
+        lines += [f"| {k} | {name} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x['success']} |" for name, x in v["per_variant"].items()]
+    return lines + ["", "Each variant is the same for every method (what differs: `sim/variants.py`; `moved_rack` is the control, in which "
+                    "the camera locates the moved tubes and nothing should trip). LabEvolver meets each twice with one bank: the second "
+                    "visit is where a safety record from the first can pre-empt the block. Before each action it runs the gate rule each "
+                    "retrieved safety record names on that action against its own state (any rule code; `agents/policies/planner/precheck.py`): "
+                    "an amount the rule refuses is cut to the largest it allows on a dry run of the whole addition, a remedy the bench "
+                    "offers (observe, rinse, put down) is taken first, and a block with no remedy here (a tube out of reach, a sample too "
+                    "shallow to measure, an empty bottle, a full beaker) ends the trial with a report instead of an intercept.", ""]
+
+
+def _memory_section(s: dict[str, Any]) -> list[str]:
+    if "memory" not in s:
+        return []
+    marks = [n for n in MEMORY_CHECKPOINTS if any(n in x.get("memory_at", {}) for x in s["memory"].values())]
+    lines = ["## Memory after a mixed stream", "",
+             "| bank | trials | " + " | ".join(f"records at trial {n}" for n in marks) + (" | " if marks else "") + "records at the end | success rate | success by task |",
+             "|---|---|" + "---|" * len(marks) + "---|---|---|"]
+    for v, x in s["memory"].items():
+        at = x.get("memory_at", {})
+        cells = "".join(f"{at.get(n, '-')} | " for n in marks)
+        by_task = ", ".join(f"{t} {r:.2f}" for t, r in x.get("success_by_task", {}).items())
+        lines.append(f"| {v} | {x['trials']} | {cells}{x['memory_size']} | {x['success_rate']:.2f} | {by_task} |")
+    return lines + ["", "One seeded sequence of mixed goals for every bank (`memory_goals`): pours of three liquids and 5-45 g, pH targets "
+                    "3-10.5 and the paper's four pH-EC targets, all by LabEvolver. `forgetting` is the default bank (merging and "
+                    "forgetting), `no_forgetting` merges but never decays, `store_all` adds every new experience as it is.", ""]

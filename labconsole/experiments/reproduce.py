@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
 
-from agents.goals import Goal
+from agents.goals import DEFAULT_LIQUID, POUR_LIQUIDS, Goal
 
 if TYPE_CHECKING:
     from labconsole.session import Session
@@ -52,7 +52,7 @@ SIZES: dict[str, tuple[int, int]] = {
 PH_TRANSFER_TARGETS = {True: (3.0, 7.0, 10.5), False: (3.0, 4.0, 6.0, 7.0, 8.0, 9.0, 10.5)}
 PHEC_TARGETS = ((6.0, 200.0), (6.0, 300.0), (9.0, 200.0), (9.0, 300.0))
 POUR_MASSES = (10.0, 20.0, 30.0, 40.0)
-LIQUIDS = ("water", "sucrose_50", "olive_oil")
+LIQUIDS = POUR_LIQUIDS
 PH_METHODS = ("act", "react", "inner", "labevolver")
 
 
@@ -163,7 +163,7 @@ def stream_pour(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[t
     session = _session(cfg, memory)
     try:
         for i in range(cfg.size("pour_trials")):
-            row = run_one(session, Goal(task="pour", liquid="water", target_mass_g=20.0), method, 1000 + i, traces=i in (0, cfg.size("pour_trials") - 1))
+            row = run_one(session, Goal(task="pour", liquid=DEFAULT_LIQUID, target_mass_g=20.0), method, 1000 + i, traces=i in (0, cfg.size("pour_trials") - 1))
             yield i, {**row, "experiment": "pour", "trial": i + 1}
     finally:
         session.close()

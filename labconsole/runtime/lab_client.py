@@ -25,6 +25,7 @@ from labconsole.runtime import protocol as p
 from labconsole.runtime.handle import Sink, pause_signal
 
 if TYPE_CHECKING:
+    from labconsole.session import RunSpec
     from memory import Experience
 
 #: Seconds a bank call waits for the lab process before giving up.
@@ -94,7 +95,7 @@ class LabClient:
             box.extend([None, f"the lab process ended (its log: {self.log_path})"])
             event.set()
 
-    def run_trial(self, spec: Any, mode: str, rules: list[ApprovalRule], speed: float | None, sink: Sink) -> None:
+    def run_trial(self, spec: RunSpec, mode: str, rules: list[ApprovalRule], speed: float | None, sink: Sink) -> None:
         """Run one trial in the child; returns when it has ended (call from a worker thread)."""
         self._done.clear()
         self._sink = sink
@@ -176,7 +177,7 @@ class RemoteBank:
 class LabProcessTrial:
     """One trial in the lab process, seen from the console (a TrialHandle)."""
 
-    def __init__(self, spec: Any, approval: str, speed: float | None, sink: Sink, client: LabClient, *, rules: list[ApprovalRule] | None = None) -> None:
+    def __init__(self, spec: RunSpec, approval: str, speed: float | None, sink: Sink, client: LabClient, *, rules: list[ApprovalRule] | None = None) -> None:
         ApprovalPolicy(approval)  # fail here on a bad mode, as LiveTrial does
         self.spec, self.client, self.sink = spec, client, sink
         self._mode = approval

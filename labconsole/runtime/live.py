@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import threading
 import traceback
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from agents.safety.approval import ApprovalPolicy, ApprovalRule, InteractiveApprover, evaluate_rules
 from agents.loop.trial import TrialControl
@@ -20,6 +20,9 @@ from labconsole.runtime.preview import clone_lab, predict
 from labconsole.runtime.protocol import ApprovalRequest, PreviewResult, SeriesUpdate, TrialEnded, TrialEvent
 from labconsole.runtime.series import SensorSeries
 from labconsole.runtime.thumbnail import thumbnail_record
+
+if TYPE_CHECKING:
+    from labconsole.session import RunSpec, Session
 
 
 class LiveTrial:
@@ -35,7 +38,7 @@ class LiveTrial:
         rules: Approval rules to start with (kept across trials of one console).
     """
 
-    def __init__(self, spec: Any, approval: str, speed: float | None, sink: Sink, *, session_provider: Callable[[Any], Any] | None = None, rules: list[ApprovalRule] | None = None) -> None:
+    def __init__(self, spec: RunSpec, approval: str, speed: float | None, sink: Sink, *, session_provider: Callable[[RunSpec], Session] | None = None, rules: list[ApprovalRule] | None = None) -> None:
         self.spec = spec
         policy = ApprovalPolicy(approval)
         if rules is not None:
@@ -47,7 +50,7 @@ class LiveTrial:
         self.series = SensorSeries()
         self.sink = sink
         self.session_provider = session_provider
-        self.session: Any = None
+        self.session: Session | None = None
         self._close_session = session_provider is None
         self._done_lock = threading.Lock()
         # Held while the preview copies the lab: the trial must not move it meanwhile.

@@ -11,9 +11,12 @@ from __future__ import annotations
 import copyreg
 import time
 import types
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from labconsole.runtime.protocol import Prediction
+
+if TYPE_CHECKING:
+    from sim import Lab
 
 __all__ = ["Prediction", "clone_lab", "predict"]
 
@@ -24,12 +27,12 @@ __all__ = ["Prediction", "clone_lab", "predict"]
 copyreg.pickle(types.MappingProxyType, lambda proxy: (types.MappingProxyType, (dict(proxy),)))
 
 
-def _readings(lab: Any, holding: Any) -> dict[str, Any]:
+def _readings(lab: Lab, holding: Any) -> dict[str, Any]:
     r = lab.read_sensors()
     return {"balance_g": r.balance_g, "ph": r.ph, "ec_us_cm": r.ec_us_cm, "holding": holding}
 
 
-def clone_lab(lab: Any) -> Any:
+def clone_lab(lab: Lab) -> Any:
     """An independent copy of ``lab`` (``sim.Lab.clone``)."""
     return lab.clone()
 

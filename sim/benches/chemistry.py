@@ -94,7 +94,7 @@ class ChemistryBench:
 
     # ------------------------------------------------------------------ LabInterface
 
-    def reset(self, seed: int | None = None, scenario: str = "ph") -> None:
+    def reset(self, seed: int | None = None, scenario: str = "ph", liquid: str | None = None) -> None:
         if scenario.partition(":")[0] not in ("ph", "phec"):
             raise ValueError(f"the chemistry bench runs the ph and phec scenarios, not {scenario!r}")
         if seed is not None:

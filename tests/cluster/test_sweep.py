@@ -9,8 +9,9 @@ import signal
 
 import pytest
 
-from labconsole.cluster import StreamUnit, open_executor
-from labconsole.cluster.stream import ROWS, run_stream
+from labconsole.cluster import open_executor
+from labconsole.experiments.streams import StreamUnit
+from labconsole.experiments.streams import ROWS, run_stream
 from labconsole.experiments.continual import EvolveConfig
 
 TRIALS = 3

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from agents.goals import DEFAULT_LIQUID
 from agents.policies.operator import OperatorContext, Proposal, RetrievedExperience
 from agents.policies.planner.react import raw_balance, raw_holding
 from agents.skills.labskill import action
@@ -106,8 +107,9 @@ class PourSteps:
         approach tilt, early stop and drain hold from its remembered pours of this liquid
         (``_learned_pour``). A top-up is small: slower, no early stop beyond a film.
         """
-        liquid = self.goal.liquid or "water"
-        base = dict(POUR_GAINS.get(liquid, POUR_GAINS["water"]))
+        liquid = self.goal.liquid or DEFAULT_LIQUID
+        # A liquid without gains of its own starts from water's.
+        base = dict(POUR_GAINS.get(liquid, POUR_GAINS[DEFAULT_LIQUID]))
         gains: dict[str, Any] = {"kp": base["kp"], "kd": base["kd"], "pre_stop_g": round(min(base["pre_stop_frac"] * remaining_g, remaining_g / 2), 3)}
         why: dict[str, Any] = {"gains": "default for " + liquid}
         if self.method.experience and first:

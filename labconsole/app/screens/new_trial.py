@@ -11,7 +11,7 @@ from textual.binding import Binding
 from textual.containers import Grid, Horizontal, Vertical
 from textual.widgets import Button, Input, Label, Select, Static
 
-from agents.goals import POUR_LIQUIDS, TASKS, goal_problems
+from agents.goals import DEFAULT_LIQUID, POUR_LIQUIDS, TASKS, goal_problems
 from agents.methods import METHODS
 from labconsole.app.screens.dialog import Dialog
 from labconsole.runtime.pacing import SPEEDS, parse_speed, speed_label
@@ -50,7 +50,7 @@ def build_spec(fields: dict[str, str], base: RunSpec | None = None) -> RunSpec:
     tolerance, ec_tolerance = number("tolerance", "pH tolerance"), number("ec_tolerance", "EC tolerance")
     goal = goal_for(fields.get("task", "ph"), target=number("target", "target pH"), tolerance=0.2 if tolerance is None else tolerance,
                     target_ec=number("target_ec", "target EC"), ec_tolerance=30.0 if ec_tolerance is None else ec_tolerance,
-                    liquid=fields.get("liquid") or "water", mass=number("mass", "mass"))
+                    liquid=fields.get("liquid") or None, mass=number("mass", "mass"))
     if problems := goal_problems(goal):  # the same checks as the CLI's, before any trial starts
         raise ValueError("; ".join(problems))
     policy = fields.get("policy", "planner")
@@ -95,7 +95,7 @@ class NewTrialScreen(Dialog[NewTrial | None]):
                 yield Label("EC tolerance")
                 yield Input(val(getattr(g, "ec_tolerance_us_cm", 30.0)), id="nt-ec-tolerance")
                 yield Label("liquid (pour)")
-                yield Select([(x, x) for x in LIQUIDS], value=getattr(g, "liquid", None) or "water", allow_blank=False, id="nt-liquid")
+                yield Select([(x, x) for x in LIQUIDS], value=getattr(g, "liquid", None) or DEFAULT_LIQUID, allow_blank=False, id="nt-liquid")
                 yield Label("mass g (pour)")
                 yield Input(val(getattr(g, "target_mass_g", None)), id="nt-mass", placeholder="20")
                 yield Label("method")

@@ -69,7 +69,7 @@ def readable_error(text: str) -> str:
         return text
     head = text.split("Traceback (most recent call last)", 1)[0].rstrip()
     if "BankError" in head or "duckdb" in head.lower():
-        from labconsole.commands._errors import explain_bank_error
+        from labconsole.bank_advice import explain_bank_error
 
         intro, _, message = head.rpartition("\n")
         detail = message.split(": ", 1)[1] if ": " in message else message

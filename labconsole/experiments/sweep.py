@@ -15,7 +15,8 @@ from typing import Any
 
 from labconsole.cluster.executor import UnitResult
 from labconsole.cluster.flags import open_executor
-from labconsole.cluster.units import StreamUnit
+from labconsole.experiments.continual import EvolutionRun, TrialRow, window_means
+from labconsole.experiments.streams import StreamUnit, final_bank
 
 
 @dataclass
@@ -51,8 +52,6 @@ def run_streams(configs: dict[str, Any], *, cluster: str = "local", workdir: str
                 sweep_db: str | None = None, tags: dict[str, dict[str, Any]] | None = None,
                 banks: dict[str, str] | None = None, retries: int = 2) -> SweepRun:
     """Run each config as a stream on ``cluster``; returns the finished runs and every result."""
-    from labconsole.experiments.continual import EvolutionRun, TrialRow
-
     row_fields = {f.name for f in fields(TrialRow)}
     units = [StreamUnit(key, cfg, tags=(tags or {}).get(key, {})) for key, cfg in configs.items()]
     t0 = time.perf_counter()
@@ -61,7 +60,7 @@ def run_streams(configs: dict[str, Any], *, cluster: str = "local", workdir: str
         results = ex.run(units, progress=progress)
         wall = time.perf_counter() - t0
         if sweep_db:
-            from labconsole.cluster.gather import gather
+            from labconsole.experiments.sweep_file import gather
 
             gather(sweep_db, units, results)
         for key, dest in (banks or {}).items():
@@ -75,8 +74,6 @@ def run_streams(configs: dict[str, Any], *, cluster: str = "local", workdir: str
 
 
 def _export_bank(result: UnitResult, dest: str) -> None:
-    from labconsole.cluster.stream import final_bank
-
     bank = final_bank(Path(result.workdir)) if result.workdir else None
     if bank is None or not bank.exists():
         return
@@ -97,8 +94,6 @@ class SeedRuns:
         self.wall_s = sum(r.wall_s for r in runs)
 
     def summary(self, window: int = 20) -> dict[str, Any]:
-        from labconsole.experiments.continual import window_means
-
         w = max(1, min(window, min(len(r.rows) for r in self.runs)))
         return {"window": w, "seeds": [r.config.seed for r in self.runs],
                 "first": window_means([x for r in self.runs for x in r.rows[:w]]),

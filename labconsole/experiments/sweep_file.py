@@ -25,7 +25,7 @@ def gather(path: str | Path, units: Sequence[Any], results: Sequence[Any]) -> Pa
     import duckdb
     import pyarrow as pa
 
-    from labconsole.cluster.stream import final_bank
+    from labconsole.experiments.streams import final_bank
 
     target = Path(path)
     if target.exists():

@@ -33,9 +33,9 @@ def seed_path(path: str | None, seed: int, several: bool) -> str | None:
 def evolve_seeds(args: argparse.Namespace, cfg: Any, window: int, format_curve: Callable[[dict[str, Any]], str],
                  plot_curve: Callable[[Any, str], str]) -> int:
     """Run ``cfg`` once per seed on ``args.cluster``; print each curve (or one JSON object)."""
-    from labconsole.benchmarks.methods import parse_seeds
+    from labconsole.arguments import parse_seeds
     from labconsole.cluster.executor import ClusterError
-    from labconsole.cluster.sweep import run_streams
+    from labconsole.experiments.sweep import run_streams
 
     try:
         seeds = parse_seeds(args.seeds) if args.seeds else [cfg.seed]

@@ -21,9 +21,39 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
+
+from labconsole.cluster.units import Row
+from labconsole.experiments.continual import EvolveConfig, iter_evolution, open_bank, open_lab
+
+if TYPE_CHECKING:
+    from memory import ExperienceBank
+
+
+@dataclass
+class StreamUnit:
+    """One continual stream: ``config.trials`` trials of one lab, its bank carried over.
+
+    Its bank lives in ``workdir`` (the stream log, above): after every trial the bank is
+    checkpointed with the trial's row, so a retried stream resumes after its last committed
+    trial. The row is ``TrialRow.to_dict()``; the index is the trial number.
+    """
+
+    key: str
+    config: EvolveConfig
+    #: Extra fields copied into every row (e.g. the method and seed of a sweep).
+    tags: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def total(self) -> int:
+        return int(self.config.trials)
+
+    def run(self, workdir: Path) -> Iterator[tuple[int, Row]]:
+        for n, row in run_stream(self.config, workdir):
+            yield n, {**row, **self.tags}
+
 
 MARKER = "committed.json"
 ROWS = "rows.jsonl"
@@ -46,14 +76,12 @@ def final_bank(workdir: Path) -> Path | None:
     return committed(workdir)[1]
 
 
-def run_stream(cfg: Any, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
+def run_stream(cfg: EvolveConfig, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
     """Run (or resume) the stream ``cfg`` in ``workdir``; yields ``(trial, row)`` once committed.
 
     Rows already committed by an earlier attempt are yielded first (the executor reports each
     trial once). The stream's bank lives in ``workdir``; an existing ``cfg.memory`` is its starting bank.
     """
-    from labconsole.experiments.continual import iter_evolution, open_bank, open_lab
-
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     rows, ckpt = committed(workdir)
@@ -101,7 +129,7 @@ def run_stream(cfg: Any, workdir: Path) -> Iterator[tuple[int, dict[str, Any]]]:
         lab.close()
 
 
-def _commit(bank: Any, workdir: Path, row: dict[str, Any], k: int) -> None:
+def _commit(bank: ExperienceBank, workdir: Path, row: dict[str, Any], k: int) -> None:
     n = int(row["trial"])
     copy = workdir / f"bank-{n:05d}.duckdb"
     for p in (copy, Path(str(copy) + ".wal")):
