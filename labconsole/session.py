@@ -76,6 +76,8 @@ class RunSpec(TrialConfig):
     seed: int = 1
     policy: str = "planner"
     profile_seed: int = 0
+    #: Lab conditions (``sim.variants.VARIANTS``) the bench is set up with, applied in order.
+    variants: tuple[str, ...] = ()
     memory: str | None = None
     record: str | None = None
     #: An existing recording is never replaced silently: "new_name" records to NAME-2.mcap
@@ -91,7 +93,7 @@ class RunSpec(TrialConfig):
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
         """The spec back from :meth:`to_dict` (the lab process gets it this way)."""
-        return cls(**{**d, "goal": Goal(**d["goal"])})
+        return cls(**{**d, "goal": Goal(**d["goal"]), "variants": tuple(d.get("variants") or ())})
 
     @classmethod
     def of(cls, spec: RunSpec, **changes: Any) -> Any:
@@ -139,16 +141,17 @@ class Bench(LabInterface, Protocol):
     def close(self) -> None: ...
 
 
-def open_lab(lab_id: str = "lab-1", profile_seed: int = 0, *, camera: bool = True, variant: str | None = None) -> Bench:
-    """The MuJoCo bench ``lab_id`` with its hidden profile (``variant``: one of
-    ``sim.variants.VARIANTS`` applied to it)."""
+def open_lab(lab_id: str = "lab-1", profile_seed: int = 0, *, camera: bool = True, variants: tuple[str, ...] = ()) -> Bench:
+    """The MuJoCo bench ``lab_id`` with its hidden profile, and the lab ``variants``
+    (``sim.variants.VARIANTS``) applied to it in order."""
     from sim import Lab, LabCfg
 
     cfg = LabCfg(lab_id=lab_id, profile_seed=profile_seed, camera=camera)
-    if variant is not None:
+    if variants:
         from sim.variants import variant_cfg
 
-        cfg = variant_cfg(variant, cfg)
+        for name in variants:
+            cfg = variant_cfg(name, cfg)
     return Lab(cfg)
 
 
@@ -179,7 +182,7 @@ def copy_bank(src: str | Path, dst: str | Path) -> None:
 
 def lab_key(spec: RunSpec) -> tuple[Any, ...]:
     """What a Session is made of: two specs with the same key can share one (same lab, same bank)."""
-    return (spec.lab_id, spec.profile_seed, spec.memory)
+    return (spec.lab_id, spec.profile_seed, tuple(spec.variants), spec.memory)
 
 
 def after_trial_for(spec: RunSpec, bank: TrialBank | None, strategist: Extractor | None = None) -> AfterTrial | None:
@@ -209,7 +212,7 @@ class Session:
     @classmethod
     def open(cls, spec: RunSpec, *, camera: bool = True) -> "Session":
         """The spec's lab (``lab_id``, ``profile_seed``) and bank (``memory``; none when None)."""
-        return cls(open_lab(spec.lab_id, spec.profile_seed, camera=camera), open_bank(spec.memory) if spec.memory else None)
+        return cls(open_lab(spec.lab_id, spec.profile_seed, camera=camera, variants=spec.variants), open_bank(spec.memory) if spec.memory else None)
 
     def close(self) -> None:
         if self.bank is not None:

@@ -71,10 +71,10 @@ def _modules() -> dict[str, Path]:
     return mods
 
 
-def import_graph(mods: dict[str, Path]) -> dict[str, set[str]]:
+def import_graph(mods: dict[str, Path], type_checking: bool = False) -> dict[str, set[str]]:
     """Module -> the modules of ours it imports (``import x.y``, ``from x import y`` with ``y``
-    resolved to a module when it is one, relative imports; inside functions too, not under
-    ``if TYPE_CHECKING:``)."""
+    resolved to a module when it is one, relative imports; inside functions too; under
+    ``if TYPE_CHECKING:`` only with ``type_checking``)."""
 
     def resolve(name: str) -> str | None:
         while name and name not in mods:
@@ -84,7 +84,7 @@ def import_graph(mods: dict[str, Path]) -> dict[str, set[str]]:
     edges: dict[str, set[str]] = {m: set() for m in mods}
     for m, path in mods.items():
         tree = ast.parse(path.read_text(encoding="utf-8"))
-        skip = {id(x) for n in ast.walk(tree) if isinstance(n, ast.If) and "TYPE_CHECKING" in ast.unparse(n.test) for x in ast.walk(n)}
+        skip = set() if type_checking else {id(x) for n in ast.walk(tree) if isinstance(n, ast.If) and "TYPE_CHECKING" in ast.unparse(n.test) for x in ast.walk(n)}
         pkg = m if path.name == "__init__.py" else m.rpartition(".")[0]
         for n in ast.walk(tree):
             if id(n) in skip:
@@ -162,3 +162,11 @@ def test_no_import_circle_anywhere_in_our_packages():
     mods = _modules()
     found = circles(import_graph(mods), mods)
     assert not found, "import circles:\n" + "\n".join(" <-> ".join(c) for c in found)
+
+
+def test_no_import_circle_even_through_type_checking_imports():
+    """A circle that exists only for the type checker is still two modules that know each
+    other: a part typed against what it uses (a Protocol) instead of who calls it has none."""
+    mods = _modules()
+    found = circles(import_graph(mods, type_checking=True), mods)
+    assert not found, "import circles through TYPE_CHECKING imports:\n" + "\n".join(" <-> ".join(c) for c in found)

@@ -206,9 +206,11 @@ def open_lab(cfg: EvolveConfig) -> tuple[Bench, str]:
     if cfg.lab == "chemistry":
         from sim.benches.chemistry import NAME, ChemistryBench
 
+        if cfg.variants:
+            raise ValueError(f"the chemistry bench has no lab variants ({', '.join(cfg.variants)}): run them on the MuJoCo lab (--lab mujoco)")
         return ChemistryBench(lab_id=cfg.lab_id, profile_seed=cfg.profile_seed), NAME
     if cfg.lab == "mujoco":
-        return session_lab(cfg.lab_id, cfg.profile_seed), "mujoco (sim.Lab)"
+        return session_lab(cfg.lab_id, cfg.profile_seed, variants=cfg.variants), "mujoco (sim.Lab)"
     raise ValueError(f"unknown lab {cfg.lab!r}; use one of {', '.join(LABS)}")
 
 

@@ -140,11 +140,11 @@ def joined_trace(caught: list[list[tuple[float, float, float]]]) -> list[tuple[f
     return joined[:: max(1, len(joined) // 300)]
 
 
-def _session(cfg: ReproduceConfig, memory: str | None, *, variant: str | None = None, **bank_options: Any) -> Session:
-    """The reproduction's lab (``variant`` applied) and a bank at ``memory`` (none when None)."""
+def _session(cfg: ReproduceConfig, memory: str | None, *, variants: tuple[str, ...] = (), **bank_options: Any) -> Session:
+    """The reproduction's lab (``variants`` applied) and a bank at ``memory`` (none when None)."""
     from labconsole.session import Session, open_bank, open_lab
 
-    return Session(open_lab(cfg.lab_id, cfg.profile_seed, variant=variant), open_bank(memory, **bank_options) if memory is not None else None)
+    return Session(open_lab(cfg.lab_id, cfg.profile_seed, variants=variants), open_bank(memory, **bank_options) if memory is not None else None)
 
 
 def _bank_size(session: Session) -> int:
@@ -367,7 +367,7 @@ def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterat
     i = 0
     for visit in (1, 2) if method == "labevolver" else (1,):
         for v in names:
-            session = _session(cfg, memory, variant=v)
+            session = _session(cfg, memory, variants=(v,))
             try:
                 row = run_one(session, Goal(task="ph", target_ph=5.0), method, 6000 + i)
             finally:
