@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from agents.goals import DEFAULT_LIQUID, POUR_LIQUIDS, Goal
+from agents.goals import DEFAULT_LIQUID, Goal
 from labconsole.arguments import parse_seeds
 
 NAME = "methods"
@@ -32,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("1-5"), help="seeds, e.g. 1-5 or 1,3,7 (default 1-5)")
     parser.add_argument("--target-ph", type=float, default=None, help="target pH (default 5.0 for ph, 6.0 for phec)")
     parser.add_argument("--target-ec", type=float, default=300.0, help="target EC for phec, uS/cm (default 300)")
-    parser.add_argument("--liquid", choices=POUR_LIQUIDS, default=DEFAULT_LIQUID, help=f"liquid for pour (default {DEFAULT_LIQUID})")
+    parser.add_argument("--liquid", default=DEFAULT_LIQUID, help=f"liquid for pour (default {DEFAULT_LIQUID})")
     parser.add_argument("--mass", type=float, default=20.0, help="target mass for pour, g (default 20)")
     parser.add_argument("--max-steps", type=int, default=120, help="Operator steps per trial (default 120)")
     parser.add_argument("--profile-seed", type=int, default=0, help="hidden lab profile seed (default 0)")

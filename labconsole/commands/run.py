@@ -30,7 +30,7 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tolerance", type=float, default=0.2, metavar="PH", help="pH tolerance, 0.01..2 (default 0.2)")
     p.add_argument("--target-ec", type=float, default=None, metavar="US_CM", help=f"target EC in uS/cm, {REACHABLE_EC_US_CM[0]:g}..{REACHABLE_EC_US_CM[1]:g} (phec; default {DEFAULT_TARGET_EC:g})")
     p.add_argument("--ec-tolerance", type=float, default=30.0, metavar="US_CM", help="EC tolerance in uS/cm, more than 0 (default 30)")
-    p.add_argument("--liquid", choices=POUR_LIQUIDS, default=DEFAULT_LIQUID, help=f"liquid to pour (pour): {', '.join(POUR_LIQUIDS)} (default {DEFAULT_LIQUID})")
+    p.add_argument("--liquid", default=DEFAULT_LIQUID, help=f"liquid to pour (pour): {', '.join(POUR_LIQUIDS)} (default {DEFAULT_LIQUID})")
     p.add_argument("--mass", type=float, default=None, metavar="G", help=f"target mass in g, more than 0 and at most {MAX_POUR_G:g} (pour; default {DEFAULT_MASS_G:g})")
     p.add_argument("--method", choices=sorted(METHODS), default="labevolver", help="act | react | inner | labevolver (default)")
     p.add_argument("--policy", choices=["planner", "llm"], default="planner", help="planner (offline, default) or llm (OpenAI-compatible endpoint)")
