@@ -12,7 +12,7 @@ import os
 import platform
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from agents.goals import Goal
 from agents.lab_interface import LabInterface
@@ -21,7 +21,7 @@ from agents.loop.config import TrialConfig
 if TYPE_CHECKING:  # the trial machinery loads with the first Session, not with the spec
     from agents.evolution.outer import Extractor
     from agents.loop.after import AfterTrial
-    from agents.loop.ports import TrialBank
+    from agents.loop.ports import Subscriber, TrialBank
     from agents.loop.trial import TrialControl, TrialResult, TrialRunner
     from agents.policies.cassette import Track
     from agents.safety.approval import Approver
@@ -35,7 +35,7 @@ DEFAULT_MASS_G = 20.0
 
 
 def goal_for(task: str, *, target: float | None = None, tolerance: float = 0.2, target_ec: float | None = None,
-             ec_tolerance: float = 30.0, liquid: str | None = "water", mass: float | None = None) -> Goal:
+             ec_tolerance: float = 30.0, liquid: str | None = None, mass: float | None = None) -> Goal:
     """The goal of ``task`` with the values given and the defaults for the rest.
 
     Args:
@@ -44,7 +44,7 @@ def goal_for(task: str, *, target: float | None = None, tolerance: float = 0.2, 
         tolerance: pH tolerance.
         target_ec: Target EC in uS/cm (phec; 300 when None).
         ec_tolerance: EC tolerance in uS/cm (phec).
-        liquid: The liquid to pour (pour).
+        liquid: The liquid to pour (pour; ``agents.goals.DEFAULT_LIQUID`` when None).
         mass: Target mass in g (pour; 20 when None).
 
     Raises:
@@ -56,7 +56,7 @@ def goal_for(task: str, *, target: float | None = None, tolerance: float = 0.2, 
             return Goal(task="ph", target_ph=ph, ph_tolerance=tolerance)
         return Goal(task="phec", target_ph=ph, ph_tolerance=tolerance, target_ec_us_cm=DEFAULT_TARGET_EC if target_ec is None else target_ec,
                     ec_tolerance_us_cm=ec_tolerance)
-    return Goal(task=task, liquid=liquid or "water", target_mass_g=DEFAULT_MASS_G if mass is None else mass)
+    return Goal(task=task, liquid=liquid, target_mass_g=DEFAULT_MASS_G if mass is None else mass)
 
 
 def llm_endpoint(base_url: str, model: str, *, api_key_env: str = "OPENAI_API_KEY", timeout_s: float = 60.0, **policy: Any) -> dict[str, Any]:
@@ -78,6 +78,8 @@ class RunSpec(TrialConfig):
     seed: int = 1
     policy: str = "planner"
     profile_seed: int = 0
+    #: Lab conditions (``sim.variants.VARIANTS``) the bench is set up with, applied in order.
+    variants: tuple[str, ...] = ()
     memory: str | None = None
     record: str | None = None
     #: An existing recording is never replaced silently: "new_name" records to NAME-2.mcap
@@ -100,7 +102,7 @@ class RunSpec(TrialConfig):
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
         """The spec back from :meth:`to_dict` (the lab process gets it this way)."""
-        return cls(**{**d, "goal": Goal(**d["goal"])})
+        return cls(**{**d, "goal": Goal(**d["goal"]), "variants": tuple(d.get("variants") or ())})
 
     @classmethod
     def of(cls, spec: RunSpec, **changes: Any) -> Any:
@@ -148,16 +150,17 @@ class Bench(LabInterface, Protocol):
     def close(self) -> None: ...
 
 
-def open_lab(lab_id: str = "lab-1", profile_seed: int = 0, *, camera: bool = True, variant: str | None = None) -> Bench:
-    """The MuJoCo bench ``lab_id`` with its hidden profile (``variant``: one of
-    ``sim.variants.VARIANTS`` applied to it)."""
+def open_lab(lab_id: str = "lab-1", profile_seed: int = 0, *, camera: bool = True, variants: tuple[str, ...] = ()) -> Bench:
+    """The MuJoCo bench ``lab_id`` with its hidden profile, and the lab ``variants``
+    (``sim.variants.VARIANTS``) applied to it in order."""
     from sim import Lab, LabCfg
 
     cfg = LabCfg(lab_id=lab_id, profile_seed=profile_seed, camera=camera)
-    if variant is not None:
+    if variants:
         from sim.variants import variant_cfg
 
-        cfg = variant_cfg(variant, cfg)
+        for name in variants:
+            cfg = variant_cfg(name, cfg)
     return Lab(cfg)
 
 
@@ -188,7 +191,7 @@ def copy_bank(src: str | Path, dst: str | Path) -> None:
 
 def lab_key(spec: RunSpec) -> tuple[Any, ...]:
     """What a Session is made of: two specs with the same key can share one (same lab, same bank)."""
-    return (spec.lab_id, spec.profile_seed, spec.memory)
+    return (spec.lab_id, spec.profile_seed, tuple(spec.variants), spec.memory)
 
 
 def after_trial_for(spec: RunSpec, bank: TrialBank | None, strategist: Extractor | None = None) -> AfterTrial | None:
@@ -220,14 +223,14 @@ class Session:
     @classmethod
     def open(cls, spec: RunSpec, *, camera: bool = True, cassette: Track | None = None) -> "Session":
         """The spec's lab (``lab_id``, ``profile_seed``) and bank (``memory``; none when None)."""
-        return cls(open_lab(spec.lab_id, spec.profile_seed, camera=camera), open_bank(spec.memory) if spec.memory else None, cassette)
+        return cls(open_lab(spec.lab_id, spec.profile_seed, camera=camera, variants=spec.variants), open_bank(spec.memory) if spec.memory else None, cassette)
 
     def close(self) -> None:
         if self.bank is not None:
             self.bank.close()
         self.lab.close()
 
-    def runner(self, spec: RunSpec, *, approver: Approver | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
+    def runner(self, spec: RunSpec, *, approver: Approver | None = None, subscribers: list[Subscriber] | None = None,
                control: TrialControl | None = None, strategist: Extractor | None = None) -> tuple[TrialRunner, RecordingWriter | None]:
         """Build a trial runner; returns it with its recording writer (or None).
 

@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
 
-from agents.goals import Goal
+from agents.goals import DEFAULT_LIQUID, POUR_LIQUIDS, Goal
 from labconsole.experiments.backbones import PLANNER, Backbone, merge_cassettes, unit_backbone
 
 if TYPE_CHECKING:
@@ -53,7 +53,7 @@ SIZES: dict[str, tuple[int, int]] = {
 PH_TRANSFER_TARGETS = {True: (3.0, 7.0, 10.5), False: (3.0, 4.0, 6.0, 7.0, 8.0, 9.0, 10.5)}
 PHEC_TARGETS = ((6.0, 200.0), (6.0, 300.0), (9.0, 200.0), (9.0, 300.0))
 POUR_MASSES = (10.0, 20.0, 30.0, 40.0)
-LIQUIDS = ("water", "sucrose_50", "olive_oil")
+LIQUIDS = POUR_LIQUIDS
 PH_METHODS = ("act", "react", "inner", "labevolver")
 
 
@@ -168,12 +168,12 @@ def joined_trace(caught: list[list[tuple[float, float, float]]]) -> list[tuple[f
     return joined[:: max(1, len(joined) // 300)]
 
 
-def _session(cfg: ReproduceConfig, memory: str | None, *, variant: str | None = None, by: Backbone = PLANNER, **bank_options: Any) -> Session:
-    """The reproduction's lab (``variant`` applied), a bank at ``memory`` (none when None), and
+def _session(cfg: ReproduceConfig, memory: str | None, *, variants: tuple[str, ...] = (), by: Backbone = PLANNER, **bank_options: Any) -> Session:
+    """The reproduction's lab (``variants`` applied), a bank at ``memory`` (none when None), and
     the backbone's cassette track for the model's requests."""
     from labconsole.session import Session, open_bank, open_lab
 
-    return Session(open_lab(cfg.lab_id, cfg.profile_seed, variant=variant), open_bank(memory, **bank_options) if memory is not None else None, by.track)
+    return Session(open_lab(cfg.lab_id, cfg.profile_seed, variants=variants), open_bank(memory, **bank_options) if memory is not None else None, by.track)
 
 
 def _bank_size(session: Session) -> int:
@@ -193,7 +193,7 @@ def stream_pour(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[t
         session = _session(cfg, memory, by=by)
         try:
             for i in range(cfg.size("pour_trials")):
-                row = run_one(session, Goal(task="pour", liquid="water", target_mass_g=20.0), method, 1000 + i, traces=i in (0, cfg.size("pour_trials") - 1), by=by)
+                row = run_one(session, Goal(task="pour", liquid=DEFAULT_LIQUID, target_mass_g=20.0), method, 1000 + i, traces=i in (0, cfg.size("pour_trials") - 1), by=by)
                 yield i, {**row, "experiment": "pour", "trial": i + 1}
         finally:
             session.close()
@@ -423,7 +423,7 @@ def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterat
     with unit_backbone(cfg, workdir) as by:
         for visit in (1, 2) if method == "labevolver" else (1,):
             for v in names:
-                session = _session(cfg, memory, variant=v, by=by)
+                session = _session(cfg, memory, variants=(v,), by=by)
                 try:
                     row = run_one(session, Goal(task="ph", target_ph=5.0), method, 6000 + i, by=by)
                 finally:
