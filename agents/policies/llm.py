@@ -159,7 +159,7 @@ class LLMPolicy:
             last = ctx.last_exception.get("code") if ctx.last_exception else "tool calls only"
             return self._stop(ctx, f"stopped: {self.refusals} refusals and {self.idle} replies without progress in the lab in a row (last: {last})")
         if self.queue:
-            return self._proposal(*self.queue[0][:2], ctx, self.queue.popleft()[2])
+            return self._next(ctx)
         if self.method.name == "act":
             return self._act(ctx)
         result = self._ask(ctx)
@@ -167,7 +167,7 @@ class LLMPolicy:
             return result
         act, intent, used = result
         self._enqueue(intent or act["action"], act, ctx, used)
-        return self._proposal(*self.queue[0][:2], ctx, self.queue.popleft()[2])
+        return self._next(ctx)
 
     # ------------------------------------------------------------------ helpers
 
@@ -178,6 +178,11 @@ class LLMPolicy:
                 # Grounding: the model names the object, the Observer knows where it is.
                 act = {"action": "grasp", "args": {**act["args"], "at": [round(v, 4) for v in obj.pose[:3]]}}
         return Proposal(intent, act, self.last_raw, used_experience=list(used))
+
+    def _next(self, ctx: OperatorContext) -> Proposal:
+        """The next queued step (of an expanded skill or the Act plan), citing what its ask quoted."""
+        intent, act, used = self.queue.popleft()
+        return self._proposal(intent, act, ctx, used)
 
     def _enqueue(self, intent: str, act: dict[str, Any], ctx: OperatorContext, used: tuple[str, ...] = ()) -> None:
         steps = expand(act, ctx.inventory, ctx.state if ctx.structured_state else None)
@@ -308,4 +313,4 @@ class LLMPolicy:
             return self._stop(ctx, "stopped: no usable plan from the model")
         for i, step in enumerate(plan):
             self._enqueue(f"plan step {i + 1}", step, ctx)
-        return self._proposal(*self.queue[0][:2], ctx, self.queue.popleft()[2])
+        return self._next(ctx)

@@ -160,8 +160,9 @@ def markdown(summary: dict[str, Any] | None, endpoints: dict[str, Any] | None = 
                          f"{_f(v['tokens_per_trial'], '{:.0f}')} | {_f(v['s_per_step'])} | {_f(v['model_s_per_step'])} | {_f(v['parse_failures_per_trial'])} |")
     lines += ["", "Every backbone meets the same lab, seeds and gate; `planner` is the offline planner (no model). Tokens are the "
               "endpoint's own counts where it reports usage (counted otherwise); s / step is the trial's wall time per Operator "
-              "step, model s / step the model's latency alone (this machine's load included). A parse failure is a reply refused as "
-              "malformed (each re-ask is another request)."]
+              "step, model s / step the model's latency alone (this machine's load included). A parse failure is a reply refused before "
+              "the gate: by the strict parser, or by the gate's interface layer (an unknown object, a string for a number); each re-ask "
+              "is another request."]
     if endpoints:
         lines += ["", "Endpoints: " + "; ".join(f"`{n}`: model `{e.get('model')}`" + (f", served locally ({e['local']})" if e.get("local") else f" at {e.get('base_url')}")
                                                  + f", {e.get('mode')} mode, context {e.get('context_tokens')}" for n, e in endpoints.items())]
