@@ -42,7 +42,7 @@ def llm_from_args(args: argparse.Namespace) -> dict[str, Any]:
                         mode=args.llm_mode, context_tokens=args.llm_context)
 
 
-def open_cassette(args: argparse.Namespace, prog: str) -> Cassette | None:
+def open_cassette(args: argparse.Namespace) -> Cassette | None:
     """The run's cassette (None without --llm-record/--llm-replay). Raises ``ValueError`` (a
     usage error) or ``CassetteError`` (a file that cannot be used), each saying what to do."""
     record, replay = getattr(args, "llm_record", None), getattr(args, "llm_replay", None)

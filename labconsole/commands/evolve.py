@@ -120,7 +120,7 @@ def handle(args: argparse.Namespace) -> int:
     from labconsole.commands._llm_args import close_cassette, open_cassette
 
     try:
-        cassette = open_cassette(args, "labconsole evolve")
+        cassette = open_cassette(args)
     except (ValueError, CassetteError) as exc:
         print(f"labconsole evolve: {exc}", file=sys.stderr)
         return 2 if isinstance(exc, ValueError) else 1

@@ -69,7 +69,7 @@ def handle(args: argparse.Namespace) -> int:
         if (args.llm_record or args.llm_replay) and args.cluster != "local":
             raise ValueError("a fleet records or replays its model requests with --cluster local only: on Ray the labs reach the shared "
                              "bank in a different order every run, so the requests would differ")
-        cassette = open_cassette(args, "labconsole fleet")
+        cassette = open_cassette(args)
     except (ValueError, CassetteError) as exc:
         print(f"labconsole fleet: {exc}", file=sys.stderr)
         return 2 if isinstance(exc, ValueError) else 1

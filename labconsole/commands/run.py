@@ -111,7 +111,7 @@ def handle(args: argparse.Namespace) -> int:
     from agents.policies.cassette import CassetteError
 
     try:
-        cassette = open_cassette(args, "labconsole run")
+        cassette = open_cassette(args)
     except ValueError as exc:
         print(f"labconsole run: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -142,6 +142,26 @@ def summarise(by_experiment: dict[str, list[dict[str, Any]]]) -> dict[str, Any] 
             for b, ms in groups.items()}
 
 
+def costs(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """What the models cost per experiment, backbone and method (rows that asked a model)."""
+    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        if r.get("llm"):
+            groups[f"{r.get('experiment')} / {r.get('backbone')} / {r.get('method')}"].append(r)
+    return {k: _stats(rs) for k, rs in groups.items()} or None
+
+
+def costs_markdown(table: dict[str, Any] | None) -> list[str]:
+    """The report's section of model costs (nothing when no trial asked a model)."""
+    if not table:
+        return []
+    lines = ["## What the models cost", "", "| experiment / backbone / method | trials | requests / trial | tokens / trial | prompt tokens / trial | "
+             "largest prompt | s / step | model s / step | parse failures / trial | refusals |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {k} | {v['trials']} | {_f(v['requests_per_trial'], '{:.1f}')} | {_f(v['tokens_per_trial'], '{:.0f}')} | {_f(v['prompt_tokens_per_trial'], '{:.0f}')} | "
+              f"{v['max_prompt_tokens']} | {_f(v['s_per_step'])} | {_f(v['model_s_per_step'])} | {_f(v['parse_failures_per_trial'])} | {v['refusals']} |" for k, v in table.items()]
+    return lines + ["", "Per trial, from each trial's own `llm` events (`results.json` rows carry them; the bank's `model_costs` view too).", ""]
+
+
 def _f(x: Any, fmt: str = "{:.2f}") -> str:
     return "-" if x is None else fmt.format(x)
 

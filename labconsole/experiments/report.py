@@ -102,6 +102,9 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     table = backbones.summarise(exp)
     if table:
         out["backbones"] = table
+    spent = backbones.costs(rows)
+    if spent:
+        out["model_costs"] = spent
     return out
 
 
@@ -205,6 +208,7 @@ def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:
 
     for section in (_pour_section, _transfer_section, _ph_section, backbone_section, _ph_transfer_section, _phec_section, _variants_section, _memory_section):
         lines += section(s)
+    lines += backbones.costs_markdown(s.get("model_costs"))
     if plot_names:
         lines += ["## Plots", ""] + [f"![{n}]({n})" for n in plot_names] + [""]
     lines += ["Raw rows (one per trial, with its final measured values and every gate block) are in `results.json`.", ""]

@@ -230,6 +230,7 @@ def test_the_backbone_table_sets_each_models_row_beside_the_planners():
                           "cluster": "local", "wall_s": 1.0, "command": "labconsole reproduce"}, [])
     assert "## pH 5 per backbone" in md and "| gemma3 | Inner-only | 1 | 1/1 | 2.00 | 1.00 | 5.00 | 10.0 | 5000 | 5.00 | 4.00 | 3.00 |" in md
     assert "| planner | Inner-only |" in md
+    assert "| ph_backbone / gemma3 / inner | 1 | 12.0 | 5000 | 4800 | 700 | 5.00 | 4.00 | 3.00 | 0 |" in md, "the costs section"
 
 
 @pytest.mark.slow
