@@ -39,12 +39,15 @@ def _loaded_after(import_stmt: str) -> set[str]:
         ("import memory", "memory", {"sim", "agents", "recordings", "labconsole", "textual", "mujoco"}),
         ("import recordings; from recordings import Recording, read_events, recover", "recordings",
          {"sim", "agents", "memory", "labconsole", "textual", "rerun"}),
+        # The text game loads no physics: sim's bench names load lazily (sim.__getattr__).
+        ("import agents.household.episode, agents.household.outer, agents.household.llm, sim.alfworld", "sim",
+         {"mujoco", "textual", "labconsole", "recordings"}),
         ("import labconsole.session, labconsole.commands.run", "labconsole", {"textual"}),
         ("import labconsole.runtime.protocol", "labconsole", {"textual", "agents", "sim", "memory", "recordings", "numpy"}),
         ("import labconsole.runtime.launcher, labconsole.runtime.live, labconsole.runtime.lab_client, labconsole.runtime.lab_host, labconsole.runtime.scripted",
          "labconsole", {"textual"}),
     ],
-    ids=["agents", "sim", "memory", "recordings", "labconsole-cli", "runtime-protocol", "runtime"],
+    ids=["agents", "sim", "memory", "recordings", "household", "labconsole-cli", "runtime-protocol", "runtime"],
 )
 def test_package_loads_nothing_it_must_not(stmt: str, must_load: str, forbidden: set[str]) -> None:
     loaded = _loaded_after(stmt)

@@ -1,11 +1,19 @@
-"""One household episode: the inner loop on a text world, and the outer loop after it.
+"""One household episode: the trial loop's skeleton on a text world.
 
-Per step: the Operator (offline player or LLM) proposes a command from the goal, its notes and
-the retrieved experience; the gate checks it; an optional person approves, vetoes or edits it;
-the world plays it; the notes are updated. Every part goes out on the one event stream
-(`agents.loop.events`), which the recorder, the console and the benchmark read. After the
-episode the Strategist's experience is maintained into the bank (labevolver) or the trajectory
-is stored as a workflow (memp). Success@20: the task is won within `max_steps` commands.
+``run()`` steps until the game is won or ``max_steps`` commands were played, then hands the
+episode's record to what runs after a trial (``agents.loop.after.AfterTrial``, built by the
+caller: the outer loop for labevolver, MemP's workflow store, or nothing). ``step()`` plays one
+command: the Operator (offline player or LLM) proposes it from the goal, its notes and the
+retrieved experience; the gate checks it (a block goes back to the Operator, at most
+``MAX_REPROPOSALS`` times); the approver, when there is one, approves, vetoes or edits it; the
+world plays it; the notes are updated; the Supervisor checkpoints. What each part comes to is
+one of the trial loop's outcome types (``agents.loop.outcomes``), settled in one place
+(``_settle``). Every part goes out on the one event stream (``agents.loop.events``), which the
+recorder, the console and the benchmark read. Success@20: the task is won within ``max_steps``.
+
+Unlike a lab step, a household step always plays a command: one that the gate kept refusing,
+that the approver vetoed or whose approval did not bind, or a person's edit the gate refused,
+is replaced by ``look`` (the step is spent looking around), as a player's turn would be.
 """
 
 from __future__ import annotations
@@ -13,59 +21,34 @@ from __future__ import annotations
 import time
 import uuid
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Callable, Sequence
 
 from agents.household import experience as xp
 from agents.household.gate import CommandGate, CommandVerdict
-from agents.household.goal import HouseholdGoal, parse_goal
+from agents.household.goal import parse_goal
 from agents.household.methods import HouseholdMethod
-from agents.household.player import HouseholdPlayer, Proposal, SearchAdvice
+from agents.household.player import Proposal, SearchAdvice
+from agents.household.policy import HouseholdPolicy
 from agents.household.protocol import TextWorld
 from agents.household.state import TextState
 from agents.household.supervisor import HouseholdSupervisor
+from agents.loop.after import AfterTrial, Learned
 from agents.loop.events import EventStream
+from agents.loop.outcomes import Blocked, Dispatched, Finished, Outcome, Refused, Vetoed
+from agents.loop.trajectory import Block, Veto
+from agents.safety.approval import Approver, Decision, action_hash
 
 #: Re-proposals after a gate block within one step; then the step is spent on "look".
 MAX_REPROPOSALS = 2
 #: Skill and safety records retrieved per kind (strategy: the one record of each wanted type and the prior).
 SKILL_SAFETY_K = 3
+#: What a refused command is replaced by.
+LOOK = "look"
 
 
-class HouseholdPolicy(Protocol):
-    name: str
-
-    def begin(self, goal: HouseholdGoal, advice: SearchAdvice, context: list[str], method: HouseholdMethod) -> None: ...
-
-    def propose(self, state: TextState, checkpoint: dict[str, Any] | None) -> Proposal: ...
-
-    def blocked(self, verdict: CommandVerdict) -> None: ...
-
-
-class PlannerPolicy:
-    """The offline player behind the policy protocol."""
-
-    name = "planner"
-
-    def __init__(self) -> None:
-        self._player: HouseholdPlayer | None = None
-        self._last_block: str | None = None
-
-    def begin(self, goal: HouseholdGoal, advice: SearchAdvice, context: list[str], method: HouseholdMethod) -> None:
-        self._player = HouseholdPlayer(goal, advice)
-
-    def propose(self, state: TextState, checkpoint: dict[str, Any] | None) -> Proposal:
-        assert self._player is not None, "begin() first"
-        p = self._player.propose(state)
-        if self._last_block == p.command:  # do not insist on what was just refused
-            p = Proposal("the gate refused that; look around", "look")
-        self._last_block = None
-        return p
-
-    def blocked(self, verdict: CommandVerdict) -> None:
-        self._last_block = verdict.command
-
-
-Approve = Callable[[dict[str, Any]], tuple[str, str | None, str]]  # proposal -> (decision, command, reason)
+def command_action(command: str) -> dict[str, str]:
+    """A text command as an action: what the approver decides on and the step log holds."""
+    return {"action": command.split(" ", 1)[0], "command": command}
 
 
 @dataclass
@@ -81,12 +64,15 @@ class EpisodeResult:
     memory_changes: int
     agent_ms: list[float] = field(default_factory=list)  # per step, wall time, without the world's step
     agent_cpu_ms: list[float] = field(default_factory=list)  # the same in this thread's CPU time (robust to a busy machine)
-    overhead_ms: float = 0.0  # retrieval before + maintenance after the episode
+    overhead_ms: float = 0.0  # retrieval before + what ran after the episode
     search_order: list[str] = field(default_factory=list)  # receptacle types advised for the object
     wall_s: float = 0.0
+    #: What happened (the episode's record) and what was learned from it (None: nothing ran after).
+    trajectory: xp.Episode | None = None
+    learned: Learned | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        return {k: v for k, v in self.__dict__.items() if k not in ("trajectory", "learned")}
 
 
 def new_trial_id(game: str) -> str:
@@ -94,117 +80,206 @@ def new_trial_id(game: str) -> str:
 
 
 class HouseholdEpisode:
-    """Runs one game with one method; the bank (if any) is shared across a stream's episodes."""
+    """One game with one method: ``run()`` once. The bank (if any) is shared across a stream's
+    episodes; every collaborator comes in built.
+
+    Args:
+        bank: retrieval for methods that learn, and the trial and step log unless ``frozen``.
+        after: what learns from the finished episode; None: nothing does.
+        approver: decides each gated command before it is played; None: the gate's word is final.
+        frozen: the bank is read-only (an evaluation): retrieval is not logged, nothing written.
+    """
 
     def __init__(self, world: TextWorld, policy: HouseholdPolicy, method: HouseholdMethod, *, bank: Any = None,
-                 max_steps: int = 20, seed: int = 0, frozen: bool = False, approve: Approve | None = None,
-                 subscribers: Sequence[Callable[[dict[str, Any]], None]] = (), trial_id: str | None = None):
+                 after: AfterTrial | None = None, approver: Approver | None = None, max_steps: int = 20, seed: int = 0,
+                 frozen: bool = False, subscribers: Sequence[Callable[[dict[str, Any]], None]] = (), trial_id: str | None = None):
+        if frozen and after is not None:
+            raise ValueError("a frozen episode writes nothing to its bank: pass after=None")
         self.world, self.policy, self.method, self.bank = world, policy, method, bank
-        self.max_steps, self.seed, self.frozen, self.approve = max_steps, seed, frozen, approve
+        self.after, self.approver = after, approver
+        self.max_steps, self.seed, self.frozen = max_steps, seed, frozen
         self.trial_id = trial_id
         self.subscribers = list(subscribers)
-        self.stream: EventStream | None = None
+        self.step_no = 0
+
+    # ------------------------------------------------------------------ the loop
 
     def run(self, game: str) -> EpisodeResult:
-        t_start = time.perf_counter()
-        trial_id = self.trial_id or new_trial_id(game)
-        step_no = 0
-        stream = self.stream = EventStream(trial_id, clock=lambda: float(step_no))
-        for fn in self.subscribers:
-            stream.subscribe(fn)
-        view = self.world.reset(game)
-        t0 = time.perf_counter()
-        state = TextState(remember_contents=self.method.notes)
-        state.start(view.text, tuple(view.admissible))
-        goal = parse_goal(view.text)
-        stream.emit("trial.start", {"trial_id": trial_id, "task": xp.TASK, "goal_text": goal.text, "goal": goal.to_dict(),
-                                    "method": self.method.name, "policy": self.policy.name, "seed": self.seed, "game": game,
-                                    "observation": view.text})
-        bank = self.bank if self.method.learns else None
-        if self.bank is not None and not self.frozen:
-            self.bank.record_trial(trial_id, xp.TASK, self.method.name, self.policy.name, self.seed, game, goal.to_dict())
-        hits, advice = self._retrieve(bank, goal, state, trial_id, 0)
-        self.policy.begin(goal, advice, xp.context_lines(hits), self.method)
-        overhead_ms = (time.perf_counter() - t0) * 1000.0
-        gate = CommandGate(goal)
-        supervisor = HouseholdSupervisor(goal) if self.method.supervisor else None
-        checkpoint: dict[str, Any] | None = None
-        record = xp.Episode(goal=goal, state=state, trial_id=trial_id)
-        intercepts = retries = 0
-        blocks: list[str] = []
-        agent_ms: list[float] = []
-        agent_cpu_ms: list[float] = []
-        won = bool(view.won)
-        while not won and step_no < self.max_steps:
-            t_step, c_step = time.perf_counter(), time.thread_time()
-            step_no += 1
-            stream.step = step_no
-            stream.emit("state", state.to_dict())
-            for attempt in range(MAX_REPROPOSALS + 1):
-                proposal = self.policy.propose(state, checkpoint)
-                retries += int(getattr(proposal, "parse_retries", 0) or 0)
-                stream.emit("proposal", {"intent": proposal.intent, "command": proposal.command,
-                                         "raw": getattr(proposal, "raw", None), "attempt": attempt})
-                verdict = gate.check(state, proposal.command)
-                stream.emit("gate", verdict.to_dict())
-                if verdict.allowed:
-                    break
-                intercepts += 1
-                blocks.append(verdict.code or "")
-                record.steps.append(xp.StepRecord(step_no, verdict.command, "", False, verdict.code, verdict.remedy))
-                self.policy.blocked(verdict)
-            else:
-                verdict = CommandVerdict(True, "look")
-            command = verdict.command
-            decision, reason = "approve", "gate allowed; no approval asked"
-            if self.approve is not None:
-                decision, edited, reason = self.approve({"command": command, "intent": proposal.intent, "verdict": verdict.to_dict(),
-                                                         "retrieved": xp.summary_of(hits)})
-                if decision == "edit" and edited:
-                    edited_verdict = gate.check(state, edited)
-                    stream.emit("gate", edited_verdict.to_dict())
-                    command = edited_verdict.command if edited_verdict.allowed else "look"
-                elif decision == "veto":
-                    command = "look"
-            stream.emit("decision", {"decision": decision, "by": "human" if self.approve else "gate", "reason": reason,
-                                     "command": command})
-            t_world, c_world = time.perf_counter(), time.thread_time()
-            view = self.world.step(command)
-            world_s, world_cpu_s = time.perf_counter() - t_world, time.thread_time() - c_world
-            state.update(command, view.text, tuple(view.admissible), tuple(view.inventory))
-            won = bool(view.won)
-            ok = not view.text.startswith("Nothing happens")
-            stream.emit("dispatch", {"command": command, "ok": ok, "observation": view.text, "won": won,
-                                     "inventory": list(view.inventory), "world_ms": round(world_s * 1000.0, 3)})
-            record.steps.append(xp.StepRecord(step_no, command, view.text, True))
+        """Play ``game`` until it is won or ``max_steps`` commands were played; then learn."""
+        self._start(game)
+        end: Finished | None = Finished("won before the first command") if self.view.won else None
+        while end is None and self.step_no < self.max_steps:
+            outcome = self.step()
+            if isinstance(outcome, Finished):
+                end = outcome
+        return self._end(game, won=end is not None)
+
+    def step(self) -> Outcome:
+        """Propose and gate, decide, play: one command in the world; ``Finished`` when it won."""
+        t_step, c_step = time.perf_counter(), time.thread_time()
+        self.step_no += 1
+        self.stream.step = self.step_no
+        self.stream.emit("state", self.state.to_dict())
+        proposal = self._propose()
+        outcome = self._settle(self._play(self._decide(proposal)))
+        self.agent_ms.append((time.perf_counter() - t_step - self._world_s) * 1000.0)
+        self.agent_cpu_ms.append((time.thread_time() - c_step - self._world_cpu_s) * 1000.0)
+        return outcome
+
+    def _propose(self) -> Proposal:
+        """A proposal the gate allowed (``self.verdict``); each block is settled and goes back to
+        the policy, and after ``MAX_REPROPOSALS`` re-proposals the step looks around."""
+        for attempt in range(MAX_REPROPOSALS + 1):
+            proposal = self.policy.propose(self.state, self.checkpoint)
+            self.parse_retries += int(getattr(proposal, "parse_retries", 0) or 0)
+            self.stream.emit("proposal", {"intent": proposal.intent, "command": proposal.command,
+                                          "raw": getattr(proposal, "raw", None), "attempt": attempt})
+            self.verdict = self._gate(proposal.command)
+            if self.verdict.allowed:
+                return proposal
+            self._settle(self._blocked(self.verdict))
+        self.verdict = CommandVerdict(True, LOOK)
+        return proposal
+
+    def _decide(self, proposal: Proposal) -> str:
+        """The command to play: the gated one, as the approver decided."""
+        command = self.verdict.command
+        if self.approver is None:
+            self._decision_event("approve", "gate", "gate allowed; no approval asked", command)
+            return command
+        act = command_action(command)
+        context = {"step": self.step_no, "intent": proposal.intent, "verdict": self.verdict.to_dict(), "retrieved": xp.summary_of(self.hits)}
+        decision = self.approver.decide(dict(act), context)  # a copy: what the approver does to it changes nothing
+        refused = self._refusal(decision, act)
+        if refused is not None:
+            self._settle(refused)
+            command = LOOK
+        elif decision.kind == "edit":
+            verdict = self._gate(decision.action["command"])
+            if not verdict.allowed:
+                self._settle(self._blocked(verdict, edited=True))
+            command = verdict.command if verdict.allowed else LOOK
+        self._decision_event(decision.kind, decision.by, decision.reason, command, refused)
+        return command
+
+    def _refusal(self, decision: Decision, act: dict[str, str]) -> Vetoed | Refused | None:
+        """A veto, or an approval that does not bind to one command; None: play what it approved."""
+        if decision.kind == "veto":
+            return Vetoed(Veto(self.step_no, act["action"], decision.reason, decision.by), act)
+        if decision.kind not in ("approve", "edit"):
+            return Refused("approval.bad_decision", f"unknown decision {decision.kind!r}: nothing was played", "approve, veto or edit", act)
+        approved = decision.action if decision.kind == "edit" else act
+        if decision.kind == "edit" and not (isinstance(approved, dict) and isinstance(approved.get("command"), str) and approved["command"].strip()):
+            return Refused("approval.bad_edit", "the edit names no command: nothing was played", 'edit it into {"command": "go to ..."}', approved)
+        if decision.action_hash != action_hash(approved):
+            return Refused("approval.mismatch", f"the decision approves another command (hash {decision.action_hash}): nothing was played",
+                           "approve the command as proposed, or edit it", approved)
+        return None
+
+    def _play(self, command: str) -> Dispatched:
+        """Play ``command`` in the world and fold what came back into the notes."""
+        t_world, c_world = time.perf_counter(), time.thread_time()
+        view = self.view = self.world.step(command)
+        self._world_s, self._world_cpu_s = time.perf_counter() - t_world, time.thread_time() - c_world
+        self.state.update(command, view.text, tuple(view.admissible), tuple(view.inventory))
+        ok = not view.text.startswith("Nothing happens")
+        feedback = {"observation": view.text, "won": bool(view.won), "inventory": list(view.inventory),
+                    "world_ms": round(self._world_s * 1000.0, 3)}
+        self.stream.emit("dispatch", {"command": command, "ok": ok, **feedback})
+        return Dispatched(command_action(command), ok, feedback)
+
+    def _settle(self, outcome: Outcome) -> Outcome:
+        """Record an outcome and feed it back to the policy; the one place that does."""
+        if isinstance(outcome, Blocked) and not outcome.flags.get("edited"):
+            # (A person's edit the gate refused is not the agent's block: no intercept, no lesson.)
+            self.blocks.append(outcome.block)
+            self.record.steps.append(xp.StepRecord(self.step_no, outcome.action["command"], "", False, outcome.block.code, outcome.block.remedy))
+            self.policy.blocked(outcome)
+        elif isinstance(outcome, Dispatched):
+            command, won = outcome.action["command"], outcome.feedback["won"]
+            self.record.steps.append(xp.StepRecord(self.step_no, command, outcome.feedback["observation"], True))
             if self.bank is not None and not self.frozen:
-                self.bank.record_step(trial_id, step_no, {"action": command.split(" ", 1)[0], "command": command},
-                                      verdict.to_dict(), {"ok": ok, "won": won}, float(step_no))
-            if supervisor is not None and supervisor.due(won):
-                checkpoint = supervisor.checkpoint(state, step_no, blocks)
-                stream.emit("checkpoint", checkpoint)
-            agent_ms.append((time.perf_counter() - t_step - world_s) * 1000.0)
-            agent_cpu_ms.append((time.thread_time() - c_step - world_cpu_s) * 1000.0)
-        record.won = won
-        t_after = time.perf_counter()
-        changes = self._learn(record, advice, won, trial_id) if self.bank is not None and not self.frozen else []
-        for ch in changes:
-            stream.emit("memory", ch.to_dict())
+                self.bank.record_step(self.trial_id, self.step_no, dict(outcome.action), self.verdict.to_dict(),
+                                      {"ok": outcome.ok, "won": won}, float(self.step_no))
+            if self.supervisor is not None and self.supervisor.due(won):
+                self.checkpoint = self.supervisor.checkpoint(self.state, self.step_no, [b.code or "" for b in self.blocks])
+                self.stream.emit("checkpoint", self.checkpoint)
+            if won:
+                return Finished(f"won in {self.step_no} commands")
+        return outcome
+
+    # ------------------------------------------------------------------ start and end
+
+    def _start(self, game: str) -> None:
+        self._t_start = time.perf_counter()
+        if self.trial_id is None:
+            self.trial_id = new_trial_id(game)
+        self.step_no = 0
+        self.stream = EventStream(self.trial_id, clock=lambda: float(self.step_no))
+        for fn in self.subscribers:
+            self.stream.subscribe(fn)
+        view = self.view = self.world.reset(game)
+        t0 = time.perf_counter()
+        self.state = TextState(remember_contents=self.method.notes)
+        self.state.start(view.text, tuple(view.admissible))
+        goal = self.goal = parse_goal(view.text)
+        self.stream.emit("trial.start", {"trial_id": self.trial_id, "task": xp.TASK, "goal_text": goal.text, "goal": goal.to_dict(),
+                                         "method": self.method.name, "policy": self.policy.name, "seed": self.seed, "game": game,
+                                         "observation": view.text})
         if self.bank is not None and not self.frozen:
-            self.bank.finish_trial(trial_id, won, {"steps": step_no, "gate_intercepts": intercepts}, float(step_no))
-        overhead_ms += (time.perf_counter() - t_after) * 1000.0
-        result = EpisodeResult(trial_id, game, goal.to_dict(), won, step_no, intercepts, retries, advice.used_ids(), len(changes),
-                               agent_ms, agent_cpu_ms, overhead_ms, advice.ranked(goal.obj), time.perf_counter() - t_start)
-        stream.emit("trial.end", {"trial_id": trial_id, "success": won, "steps": step_no, "gate_intercepts": intercepts,
-                                  "parse_retries": retries, "used": result.used, "memory_changes": len(changes),
-                                  "additions": 0, "lab_time_s": float(step_no), "wall_s": round(result.wall_s, 3)})
+            self.bank.record_trial(self.trial_id, xp.TASK, self.method.name, self.policy.name, self.seed, game, goal.to_dict())
+        self.hits, self.advice = self._retrieve(step=0)
+        self.policy.begin(goal, self.advice, xp.context_lines(self.hits), self.method)
+        self.overhead_ms = (time.perf_counter() - t0) * 1000.0
+        self.gate = CommandGate(goal)
+        self.supervisor = HouseholdSupervisor(goal) if self.method.supervisor else None
+        self.checkpoint: dict[str, Any] | None = None
+        self.record = xp.Episode(goal=goal, state=self.state, trial_id=self.trial_id, advice=self.advice)
+        self.blocks: list[Block] = []
+        self.parse_retries = 0
+        self.agent_ms: list[float] = []
+        self.agent_cpu_ms: list[float] = []
+
+    def _end(self, game: str, won: bool) -> EpisodeResult:
+        self.record.won = won
+        t_after = time.perf_counter()
+        learned = self.after.after_trial(self.record, self.goal, game) if self.after is not None else None
+        changes = learned.changes if learned is not None else []
+        for ch in changes:
+            self.stream.emit("memory", ch.to_dict())
+        if self.bank is not None and not self.frozen:
+            self.bank.finish_trial(self.trial_id, won, {"steps": self.step_no, "gate_intercepts": len(self.blocks)}, float(self.step_no))
+        self.overhead_ms += (time.perf_counter() - t_after) * 1000.0
+        result = EpisodeResult(self.trial_id, game, self.goal.to_dict(), won, self.step_no, len(self.blocks), self.parse_retries,
+                               self.advice.used_ids(), len(changes), self.agent_ms, self.agent_cpu_ms, self.overhead_ms,
+                               self.advice.ranked(self.goal.obj), time.perf_counter() - self._t_start, self.record, learned)
+        self.stream.emit("trial.end", {"trial_id": self.trial_id, "success": won, "steps": self.step_no, "gate_intercepts": len(self.blocks),
+                                       "parse_retries": self.parse_retries, "used": result.used, "memory_changes": len(changes),
+                                       "additions": 0, "lab_time_s": float(self.step_no), "wall_s": round(result.wall_s, 3)})
         return result
 
-    def _retrieve(self, bank: Any, goal: HouseholdGoal, state: TextState, trial_id: str, step: int) -> tuple[list[Any], SearchAdvice]:
-        if bank is None:
+    # ------------------------------------------------------------------ parts of a step
+
+    def _gate(self, command: str) -> CommandVerdict:
+        """Gamma(s_t, a_t) on ``command``; the verdict goes on the stream."""
+        verdict = self.gate.check(self.state, command)
+        self.stream.emit("gate", verdict.to_dict())
+        return verdict
+
+    def _blocked(self, verdict: CommandVerdict, edited: bool = False) -> Blocked:
+        act = command_action(verdict.command)
+        return Blocked(Block.of(verdict.to_dict(), act, self.step_no), act, {"edited": True} if edited else {})
+
+    def _decision_event(self, kind: str, by: str, reason: str, command: str, refused: Vetoed | Refused | None = None) -> None:
+        data: dict[str, Any] = {"decision": kind, "by": by, "reason": reason, "command": command}
+        if isinstance(refused, Refused):
+            data["refused"] = refused.to_dict()
+        self.stream.emit("decision", data)
+
+    def _retrieve(self, step: int) -> tuple[list[Any], SearchAdvice]:
+        if self.bank is None or not self.method.learns:
             return [], SearchAdvice()
-        feats = xp.features(goal, state)
-        log = not self.frozen
+        goal, feats = self.goal, xp.features(self.goal, self.state)
         queries: list[tuple[str, dict[str, str], int, list[str] | None]]
         if self.method.memory == "memp":
             queries = [(goal.text, feats, 3, ["skill"])]
@@ -214,36 +289,14 @@ class HouseholdEpisode:
         hits: list[Any] = []
         seen: set[str] = set()
         for text, q, k, kinds in queries:
-            for h in bank.retrieve(xp.TASK, text, q, k=k, kinds=kinds, trial_id=trial_id, step=step, log=log):
+            for h in self.bank.retrieve(xp.TASK, text, q, k=k, kinds=kinds, trial_id=self.trial_id, step=step, log=not self.frozen):
                 obj = q.get("object") if kinds == ["strategy"] else None
                 if h.experience.id in seen or (obj is not None and h.experience.payload.get("object") != obj):
                     continue  # a strategy query keeps only the records of the object it asked for
                 seen.add(h.experience.id)
                 hits.append(h)
         advice = xp.advice_from(goal, hits)
-        assert self.stream is not None
         self.stream.emit("retrieval", {"query": {"goal_text": goal.text, "features": feats}, "ids": [h.experience.id for h in hits],
                                        "scores": [round(h.score, 4) for h in hits], "texts": [h.experience.text for h in hits],
                                        "search_order": advice.to_dict()})
         return hits, advice
-
-    def _learn(self, record: xp.Episode, advice: SearchAdvice, won: bool, trial_id: str) -> list[Any]:
-        if self.method.memory == "labevolver":
-            return self.bank.maintain(xp.extract(record, strategy_payloads(self.bank)), xp.credit(record, advice), won, trial_id)
-        if self.method.memory == "memp":
-            self.bank.add_many([xp.memp_workflow(record)], reason=f"memp workflow of {trial_id}")
-            return []
-        return []
-
-
-def strategy_payloads(bank: Any) -> dict[str, dict[str, Any]]:
-    """The payloads of the bank's strategy records now, by object type (the Strategist adds an
-    episode's counts to them). Read through the retrieval index (`bank.sql` would snapshot the
-    whole bank to a file first)."""
-    hits = bank.retrieve(xp.TASK, "find an object", {}, k=100_000, kinds=["strategy"], log=False)
-    out: dict[str, dict[str, Any]] = {}
-    for h in sorted(hits, key=lambda h: h.experience.id):
-        payload = h.experience.payload
-        if payload.get("object") and "_looked" in payload:
-            out.setdefault(payload["object"], dict(payload))
-    return out

@@ -61,13 +61,24 @@ class StepRecord:
 
 @dataclass
 class Episode:
-    """A finished episode: goal, notes at the end, steps, outcome."""
+    """An episode's record, the household's trajectory: goal, notes, steps, outcome, and the
+    search advice its retrieval gave. The outer loop reads it as it reads a lab trajectory
+    (``trial_id``, ``success``, ``used_experience()``)."""
 
     goal: HouseholdGoal
     state: TextState
     steps: list[StepRecord] = field(default_factory=list)
     won: bool = False
     trial_id: str = ""
+    advice: SearchAdvice = field(default_factory=SearchAdvice)
+
+    @property
+    def success(self) -> bool:
+        return self.won
+
+    def used_experience(self) -> list[str]:
+        """The retrieved records the outcome speaks for or against (``credit``)."""
+        return credit(self, self.advice)
 
 
 def _procedure(ep: Episode) -> list[str]:

@@ -16,11 +16,11 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-from agents.household.gate import CommandVerdict
 from agents.household.goal import HouseholdGoal
 from agents.household.methods import HouseholdMethod
 from agents.household.player import SearchAdvice
 from agents.household.state import TextState
+from agents.loop.outcomes import Blocked
 from agents.policies.llm_client import ChatClient, LLMError
 
 SYSTEM = (
@@ -118,8 +118,9 @@ class HouseholdLLMPolicy:
         self._feedback = None
         self._last = None
 
-    def blocked(self, verdict: CommandVerdict) -> None:
-        self._feedback = f"The gate refused {verdict.command!r}: {verdict.message}. Remedy: {verdict.remedy}."
+    def blocked(self, outcome: Blocked) -> None:
+        block = outcome.block
+        self._feedback = f"The gate refused {outcome.action['command']!r}: {block.message}. Remedy: {block.remedy}."
 
     def messages(self, s: TextState, checkpoint: dict[str, Any] | None) -> list[dict[str, str]]:
         assert self._goal is not None, "begin() first"

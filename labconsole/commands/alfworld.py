@@ -223,8 +223,10 @@ def handle_eval(args: argparse.Namespace) -> int:
 
 @errors
 def handle_play(args: argparse.Namespace) -> int:
-    from agents.household.episode import HouseholdEpisode, PlannerPolicy
+    from agents.household.episode import HouseholdEpisode
     from agents.household.methods import get_household_method
+    from agents.household.outer import outer_loop
+    from agents.household.policy import PlannerPolicy
     from labconsole.app.screens.alfworld import AlfworldApp
     from labconsole.experiments.alfworld import open_bank, open_world, task_order
 
@@ -239,10 +241,11 @@ def handle_play(args: argparse.Namespace) -> int:
         return 2
     game = task_order(world.game_ids(), args.game, args.seed)[-1]
     bank = open_bank(args.memory, method) if method.learns else None
+    after = outer_loop(method, bank) if bank is not None else None
 
-    def run(approve: Any, subscriber: Any) -> Any:
-        return HouseholdEpisode(world, PlannerPolicy(), method, bank=bank, max_steps=args.max_steps, seed=args.seed,
-                                approve=approve, subscribers=[subscriber]).run(game)
+    def run(approver: Any, subscriber: Any) -> Any:
+        return HouseholdEpisode(world, PlannerPolicy(), method, bank=bank, after=after, approver=approver, max_steps=args.max_steps,
+                                seed=args.seed, subscribers=[subscriber]).run(game)
 
     try:
         AlfworldApp(run).run()

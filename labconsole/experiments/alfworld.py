@@ -18,8 +18,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from agents.household.episode import EpisodeResult, HouseholdEpisode, PlannerPolicy
+from agents.household.episode import EpisodeResult, HouseholdEpisode, new_trial_id
 from agents.household.methods import HouseholdMethod, get_household_method
+from agents.household.outer import outer_loop
+from agents.household.policy import PlannerPolicy
 
 CHECKPOINTS = (100, 250, 500)
 
@@ -176,6 +178,8 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
     if own_bank:
         bank = open_bank(cfg.memory, method, cfg.frozen)
     policy = make_policy(cfg)
+    # What learns from each episode: a frozen bank (an evaluation) learns nothing.
+    after = outer_loop(method, bank) if bank is not None and not cfg.frozen else None
     order = games if games is not None else task_order(world.game_ids(), cfg.tasks, cfg.seed)
     run = StreamRun(cfg)
     if on_start is not None:
@@ -184,10 +188,8 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
     wins = 0
     try:
         for i, game in enumerate(order, start=1):
-            from agents.household.episode import new_trial_id
-
             trial_id = new_trial_id(game)
-            episode = HouseholdEpisode(world, policy, method, bank=bank, max_steps=cfg.max_steps, seed=cfg.seed,
+            episode = HouseholdEpisode(world, policy, method, bank=bank, after=after, max_steps=cfg.max_steps, seed=cfg.seed,
                                        frozen=cfg.frozen, subscribers=subscribers or [], trial_id=trial_id)
             writer = _recorder(cfg, episode, trial_id, game) if cfg.record else None
             if writer is not None:

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from agents.household.episode import HouseholdEpisode, PlannerPolicy
+from agents.household.episode import HouseholdEpisode
 from agents.household.gate import CommandGate
 from agents.household.goal import GoalParseError, parse_goal
 from agents.household.llm import ReplyError, parse_reply
 from agents.household.methods import get_household_method
 from agents.household.player import HouseholdPlayer, SearchAdvice, search_order
+from agents.household.policy import PlannerPolicy
 from agents.household.state import TextState, parse_items
 from agents.policies.llm_client import ToolCall
 

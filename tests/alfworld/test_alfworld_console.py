@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from agents.household.episode import HouseholdEpisode, PlannerPolicy
+from agents.household.episode import HouseholdEpisode
 from agents.household.methods import get_household_method
+from agents.household.policy import PlannerPolicy
 from labconsole.app.screens.alfworld import AlfworldApp, AlfworldEpisodeScreen
 
 
 def _runner(world):
-    def run(approve, subscriber):
-        return HouseholdEpisode(world, PlannerPolicy(), get_household_method("react"), approve=approve,
+    def run(approver, subscriber):
+        return HouseholdEpisode(world, PlannerPolicy(), get_household_method("react"), approver=approver,
                                 subscribers=[subscriber]).run("g-scripted")
     return run
 
@@ -31,8 +32,8 @@ async def test_a_person_vetoes_edits_and_approves_commands_of_the_scripted_episo
         screen = app.screen
         assert isinstance(screen, AlfworldEpisodeScreen)
         await _wait_pending(screen, pilot)
-        assert screen.pending.proposal["command"] == "go to cabinet 2"
-        assert screen.pending.proposal["verdict"]["allowed"]
+        assert screen.pending["command"] == "go to cabinet 2"
+        assert screen.pending["verdict"]["allowed"]
         await pilot.press("v")  # vetoed: the step is spent looking around
         await _wait_pending(screen, pilot)
         await pilot.press("e")

@@ -5,7 +5,7 @@ skill per task type, and forgetting that drops a type no episode confirms any mo
 from __future__ import annotations
 
 from agents.household import experience as xp
-from agents.household.episode import strategy_payloads
+from agents.household.outer import strategy_payloads
 from agents.household.goal import parse_goal
 from agents.household.player import search_order
 from agents.household.state import TextState

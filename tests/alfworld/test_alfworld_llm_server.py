@@ -14,6 +14,7 @@ import pytest
 from agents.household.episode import HouseholdEpisode
 from agents.household.llm import HouseholdLLMPolicy
 from agents.household.methods import get_household_method
+from agents.household.outer import outer_loop
 from agents.policies.llm_client import ChatClient, ChatReply
 
 
@@ -43,7 +44,8 @@ def test_llm_episode_protocol_retries_gate_and_memory_writes(server_url, unseen_
     bank = ExperienceBank(":memory:", max_records=None)
     events: list[dict] = []
     gid = unseen_world.game_ids()[0]
-    result = HouseholdEpisode(unseen_world, policy, get_household_method("labevolver"), bank=bank, max_steps=1,
+    method = get_household_method("labevolver")
+    result = HouseholdEpisode(unseen_world, policy, method, bank=bank, after=outer_loop(method, bank), max_steps=1,
                               subscribers=[events.append]).run(gid)
     # Protocol: JSON mode, the admissible commands in the prompt, the parse error sent back.
     assert all(b.get("response_format") == {"type": "json_object"} for b in client.bodies)

@@ -58,7 +58,7 @@ def test_game_ids_are_opaque(unseen_world):
 def test_the_agent_package_never_loads_the_game_engine_or_sim():
     code = (
         "import sys\n"
-        "import agents.household.episode, agents.household.llm, agents.household.experience\n"
+        "import agents.household.episode, agents.household.llm, agents.household.experience, agents.household.outer\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('sim', 'textworld', 'alfworld', 'fast_downward', 'recordings', 'labconsole'))\n"
         "print(','.join(bad))\n"
     )
@@ -67,8 +67,9 @@ def test_the_agent_package_never_loads_the_game_engine_or_sim():
 
 
 def test_nothing_the_agent_emits_carries_the_games_pddl_or_walkthrough(unseen_world):
-    from agents.household.episode import HouseholdEpisode, PlannerPolicy
+    from agents.household.episode import HouseholdEpisode
     from agents.household.methods import get_household_method
+    from agents.household.policy import PlannerPolicy
 
     gid = unseen_world.game_ids()[5]
     game = json.loads(unseen_world._catalogue.path_of(gid).read_text())

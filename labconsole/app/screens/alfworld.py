@@ -1,15 +1,15 @@
 """An ALFWorld episode in the console: text state, proposal, gate verdict and retrieved
 experience in four panes, and the same approve / veto / edit as for lab trials.
 
-The episode runs in a thread worker; before each dispatch it waits for the person's decision
-(`Decision`), which the keys give. `AlfworldApp` opens the screen on its own (``labconsole
-alfworld play``); the screen needs nothing of the lab console's run screen.
+The episode runs in a thread worker; before each command is played it asks the console's
+approver (``agents.safety.approval.InteractiveApprover``, every command asked), which waits for
+the person's decision; the keys give it. `AlfworldApp` opens the screen on its own
+(``labconsole alfworld play``); the screen needs nothing of the lab console's run screen.
 """
 
 from __future__ import annotations
 
 import json
-import threading
 from typing import Any, Callable
 
 from textual import work
@@ -19,24 +19,8 @@ from textual.containers import Grid
 from textual.screen import Screen
 from textual.widgets import Footer, Header, Input, Static
 
-
-class Decision:
-    """One pending decision: the worker waits on it; the keys resolve it."""
-
-    def __init__(self, proposal: dict[str, Any]):
-        self.proposal = proposal
-        self._done = threading.Event()
-        self.result: tuple[str, str | None, str] = ("veto", None, "no decision")
-
-    def resolve(self, decision: str, command: str | None, reason: str) -> None:
-        self.result = (decision, command, reason)
-        self._done.set()
-
-    def wait(self, closed: threading.Event) -> tuple[str, str | None, str]:
-        while not self._done.wait(0.1):
-            if closed.is_set():  # the screen went away: refuse, so the episode ends on its own
-                return ("veto", None, "screen closed")
-        return self.result
+from agents.household.episode import command_action
+from agents.safety.approval import ApprovalPolicy, Approver, InteractiveApprover
 
 
 class AlfworldEpisodeScreen(Screen):
@@ -55,17 +39,20 @@ class AlfworldEpisodeScreen(Screen):
     AlfworldEpisodeScreen Input.editing { display: block; }
     """
 
-    def __init__(self, run_episode: Callable[[Callable[[dict[str, Any]], tuple[str, str | None, str]], Callable[[dict[str, Any]], None]], Any]):
-        """`run_episode(approve, subscriber)` plays the episode (in a worker) and returns its result."""
+    def __init__(self, run_episode: Callable[[Approver, Callable[[dict[str, Any]], None]], Any]):
+        """`run_episode(approver, subscriber)` plays the episode (in a worker) and returns its result."""
         super().__init__()
         self._run_episode = run_episode
-        self.pending: Decision | None = None
+        # A person decides every command (mode ``always``); a deny rule would still refuse first.
+        self.approver = InteractiveApprover(ApprovalPolicy("always"))
+        self.approver.on_request = self._on_request
+        #: The command awaiting the person's decision (action and context), None while none does.
+        self.pending: dict[str, Any] | None = None
         self.result: Any = None
         self.events: list[dict[str, Any]] = []
-        self._gone = threading.Event()
 
     def on_unmount(self) -> None:
-        self._gone.set()
+        self.approver.cancelled = True  # a waiting decision becomes a veto, so the episode ends on its own
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -85,28 +72,24 @@ class AlfworldEpisodeScreen(Screen):
 
     @work(thread=True, exclusive=True, exit_on_error=False, group="alfworld", description="ALFWorld episode")
     def play(self) -> None:
-        result = self._run_episode(self._approve, self._on_event)
-        if not self._gone.is_set():
+        result = self._run_episode(self.approver, self._on_event)
+        if not self.approver.cancelled:
             self.app.call_from_thread(self._finished, result)
 
     # ---------------------------------------------------------------- worker side
 
     def _on_event(self, event: dict[str, Any]) -> None:
-        if not self._gone.is_set():
+        if not self.approver.cancelled:
             self.app.call_from_thread(self._show_event, event)
 
-    def _approve(self, proposal: dict[str, Any]) -> tuple[str, str | None, str]:
-        if self._gone.is_set():
-            return ("veto", None, "screen closed")
-        decision = Decision(proposal)
-        self.app.call_from_thread(self._ask, decision)
-        return decision.wait(self._gone)
+    def _on_request(self, act: dict[str, Any], context: dict[str, Any]) -> None:
+        if not self.approver.cancelled:
+            self.app.call_from_thread(self._ask, {**context, "command": act["command"], "action": act})
 
     # ---------------------------------------------------------------- UI side
 
-    def _ask(self, decision: Decision) -> None:
-        self.pending = decision
-        p = decision.proposal
+    def _ask(self, p: dict[str, Any]) -> None:
+        self.pending = p
         self.query_one("#pane-proposal", Static).update(f"{p['intent']}\n\n> {p['command']}\n\n[a] approve  [v] veto  [e] edit")
         v = p["verdict"]
         verdict = "allowed" if v["allowed"] else f"BLOCKED {v['layer']} {v['code']}: {v['message']}\nremedy: {v['remedy']}"
@@ -136,11 +119,12 @@ class AlfworldEpisodeScreen(Screen):
         won = getattr(result, "won", False)
         self.query_one("#pane-proposal", Static).update(f"episode over: {'WON' if won else 'not won'} in {getattr(result, 'steps', '?')} steps")
 
-    def _decide(self, decision: str, command: str | None, reason: str) -> None:
+    def _decide(self, kind: str, command: str | None, reason: str) -> None:
         if self.pending is None:
             return
-        pending, self.pending = self.pending, None
-        pending.resolve(decision, command, reason)
+        self.pending = None
+        # An edit is the command the person typed, as an action of its own (gated again).
+        self.approver.resolve(kind, action=command_action(command) if command else None, reason=reason)
 
     def action_approve(self) -> None:
         self._decide("approve", None, "approved by a person")
@@ -152,7 +136,7 @@ class AlfworldEpisodeScreen(Screen):
         if self.pending is None:
             return
         box = self.query_one("#edit", Input)
-        box.value = self.pending.proposal["command"]
+        box.value = self.pending["command"]
         box.disabled = False
         box.add_class("editing")
         box.focus()
@@ -160,7 +144,11 @@ class AlfworldEpisodeScreen(Screen):
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.input.remove_class("editing")
         event.input.disabled = True
-        self._decide("edit", event.value.strip(), "edited by a person")
+        command = " ".join(event.value.strip().lower().split())
+        if command:
+            self._decide("edit", command, "edited by a person")
+        else:  # nothing typed: the command as proposed
+            self._decide("approve", None, "approved by a person")
 
     def action_close(self) -> None:
         box = self.query_one("#edit", Input)
