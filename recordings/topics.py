@@ -9,6 +9,8 @@ Layout of a recording (documented in docs/recordings.md):
   (``foxglove.RawImage``, 16UC1, mm): the pixels of a ``camera`` event. They are *moved* out of
   the envelope, not copied, so a frame is stored once; the envelope lists where they went.
 - ``/log`` (``foxglove.Log``): a copy of every ``log`` event in Foxglove's shape (logs are small).
+- ``/events/llm``: every model request and its reply with tokens and latency, on a topic of its
+  own like every event type (the requests a cassette file replays, beside the trial they drove).
 
 A camera event's image messages are written *before* its envelope, and the envelope is what
 makes an event count as recorded: after a crash, an image without its envelope is dropped, so
@@ -27,7 +29,7 @@ SCHEMA_DIR = Path(__file__).parent / "schemas"
 
 EVENT_TYPES = (
     "trial.start", "retrieval", "state", "proposal", "gate", "decision", "dispatch",
-    "checkpoint", "sensor", "camera", "memory", "trial.end", "log",
+    "checkpoint", "sensor", "camera", "memory", "llm", "trial.end", "log",
 )
 EVENT_TOPIC_PREFIX = "/events/"
 RGB_TOPIC = "/camera/rgb"
@@ -36,6 +38,8 @@ LOG_TOPIC = "/log"
 # Keys of a camera payload that travel on their own Foxglove topic.
 MOVED_CAMERA_FIELDS = {"rgb_jpeg_b64": RGB_TOPIC, "depth_u16_b64": DEPTH_TOPIC}
 PAYLOAD_TOPICS_KEY = "_payload_topics"
+#: Images held for an envelope still to come (the writer puts them right before it).
+MAX_PENDING_IMAGES = 8
 
 # Foxglove's LogLevel enum.
 FOXGLOVE_LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
@@ -132,14 +136,20 @@ class EventAssembler:
         """Feed one message; returns the completed event when ``topic`` is an envelope."""
         if topic in (RGB_TOPIC, DEPTH_TOPIC):
             self._pending[(topic, sequence)] = body["data"]
+            # An image whose envelope never came is dropped, not kept for ever.
+            if len(self._pending) > MAX_PENDING_IMAGES:
+                self._pending.pop(next(iter(self._pending)))
             return None
         if not topic.startswith(EVENT_TOPIC_PREFIX):
             return None
         moved = body.pop(PAYLOAD_TOPICS_KEY, None)
-        if moved:
+        if moved and isinstance(moved, dict) and isinstance(body.get("data"), dict):
             data = dict(body["data"])
             for field, field_topic in moved.items():
-                value = self._pending.pop((field_topic, int(body["seq"])), None)
+                if field not in MOVED_CAMERA_FIELDS or field_topic != MOVED_CAMERA_FIELDS[field]:
+                    continue  # only the camera's own pixel fields travel on their own topics
+                seq = body.get("seq")
+                value = self._pending.pop((field_topic, seq & 0xFFFFFFFF), None) if isinstance(seq, int) else None
                 if value is not None:
                     data[field] = value
             body["data"] = data

@@ -16,7 +16,7 @@ import threading
 import time
 import uuid
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from agents.lab_interface import LabInterface
 from agents.loop.after import NOTHING_LEARNED, AfterTrial, Learned
@@ -26,7 +26,7 @@ from agents.loop.decide import Approved, decide
 from agents.loop.dispatch import Dispatcher
 from agents.loop.events import EventStream
 from agents.loop.outcomes import Blocked, Dispatched, Finished, Outcome, Refused, Stopped, Vetoed
-from agents.loop.ports import TrialBank
+from agents.loop.ports import Subscriber, TrialBank
 from agents.loop.supervisor import Supervisor
 from agents.loop.trajectory import Block, Trajectory
 from agents.methods import get_method
@@ -103,7 +103,7 @@ class TrialRunner:
         bank: TrialBank | None = None,
         after: AfterTrial | None = None,
         approver: Approver | None = None,
-        subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
+        subscribers: list[Subscriber] | None = None,
         control: TrialControl | None = None,
     ):
         """Args:
@@ -121,6 +121,10 @@ class TrialRunner:
         self.stream = EventStream(self.trial_id, lab.clock)
         for fn in subscribers or []:
             self.stream.subscribe(fn)
+        # A part that asks a model puts each request on this trial's stream (an ``llm`` event).
+        for part in (policy, after):
+            if hasattr(part, "bind_events"):
+                part.bind_events(self.emit)
         self.state: LabState | None = None
         self._records_bank: TrialBank | None = None
         self._recording: str | None = None
@@ -225,7 +229,7 @@ class TrialRunner:
 
     def _start(self) -> None:
         cfg, goal = self.cfg, self.cfg.goal
-        self.lab.reset(seed=cfg.seed, scenario=goal.scenario)
+        self.lab.reset(seed=cfg.seed, scenario=goal.task, liquid=goal.liquid)
         inventory_list = self.lab.inventory()
         self.inventory = {i["id"]: i for i in inventory_list}
         self.limits = self.lab.robot_limits()
