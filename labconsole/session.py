@@ -64,26 +64,34 @@ def llm_endpoint(base_url: str, model: str, *, api_key_env: str = "OPENAI_API_KE
 
 
 @dataclass(kw_only=True)
-class RunSpec(TrialConfig):
+class Wiring:
+    """What the wiring adds to any world's loop: which policy proposes (``planner`` or ``llm``,
+    with its endpoint), the experience bank file, the MCAP recording."""
+
+    policy: str = "planner"
+    #: The LLM endpoint (``llm_endpoint``): base URL, model, key, timeout.
+    llm: dict[str, Any] = field(default_factory=dict)
+    memory: str | None = None
+    record: str | None = None
+
+
+@dataclass(kw_only=True)
+class RunSpec(TrialConfig, Wiring):
     """Everything a trial run needs; what the CLI, the New-trial dialog and a continual run fill in.
 
     It extends the trial loop's ``TrialConfig`` (goal, method, seed, lab id, max steps, camera
-    events ...) with what the wiring needs: ``policy`` and ``llm`` choose the Operator,
-    ``profile_seed`` the lab's hidden profile, ``memory`` the experience bank file, ``record``
-    the MCAP recording. The continual runs extend it in turn (``experiments.continual.EvolveConfig``).
+    events ...) with the ``Wiring`` (policy and LLM endpoint, bank file, recording) and the lab:
+    ``profile_seed`` its hidden profile, ``variants`` its conditions. The continual runs extend it
+    in turn (``experiments.continual.EvolveConfig``).
     """
 
     seed: int = 1
-    policy: str = "planner"
     profile_seed: int = 0
     #: Lab conditions (``sim.variants.VARIANTS``) the bench is set up with, applied in order.
     variants: tuple[str, ...] = ()
-    memory: str | None = None
-    record: str | None = None
     #: An existing recording is never replaced silently: "new_name" records to NAME-2.mcap
     #: (and says so), "replace" is ``--force``, "error" refuses.
     record_if_exists: str = "new_name"
-    llm: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in fields(self)}

@@ -22,25 +22,27 @@ from agents.household.episode import EpisodeResult, HouseholdEpisode, new_trial_
 from agents.household.methods import HouseholdMethod, get_household_method
 from agents.household.outer import outer_loop
 from agents.household.policy import PlannerPolicy
+from agents.loop.config import RunConfig
+from labconsole.session import Wiring
 
 CHECKPOINTS = (100, 250, 500)
 
 
 @dataclass(kw_only=True)
-class StreamConfig:
+class StreamConfig(RunConfig, Wiring):
+    """A stream of household episodes: the agent's ``RunConfig`` (method, seed, steps per game)
+    and the ``Wiring`` (policy, bank file, recording), with the games it plays."""
+
+    seed: int = 1
+    max_steps: int = 20  # Success@20
     split: str = "train"
     tasks: int = 500
-    seed: int = 1
-    method: str = "labevolver"
-    policy: str = "planner"
-    memory: str | None = None
-    max_steps: int = 20
-    record: str | None = None
-    llm: dict[str, Any] = field(default_factory=dict)
+    #: Retrieval only: nothing is written to the bank (an evaluation).
     frozen: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        """The stream's configuration as its JSON reports it (no LLM key)."""
+        d = {k: getattr(self, k) for k in ("split", "tasks", "seed", "method", "policy", "memory", "max_steps", "record", "llm", "frozen")}
         d["llm"] = {k: v for k, v in self.llm.items() if k != "api_key"}
         return d
 
