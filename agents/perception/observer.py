@@ -23,6 +23,8 @@ from agents.state import Addition, LabObject, LabState, Reading
 ARRIVAL_THRESHOLD_G = 0.02
 # An object the camera did not see again keeps its last pose at a lower confidence.
 STALE_FACTOR = 0.7
+# Labware is gripped (and its pose reported) this far below its top, m.
+GRASP_BELOW_TOP_M = 0.010
 
 
 class Observer:
@@ -183,9 +185,13 @@ class Observer:
             if held is not None:
                 obj = new.E[held]
                 obj.location = self.inventory[held].get("location") if args["location"] == "home" else args["location"]
-                # Back home: where it first stood; the next camera frame confirms or corrects it.
+                # Back home: where it first stood; elsewhere: where it was put ('at', its
+                # centre). The next camera frame confirms or corrects it; until then (and in a
+                # dry run, which has no camera) the spot is known to be taken.
                 if args["location"] == "home" and held in self.home_pose:
                     obj.pose = list(self.home_pose[held])
+                elif args["location"] != "home" and args.get("at") is not None:
+                    obj.pose = self._placed_pose(args["at"], held)
             new.A.interacting_with = None
         elif name == "dispense":
             tube = new.E[old.A.holding]
@@ -209,6 +215,13 @@ class Observer:
             probe = new.E.get("probe")
             if probe is not None:
                 probe.clean = True
+
+    def _placed_pose(self, at: list[float], obj_id: str) -> list[float]:
+        """The pose (its grasp point, as the camera reports it) of an object put down with its
+        centre at ``at``."""
+        h = float(self.inventory.get(obj_id, {}).get("height_m") or 0.0)
+        x, y, z = (float(v) for v in at[:3])
+        return [round(x, 4), round(y, 4), round(z + max(h / 2 - GRASP_BELOW_TOP_M, 0.0), 4), 1.0, 0.0, 0.0, 0.0]
 
     def _apply_pour(self, new: LabState, old: LabState, args: dict[str, Any], fb: dict[str, Any], measured_only: bool = False) -> None:
         """The balance says what arrived; what did not is still in the source.

@@ -1,9 +1,10 @@
 """The gate's physical layer: the action is feasible under the agent's state s_t.
 
 Where the gripper goes (the object is where the agent believes it, within reach of the arm's
-envelope, graspable at all), where a held object is put down (a free, level spot of a surface
-it can stand on), and how much moves (a real minimum, no overflow, enough reagent, the
-balance's capacity, the probe immersed). Geometry comes from the agent's state and from
+envelope, graspable at all), where a pour goes (a vessel on the balance, whose reading closes its
+loop; a tube asked for all it holds) and how much moves (a real minimum, no overflow, enough
+reagent, the balance's capacity, the probe immersed). Where a held object is put down is the
+layer's other module, ``agents.safety.placement``. Geometry comes from the agent's state and from
 ``LabInterface.robot_limits()``, never from the simulator.
 """
 
@@ -20,15 +21,6 @@ GRASPABLE_KINDS = ("beaker", "tube", "probe", "rod")
 #: How far a grasp point may lie from the object's believed grasp point, m (the robot's own
 #: tolerance is 15 mm; the agent's pose estimate uses part of it).
 GRASP_POSE_TOLERANCE_M = 0.010
-#: A placed object's base must be this close to a surface's height, m.
-PLACE_HEIGHT_TOLERANCE_M = 0.010
-#: Gap kept between a placed object's footprint and its neighbours', m.
-PLACE_CLEARANCE_M = 0.010
-#: Free-standing needs height <= this times the diameter (a beaker stands; a tube or a probe
-#: stands only in its rack or holder).
-STABLE_ASPECT = 2.5
-#: Footprint radii, m, of kinds the inventory sheet gives no radius for.
-FOOTPRINT_M = {"station": 0.04, "rinse_cup": 0.025, "probe": 0.014, "rod": 0.014, "tube": 0.012, "beaker": 0.035}
 #: The smallest amounts the dispenser and a pour deliver meaningfully, g.
 MIN_DISPENSE_G = 0.005
 MIN_POUR_G = 0.005
@@ -127,57 +119,6 @@ def _grasp_pose(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     return None
 
 
-def _radius(obj_id: str, ctx: GateContext) -> float:
-    item = ctx.inventory.get(obj_id, {})
-    r = item.get("radius_m")
-    return float(r) if r is not None else FOOTPRINT_M.get(str(item.get("kind")), 0.03)
-
-
-def _on_surface(x: float, y: float, base_z: float, surfaces: list[dict[str, Any]]) -> dict[str, Any] | None:
-    for s in surfaces:
-        if abs(base_z - float(s["z_m"])) > PLACE_HEIGHT_TOLERANCE_M:
-            continue
-        if "radius_m" in s and math.hypot(x - s["centre"][0], y - s["centre"][1]) <= float(s["radius_m"]):
-            return s
-        if "x" in s and s["x"][0] <= x <= s["x"][1] and s["y"][0] <= y <= s["y"][1]:
-            return s
-    return None
-
-
-@rule("physical", "phys.place_spot", "A place other than 'home' puts a free-standing vessel level on a surface (bench, balance pan), on a free spot clear of other labware and fixtures.")
-def _place_spot(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
-    if act["action"] != "place" or act["args"].get("location") == "home":
-        return None
-    held = ctx.state.A.holding
-    if held is None:
-        return None  # the procedural layer has said so
-    loc = act["args"]["location"]
-    if "at" not in act["args"]:
-        return block("physical", "phys.place_spot", "args.at", f"place at {loc!r} needs 'at' [x, y, z] (where {held}'s centre goes)", "give 'at', or place {location: 'home'}")
-    x, y, z = (float(v) for v in act["args"]["at"])
-    item = ctx.inventory.get(held, {})
-    h, r = item.get("height_m"), item.get("radius_m")
-    if h is None or r is None or float(h) > STABLE_ASPECT * 2 * float(r):
-        return block("physical", "phys.place_spot", "args.location", f"{held} does not stand on its own: it goes back to its rack or holder", "place {location: 'home'}")
-    h, r = float(h), float(r)
-    surfaces = ctx.limits.get("surfaces") or []
-    base = z - h / 2
-    surface = _on_surface(x, y, base, surfaces)
-    if surface is None:
-        known = ", ".join(f"{s['name']} z = {float(s['z_m']):.3f} m" for s in surfaces) or "none known"
-        return block("physical", "phys.place_spot", "args.at", f"{held}'s base would be at z = {base:.3f} m over ({x:.3f}, {y:.3f}): not level on a surface ({known})", f"put its centre {h / 2:.3f} m above a surface, within the surface's extent")
-    for fx in ctx.limits.get("fixtures") or []:
-        if fx["x"][0] - r - PLACE_CLEARANCE_M < x < fx["x"][1] + r + PLACE_CLEARANCE_M and fx["y"][0] - r - PLACE_CLEARANCE_M < y < fx["y"][1] + r + PLACE_CLEARANCE_M and surface.get("name") != fx["name"]:
-            return block("physical", "phys.place_spot", "args.at", f"({x:.3f}, {y:.3f}) is on the {fx['name']}, not free {surface['name']}", "choose a free spot of the surface")
-    for oid, obj in ctx.state.E.items():
-        if oid == held or obj.pose is None:
-            continue
-        gap = math.hypot(x - obj.pose[0], y - obj.pose[1]) - r - _radius(oid, ctx)
-        if gap < PLACE_CLEARANCE_M:
-            return block("physical", "phys.place_spot", "args.at", f"the spot is taken: {held} would stand in or against {oid} (gap {gap * 1000:.0f} mm)", f"choose a spot at least {PLACE_CLEARANCE_M * 1000:.0f} mm clear of other labware, or place {{location: 'home'}}")
-    return None
-
-
 @rule("physical", "phys.min_amount", f"Amounts are at least what the hardware delivers meaningfully (dispense >= {MIN_DISPENSE_G} g, pour >= {MIN_POUR_G} g).")
 def _min_amount(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     name = act["action"]
@@ -217,6 +158,40 @@ def _pour_more(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     src = ctx.state.obj(ctx.state.A.holding or "")
     if src is not None and src.liquid_mass_g is not None and act["args"]["mass_g"] > src.liquid_mass_g + 0.05:
         return block("physical", "phys.pour_more_than_held", "args.mass_g", f"{src.id} holds {src.liquid_mass_g:.2f} g, asked to pour {act['args']['mass_g']:.2f} g", f"pour at most {src.liquid_mass_g:.2f} g")
+    return None
+
+
+@rule("physical", "phys.pour_off_balance", "A pour goes into a vessel the agent believes stands on the balance: the pour closes its loop on the balance's reading.")
+def _pour_off_balance(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    if act["action"] != "pour":
+        return None
+    target = ctx.state.obj(act["args"]["target"])
+    if target is None or target.location == "balance":
+        return None
+    where = f"on the {target.location}" if target.location else "somewhere the agent does not know"
+    return block("physical", "phys.pour_off_balance", "args.target", f"{target.id} stands {where}, not on the balance: the pour's closed loop would weigh nothing and pour all it holds",
+                 f"move {target.id} onto the balance pan first (grasp it, place {{location: 'balance', at: [...]}} or home), then pour")
+
+
+#: A tube pours whole: once a 15 mL tube tilts past the flow onset its contents run out faster
+#: than the balance loop can stop them (the lab, asked for 0.5 / 5 / 9.5 g of a 10 g tube,
+#: delivered 9.7-9.8 g each time; ~0.25-0.4 g stays behind as film). Asking this much (or 5 %)
+#: less than the tube holds still asks for all of it.
+TUBE_WHOLE_SLACK_G = 0.3
+
+
+@rule("physical", "phys.tube_pours_whole", f"A pour from a tube asks for all it holds (within {TUBE_WHOLE_SLACK_G} g or 5 %): a tube cannot meter part of its contents; dispense only what is needed into it.")
+def _tube_pours_whole(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    if act["action"] != "pour":
+        return None
+    src = ctx.state.obj(ctx.state.A.holding or "")
+    if src is None or src.kind != "tube" or not src.liquid_mass_g:
+        return None  # unknown or empty contents: nothing to compare (proc.pour_empty)
+    held = float(src.liquid_mass_g)
+    least = held - max(TUBE_WHOLE_SLACK_G, 0.05 * held)
+    if float(act["args"]["mass_g"]) < least:
+        return block("physical", "phys.tube_pours_whole", "args.mass_g", f"{src.id} holds {held:.2f} g and pours whole: asking for {float(act['args']['mass_g']):.2f} g would still deliver ~{held:.1f} g",
+                     f"pour all of it (mass_g {held:.2f}), or put it back and dispense only the amount needed into the tube")
     return None
 
 

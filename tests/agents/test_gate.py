@@ -87,7 +87,12 @@ CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
     "phys.overflow": (_hold("tube_acid", 0.0), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.6}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.4}}, "args.mass_g"),
     "phys.pour_more_than_held": (_hold("tube_acid", 1.0), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.1}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}}, "args.mass_g"),
     "phys.reagent_left": (_all(_hold("tube_acid"), lambda s: s.dispensed_g.update(HCl=495.0)), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 5.5}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 4.5}}, "args.mass_g"),
-    "phys.balance_capacity": (_all(_hold("tube_acid", 10.0), lambda s: setattr(s.O, "balance_g", 611.0)), {"action": "pour", "args": {"target": "beaker", "mass_g": 10.0}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 8.0}}, "args.mass_g"),
+    "phys.balance_capacity": (_all(_hold("tube_acid", 9.2), lambda s: setattr(s.O, "balance_g", 611.0)), {"action": "pour", "args": {"target": "beaker", "mass_g": 9.2}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 8.9}}, "args.mass_g"),
+    "phys.pour_off_balance": (_all(_hold("tube_acid", 1.0), _set("beaker.location", "bench")), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}}, {"action": "place", "args": {"location": "home"}}, "args.target"),
+    "phys.tube_pours_whole": (_hold("tube_acid", 9.7), {"action": "pour", "args": {"target": "beaker", "mass_g": 0.5}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 9.5}}, "args.mass_g"),
+    "phys.place_location": (_hold("beaker"), {"action": "place", "args": {"location": "tube_acid", "at": [-0.15, -0.05, 0.0475]}}, {"action": "place", "args": {"location": "bench", "at": [-0.15, -0.05, 0.0475]}}, "args.location"),
+    "phys.place_overhang": (_hold("beaker"), {"action": "place", "args": {"location": "balance", "at": [0.0545, 0.0, 0.0925]}}, {"action": "place", "args": {"location": "balance", "at": [0.027, 0.0, 0.0925]}}, "args.at"),
+    "phys.place_occupied": (_all(_hold("beaker"), _set("rod.pose", [-0.15, -0.05, 0.17, 1.0, 0.0, 0.0, 0.0])), {"action": "place", "args": {"location": "bench", "at": [-0.15, -0.05, 0.0475]}}, {"action": "place", "args": {"location": "bench", "at": [-0.15, -0.11, 0.0475]}}, "args.at"),
     "phys.immersion": (_all(_hold("probe"), _set("beaker.liquid_mass_g", 38.0)), MEASURE, {"action": "rinse", "args": {}}, "args.target"),
 }
 

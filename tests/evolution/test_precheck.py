@@ -141,14 +141,35 @@ def test_a_remedy_the_record_lacks_is_read_from_the_gates_remedy_text() -> None:
     assert remedy_steps("rinse", "", state) == ("rinse", [{"action": "rinse", "args": {}}])
 
 
+def _holding_source_beaker(ctx: OperatorContext, grams: float) -> None:
+    """A source beaker of ``grams`` in the gripper (a beaker pours part of what it holds)."""
+    ctx.inventory["source_beaker"] = {"id": "source_beaker", "kind": "beaker", "capacity_ml": 250.0, "radius_m": 0.0325, "height_m": 0.095, "location": "bench"}
+    ctx.state.E["source_beaker"] = LabObject(id="source_beaker", kind="beaker", capacity_ml=250.0, location="gripper", liquid_mass_g=grams,
+                                             pose=[0.0, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0], confidence=0.9)
+    ctx.state.A.holding = "source_beaker"
+
+
 def test_a_pour_a_recorded_overflow_would_refuse_is_cut_to_what_fits() -> None:
     # 10 g in a 50 mL beaker: 90 % of its capacity leaves room for 35 g of the 45 g asked.
     policy = _policy()
-    ctx = _context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=10.0, capacity_ml=50.0, holding="tube_acid")
-    ctx.state.E["tube_acid"].liquid_mass_g = 45.0
+    ctx = _context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=10.0, capacity_ml=50.0)
+    _holding_source_beaker(ctx, 45.0)
     pour = {"action": "pour", "args": {"target": "beaker", "mass_g": 45.0, "kp": 2.0, "kd": 0.2, "pre_stop_g": 0.0}}
     assert _verdict(pour, ctx).code == "phys.overflow"
     policy.queue.append(("pour 45 g", pour))
     prop = policy.propose(ctx)
     assert prop.action["action"] == "pour" and 34.9 <= prop.action["args"]["mass_g"] <= 35.0
+    assert _verdict(prop.action, ctx).allowed
+
+
+def test_a_tube_pour_a_recorded_overflow_would_refuse_is_not_cut_a_tube_pours_whole() -> None:
+    # The same cut from a tube would still deliver the whole tube (phys.tube_pours_whole): the
+    # planner does not propose it.
+    policy = _policy()
+    ctx = _context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=10.0, capacity_ml=50.0, holding="tube_acid")
+    ctx.state.E["tube_acid"].liquid_mass_g = 45.0
+    pour = {"action": "pour", "args": {"target": "beaker", "mass_g": 45.0, "kp": 2.0, "kd": 0.2, "pre_stop_g": 0.0}}
+    policy.queue.append(("pour 45 g", pour))
+    prop = policy.propose(ctx)
+    assert prop.action["action"] != "pour", prop.action
     assert _verdict(prop.action, ctx).allowed

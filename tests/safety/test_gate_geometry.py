@@ -47,7 +47,9 @@ def test_a_tube_placed_inside_the_sample_beaker_is_blocked(bench) -> None:
     state = _holding(bench, "tube_acid")
     beaker = state.E["beaker"].pose
     v = _gate({"action": "place", "args": {"location": "beaker", "at": [beaker[0], beaker[1], 0.1]}}, bench, state)
-    assert (v.allowed, v.code) == (False, "phys.place_spot"), v
+    assert (v.allowed, v.code) == (False, "phys.place_location"), v  # a beaker is not a place
+    v = _gate({"action": "place", "args": {"location": "balance", "at": [beaker[0], beaker[1], 0.1]}}, bench, state)
+    assert (v.allowed, v.code) == (False, "phys.place_spot"), v  # a tube does not stand on its own
     assert _gate({"action": "place", "args": {"location": "home"}}, bench, state).allowed
 
 
@@ -72,7 +74,7 @@ def test_a_beaker_goes_on_a_free_level_spot_of_the_bench_only(bench) -> None:
         ([0.8, 0.0, h / 2], "off the bench"),
     ):
         v = _gate({"action": "place", "args": {"location": "bench", "at": at}}, bench, state)
-        assert not v.allowed and v.code in ("phys.place_spot", "phys.reach"), (why, v)
+        assert not v.allowed and v.code in ("phys.place_spot", "phys.place_occupied", "phys.reach"), (why, v)
     no_at = _gate({"action": "place", "args": {"location": "bench"}}, bench, state)
     assert (no_at.code, no_at.field) == ("phys.place_spot", "args.at")
 
