@@ -31,6 +31,12 @@ from labconsole.cluster.units import Unit
 _NOT_SHIPPED = ("bank.duckdb", "bank.duckdb.wal")
 #: Seconds between polls of the row actor while units run.
 POLL_S = 0.2
+#: Ray 2.61 has no bind-address option: every server of an instance (GCS, raylet, object manager,
+#: workers, agents, the driver's core worker) binds the node's IP, the machine's primary address
+#: by default. With this variable false Ray takes the loopback address as the node's IP, as it
+#: does for its local-only instances on macOS and Windows, so an instance of our own listens on
+#: 127.0.0.1 only (tests/cluster/test_ray_loopback.py). Ray reads it when it is imported.
+LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 
 
 @ray.remote(num_cpus=0)
@@ -105,14 +111,21 @@ def connect(cluster: str, *, num_cpus: int | None = None, object_store_mb: int |
     common: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False, "runtime_env": {"env_vars": env_vars} if env_vars else None}
     t0 = time.perf_counter()
     started = False
+    restore: Callable[[], None] | None = None
     try:
         if cluster == "ray" and os.environ.get("RAY_ADDRESS"):
             ray.init(address=os.environ["RAY_ADDRESS"], **common)
         elif cluster == "ray":
             # A private instance ("local"), not whatever Ray runs on this machine: on a shared
-            # machine that may be someone else's run, which ends when theirs does.
+            # machine that may be someone else's run, which ends when theirs does. On loopback
+            # only: nothing of it is reachable from the network.
             mb = object_store_mb or int(os.environ.get("LABCONSOLE_RAY_OBJECT_STORE_MB", "256"))
-            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, object_store_memory=mb * 1024 * 1024, **common)
+            restore = _loopback_only()
+            try:
+                ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, object_store_memory=mb * 1024 * 1024, **common)
+            except BaseException:
+                restore()
+                raise
             started = True
         else:
             ray.init(address=cluster, **common)
@@ -120,7 +133,28 @@ def connect(cluster: str, *, num_cpus: int | None = None, object_store_mb: int |
         raise ClusterError(f"could not connect to Ray at {cluster!r}: {type(exc).__name__}: {exc}. Check that the cluster is up "
                            f"(ray status), that its Ray version is {ray.__version__}, and that its auth token is set "
                            f"(RAY_AUTH_TOKEN or ~/.ray/auth_token; docs/cluster.md)") from exc
-    return {"address": cluster, "started_here": started, "startup_s": round(time.perf_counter() - t0, 3), "owned": True}
+    return {"address": cluster, "started_here": started, "startup_s": round(time.perf_counter() - t0, 3), "owned": True,
+            "restore": restore}
+
+
+def _loopback_only() -> Callable[[], None]:
+    """Make the instance about to start take 127.0.0.1 as its node IP (see ``LOOPBACK_ENV``): in the
+    environment its processes inherit, and in this process, which read it when it imported Ray.
+    Returns what puts both back (after the instance is shut down)."""
+    from ray._private import ray_constants
+
+    before_env, before_const = os.environ.get(LOOPBACK_ENV), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[LOOPBACK_ENV] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
+
+    def restore() -> None:
+        ray_constants.ENABLE_RAY_CLUSTER = before_const
+        if before_env is None:
+            os.environ.pop(LOOPBACK_ENV, None)
+        else:
+            os.environ[LOOPBACK_ENV] = before_env
+
+    return restore
 
 
 class RayExecutor(Executor):
@@ -209,6 +243,8 @@ class RayExecutor(Executor):
             self._sink = None
         if self.connection.get("owned") and ray.is_initialized():
             ray.shutdown()
+        if self.connection.get("restore") is not None:
+            self.connection.pop("restore")()
         super().close()
 
 
