@@ -4,8 +4,10 @@ symlink unless asked, never over an existing file without ``--force``, and atomi
 :func:`atomic_output` hands the writer a path in a fresh private folder beside the target; only
 when the writer returns is the finished file moved into place (``rename(2)``: readers see the
 old file or the new one, never half of one). On any failure the target is untouched and nothing
-is left behind. Appending (``evolve --stream``) goes through :func:`open_append`, which refuses a
-symlink or a special file. See docs/security.md.
+is left behind. :func:`write_output` is the one-call form, :class:`RewrittenOutput` a file a
+long command rewrites as it runs (the figures after every game). Appending (``evolve --stream``)
+goes through :func:`open_append`, which refuses a symlink or a special file; :func:`check_append`
+says so before a long run starts. See docs/security.md.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import stat
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Iterable, Iterator
+from typing import IO, Any, Callable, Iterable, Iterator
 
 
 class OutputError(OSError):
@@ -111,3 +113,61 @@ def open_append(path: str | os.PathLike[str], *, inputs: Iterable[str | os.PathL
         raise OutputError(f"{target} is not a regular file (a pipe, device or socket); give a file name")
     os.set_blocking(fd, True)
     return os.fdopen(fd, "a", encoding="utf-8")
+
+
+def write_output(path: str | os.PathLike[str], write: Callable[[Path], Any], *, inputs: Iterable[str | os.PathLike[str] | None] = (),
+                 force: bool = False, flag: str = "--force") -> Path:
+    """``write(staged)`` fills a staged file that then becomes ``path`` (see :func:`atomic_output`)."""
+    with atomic_output(path, inputs=inputs, force=force, flag=flag) as staged:
+        write(staged)
+    return Path(path)
+
+
+class RewrittenOutput:
+    """A file a long command rewrites as it runs (JSON figures after every game).
+
+    Checked when made, so a refused path fails before the run, not after it. The first write
+    replaces an existing file only with ``force``; later writes replace the command's own file.
+    Each write is whole (a reader never sees half of one), and never through a link.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, inputs: Iterable[str | os.PathLike[str] | None] = (), force: bool = False,
+                 flag: str = "--force") -> None:
+        self.path, self.inputs, self.force, self.flag = Path(path), [i for i in inputs if i is not None], force, flag
+        check_output(self.path, inputs=self.inputs, force=force, flag=flag)
+        self.written = False
+
+    def write_text(self, text: str) -> Path:
+        with atomic_output(self.path, inputs=self.inputs, force=self.force or self.written, flag=self.flag) as staged:
+            staged.write_text(text, encoding="utf-8")
+        self.written = True
+        return self.path
+
+
+def check_append(path: str | os.PathLike[str], *, inputs: Iterable[str | os.PathLike[str] | None] = ()) -> Path:
+    """Refuse now what :func:`open_append` would refuse later (a link, a special file, an input,
+    a missing folder); nothing is created."""
+    target = Path(path)
+    for given in inputs:
+        if given is not None and os.path.realpath(target) == os.path.realpath(given):
+            raise OutputError(f"{target} is also an input of this command ({given}); append to another file")
+    if target.is_symlink():
+        raise OutputError(f"{target} is a symbolic link (to {os.readlink(target)}); outputs are not written through links: give the real path")
+    if not target.parent.is_dir():
+        raise OutputError(f"cannot write {target}: folder {target.parent} does not exist (create it, or write to an existing folder)")
+    if target.exists() and not stat.S_ISREG(target.stat().st_mode):
+        raise OutputError(f"{target} is not a regular file (a folder, pipe, device or socket); give a file name")
+    return target
+
+
+def check_folder(path: str | os.PathLike[str], *, create: bool = True) -> Path:
+    """An output folder (``reproduce --out DIR``): a real folder, never a link to one; created
+    (with its parents) when missing and ``create``."""
+    folder = Path(path)
+    if folder.is_symlink():
+        raise OutputError(f"{folder} is a symbolic link (to {os.readlink(folder)}); outputs are not written through links: give the real path")
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{folder} exists and is not a folder; give a folder name")
+    if create:
+        folder.mkdir(parents=True, exist_ok=True)
+    return folder

@@ -206,6 +206,13 @@ class ExperienceBank:
         self._trial_log.finish_trial(trial_id, success, metrics, ended_lab_s)
 
     @_serialised
+    def mark_interrupted(self, trial_ids: Sequence[str], reason: str) -> int:
+        """Mark trials rows that never ended as interrupted (``success`` false, ``metrics``
+        ``{"interrupted": true, "reason": reason}``); returns how many were marked."""
+        self._writable()
+        return self._trial_log.mark_interrupted(trial_ids, reason)
+
+    @_serialised
     def record_step(
         self,
         trial_id: str,

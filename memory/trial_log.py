@@ -61,6 +61,18 @@ class TrialLog:
         if not updated:
             raise BankError(f"trial {trial_id!r} was never recorded; call record_trial at trial start")
 
+    def mark_interrupted(self, trial_ids: Sequence[str], reason: str) -> int:
+        """End rows of trials that never ended (their process was killed): ``success`` false,
+        ``metrics`` ``{"interrupted": true, "reason": ...}``. Rows that ended are left alone."""
+        self.flush()
+        marked = 0
+        for trial_id in trial_ids:
+            marked += len(self._con().execute(
+                "UPDATE trials SET success = false, metrics = ?, ended_at = ? WHERE trial_id = ? AND success IS NULL RETURNING trial_id",
+                [dumps({"interrupted": True, "reason": reason}), now(), trial_id],
+            ).fetchall())
+        return marked
+
     def record_step(self, trial_id: str, step: int, action: Mapping[str, Any], verdict: Mapping[str, Any],
                     result: Mapping[str, Any], t_lab: float | None) -> None:
         self._steps.append(

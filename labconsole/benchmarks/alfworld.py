@@ -31,14 +31,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--merge", nargs="+", default=None, metavar="FILE", help="combine --out files of earlier runs instead of running")
     p.add_argument("--plot", default=None, metavar="FILE", help="PNG of every method's cumulative Success@20 and memory size (with --merge of stream outputs)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--force", action="store_true", help="replace an existing --out or --plot file (never a --merge input, never through a symlink)")
 
 
-def _write(path: str | None, figures: dict[str, Any]) -> None:
-    if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(path).with_suffix(".tmp")
-        tmp.write_text(json.dumps(figures, indent=2, default=str))
-        tmp.replace(path)
+class _Figures:
+    """``--out``: the figures, rewritten whole as the run goes (checked before the first game)."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from labconsole.outputs import RewrittenOutput, check_output
+
+        inputs = list(args.merge or [])
+        if getattr(args, "plot", None):
+            check_output(args.plot, inputs=[*inputs, args.out], force=args.force)
+        if args.out:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        self.file = RewrittenOutput(args.out, inputs=[*inputs, getattr(args, "plot", None)], force=args.force) if args.out else None
+
+    def __call__(self, figures: dict[str, Any]) -> None:
+        if self.file is not None:
+            self.file.write_text(json.dumps(figures, indent=2, default=str))
 
 
 def _method_figures(stream: Any, evaluation: Any | None) -> dict[str, Any]:
@@ -78,8 +89,10 @@ def _merge_cli_run(merged: dict[str, Any], data: dict[str, Any]) -> None:
             m.setdefault("memory_at_task", {})[str(n)] = rows[-1]["memory_size"]
 
 
-def _plot(curves: dict[str, list[tuple[int, float, int]]], path: str) -> str:
+def _plot(curves: dict[str, list[tuple[int, float, int]]], path: str, force: bool = False, inputs: list[str] | None = None) -> str:
     import matplotlib
+
+    from labconsole.outputs import write_output
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -93,8 +106,10 @@ def _plot(curves: dict[str, list[tuple[int, float, int]]], path: str) -> str:
     ax[1].set_xlabel("train task")
     ax[0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        write_output(path, fig.savefig, inputs=inputs or [], force=force)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -111,6 +126,7 @@ def table(figures: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    _write = _Figures(args)
     if args.merge:
         merged: dict[str, Any] = {"methods": {}}
         for f in args.merge:
@@ -123,8 +139,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         merged["table"] = table(merged)
         curves = merged.pop("_curves", {})
         if getattr(args, "plot", None) and curves:
-            merged["plot"] = _plot(curves, args.plot)
-        _write(args.out, merged)
+            merged["plot"] = _plot(curves, args.plot, args.force, list(args.merge))
+        _write(merged)
         return merged
     from labconsole.experiments.alfworld import StreamConfig, open_bank, open_world, run_eval, run_stream, task_order
     from agents.household.methods import get_household_method
@@ -151,16 +167,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                     partial["rows"] = partial.get("rows", 0) + 10
                     figures["methods"][name] = {"train_tasks": row.task, "train_success_at_20_pct": row.cumulative_success,
                                                 "memory_size": row.memory_size, "running": True}
-                    _write(args.out, figures)
+                    _write(figures)
 
             stream = run_stream(cfg, world=train, bank=bank, games=games, on_task=progress)
             figures["methods"][name] = _method_figures(stream, None)
-            _write(args.out, figures)
+            _write(figures)
             if unseen is not None:
                 ecfg = StreamConfig(split="valid_unseen", method=name, max_steps=args.max_steps)
                 evaluation = run_eval(ecfg, games_limit=args.eval_games, world=unseen, bank=bank)
                 figures["methods"][name] = _method_figures(stream, evaluation)
-                _write(args.out, figures)
+                _write(figures)
             if bank is not None:
                 bank.close()
     finally:
@@ -168,5 +184,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if unseen is not None:
             unseen.close()
     figures["table"] = table(figures)
-    _write(args.out, figures)
+    _write(figures)
     return figures

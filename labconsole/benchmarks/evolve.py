@@ -39,13 +39,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile-seed", type=int, default=0, help="seed of the hidden profile")
     parser.add_argument("--targets", default=None, metavar="PH,PH,...", help="target pH values drawn per trial (default 4.5,5,5.5,8.5)")
     parser.add_argument("--curves", action="store_true", help="include every method's per-trial curve in the output")
-    parser.add_argument("--streams", metavar="DIR", default=None, help="write each method's per-trial rows and extracted experience to DIR/METHOD.jsonl as it runs")
+    parser.add_argument("--streams", metavar="DIR", default=None, help="write each method's per-trial rows and extracted experience to DIR/METHOD.jsonl as it runs "
+                        "(an existing file is kept unless --force; never through a symlink)")
+    parser.add_argument("--force", action="store_true", help="with --streams: start the DIR/METHOD.jsonl files that exist afresh")
     parser.add_argument("--jobs", type=int, default=1, help="run the methods in this many processes at once (default 1: one after another)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     from labconsole.cluster import add_cluster_argument
 
     add_cluster_argument(parser)
     parser.add_argument("--sweep-db", metavar="FILE", default=None, help="gather every stream's curve and bank into this new DuckDB file (labconsole sql)")
+
+
+def _fresh_streams(args: argparse.Namespace, paths: list[str]) -> None:
+    """Each method's stream file new (an existing one removed only with --force), never a link."""
+    from labconsole.outputs import check_append, check_folder, check_output
+
+    check_folder(args.streams)
+    for path in paths:
+        check_output(path, force=args.force)  # a link, a special file or an existing file without --force: refused
+        check_append(path)
+        Path(path).unlink(missing_ok=True)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -63,9 +76,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                 new_bottle_every=args.new_bottle_every, targets=targets,
                                 stream=str(Path(args.streams) / f"{m}.jsonl") if args.streams else None) for m in methods}
         if args.streams:
-            Path(args.streams).mkdir(parents=True, exist_ok=True)
-            for cfg in cfgs.values():
-                Path(cfg.stream).unlink(missing_ok=True)
+            _fresh_streams(args, [c.stream for c in cfgs.values()])
         if args.cluster != "local" or args.sweep_db or args.seeds:
             from labconsole.arguments import parse_seeds
             from labconsole.experiments.sweep import by_method, run_streams

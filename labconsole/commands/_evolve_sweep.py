@@ -46,8 +46,8 @@ def evolve_seeds(args: argparse.Namespace, cfg: Any, window: int, format_curve: 
     if args.plot and several:
         print("labconsole evolve: --plot draws one curve; with several --seeds use --sweep-db and plot from SQL", file=sys.stderr)
         return 2
-    if args.sweep_db and Path(args.sweep_db).exists():
-        print(f"labconsole evolve: --sweep-db {args.sweep_db} exists; the sweep file is written once: choose a new name", file=sys.stderr)
+    if args.sweep_db and (Path(args.sweep_db).exists() or Path(args.sweep_db).is_symlink()):
+        print(f"labconsole evolve: --sweep-db {args.sweep_db} exists (or is a link); the sweep file is written once: choose a new name", file=sys.stderr)
         return 2
     cfgs = {f"{cfg.method}-s{s}": replace(cfg, seed=s, memory=seed_path(cfg.memory, s, several), stream=seed_path(cfg.stream, s, several))
             for s in seeds}

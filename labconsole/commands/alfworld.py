@@ -82,7 +82,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--memory", default=None, metavar="FILE", help="DuckDB experience bank (default: in memory for this run)")
     p.add_argument("--max-steps", type=int, default=20, help="commands per game (Success@N; default 20)")
     p.add_argument("--record", default=None, metavar="DIR", help="MCAP recording of each game into DIR")
-    p.add_argument("--out", default=None, metavar="FILE", help="also write the JSON figures to FILE (after every game)")
+    p.add_argument("--out", default=None, metavar="FILE", help="also write the JSON figures to FILE (after every game, each time whole); "
+                   "an existing file is kept unless --force")
+    p.add_argument("--force", action="store_true", help="replace an existing --out or --plot file (never an input, never through a symlink)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     llm = p.add_argument_group("LLM policy (any OpenAI-compatible chat-completions endpoint)")
@@ -117,33 +119,43 @@ def handle_setup(args: argparse.Namespace) -> int:
     return 0
 
 
-def _task_progress(bar: ProgressBar, out: str | None, run_ref: list[Any]) -> Any:
+def _task_progress(bar: ProgressBar, out: Any, run_ref: list[Any]) -> Any:
     """An ``on_task`` callback: the running Success@20 and memory size on the bar, and the run so
-    far written to ``out`` after every game (a long stream can be read while it runs)."""
+    far written to ``out`` (a ``RewrittenOutput``) after every game (a long stream can be read
+    while it runs)."""
 
     def update(row: Any) -> None:
         bar.advance(f"S@20 {row.cumulative_success:.1f}%  mem {row.memory_size}  last: {row.task_type} {'won' if row.won else 'lost'} in {row.steps}")
-        if out and run_ref:
-            _write(out, run_ref[0].to_dict())
+        if out is not None and run_ref:
+            out.write_text(json.dumps(run_ref[0].to_dict(), indent=2, default=str))
 
     return update
 
 
-def _write(path: str, data: dict[str, Any]) -> None:
-    from pathlib import Path
+def _outputs(args: argparse.Namespace, command: str) -> tuple[Any, int | None]:
+    """The ``--out`` file (checked before any game runs) and ``--plot`` checked likewise;
+    (out or None, None), or (None, exit status 2) after saying what is wrong."""
+    from labconsole.outputs import OutputError, RewrittenOutput, check_output
 
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str))
-    tmp.replace(p)
+    inputs = [args.memory]
+    if args.out:
+        from pathlib import Path
+
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)  # a run's folder, as the docs' examples name it
+    try:
+        if getattr(args, "plot", None):
+            check_output(args.plot, inputs=[*inputs, args.out], force=args.force)
+        return (RewrittenOutput(args.out, inputs=[*inputs, getattr(args, "plot", None)], force=args.force) if args.out else None), None
+    except OutputError as exc:
+        print(f"labconsole alfworld {command}: {exc}", file=sys.stderr)
+        return None, 2
 
 
-def _print(args: argparse.Namespace, run: Any, extra: dict[str, Any] | None = None) -> None:
+def _print(args: argparse.Namespace, run: Any, out_file: Any, extra: dict[str, Any] | None = None) -> None:
     out = run.to_dict()
     out.update(extra or {})
-    if args.out:
-        _write(args.out, out)
+    if out_file is not None:
+        out_file.write_text(json.dumps(out, indent=2, default=str))
     if args.json:
         print(json.dumps(out, indent=2, default=str))
         return
@@ -174,17 +186,20 @@ def handle_stream(args: argparse.Namespace) -> int:
         return 2
     if cfg.memory is None and method not in ("act", "react"):
         print("labconsole alfworld stream: no --memory given: the bank lives in memory for this run only", file=sys.stderr)
+    out_file, status = _outputs(args, "stream")
+    if status is not None:
+        return status
     ref: list[Any] = []
     with ProgressBar(cfg.tasks, f"{method}", disabled=args.quiet) as bar:
         try:
-            run = run_stream(cfg, on_task=_task_progress(bar, args.out, ref), on_start=ref.append, time_limit_s=args.time_limit_s)
+            run = run_stream(cfg, on_task=_task_progress(bar, out_file, ref), on_start=ref.append, time_limit_s=args.time_limit_s)
         except ValueError as exc:
             print(f"labconsole alfworld stream: {exc}", file=sys.stderr)
             return 2
     extra = {}
     if args.plot:
-        extra["plot"] = plot_stream(run, args.plot)
-    _print(args, run, extra)
+        extra["plot"] = plot_stream(run, args.plot, inputs=[args.memory, args.out], force=args.force)
+    _print(args, run, out_file, extra)
     return 0
 
 
@@ -199,10 +214,13 @@ def handle_eval(args: argparse.Namespace) -> int:
         return 2
     if cfg.memory is None and args.method not in ("act", "react"):
         print("labconsole alfworld eval: no --memory given: the frozen bank is empty", file=sys.stderr)
+    out_file, status = _outputs(args, "eval")
+    if status is not None:
+        return status
     ref: list[Any] = []
     with ProgressBar(args.games or 134, f"eval {args.method}", disabled=args.quiet) as bar:
-        run = run_eval(cfg, games_limit=args.games, on_task=_task_progress(bar, args.out, ref), on_start=ref.append)
-    _print(args, run)
+        run = run_eval(cfg, games_limit=args.games, on_task=_task_progress(bar, out_file, ref), on_start=ref.append)
+    _print(args, run, out_file)
     return 0
 
 
@@ -238,9 +256,11 @@ def handle_play(args: argparse.Namespace) -> int:
     return 0
 
 
-def plot_stream(run: Any, path: str) -> str:
-    """Cumulative Success@20 and memory size per task, as a PNG (matplotlib)."""
+def plot_stream(run: Any, path: str, *, inputs: list[Any] | None = None, force: bool = False) -> str:
+    """Cumulative Success@20 and memory size per task, as a PNG (matplotlib), written whole."""
     import matplotlib
+
+    from labconsole.outputs import write_output
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -254,6 +274,8 @@ def plot_stream(run: Any, path: str) -> str:
     ax[1].set_ylabel("memory size")
     ax[1].set_xlabel("task")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        write_output(path, fig.savefig, inputs=inputs or [], force=force)
+    finally:
+        plt.close(fig)
     return path

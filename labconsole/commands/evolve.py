@@ -10,7 +10,11 @@ gate intercepts, lab time, memory size) goes to stdout as a table, or as JSON wi
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
+import os
+import signal
 import sys
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -42,7 +46,9 @@ def register(subparsers: Any) -> None:
         elif action.dest == "target":
             action.help = "fix the target pH of every trial (default: drawn per trial from --targets)"
     p.add_argument("--trials", type=int, default=20, help="number of trials (default 20)")
-    p.add_argument("--start", type=int, default=1, metavar="N", help="number of the first trial (default 1): the plan of trial N is the same in every run")
+    p.add_argument("--start", type=int, default=None, metavar="N",
+                   help="number of the first trial (default 1, or after the last trial of this run the --memory bank holds: a killed run "
+                        "goes on where it stopped): the plan of trial N is the same in every run")
     p.add_argument("--lab", choices=["mujoco", "chemistry"], default="mujoco",
                    help="mujoco: the MuJoCo bench (default; ~10-30 s a trial); chemistry: the chemistry-only bench "
                         "(same hidden profile and chemistry, no robot physics, ~1 s a trial)")
@@ -52,10 +58,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-forgetting", action="store_true", help="switch the bank's decay off (to see what forgetting buys)")
     p.add_argument("--strategist", choices=["deterministic", "llm"], default="deterministic", help="experience extractor (llm: texts by the --llm-* endpoint)")
     p.add_argument("--record", metavar="DIR", default=None, help="MCAP recording of each trial into DIR")
-    p.add_argument("--stream", metavar="FILE", default=None, help="append each trial's extracted experience as JSON lines (for bench memory_growth --replay)")
+    p.add_argument("--stream", metavar="FILE", default=None, help="append each trial's extracted experience as JSON lines (for bench memory_growth --replay); "
+                   "a regular file only, never through a symlink")
     p.add_argument("--window", type=int, default=20, help="trials in the first/last summary windows (default 20); shrunk to half the trials, "
                    "with a note, so the two windows never share a trial")
-    p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve with matplotlib into FILE.png (or .svg, .pdf); other names are refused")
+    p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve with matplotlib into FILE.png (or .svg, .pdf); other names are refused; "
+                   "an existing file is kept unless --force (never an input, never through a symlink)")
+    p.add_argument("--force", action="store_true", help="replace an existing --plot file (written whole, then renamed into place)")
     p.add_argument("--json", action="store_true", help="print the curve and summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     from labconsole.commands._evolve_sweep import add_sweep_arguments
@@ -75,7 +84,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
     if args.policy == "llm" or args.strategist == "llm":
         llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
     targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
-    return EvolveConfig.of(spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start, lab=args.lab,
+    return EvolveConfig.of(spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start or 1, lab=args.lab,
                         new_bottle_every=args.new_bottle_every, targets=targets, fixed_target=args.target is not None,
                         vary_sample=not args.fixed_sample, forgetting=not args.no_forgetting, strategist=args.strategist, stream=args.stream)
 
@@ -86,6 +95,9 @@ def handle(args: argparse.Namespace) -> int:
     if args.trials < 1:
         print("labconsole evolve: --trials must be at least 1", file=sys.stderr)
         return 2
+    if args.start is not None and args.start < 1:
+        print("labconsole evolve: --start must be at least 1 (trials are numbered from 1)", file=sys.stderr)
+        return 2
     if args.task == "pour":
         print("labconsole evolve: continual runs cover the pH tasks only (its trial plan draws pH goals); use --task ph or phec", file=sys.stderr)
         return 2
@@ -95,8 +107,8 @@ def handle(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"labconsole evolve: {exc}", file=sys.stderr)
         return 2
-    if args.plot and (problem := plot_problem(args.plot)):
-        print(f"labconsole evolve: --plot {args.plot}: {problem}", file=sys.stderr)
+    if (problem := output_problem(args, cfg)) is not None:
+        print(f"labconsole evolve: {problem}", file=sys.stderr)
         return 2
     window = effective_window(args.window, cfg.trials)
     if window != args.window:
@@ -108,19 +120,88 @@ def handle(args: argparse.Namespace) -> int:
     if args.seeds or args.cluster != "local":  # several streams, through the executor
         from labconsole.commands._evolve_sweep import evolve_seeds
 
-        return evolve_seeds(args, cfg, window, format_curve, plot_curve)
+        return evolve_seeds(args, cfg, window, format_curve, functools.partial(plot_curve, force=args.force))
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
-    with ProgressBar(cfg.trials, "evolve", disabled=args.quiet) as bar:
-        run = run_evolution(cfg, on_trial=curve_progress(bar))
+    resume = resume_from_bank(cfg, start_given=args.start is not None)
+    if resume.refusal:
+        print(f"labconsole evolve: {resume.refusal}", file=sys.stderr)
+        return 2
+    if resume.trials == 0:
+        print(f"labconsole evolve: the bank {cfg.memory} holds all {cfg.trials} trials of this run already; nothing was run "
+              f"(give --start {resume.first_trial} and --trials N to add trials, or another --memory to start again)", file=sys.stderr)
+        return 0
+    cfg = replace(cfg, first_trial=resume.first_trial, trials=resume.trials)
+    try:
+        with ProgressBar(cfg.trials, "evolve", disabled=args.quiet) as bar, _sigterm_interrupts():
+            run = run_evolution(cfg, on_trial=curve_progress(bar), resumed=resume.resumed)
+    except KeyboardInterrupt:
+        mark_interrupted(cfg)
+        raise
     out = run.to_dict(window=window)
+    if resume.resumed:
+        out["resumed_after"] = resume.first_trial - 1
     if args.plot:
-        out["plot"] = plot_curve(run, args.plot)
+        out["plot"] = plot_curve(run, args.plot, force=args.force)
     if args.json:
         print(json.dumps(out, indent=2, default=str))
     else:
         print(format_curve(out))
     return 0
+
+
+def resume_from_bank(cfg: EvolveConfig, *, start_given: bool) -> Any:
+    """Where this run goes on, by what its bank holds of it (``labconsole.experiments.resume``);
+    marks the rows of trials a killed run left unfinished, and says so."""
+    from labconsole.experiments.resume import Resume, mark_unfinished, resume_point, run_in_bank
+    from memory import ExperienceBank
+
+    if cfg.memory is None or cfg.memory == ":memory:" or not os.path.exists(cfg.memory):
+        return Resume(cfg.first_trial, cfg.trials)
+    with ExperienceBank(cfg.memory, max_records=cfg.max_records) as bank:
+        resume = resume_point(run_in_bank(bank, cfg), cfg, start_given=start_given)
+        if resume.refusal is None and (marked := mark_unfinished(bank, resume.unfinished)):
+            print(f"labconsole evolve: {marked} trial{'s' if marked > 1 else ''} of this run that never ended (the process was killed) "
+                  f"marked interrupted in {cfg.memory}", file=sys.stderr)
+    if resume.resumed and resume.trials:
+        print(f"labconsole evolve: {cfg.memory} holds trials {resume.finished[0]}-{resume.finished[-1]} of this run; going on at trial "
+              f"{resume.first_trial} ({resume.trials} left; --start N chooses the first trial)", file=sys.stderr)
+    return resume
+
+
+def mark_interrupted(cfg: EvolveConfig) -> None:
+    """After Ctrl-C or SIGTERM (the run closed its bank on the way out): the row of the trial it
+    ended in is marked interrupted at once, not left with success NULL for the next run to find."""
+    from labconsole.experiments.resume import mark_unfinished, run_in_bank
+    from memory import ExperienceBank
+
+    if cfg.memory is None or cfg.memory == ":memory:" or not os.path.exists(cfg.memory):
+        return
+    try:
+        with ExperienceBank(cfg.memory, max_records=cfg.max_records) as bank:
+            if mark_unfinished(bank, run_in_bank(bank, cfg).unfinished):
+                print(f"labconsole evolve: the trial under way is marked interrupted in {cfg.memory}; run the same command again to go on",
+                      file=sys.stderr)
+    except Exception as exc:  # noqa: BLE001 (the interrupt is what ends the command; the next run marks the row)
+        print(f"labconsole evolve: could not mark the trial under way interrupted ({type(exc).__name__}); the next run will", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Any:
+    """SIGTERM ends the run as Ctrl-C does (the bank closed, the trial under way marked
+    interrupted), not in the middle of a write."""
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def effective_window(window: int, trials: int) -> int:
@@ -144,6 +225,23 @@ def plot_problem(path: str) -> str | None:
         import matplotlib  # noqa: F401
     except ImportError:
         return "matplotlib is not installed (pip install matplotlib)"
+    return None
+
+
+def output_problem(args: argparse.Namespace, cfg: EvolveConfig) -> str | None:
+    """Why ``--plot`` or ``--stream`` cannot be written (before any trial runs), or None."""
+    from labconsole.outputs import OutputError, check_append, check_output
+
+    inputs = [cfg.memory, getattr(args, "sweep_db", None)]
+    try:
+        if args.plot:
+            if (problem := plot_problem(args.plot)) is not None:
+                return f"--plot {args.plot}: {problem}"
+            check_output(args.plot, inputs=[*inputs, cfg.stream], force=args.force)
+        if cfg.stream:
+            check_append(cfg.stream, inputs=[*inputs, args.plot])
+    except OutputError as exc:
+        return str(exc)
     return None
 
 
@@ -183,9 +281,12 @@ def format_curve(out: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot_curve(run: Any, path: str) -> str:
-    """Additions, lab time and memory size per trial, drawn with matplotlib into ``path``."""
+def plot_curve(run: Any, path: str, force: bool = False) -> str:
+    """Additions, lab time and memory size per trial, drawn with matplotlib into ``path``
+    (written whole, then renamed; an existing file replaced only with ``force``)."""
     import matplotlib
+
+    from labconsole.outputs import write_output
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as mpl
@@ -201,6 +302,8 @@ def plot_curve(run: Any, path: str) -> str:
     ax[0].set_title(f"{run.config.method} on {run.lab_name}, seed {run.config.seed}")
     ax[-1].set_xlabel("trial")
     fig.tight_layout()
-    fig.savefig(path)
-    mpl.close(fig)
+    try:
+        write_output(path, fig.savefig, inputs=[run.config.memory, run.config.stream], force=force)
+    finally:
+        mpl.close(fig)
     return path

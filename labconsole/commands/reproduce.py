@@ -26,7 +26,9 @@ def register(subparsers: Any) -> None:
                     "pH-EC none/partial/full, memory after a mixed stream) and write OUT/report.md with the paper's "
                     "figures beside the measured ones, PNG plots and OUT/results.json.",
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="folder for report.md, the plots and results.json (created)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for report.md, the plots and results.json (created; never through a symlink; "
+                   "a folder that holds a report already is refused unless --force)")
+    p.add_argument("--force", action="store_true", help="replace the report files already in DIR (each written whole, then renamed)")
     p.add_argument("--quick", action="store_true", help="fewer trials per experiment: a quick report (137 s wall on 2 quiet cores with --cluster ray; the wall time is printed at the end)")
     p.add_argument("--max-trials", type=int, default=None, metavar="N", help="cap every experiment at N trials (a smoke run of the command)")
     p.add_argument("--only", default=None, metavar="NAME,...", help=f"only these experiments: {', '.join(EXPERIMENTS)}")
@@ -39,7 +41,7 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=handle)
 
 
-def merge(paths: list[str], out: str) -> int:
+def merge(paths: list[str], out: str, force: bool = False) -> int:
     """Fold several runs' results.json into one report."""
     import json
     from pathlib import Path
@@ -57,21 +59,46 @@ def merge(paths: list[str], out: str) -> int:
             print(f"labconsole reproduce: {p} is not a reproduce results.json (no rows/config)", file=sys.stderr)
             return 2
         docs.append(doc)
+    if (problem := output_problem(out, force, paths)) is not None:
+        print(f"labconsole reproduce: {problem}", file=sys.stderr)
+        return 2
     merged = report.merge_docs(docs)
-    dst = Path(out)
-    dst.mkdir(parents=True, exist_ok=True)
-    (dst / "results.json").write_text(json.dumps(merged, indent=1, default=str))
-    plots = report.plots(merged["rows"], dst)
-    (dst / "report.md").write_text(report.markdown(merged, plots))
+    from labconsole.outputs import check_folder
+
+    report.write(check_folder(out), merged, merged["rows"], force=force, inputs=paths)
     print(f"labconsole reproduce: merged {len(docs)} runs ({len(merged['rows'])} trials) into {out}/report.md", file=sys.stderr)
     return 0
+
+
+def output_problem(out: str, force: bool, inputs: list[str]) -> str | None:
+    """Why the report cannot be written into ``out`` (before anything runs), or None."""
+    from pathlib import Path
+
+    from labconsole.experiments.report import REPORT_FILES
+    from labconsole.outputs import OutputError, check_folder, check_output
+
+    folder = Path(out)
+    try:
+        check_folder(folder, create=False)
+        if not folder.is_dir():
+            return None  # created when the run starts: nothing in it to replace
+        if (folder / "work").is_symlink():
+            return f"{folder / 'work'} is a symbolic link; the run's working folder is not used through links: remove it"
+        for name in REPORT_FILES:
+            check_output(folder / name, inputs=inputs, force=force)
+    except OutputError as exc:
+        return f"--out {out}: {exc}"
+    return None
 
 
 def handle(args: argparse.Namespace) -> int:
     from labconsole.experiments.reproduce import ReproduceConfig, reproduce
 
     if args.merge:
-        return merge(args.merge, args.out)
+        return merge(args.merge, args.out, args.force)
+    if (problem := output_problem(args.out, args.force, [])) is not None:
+        print(f"labconsole reproduce: {problem}", file=sys.stderr)
+        return 2
     only = None
     if args.only:
         only = tuple(x.strip() for x in args.only.split(",") if x.strip())
@@ -92,6 +119,6 @@ def handle(args: argparse.Namespace) -> int:
 
     argv = ["reproduce", "--out", args.out, *(["--quick"] if args.quick else []), *(["--max-trials", str(args.max_trials)] if args.max_trials else []),
             *(["--only", args.only] if args.only else []), *(["--cluster", args.cluster] if args.cluster != "local" else [])]
-    doc = reproduce(cfg, cluster=args.cluster, cluster_dir=args.cluster_dir, progress=progress, argv=argv)
+    doc = reproduce(cfg, cluster=args.cluster, cluster_dir=args.cluster_dir, progress=progress, argv=argv, force=args.force)
     print(f"labconsole reproduce: wrote {args.out}/report.md, results.json and the plots ({len(doc['summary'])} experiments) in {doc['wall_s']:.0f} s wall time", file=sys.stderr)
     return 1 if doc["failed_units"] else 0

@@ -26,6 +26,7 @@ from agents.evolution.llm_strategist import LLMStrategist
 from agents.evolution.strategist import Strategist
 from agents.goals import Goal
 from labconsole.experiments.rows import trial_row
+from labconsole.outputs import open_append
 from labconsole.session import Bench, RunSpec, Session, goal_for, run_trial
 from labconsole.session import open_bank as session_bank
 from labconsole.session import open_lab as session_lab
@@ -233,8 +234,13 @@ def _advance_profile(lab: Bench, n: int) -> list[str]:
     return [f"{c.field}: {c.old:g} -> {c.new:g} ({c.reason})" for c in changes]
 
 
-def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: ExperienceBank | None = None) -> Iterator[TrialRow]:
-    """Run the trials one by one, yielding each row as it finishes."""
+def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: ExperienceBank | None = None, resumed: bool = False) -> Iterator[TrialRow]:
+    """Run the trials one by one, yielding each row as it finishes.
+
+    ``resumed``: the trials before ``cfg.first_trial`` ran in an earlier run of this plan (into
+    this bank): the lab is advanced through their drift first, so each row names only its own
+    trial's drift, as in an uninterrupted run (labconsole/experiments/resume.py).
+    """
     own_lab = lab is None
     if lab is None:
         lab, _ = open_lab(cfg)
@@ -242,10 +248,13 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: Experie
     if bank is None:
         bank = open_bank(cfg)
     lab.profile.new_bottle_every = cfg.new_bottle_every
+    if resumed and cfg.new_bottle_every and cfg.first_trial > 1:
+        _advance_profile(lab, cfg.first_trial - 1)
     base_sample = lab.profile.sample
     session = Session(lab, bank)
     strategist = make_strategist(cfg)
-    stream = open(cfg.stream, "a") if cfg.stream else None
+    # Never through a link nor into a special file (docs/security.md).
+    stream = open_append(cfg.stream, inputs=[cfg.memory]) if cfg.stream else None
     try:
         for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
             drift = _advance_profile(lab, n) if cfg.new_bottle_every else []
@@ -269,7 +278,7 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: Experie
 
 
 def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | None = None, lab: Bench | None = None,
-                  bank: ExperienceBank | None = None) -> EvolutionRun:
+                  bank: ExperienceBank | None = None, resumed: bool = False) -> EvolutionRun:
     t0 = time.perf_counter()
     lab_name = "given lab"
     if lab is None:
@@ -279,7 +288,7 @@ def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | N
         owned = False
     rows = []
     try:
-        for row in iter_evolution(cfg, lab=lab, bank=bank):
+        for row in iter_evolution(cfg, lab=lab, bank=bank, resumed=resumed):
             rows.append(row)
             if on_trial is not None:
                 on_trial(row)

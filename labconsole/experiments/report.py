@@ -103,19 +103,32 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- plots
 
 
-def plots(rows: list[dict[str, Any]], out: Path) -> list[str]:
-    """Learning curves, pour traces and pH/EC trajectories as PNGs in ``out``; their names."""
+#: Every plot a report may hold; with results.json and report.md, what a report folder holds.
+PLOT_NAMES = ("pour_traces.png", "ph_learning_curves.png", "memory_growth.png", "phec_trajectories.png")
+REPORT_FILES = ("results.json", "report.md", *PLOT_NAMES)
+
+
+def plots(rows: list[dict[str, Any]], out: Path, *, force: bool = False) -> list[str]:
+    """Learning curves, pour traces and pH/EC trajectories as PNGs in ``out``; their names.
+
+    Each is written whole, then renamed (``labconsole.outputs``); an existing one is replaced
+    only with ``force``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from labconsole.outputs import write_output
+
     made: list[str] = []
 
     def save(fig: Any, name: str) -> None:
+        assert name in PLOT_NAMES, name
         fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        try:
+            write_output(out / name, lambda staged: fig.savefig(staged, dpi=110), force=force)
+        finally:
+            plt.close(fig)
         made.append(name)
 
     exp = _by(rows, "experiment")
@@ -189,6 +202,18 @@ def _ratio(part: Any, whole: Any) -> float | None:
 
 def _f(x: Any, fmt: str = "{:.3f}") -> str:
     return "-" if x is None else fmt.format(x)
+
+
+def write(out: Path, doc: dict[str, Any], rows: list[dict[str, Any]], *, force: bool = False, inputs: list[str] | None = None) -> None:
+    """``out/results.json``, the plots and ``out/report.md``, each written whole (never onto one
+    of ``inputs``, never through a link, an existing file replaced only with ``force``)."""
+    import json
+
+    from labconsole.outputs import write_output
+
+    write_output(out / "results.json", lambda p: p.write_text(json.dumps(doc, indent=1, default=str)), inputs=inputs or [], force=force)
+    names = plots(rows, out, force=force)
+    write_output(out / "report.md", lambda p: p.write_text(markdown(doc, names)), inputs=inputs or [], force=force)
 
 
 def markdown(doc: dict[str, Any], plot_names: list[str]) -> str:

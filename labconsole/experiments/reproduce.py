@@ -26,7 +26,6 @@ Only this module (``labconsole``) reads the simulator's ground truth, for the fi
 
 from __future__ import annotations
 
-import json
 import shutil
 import statistics
 import subprocess
@@ -322,13 +321,15 @@ def commit() -> str:
         return "unknown"
 
 
-def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str | None = None, progress: Any = None, argv: list[str] | None = None) -> dict[str, Any]:
-    """Run every experiment and write ``report.md``, the plots and ``results.json`` to ``cfg.out``."""
+def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str | None = None, progress: Any = None, argv: list[str] | None = None,
+              force: bool = False) -> dict[str, Any]:
+    """Run every experiment and write ``report.md``, the plots and ``results.json`` to ``cfg.out``
+    (each file whole, then renamed; existing ones replaced only with ``force``)."""
     from labconsole.cluster import open_executor
     from labconsole.experiments import report
+    from labconsole.outputs import check_folder
 
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_folder(cfg.out)
     at_commit = commit()  # what the run starts from (HEAD may move while it runs)
     t0 = time.perf_counter()
     executor = open_executor(cluster, workdir=cluster_dir or str(out / "work"))
@@ -339,9 +340,7 @@ def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str 
     summary = report.summarise(rows)
     doc = {"config": cfg.to_dict(), "commit": at_commit, "cluster": cluster, "wall_s": round(wall, 1), "failed_units": failed,
            "summary": summary, "rows": rows, "command": "labconsole " + " ".join(argv or [])}
-    (out / "results.json").write_text(json.dumps(doc, indent=1, default=str))
-    plots = report.plots(rows, out)
-    (out / "report.md").write_text(report.markdown(doc, plots))
+    report.write(out, doc, rows, force=force)
     if cluster_dir is None:
         shutil.rmtree(out / "work", ignore_errors=True)
     return doc

@@ -77,11 +77,17 @@ def _export_bank(result: UnitResult, dest: str) -> None:
     bank = final_bank(Path(result.workdir)) if result.workdir else None
     if bank is None or not bank.exists():
         return
+    from labconsole.outputs import atomic_output
+
     Path(dest).parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(bank, dest)
+    # The stream's bank replaces the --memory file it started from (which the stream was handed
+    # as its input): whole, then renamed, so a failed copy leaves the old bank.
     wal = Path(str(bank) + ".wal")
     if wal.exists():  # a stream that did not finish: its last copy still has its log
-        shutil.copyfile(wal, dest + ".wal")
+        with atomic_output(dest + ".wal", force=True) as staged:
+            shutil.copyfile(wal, staged)
+    with atomic_output(dest, force=True) as staged:
+        shutil.copyfile(bank, staged)
 
 
 class SeedRuns:

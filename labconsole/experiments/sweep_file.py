@@ -21,19 +21,29 @@ BANK_TABLES = ("trials", "steps", "experiences", "experience_events", "retrieval
 
 
 def gather(path: str | Path, units: Sequence[Any], results: Sequence[Any]) -> Path:
-    """Write the sweep file ``path`` (refused if it exists) from the units and their results."""
+    """Write the sweep file ``path`` (refused if it exists, or is a link) from the units and their
+    results: whole, in a private folder beside it, then moved into place (labconsole.outputs), so a
+    failed gather leaves no partial file."""
+    from labconsole.outputs import atomic_output
+
+    target = Path(path)
+    if target.exists() or target.is_symlink():
+        raise FileExistsError(f"{target} exists; the sweep file is written once: choose a new name or remove it")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_output(target) as staged:
+        _fill(staged, target, units, results)
+    return target
+
+
+def _fill(staged: Path, target: Path, units: Sequence[Any], results: Sequence[Any]) -> None:
     import duckdb
     import pyarrow as pa
 
     from labconsole.experiments.streams import final_bank
 
-    target = Path(path)
-    if target.exists():
-        raise FileExistsError(f"{target} exists; the sweep file is written once: choose a new name or remove it")
-    target.parent.mkdir(parents=True, exist_ok=True)
     by_key = {r.key: r for r in results}
     temps: list[Path] = []
-    con = duckdb.connect(str(target))
+    con = duckdb.connect(str(staged))
     try:
         streams = []
         for u in units:
@@ -86,7 +96,6 @@ def gather(path: str | Path, units: Sequence[Any], results: Sequence[Any]) -> Pa
         for tmp in temps:
             for p in (tmp, Path(str(tmp) + ".wal")):
                 p.unlink(missing_ok=True)
-    return target
 
 
 def _create(con: Any, name: str, table: Any, json_columns: Sequence[str]) -> None:
