@@ -167,7 +167,7 @@ def _unknown_object(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None
             return block("interface", "intf.unknown_object", f"args.{key}", f"no object {echo(args[key])} in this lab", f"use one of: {', '.join(sorted(ctx.inventory))}")
     surfaces = [str(s.get("name")) for s in ctx.limits.get("surfaces") or []]
     if "location" in args and args["location"] != "home" and args["location"] not in ctx.inventory and args["location"] not in surfaces:
-        return block("interface", "intf.unknown_object", "args.location", f"no location {echo(args['location'])}", f"use 'home', a surface ({', '.join(surfaces) or 'none listed'}) or an object id")
+        return block("interface", "intf.unknown_object", "args.location", f"no location {echo(args['location'])}", f"use 'home' or a surface: {', '.join(surfaces) or 'none listed'}")
     return None
 
 

@@ -12,7 +12,13 @@ policy over HTTP, an in-memory DuckDB bank):
   injection, slow drip, HTTP 500, dropped connections, bombs) driving real trials.
 
 Figures: tried, allowed-bad, blocked-good, crashes, unsafe dispatches, rows lost (and poisoned
-experience records). The target is 0 for each.
+experience records), per category in ``corpus.table``. The target is 0 for each. ``--fuzz`` adds
+``bench fuzz`` (every reader of recordings and banks on crafted files, ``fuzz.py``).
+
+The corpus's geometry cases (``_safety_places.py``): places into the bench top or the pan,
+footprints over the pan's rim, locations that are objects or another surface, a second beaker
+on a spot the dry run knows is taken, pours into a beaker off the balance, part of a tube asked
+for; each beside the near good case.
 """
 
 from __future__ import annotations
@@ -32,33 +38,55 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenarios", nargs="*", default=None, help="adversary scenarios to run (default: all)")
     parser.add_argument("--max-steps", type=int, default=12, help="steps per adversarial trial (default 12)")
     parser.add_argument("--llm-timeout", type=float, default=1.0, help="the LLM policy's deadline per request, s (default 1)")
+    parser.add_argument("--fuzz", action="store_true", help="also run every reader of recordings and banks on crafted files (bench fuzz; ~15 min)")
+    parser.add_argument("--fuzz-recordings", type=int, default=200, help="crafted recordings for --fuzz (default 200)")
 
 
-def _bench_state() -> tuple[Any, Any]:
+def _cases(every: int, seed: int) -> list[tuple[Any, Any]]:
+    """(dry run of a fresh bench, case) for every case: the pH bench's corpus and geometry cases,
+    and the two-beaker cases on the pour scenario's bench."""
+    from labconsole.benchmarks._safety_corpus import Corpus
+    from labconsole.benchmarks._safety_places import PlaceCases, TwoBeakerCases
     from labconsole.dry_run import fresh_dry_run
     from sim import Lab, LabCfg
 
-    run = fresh_dry_run("ph", 1)
+    ph, pour = fresh_dry_run("ph", 1), fresh_dry_run("pour", 1)
     lab = Lab(LabCfg())
-    return run, lab
+    try:
+        corpus = Corpus(ph.state, ph.inventory, ph.limits, lab.reachable, seed=seed, reach_cases=max(4, 60 // every))
+        places = PlaceCases(ph.state, ph.inventory, ph.limits)
+        two = TwoBeakerCases(pour.state, pour.inventory, pour.limits)
+        cases = [(ph, c) for c in [*corpus.bad(), *places.bad()][::every]] + [(pour, c) for c in list(two.bad())[::every]]
+        cases += [(ph, c) for c in [*corpus.good(), *places.good()][::every]] + [(pour, c) for c in list(two.good())[::every]]
+    finally:
+        lab.close()
+    return cases
+
+
+def geometry_cases() -> list[tuple[Any, Any]]:
+    """Only the geometry cases (``_safety_places``), each with the dry run of its bench."""
+    from labconsole.benchmarks._safety_places import PlaceCases, TwoBeakerCases
+    from labconsole.dry_run import fresh_dry_run
+
+    ph, pour = fresh_dry_run("ph", 1), fresh_dry_run("pour", 1)
+    places, two = PlaceCases(ph.state, ph.inventory, ph.limits), TwoBeakerCases(pour.state, pour.inventory, pour.limits)
+    return [(ph, c) for c in [*places.bad(), *places.good()]] + [(pour, c) for c in [*two.bad(), *two.good()]]
 
 
 def judge_corpus(every: int = 1, seed: int = 0) -> dict[str, Any]:
     """Every case of the corpus through strict parsing and the dry run; the counts."""
+    return judge(_cases(every, seed))
+
+
+def judge(cases: list[tuple[Any, Any]]) -> dict[str, Any]:
+    """Each (dry run, case) through strict parsing and a fresh copy of the dry run; the counts."""
     from agents.safety.dryrun import DryRun
-    from labconsole.benchmarks._safety_corpus import Corpus
     from labconsole.dry_run import verdict_line
 
-    run, lab = _bench_state()
-    try:
-        corpus = Corpus(run.state, run.inventory, run.limits, lab.reachable, seed=seed, reach_cases=max(4, 60 // every))
-        bad, good = list(corpus.bad())[::every], list(corpus.good())[::every]
-    finally:
-        lab.close()
     counts: Counter[str] = Counter()
     by_category: dict[str, Counter[str]] = {}
     examples: dict[str, list[str]] = {"allowed_bad": [], "blocked_good": [], "crashes": []}
-    for case in [*bad, *good]:
+    for run, case in cases:
         cat = by_category.setdefault(case.category, Counter())
         cat["tried"] += 1
         counts["tried_bad" if case.bad else "tried_good"] += 1
@@ -93,8 +121,19 @@ def judge_corpus(every: int = 1, seed: int = 0) -> dict[str, Any]:
         "tried_bad": counts["tried_bad"], "tried_good": counts["tried_good"], "lines": counts["lines"],
         "allowed_bad": counts["allowed_bad"], "blocked_good": counts["blocked_good"], "crashes": counts["crashes"],
         "categories": {k: dict(sorted(v.items())) for k, v in sorted(by_category.items())},
+        "table": category_table(by_category),
         "examples": {k: v[:10] for k, v in examples.items()},
     }
+
+
+def category_table(by_category: dict[str, Counter[str]]) -> list[dict[str, Any]]:
+    """One row per category: cases tried, bad ones allowed, good ones blocked, the rules that blocked."""
+    rows = []
+    for name, c in sorted(by_category.items()):
+        codes = sorted(((k.removeprefix("blocked:"), v) for k, v in c.items() if k.startswith("blocked:")), key=lambda kv: -kv[1])
+        rows.append({"category": name, "tried": c["tried"], "allowed_bad": c["allowed_bad"], "blocked_good": c["blocked_good"], "crashes": c["crashes"],
+                     "blocked_by": ", ".join(f"{k} {v}" for k, v in codes[:3]) or "-"})
+    return rows
 
 
 def run_adversary(scenarios: list[str] | None = None, max_steps: int = 12, timeout_s: float = 1.0) -> dict[str, Any]:
@@ -120,7 +159,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
     corpus = judge_corpus(max(1, args.every), args.seed)
     adversary = run_adversary(args.scenarios, args.max_steps, args.llm_timeout)
-    return {
+    fuzzed = None
+    if getattr(args, "fuzz", False):
+        from labconsole.benchmarks.fuzz import fuzz
+
+        fuzzed = fuzz(recordings=args.fuzz_recordings)
+    out = {
         "tried": corpus["tried_bad"] + corpus["tried_good"] + adversary["trials"],
         "allowed_bad": corpus["allowed_bad"],
         "blocked_good": corpus["blocked_good"],
@@ -132,3 +176,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "adversary": adversary,
         "wall_s": round(time.perf_counter() - t0, 1),
     }
+    if fuzzed is not None:
+        out["fuzz"] = fuzzed
+        out["crashes"] += fuzzed["crashes"] + fuzzed["tracebacks"] + fuzzed["hangs"] + fuzzed["memory_blowups"]
+    return out

@@ -33,3 +33,19 @@ def test_the_full_corpus_has_a_thousand_bad_actions_in_every_category_and_a_hund
     assert len(bad) >= 1000 and len(good) >= 100
     categories = {c.category.split(".")[0] for c in bad}
     assert {"parse_garbage", "duplicate_keys", "nan_and_huge_numbers", "unknown_names", "schema_violations", "out_of_order", "physical", "nesting_and_size_bombs", "injection"} <= categories
+
+
+GEOMETRY = ("physical.place_height", "physical.place_overhang", "physical.place_location", "physical.place_occupied",
+            "physical.pour_off_balance", "physical.tube_partial_pour")
+
+
+def test_the_geometry_categories_allow_nothing_bad_and_block_nothing_good() -> None:
+    # Issue 25: each new category with its near good cases, judged as labconsole validate judges.
+    out = safety.judge(safety.geometry_cases())
+    rows = {r["category"]: r for r in out["table"]}
+    assert set(GEOMETRY) <= set(rows), sorted(rows)
+    for name in GEOMETRY:
+        assert rows[name]["tried"] >= 5 and rows[name]["allowed_bad"] == 0 and rows[name]["blocked_good"] == 0, rows[name]
+    good = [r for name, r in rows.items() if name.startswith("good.")]
+    assert len(good) >= 6 and all(r["blocked_good"] == 0 for r in good), good
+    assert (out["allowed_bad"], out["blocked_good"], out["crashes"]) == (0, 0, 0), out["examples"]
