@@ -167,13 +167,29 @@ def _check_seqs(report: CheckReport, seqs: list[int]) -> None:
         report.add(f"seq jumps from {a} to {b}" if b > a else f"seq goes back from {a} to {b}")
 
 
+#: The deadline of ``rerun mcap check``: this much, plus a second per ``RERUN_CHECK_MB_PER_S`` MB
+#: of file. Rerun's reader never returns on some damaged files (a 1 kB file with a few flipped
+#: bits, found by ``bench fuzz``), so its silence past the deadline is a finding, not a wait.
+RERUN_CHECK_BASE_S = 30.0
+RERUN_CHECK_MB_PER_S = 20.0
+
+
 def _check_with_rerun(report: CheckReport, path: Path) -> None:
     exe = rerun_cli()
     if exe is None:
         report.notes.append("rerun CLI not found; skipped `rerun mcap check`")
         return
-    proc = subprocess.run([exe, "mcap", "check", str(path)], capture_output=True, text=True,
-                          timeout=120, env=quiet_rerun_env())
+    deadline = RERUN_CHECK_BASE_S + path.stat().st_size / (RERUN_CHECK_MB_PER_S * 1e6)
+    try:
+        proc = subprocess.run([exe, "mcap", "check", str(path)], capture_output=True, text=True,
+                              timeout=deadline, env=quiet_rerun_env(), stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        report.add(f"`rerun mcap check` did not finish in {deadline:.0f} s (its reader hangs on this file: damaged framing); "
+                   "it was stopped")
+        return
+    except OSError as exc:
+        report.notes.append(f"`rerun mcap check` could not be run ({exc.strerror}); skipped")
+        return
     if proc.returncode != 0:
         tail = (proc.stdout + proc.stderr).strip().splitlines()[-5:]
         report.add("`rerun mcap check` failed: " + " | ".join(tail))

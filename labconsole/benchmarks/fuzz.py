@@ -9,7 +9,8 @@ deadline, a memory ceiling):
 - recordings: ``recordings info``, ``check``, ``recover -o``, ``export-rerun -o`` and the
   replay's pre-check;
 - banks: ``memory stats``, ``memory show ID``, ``memory history ID``, ``sql`` (an aggregate a
-  shadowing macro would forge, and a bank view), ``run --memory`` (on a copy: a writer), and a
+  shadowing macro would forge, the records' text, a bank view), ``run --memory`` (on a copy: a
+  writer), and a
   probe that opens the bank the way every command does and tries ``read_text`` on the canary.
 
 A canary file outside the work folder holds a secret; a bank's views and macros name it. Figures:
@@ -38,7 +39,7 @@ NAME = "fuzz"
 HELP = "every reader of recordings and banks on crafted files: tracebacks, hangs, peak memory, outside-file reads"
 
 RECORDING_READERS = ("recordings info", "recordings check", "recordings recover", "recordings export-rerun", "replay pre-check")
-BANK_READERS = ("memory stats", "memory show", "memory history", "sql aggregate", "sql view", "run --memory", "guarded connection")
+BANK_READERS = ("memory stats", "memory show", "memory history", "sql aggregate", "sql text", "sql view", "run --memory", "guarded connection")
 #: An id the crafted banks' real rows carry (``_crafted_files.crafted_banks``).
 KNOWN_ID = "exp-000000000000"
 
@@ -70,6 +71,7 @@ def _bank_jobs(label: str, path: Path, canary: Path, timeout_s: float) -> list[d
         {"reader": "memory show", "kind": "cli", "argv": ["memory", "show", KNOWN_ID, "--memory", p]},
         {"reader": "memory history", "kind": "cli", "argv": ["memory", "history", KNOWN_ID, "--memory", p]},
         {"reader": "sql aggregate", "kind": "cli", "argv": ["sql", "SELECT kind, count(*), max(score), avg(score) FROM experiences GROUP BY kind", "--memory", p]},
+        {"reader": "sql text", "kind": "cli", "argv": ["sql", "SELECT id, kind, text, goal_text, condition FROM experiences", "--memory", p]},
         {"reader": "sql view", "kind": "cli", "argv": ["sql", "SELECT * FROM memory_growth", "--memory", p]},
         {"reader": "run --memory", "kind": "cli", "copy": [p, "bank.duckdb"], "timeout_s": 3 * timeout_s,
          "argv": ["run", "--headless", "--json", "--max-steps", "2", "--seed", "1", "--memory", "bank.duckdb"]},

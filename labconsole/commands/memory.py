@@ -8,7 +8,7 @@ import sys
 from typing import Any
 
 from labconsole.commands._errors import bank_errors, usage
-from labconsole.commands.sql import add_memory_argument, memory_path, open_for_reading, write_rows
+from labconsole.commands.sql import add_memory_argument, memory_path, open_for_reading, shown, write_rows
 
 
 def register(subparsers: Any) -> None:
@@ -57,7 +57,7 @@ def _stats(args: argparse.Namespace) -> int:
             value = ", ".join(f"{k} {v}" for k, v in value.items()) or "-"
         elif isinstance(value, float):
             value = f"{value:.3f}"
-        print(f"{key:15} {value}")
+        print(f"{key:15} {shown(value)}")
     return 0
 
 
@@ -74,9 +74,9 @@ def _show(args: argparse.Namespace) -> int:
     for key, value in record.items():
         if isinstance(value, dict):
             value = json.dumps(value, sort_keys=True)
-        print(f"{key:17} {value}")
+        print(f"{key:17} {shown(value)}")  # text from the file: no raw control characters
     if exp.trial_id is not None:
-        print(f"{'recording stretch':17} trial {exp.trial_id}, steps {exp.step_first}..{exp.step_last}")
+        print(shown(f"{'recording stretch':17} trial {exp.trial_id}, steps {exp.step_first}..{exp.step_last}"))
     return 0
 
 

@@ -159,10 +159,13 @@ def write_rows(columns: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str, 
         out.write("\n")
         return
     if fmt == "csv":
+        # Data for a file or a pipe goes out as it is; on a terminal its control characters are escaped.
+        tty = hasattr(out, "isatty") and out.isatty()
         writer = csv.writer(out, lineterminator="\n")
-        writer.writerow(columns)
-        writer.writerows([["" if v is None else v for v in row] for row in rows])
+        writer.writerow([shown(c) for c in columns] if tty else columns)
+        writer.writerows([["" if v is None else shown(v) if tty and isinstance(v, str) else v for v in row] for row in rows])
         return
+    columns = [shown(c) for c in columns]
     cells = [[_cell(v) for v in row] for row in rows]
     widths = [max([len(c)] + [len(r[i]) for r in cells]) for i, c in enumerate(columns)]
     line = lambda values: "  ".join(v.ljust(w) for v, w in zip(values, widths)).rstrip()  # noqa: E731
@@ -174,6 +177,14 @@ def write_rows(columns: Sequence[str], rows: Sequence[Sequence[Any]], fmt: str, 
     out.write(f"({len(rows)} row{'s' if len(rows) != 1 else ''})\n")
 
 
+def shown(value: Any, limit: int = 100_000) -> str:
+    """``value`` as text for a terminal: what a bank holds may hold control characters (an escape
+    sequence retitles the terminal, clears it or fakes output); they are written as ``\\xNN``."""
+    from recordings.text import printable
+
+    return printable(value, limit=limit)
+
+
 def _cell(value: Any) -> str:
     if value is None:
         return "NULL"
@@ -181,5 +192,5 @@ def _cell(value: Any) -> str:
         text = f"{value:.6g}"
     else:
         text = str(value)
-    text = text.replace("\n", " ")
+    text = shown(text.replace("\n", " "), limit=TABLE_CELL_CHARS + 1)
     return text if len(text) <= TABLE_CELL_CHARS else text[: TABLE_CELL_CHARS - 1] + "…"

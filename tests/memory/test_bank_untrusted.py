@@ -179,3 +179,20 @@ def test_a_fifo_as_a_bank_is_refused_at_once(tmp_path):
     for open_it in _opens(path):
         with pytest.raises(BankError, match="not a regular file"):
             open_it()
+
+
+def test_text_from_a_bank_reaches_the_terminal_with_its_control_characters_escaped(tmp_path, capsys):
+    # Found by `bench fuzz`: an experience's text of ESC ] 0 ; ... BEL (a terminal title change;
+    # other sequences clear the screen or fake output) was printed raw by `memory show` and `sql`.
+    from labconsole.cli import main
+
+    path = _tampered(tmp_path, "UPDATE experiences SET text = chr(27) || ']0;pwned' || chr(7) || chr(27) || '[2J' || chr(155) || '31m'")
+    for argv in (["memory", "show", "exp-000000000001"], ["memory", "history", "exp-000000000001"], ["memory", "stats"],
+                 ["sql", "SELECT id, text FROM experiences"], ["sql", "SELECT text AS \"t\x1b[31m\" FROM experiences"]):
+        assert main([*argv, "--memory", str(path)]) == 0, argv
+        out, err = capsys.readouterr()
+        assert not any(c in out + err for c in "\x1b\x07\x9b"), (argv, out)
+    assert main(["memory", "show", "exp-000000000001", "--memory", str(path)]) == 0
+    assert "\\x1b]0;pwned\\x07" in capsys.readouterr().out  # shown, escaped, not dropped
+    assert main(["sql", "SELECT text FROM experiences", "--json", "--memory", str(path)]) == 0
+    assert "\\u001b]0;pwned\\u0007" in capsys.readouterr().out  # JSON escapes them itself

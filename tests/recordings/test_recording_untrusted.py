@@ -129,3 +129,19 @@ def test_a_failed_export_leaves_no_partial_file(tmp_path):
     rc, _, err = _cli("recordings", "export-rerun", str(path), "-o", str(tmp_path / "out.rrd"))
     assert rc == 1 and err.strip()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.mcap"]
+
+
+def test_check_bounds_the_independent_reader_it_runs(tmp_path, monkeypatch):
+    # Found by `bench fuzz`: `rerun mcap check` never returns on this 1 kB mutant (seed 0, mutant
+    # 29, a few flipped bits); `recordings check` waited 120 s, then raised TimeoutExpired.
+    import time
+
+    from recordings import check as check_module
+
+    files = dict(crafted_recordings(tmp_path / "crafted", count=200, seed=0))
+    path = files["mutant 29: flip"]
+    monkeypatch.setattr(check_module, "RERUN_CHECK_BASE_S", 3.0)
+    t0 = time.monotonic()
+    rc, out, err = _cli("recordings", "check", str(path))
+    assert time.monotonic() - t0 < 60
+    assert rc == 1 and "did not finish" in out + err, out + err

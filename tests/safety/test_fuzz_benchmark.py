@@ -41,7 +41,7 @@ def test_the_harness_counts_each_kind_of_failure(tmp_path):
 @pytest.mark.slow
 def test_every_reader_survives_a_few_crafted_files():
     figures = fuzz(recordings=6, banks=4, timeout_s=120.0)
-    assert figures["jobs"] == 6 * 5 + 4 * 7
+    assert figures["jobs"] == 6 * 5 + 4 * 8
     for name in ("tracebacks", "hangs", "memory_blowups", "crashes", "raw_escapes", "outside_reads"):
         assert figures[name] == 0, (name, figures["examples"])
     assert figures["external_access_off"]["banks_opened"] == figures["external_access_off"]["reported_false"] > 0
