@@ -18,27 +18,31 @@ from typing import Any, Callable
 
 import numpy as np
 
-from agents.household.episode import EpisodeResult, HouseholdEpisode, PlannerPolicy
+from agents.household.episode import EpisodeResult, HouseholdEpisode, new_trial_id
 from agents.household.methods import HouseholdMethod, get_household_method
+from agents.household.outer import outer_loop
+from agents.household.policy import PlannerPolicy
+from agents.loop.config import RunConfig
+from labconsole.session import Wiring
 
 CHECKPOINTS = (100, 250, 500)
 
 
 @dataclass(kw_only=True)
-class StreamConfig:
+class StreamConfig(RunConfig, Wiring):
+    """A stream of household episodes: the agent's ``RunConfig`` (method, seed, steps per game)
+    and the ``Wiring`` (policy, bank file, recording), with the games it plays."""
+
+    seed: int = 1
+    max_steps: int = 20  # Success@20
     split: str = "train"
     tasks: int = 500
-    seed: int = 1
-    method: str = "labevolver"
-    policy: str = "planner"
-    memory: str | None = None
-    max_steps: int = 20
-    record: str | None = None
-    llm: dict[str, Any] = field(default_factory=dict)
+    #: Retrieval only: nothing is written to the bank (an evaluation).
     frozen: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        """The stream's configuration as its JSON reports it (no LLM key)."""
+        d = {k: getattr(self, k) for k in ("split", "tasks", "seed", "method", "policy", "memory", "max_steps", "record", "llm", "frozen")}
         d["llm"] = {k: v for k, v in self.llm.items() if k != "api_key"}
         return d
 
@@ -176,6 +180,8 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
     if own_bank:
         bank = open_bank(cfg.memory, method, cfg.frozen)
     policy = make_policy(cfg)
+    # What learns from each episode: a frozen bank (an evaluation) learns nothing.
+    after = outer_loop(method, bank) if bank is not None and not cfg.frozen else None
     order = games if games is not None else task_order(world.game_ids(), cfg.tasks, cfg.seed)
     run = StreamRun(cfg)
     if on_start is not None:
@@ -184,10 +190,8 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
     wins = 0
     try:
         for i, game in enumerate(order, start=1):
-            from agents.household.episode import new_trial_id
-
             trial_id = new_trial_id(game)
-            episode = HouseholdEpisode(world, policy, method, bank=bank, max_steps=cfg.max_steps, seed=cfg.seed,
+            episode = HouseholdEpisode(world, policy, method, bank=bank, after=after, max_steps=cfg.max_steps, seed=cfg.seed,
                                        frozen=cfg.frozen, subscribers=subscribers or [], trial_id=trial_id)
             writer = _recorder(cfg, episode, trial_id, game) if cfg.record else None
             if writer is not None:
