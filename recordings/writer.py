@@ -225,6 +225,12 @@ def create_recording_file(path: Path, if_exists: IfExists = "error") -> tuple[Pa
 
 def _replacing(path: Path) -> BinaryIO:
     """Open ``path`` to replace a regular file (``--force``): never a link, FIFO or device."""
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode):
+            # A FIFO would fail to open with ENXIO (no reader), a device open: say what it is.
+            raise RecordingError(f"{path} is not a regular file (a pipe, device or socket); give a .mcap file name")
+    except FileNotFoundError:
+        pass
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0), 0o666)
     if not stat.S_ISREG(os.fstat(fd).st_mode):
         os.close(fd)

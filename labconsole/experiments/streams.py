@@ -169,4 +169,7 @@ def _keep_stream(path: Path, first_uncommitted: int) -> None:
     lines = path.read_text().splitlines(keepends=True)
     kept = [line for line in lines if line.strip() and json.loads(line).get("trial", 0) < first_uncommitted]
     if len(kept) != len(lines):
-        path.write_text("".join(kept))
+        from labconsole.outputs import write_output
+
+        # The person's file (--stream): rewritten whole, never through a link.
+        write_output(path, lambda staged: staged.write_text("".join(kept)), force=True)

@@ -197,3 +197,26 @@ def test_a_failed_gather_leaves_no_partial_sweep_file(tmp_path):
     with pytest.raises(KeyError):
         gather(tmp_path / "sweep.duckdb", [Unit()], [])  # no result for the unit: fails half-way
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ run --record
+
+
+def test_a_recording_is_never_written_through_a_link_not_even_with_force(tmp_path):
+    # The finding (run --record ... --force followed a symlink; fixed in the writer with
+    # 27d6d4c, covered here): --force replaces a regular file only; without it a link is kept and
+    # the trial records beside it.
+    from recordings import RecordingError
+    from recordings.writer import create_recording_file
+
+    target = _outside(tmp_path)
+    link = tmp_path / "r.mcap"
+    link.symlink_to(target)
+    with pytest.raises(RecordingError, match="symbolic link"):
+        create_recording_file(link, "replace")
+    made, f = create_recording_file(link, "new_name")
+    f.close()
+    assert made.name == "r-2.mcap" and target.read_text() == OUTSIDE
+    os.mkfifo(tmp_path / "p.mcap")
+    with pytest.raises(RecordingError, match="not a regular file"):
+        create_recording_file(tmp_path / "p.mcap", "replace")  # a FIFO: refused, never blocks
