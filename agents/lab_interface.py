@@ -60,3 +60,7 @@ class LabInterface(Protocol):
         ...
 
     def robot_limits(self) -> dict[str, Any]: ...
+
+    # Optional: ``sensor_log() -> list[SensorReadings]``, the readings the instruments showed
+    # at their own rate since the last call (oldest first). A lab that has it gets ``sensor``
+    # events at that rate (``TrialConfig.sensor_samples``); one without, one per step.

@@ -10,6 +10,7 @@ and benchmarks only and is not part of the agent's protocol.
 from __future__ import annotations
 
 import copy
+from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -75,6 +76,10 @@ class SensorReadings:
     ph: float | None
     ec_us_cm: float | None
     t_lab: float
+
+
+#: Instrument samples the lab keeps between two ``sensor_log`` calls (an hour at 10 Hz).
+SENSOR_LOG_MAX = 36_000
 
 
 @dataclass
@@ -189,6 +194,9 @@ class Lab(BenchPhysics):
         self.advance(1.0, physics=True)
         self.t_lab = 0.0
         self.balance.tare()
+        # What the displays show at their own rate, from t = 0 (sensor_log hands it out).
+        self.sensor_samples: deque[SensorReadings] = deque(maxlen=SENSOR_LOG_MAX)
+        self._next_sample_t = self.balance.spec.display_interval_s
 
     def _sample(self) -> SampleBuffer:
         """The sample handed out this trial (the profile's, with ``sample_water_ml`` if set)."""
@@ -297,6 +305,27 @@ class Lab(BenchPhysics):
         """Whether the arm can put its tcp at ``point`` (m, world frame) pointing down."""
         return self.kin.reachable(np.asarray(point, dtype=float), tilt)
 
+    def _instrument_tick(self, dt: float, *, stepped: bool = True) -> None:
+        super()._instrument_tick(dt, stepped=stepped)
+        # The displays update every display_interval_s (the balance's 0.1 s): keep what they
+        # showed at that rate. Reading a display draws no random numbers, so a trial with
+        # the log runs exactly as one without.
+        samples = getattr(self, "sensor_samples", None)
+        if samples is not None and self.t_lab + 1e-9 >= self._next_sample_t:
+            self._next_sample_t += self.balance.spec.display_interval_s
+            b, m = self.balance.reading, self.meter.reading
+            samples.append(SensorReadings(b.value_g, b.stable, m.ph, m.ec_us_cm if m.ph is not None else None, round(self.t_lab, 4)))
+
+    def sensor_log(self) -> list[SensorReadings]:
+        """The instruments' readings at their own rate (every 0.1 s of lab time, the balance
+        display's interval) since the last call, oldest first; the log is emptied."""
+        samples = getattr(self, "sensor_samples", None)
+        if not samples:
+            return []
+        out = list(samples)
+        samples.clear()
+        return out
+
     def read_sensors(self) -> SensorReadings:
         b = self.balance.reading
         m = self.meter.reading
@@ -386,6 +415,7 @@ class Lab(BenchPhysics):
         other.balance._rng = other.meter._rng = other.rng
         for d in other.dispensers.values():
             d._rng = other.rng
+        other.sensor_samples = deque(maxlen=SENSOR_LOG_MAX)  # the copy's readings are its own
         other.kin = ArmKinematics(self.cfg.scene.arm)
         other.actions = LabActions(other)
         # The bench's own scratch and memo state (its mutable parts are per lab).

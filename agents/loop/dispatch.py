@@ -72,6 +72,7 @@ class Dispatcher:
             fb["delivered_g"] = new_state.pours[-1]["delivered_g"]
         if not result.ok:
             fb.update(fault=result.fault, message=result.message)
+        r.sensor_samples()  # what the instruments showed during the action, at their own rate
         r.emit("dispatch", {"action": act, "ok": result.ok, "fault": result.fault, "message": result.message, "feedback": result.feedback, "lab_time_s": round(result.lab_time_s, 3)})
         r.record_step(act, {"ok": result.ok, "fault": result.fault, "feedback": {k: v for k, v in result.feedback.items() if k != "tool_pose"}}, verdict={"allowed": True})
         r.sensor(readings)

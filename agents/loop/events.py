@@ -86,7 +86,8 @@ class EventStream:
     def subscribe(self, fn: Subscriber) -> None:
         self._subscribers.append(fn)
 
-    def emit(self, type_: str, data: dict[str, Any] | None = None, *, step: int | None = None) -> dict[str, Any]:
+    def emit(self, type_: str, data: dict[str, Any] | None = None, *, step: int | None = None, t_lab: float | None = None) -> dict[str, Any]:
+        """Number, stamp and fan out one event; ``t_lab`` (s) for a reading taken earlier than now."""
         if type_ not in EVENT_TYPES:
             raise ValueError(f"unknown event type {type_!r}; valid: {', '.join(EVENT_TYPES)}")
         payload = _finite(data or {})
@@ -97,7 +98,7 @@ class EventStream:
                 trial_id=self.trial_id,
                 seq=self._seq,
                 step=self.step if step is None else step,
-                t_lab=round(float(self._clock()), 6),
+                t_lab=round(float(self._clock() if t_lab is None else t_lab), 6),
                 t_wall=time.time(),
                 data=payload,
             ).to_dict()

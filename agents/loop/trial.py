@@ -50,6 +50,9 @@ class TrialConfig:
     trial_id: str | None = None
     fiducials: bool = False  # the Observer also decodes ArUco tags on labware
     supervisor_every: int = 6  # Supervisor checkpoint period, dispatched steps
+    #: ``sensor`` events at the instruments' own rate (labs with a ``sensor_log``; recordings),
+    #: not only once a step.
+    sensor_samples: bool = False
 
 
 @dataclass
@@ -337,13 +340,21 @@ class TrialRunner:
     # ------------------------------------------------------------------ events and records
     # (public: the approval step and the dispatcher, agents.loop.decide and .dispatch, use them)
 
-    def emit(self, type_: str, data: dict[str, Any]) -> None:
+    def emit(self, type_: str, data: dict[str, Any], t_lab: float | None = None) -> None:
         """One event on the trial's stream (the step number is the stream's)."""
-        self.stream.emit(type_, data)
+        self.stream.emit(type_, data, t_lab=t_lab)
 
-    def sensor(self, readings: Any) -> None:
+    def sensor(self, readings: Any, t_lab: float | None = None) -> None:
         """A ``sensor`` event: balance (g), pH, EC (uS/cm)."""
-        self.emit("sensor", {"balance_g": readings.balance_g, "balance_stable": readings.balance_stable, "ph": readings.ph, "ec_us_cm": readings.ec_us_cm})
+        self.emit("sensor", {"balance_g": readings.balance_g, "balance_stable": readings.balance_stable, "ph": readings.ph, "ec_us_cm": readings.ec_us_cm}, t_lab)
+
+    def sensor_samples(self) -> None:
+        """A ``sensor`` event per reading the instruments showed since the last call, each at its
+        own lab time (with ``cfg.sensor_samples`` and a lab that keeps a ``sensor_log``)."""
+        log = getattr(self.lab, "sensor_log", None)
+        if self.cfg.sensor_samples and log is not None:
+            for readings in log():
+                self.sensor(readings, readings.t_lab)
 
     def camera(self, frame: Any) -> None:
         """A ``camera`` event (when the trial sends them)."""
