@@ -56,6 +56,15 @@ def register(subparsers: Any) -> None:
     check.add_argument("--json", action="store_true", help="print the report as JSON")
     check.set_defaults(func=_check)
 
+    report = sub.add_parser("report", help="a trial report to send: report.md, curves and pour PNGs, sensor and step CSVs",
+                            description="Write a report of the recorded trial into a folder: report.md (goal, outcome, additions, gate "
+                                        "intercepts and vetoes, readings, gate verdicts, decisions, the experience used, what changed in "
+                                        "the bank), curves.png (pH, EC, balance over lab time), pour.png (the balance during each pour), "
+                                        "sensors.csv and steps.csv. From the recording alone (labconsole/trial_report.py).")
+    report.add_argument("file", metavar="FILE", help="the .mcap recording of one trial")
+    report.add_argument("--out", required=True, metavar="DIR", help="folder for the report (created; report files already there are replaced)")
+    report.set_defaults(func=_report)
+
 
 @recording_errors
 def _info(args: argparse.Namespace) -> int:
@@ -100,9 +109,14 @@ def _format_info(info: dict[str, Any]) -> str:
 
 
 def _closed_state(info: dict[str, Any]) -> str:
-    """Closed normally, all events but no index (writer stopped before closing), or cut short."""
-    if info["complete"]:
+    """Closed normally, closed on an interrupted trial, all events but no index (writer stopped
+    before closing), or cut short."""
+    if info["complete"] and info.get("ended"):
         return "complete, closed normally"
+    if info.get("interrupted"):
+        return f"INTERRUPTED, no trial.end: {info['interrupted']}" + ("" if info["complete"] else "; not closed either")
+    if info["complete"]:
+        return "closed, but the trial has no trial.end: it did not run to its end"
     if info.get("ended"):
         return ("all events through trial.end, but not closed: no index, so some readers refuse it; "
                 "`labconsole recordings recover FILE -o NEW.mcap` adds one")
@@ -118,6 +132,15 @@ def _dates(span: list[float] | None) -> str:
     a, b = (datetime.fromtimestamp(t, tz=timezone.utc) for t in span)
     end = b.strftime("%H:%M:%S.%f")[:-5] if a.date() == b.date() else b.strftime("%Y-%m-%d %H:%M:%S.%f")[:-5]
     return f"{a.strftime('%Y-%m-%d %H:%M:%S.%f')[:-5]} .. {end} UTC ({span[1] - span[0]:.1f} s)"
+
+
+@recording_errors
+def _report(args: argparse.Namespace) -> int:
+    from labconsole.trial_report import write_report
+
+    written = write_report(args.file, args.out)
+    print(f"wrote {', '.join(p.name for p in written.files)} into {written.folder}")
+    return 0
 
 
 @recording_errors
