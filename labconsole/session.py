@@ -145,7 +145,8 @@ class Session:
 
         policy = make_policy(spec.policy, **spec.llm) if spec.policy == "llm" else make_policy(spec.policy)
         trial_id = new_trial_id(spec.goal.task, spec.seed)
-        cfg = TrialConfig(goal=spec.goal, method=get_method(spec.method), seed=spec.seed, lab_id=spec.lab_id, lab_profile_id=self.lab.profile_id, camera_events=spec.camera_events, trial_id=trial_id, max_steps=spec.max_steps)
+        cfg = TrialConfig(goal=spec.goal, method=get_method(spec.method), seed=spec.seed, lab_id=spec.lab_id, lab_profile_id=self.lab.profile_id, camera_events=spec.camera_events, trial_id=trial_id, max_steps=spec.max_steps,
+                          sensor_samples=bool(spec.record))  # a recording keeps the instruments' own rate
         runner = TrialRunner(self.lab, policy, cfg, bank=self.bank, strategist=strategist, approver=approver, subscribers=subscribers, control=control)
         writer = None
         if spec.record:
@@ -173,6 +174,11 @@ def run_trial(session: Session, spec: RunSpec, **kw: Any) -> TrialResult:
     runner, writer = session.runner(spec, **kw)
     try:
         result = runner.run()
+    except BaseException as exc:  # Ctrl-C or a crash mid-trial: the recording and bank say so
+        from labconsole.interrupted import mark_interrupted
+
+        mark_interrupted(runner, session.bank, exc)
+        raise
     finally:
         if writer is not None:
             writer.close()

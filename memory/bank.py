@@ -187,6 +187,13 @@ class ExperienceBank:
         self._trial_log.finish_trial(trial_id, success, metrics, ended_lab_s)
 
     @_serialised
+    def mark_trial_interrupted(self, trial_id: str, reason: str, ended_lab_s: float | None = None) -> bool:
+        """Mark a trial that never ended (Ctrl-C, a crash) as interrupted: ``success`` stays NULL,
+        ``metrics`` says ``{"interrupted": true, "reason": ...}``. False if it had ended."""
+        self._writable()
+        return self._trial_log.mark_interrupted(trial_id, reason, ended_lab_s)
+
+    @_serialised
     def record_step(
         self,
         trial_id: str,

@@ -61,6 +61,14 @@ class TrialLog:
         if not updated:
             raise BankError(f"trial {trial_id!r} was never recorded; call record_trial at trial start")
 
+    def mark_interrupted(self, trial_id: str, reason: str, ended_lab_s: float | None) -> bool:
+        self.flush()
+        updated = self._con().execute(
+            "UPDATE trials SET metrics = ?, ended_lab_s = ?, ended_at = ? WHERE trial_id = ? AND success IS NULL RETURNING trial_id",
+            [dumps({"interrupted": True, "reason": reason}), ended_lab_s, now(), trial_id],
+        ).fetchall()
+        return bool(updated)
+
     def record_step(self, trial_id: str, step: int, action: Mapping[str, Any], verdict: Mapping[str, Any],
                     result: Mapping[str, Any], t_lab: float | None) -> None:
         self._steps.append(

@@ -13,6 +13,9 @@ from .scan import ScanStats, scan_records
 from .topics import EVENT_TOPIC_PREFIX
 from .writer import METADATA_NAME
 
+#: The ``log`` event a trial's stream ends with when it was cut off before ``trial.end``.
+INTERRUPTED_LOG = "trial.interrupted"
+
 
 def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Summarise a recording (complete or truncated) by streaming it once.
@@ -21,7 +24,8 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     ``labevolver.recording`` record), ``complete`` (closed normally), ``events``, ``messages``,
     ``topics`` (topic -> schema, encoding, message count), ``event_types`` (type -> count),
     ``seq`` range, ``steps`` range, ``t_lab`` and ``t_wall`` (s) ranges, ``attachments``
-    (name -> media type, bytes), ``ended`` (its ``trial.end`` event is in it) and damage found
+    (name -> media type, bytes), ``ended`` (its ``trial.end`` event is in it), ``interrupted``
+    (the message of its ``trial.interrupted`` log event: the trial was cut off) and damage found
     (``chunks_skipped``, ``resyncs``, ``stopped_because``).
     """
     stats = ScanStats()
@@ -33,6 +37,7 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     attachments: dict[str, dict[str, Any]] = {}
     ranges: dict[str, list[float]] = {}
     messages = events = 0
+    interrupted: str | None = None
 
     def widen(name: str, value: float) -> None:
         lo_hi = ranges.setdefault(name, [value, value])
@@ -67,6 +72,8 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
                 widen("t_lab", float(body["t_lab"]))
                 if "trial_id" not in ranges:
                     ranges["trial_id"] = body.get("trial_id")  # type: ignore[assignment]
+                if body.get("type") == "log" and (body.get("data") or {}).get("name") == INTERRUPTED_LOG:
+                    interrupted = str(body["data"].get("message") or "interrupted")
 
     rec_meta = metadata.get(METADATA_NAME, {})
     trial_id = rec_meta.get("trial_id") or ranges.get("trial_id")
@@ -87,6 +94,7 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
         "t_lab": ranges.get("t_lab"),
         "t_wall": ranges.get("t_wall"),
         "ended": "trial.end" in event_types,
+        "interrupted": interrupted,
         "chunks_skipped": stats.chunks_bad,
         "resyncs": stats.resyncs,
         "stopped_because": stats.stopped_because,

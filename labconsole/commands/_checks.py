@@ -13,11 +13,37 @@ class GoalError(ValueError):
     """A goal value out of range or out of the bench's reach (exit 2, before any trial)."""
 
 
-def default_bank_path() -> Path:
-    """Where bare ``labconsole`` keeps its experience bank: ``$XDG_DATA_HOME/labconsole/bank.duckdb``,
-    else ``~/.local/share/labconsole/bank.duckdb`` (the XDG base-directory default)."""
+def data_folder() -> Path:
+    """The console's data folder: ``$XDG_DATA_HOME/labconsole``, else ``~/.local/share/labconsole``
+    (the XDG base-directory default)."""
     base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(base) / "labconsole" / "bank.duckdb"
+    return Path(base) / "labconsole"
+
+
+def default_bank_path() -> Path:
+    """Where bare ``labconsole`` keeps its experience bank: ``<data folder>/bank.duckdb``."""
+    return data_folder() / "bank.duckdb"
+
+
+def default_recordings_folder() -> Path:
+    """Where the console records its trials unless told otherwise: ``<data folder>/recordings``."""
+    return data_folder() / "recordings"
+
+
+def recent_recordings(folders: list[Path | str], limit: int = 10) -> list[Path]:
+    """The newest ``.mcap`` files in ``folders`` (a ``.mcap`` path stands for its folder), newest first."""
+    seen: dict[Path, float] = {}
+    for folder in folders:
+        f = Path(folder).expanduser()
+        f = f.parent if f.suffix == ".mcap" else f
+        if not f.is_dir():
+            continue
+        for p in f.glob("*.mcap"):
+            try:
+                seen[p.resolve()] = p.stat().st_mtime
+            except OSError:
+                continue  # gone meanwhile
+    return sorted(seen, key=lambda p: seen[p], reverse=True)[:limit]
 
 
 def default_bank_argv() -> list[str]:
@@ -47,7 +73,13 @@ def check_bank(path: str | None) -> None:
     Reading every table once touches every block, so a damaged block is found (ms for a bank of
     thousands of records). A missing file is fine: the trial creates it.
     """
-    if not path or path == ":memory:" or not Path(path).exists():
+    if not path or path == ":memory:":
+        return
+    folder = Path(path).parent
+    if not Path(path).exists() and not folder.is_dir() and Path(path) != default_bank_path():
+        # A mistyped folder must not quietly grow a new tree and a new, empty bank there.
+        raise FileNotFoundError(2, f"no such folder {folder}: create it first (mkdir -p {folder}), or give --memory a path in an existing folder", path)
+    if not Path(path).exists():
         return
     if Path(path).is_dir():
         raise IsADirectoryError(21, "is a folder; give --memory a .duckdb file", path)
@@ -62,3 +94,28 @@ def check_bank(path: str | None) -> None:
                 pass
     finally:
         con.close()
+
+
+def check_recording_target(record: str | None) -> None:
+    """Fail now, not after the lab started, when ``--record`` cannot be written.
+
+    ``record`` is a ``.mcap`` file or a folder for one file per trial; a missing folder is
+    created (as the trial would), and the folder must take a new file. Raises OSError saying
+    which folder and why: a file in the way, no permission, a read-only file system.
+    """
+    if not record:
+        return
+    import tempfile
+
+    target = Path(record).expanduser()
+    folder = target.parent if target.suffix == ".mcap" else target
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise NotADirectoryError(20, f"cannot record into {folder}: {existing} is a file, not a folder", str(record))
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".labconsole-write-check-"):
+            pass
+    except OSError as exc:
+        raise PermissionError(exc.errno or 13, f"cannot record into {folder}: {exc.strerror or exc} (in {existing or folder}); "
+                                               "record to a folder you can write (--record DIR)", str(record)) from None

@@ -150,7 +150,7 @@ def check_goal_values(args: argparse.Namespace, cfg: Any) -> None:
     targets = [cfg.target] if cfg.target is not None else list(cfg.targets)
     for target in targets:
         if cfg.task == "phec":
-            check_goal(Goal(task="phec", target_ph=target, ph_tolerance=cfg.tolerance, target_ec_us_cm=cfg.target_ec if cfg.target_ec is not None else 300.0, ec_tolerance_us_cm=args.ec_tolerance))
+            check_goal(Goal(task="phec", target_ph=target, ph_tolerance=cfg.tolerance, target_ec_us_cm=cfg.target_ec if cfg.target_ec is not None else 300.0, ec_tolerance_us_cm=30.0 if args.ec_tolerance is None else args.ec_tolerance))
         else:
             check_goal(Goal(task="ph", target_ph=target, ph_tolerance=cfg.tolerance))
 

@@ -27,10 +27,10 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", choices=TASKS, default="ph", help="ph (target pH), phec (pH and EC), pour (mass of a liquid); default ph")
     lo, hi = REACHABLE_PH
     p.add_argument("--target", type=float, default=None, metavar="PH", help=f"target pH, {lo}..{hi} on this bench; default {DEFAULT_TARGET_PH['ph']} for ph, {DEFAULT_TARGET_PH['phec']} for phec")
-    p.add_argument("--tolerance", type=float, default=0.2, metavar="PH", help="pH tolerance, 0.01..2 (default 0.2)")
+    p.add_argument("--tolerance", type=float, default=None, metavar="PH", help="pH tolerance, 0.01..2 (ph, phec; default 0.2)")
     p.add_argument("--target-ec", type=float, default=None, metavar="US_CM", help=f"target EC in uS/cm, {REACHABLE_EC_US_CM[0]:g}..{REACHABLE_EC_US_CM[1]:g} (phec; default {DEFAULT_TARGET_EC:g})")
-    p.add_argument("--ec-tolerance", type=float, default=30.0, metavar="US_CM", help="EC tolerance in uS/cm, more than 0 (default 30)")
-    p.add_argument("--liquid", default="water", help=f"liquid to pour (pour): {', '.join(POUR_LIQUIDS)} (default water)")
+    p.add_argument("--ec-tolerance", type=float, default=None, metavar="US_CM", help="EC tolerance in uS/cm, more than 0 (phec; default 30)")
+    p.add_argument("--liquid", default=None, help=f"liquid to pour (pour): {', '.join(POUR_LIQUIDS)} (default water)")
     p.add_argument("--mass", type=float, default=None, metavar="G", help=f"target mass in g, more than 0 and at most {MAX_POUR_G:g} (pour; default {DEFAULT_MASS_G:g})")
     p.add_argument("--method", choices=sorted(METHODS), default="labevolver", help="act | react | inner | labevolver (default)")
     p.add_argument("--policy", choices=["planner", "llm"], default="planner", help="planner (offline, default) or llm (OpenAI-compatible endpoint)")
@@ -46,12 +46,21 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     llm.add_argument("--llm-timeout", type=float, default=60.0, help="seconds per request (default 60)")
 
 
+#: Goal flags and the tasks they belong to: any other task would ignore them silently.
+GOAL_FLAGS = (("target", "--target", ("ph", "phec")), ("tolerance", "--tolerance", ("ph", "phec")), ("target_ec", "--target-ec", ("phec",)),
+              ("ec_tolerance", "--ec-tolerance", ("phec",)), ("liquid", "--liquid", ("pour",)), ("mass", "--mass", ("pour",)))
+
+
 def goal_from_args(args: argparse.Namespace) -> Goal:
-    """The goal the flags ask for; raises ValueError (GoalError) naming any value out of range."""
+    """The goal the flags ask for; raises ValueError (GoalError) naming any value out of range,
+    or a goal flag the task does not use (``--mass`` with ``--task ph``)."""
     from labconsole.commands._checks import check_goal
 
-    goal = goal_for(args.task, target=args.target, tolerance=args.tolerance, target_ec=args.target_ec, ec_tolerance=args.ec_tolerance,
-                    liquid=args.liquid, mass=args.mass)
+    for name, flag, tasks in GOAL_FLAGS:
+        if getattr(args, name, None) is not None and args.task not in tasks:
+            raise ValueError(f"{flag} is for --task {' or '.join(tasks)}, not --task {args.task}: leave it out, or choose the task it belongs to")
+    goal = goal_for(args.task, target=args.target, tolerance=0.2 if args.tolerance is None else args.tolerance, target_ec=args.target_ec,
+                    ec_tolerance=30.0 if args.ec_tolerance is None else args.ec_tolerance, liquid=args.liquid, mass=args.mass)
     check_goal(goal)
     return goal
 
@@ -73,7 +82,10 @@ def register(subparsers: Any) -> None:
                               epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_trial_arguments(p)
     p.add_argument("--record", metavar="PATH", default=None, help="MCAP recording: a .mcap file, or a folder for one file per trial. "
-                   "An existing file is never replaced: the trial records to NAME-2.mcap and says so (--force replaces it)")
+                   "The console records every trial, by default into $XDG_DATA_HOME/labconsole/recordings (~/.local/share/...); a headless "
+                   "run records only when given --record. An existing file is never replaced: the trial records to NAME-2.mcap and says so "
+                   "(--force replaces it)")
+    p.add_argument("--no-record", action="store_true", help="the console records nothing (its trials cannot be replayed or reported)")
     p.add_argument("--force", action="store_true", help="with --record FILE.mcap: replace an existing recording")
     p.add_argument("--headless", action="store_true", help="no UI: run to the end and print a summary (implied by --json and by a stdout that is not a terminal)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object (runs headless)")
@@ -83,7 +95,7 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from labconsole.commands._checks import check_bank
+    from labconsole.commands._checks import check_bank, check_recording_target
 
     try:
         spec = spec_from_args(args, camera_events=not args.no_camera_events, record_if_exists="replace" if args.force else "new_name")
@@ -98,7 +110,17 @@ def handle(args: argparse.Namespace) -> int:
     if headless and args.approval not in (None, "never"):
         print("labconsole run: a headless trial has no one to ask; use --approval never (the default) or run it in a terminal without --headless/--json", file=sys.stderr)
         return EXIT_USAGE
+    if args.no_record and args.record:
+        print("labconsole run: --record and --no-record contradict each other: give one", file=sys.stderr)
+        return EXIT_USAGE
+    if not headless and not args.record and not args.no_record:
+        from dataclasses import replace
+
+        from labconsole.commands._checks import default_recordings_folder
+
+        spec = replace(spec, record=str(default_recordings_folder()))  # every console trial is kept
     check_bank(spec.memory)  # not a bank, held by another process, damaged: say so before the lab starts
+    check_recording_target(spec.record)  # the folder must take a file: say so now, not after the lab started
     note = memory_note(spec.memory)
     if not headless:
         from labconsole.app import run_console
@@ -106,10 +128,18 @@ def handle(args: argparse.Namespace) -> int:
         rc = run_console(spec, approval=args.approval or "risky")
         if note:
             print(f"labconsole: {note}", file=sys.stderr)  # the console has cleared the screen by now
+        print(f"labconsole: {record_note(spec.record)}", file=sys.stderr)
         return rc
     if note:
         print(f"labconsole run: {note}", file=sys.stderr)
     return run_headless(spec, as_json=args.json)
+
+
+def record_note(record: str | None) -> str:
+    """Where the console's trials were recorded (said when it closes)."""
+    if not record:
+        return "recording off (--no-record): this session's trials cannot be replayed"
+    return f"trials recorded to {record} (labconsole replay FILE, labconsole recordings report FILE --out DIR)"
 
 
 def memory_note(memory: str | None) -> str:

@@ -104,7 +104,8 @@ def trial_state(live: TrialHandle | None, *, error: str | None = None, ended: bo
     if live.finished or ended:
         return "STOPPED" if live.stop_requested else "FINISHED"
     if waiting:
-        return "WAITING FOR YOU"
+        # A pause asked for while an action waits takes effect after it: say both.
+        return "WAITING FOR YOU, THEN PAUSING" if live.pause_requested else "WAITING FOR YOU"
     if live.paused:
         return "PAUSED"
     if live.pause_requested:

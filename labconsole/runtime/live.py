@@ -9,6 +9,7 @@ trials through this same class, with a sink that packs the records into frames.
 from __future__ import annotations
 
 import threading
+import time
 import traceback
 from typing import Any, Callable
 
@@ -20,6 +21,9 @@ from labconsole.runtime.preview import clone_lab, predict
 from labconsole.runtime.protocol import ApprovalRequest, PreviewResult, SeriesUpdate, TrialEnded, TrialEvent
 from labconsole.runtime.series import SensorSeries
 from labconsole.runtime.thumbnail import thumbnail_record
+
+#: Wall seconds between two series updates while readings stream in.
+SERIES_EVERY_S = 0.25
 
 
 class LiveTrial:
@@ -54,6 +58,7 @@ class LiveTrial:
         self.lab_lock = threading.Lock()
         self.paused = False  # the trial reported it is waiting at a pause
         self.finished = False
+        self._series_news, self._series_sent = False, 0.0
 
     # ------------------------------------------------------------------ in the trial's thread
 
@@ -91,6 +96,12 @@ class LiveTrial:
         t = event["type"]
         self.pacer.wait_for(float(event["t_lab"]))
         if self.series.observe(event):
+            self._series_news = True
+        # Readings come at the instruments' rate (10 Hz of lab time): the series goes out at
+        # most every SERIES_EVERY_S of wall time, and with the next event that is not a reading.
+        now = time.monotonic()
+        if self._series_news and (t != "sensor" or now - self._series_sent >= SERIES_EVERY_S):
+            self._series_news, self._series_sent = False, now
             self.sink(SeriesUpdate(self.series.snapshot().points, float(event["t_lab"])))
         if t == "sensor":
             return  # drawn from the series only
