@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -10,6 +11,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from labconsole.app.commands import ConsoleCommands, take_screenshot
+from labconsole.app.screens.dialog import Dialog
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.help import HelpScreen
 from labconsole.app.screens.memory import MemoryScreen
@@ -21,7 +23,8 @@ from labconsole.app.screens.run import RunScreen
 from labconsole.app.screens.veto import VetoModal
 from labconsole.app.settings import ConsoleSettings, load_settings
 from labconsole.app.themes import THEMES
-from labconsole.app.widgets.key_footer import COMPACT_WIDTH
+from labconsole.app.widgets.key_footer import COMPACT_WIDTH, NARROW_WIDTH, SHORT_HEIGHT
+from labconsole.app.widgets.status_bar import StatusBar
 
 
 class LabConsoleApp(App):
@@ -45,14 +48,17 @@ class LabConsoleApp(App):
 
     TITLE = "LabEvolver lab console"
     CSS_PATH = ["global.tcss", "app.tcss"]
-    # Below COMPACT_WIDTH columns every screen gets the class -compact (the compact layout, app.tcss).
-    HORIZONTAL_BREAKPOINTS = [(0, "-compact"), (COMPACT_WIDTH, "-wide")]
+    # Every screen gets one class by width and one by height (the layouts of app.tcss): below
+    # NARROW_WIDTH columns -narrow, below COMPACT_WIDTH -compact, else -wide; below SHORT_HEIGHT
+    # rows -short.
+    HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (NARROW_WIDTH, "-compact"), (COMPACT_WIDTH, "-wide")]
+    VERTICAL_BREAKPOINTS = [(0, "-short"), (SHORT_HEIGHT, "-tall")]
     COMMANDS = App.COMMANDS | {ConsoleCommands}
     BINDINGS = [
         Binding("q", "quit", "Quit", id="app.quit", tooltip="Stop the trial and leave the console"),
         Binding("f1,question_mark", "help", "Help", id="app.help", tooltip="Every key, its binding id and what it does"),
         Binding("f2", "memory", "Memory", id="app.memory", tooltip="SQL over the experience bank: example queries, a record and its history"),
-        Binding("f3", "replay", "Replay", id="app.replay", tooltip="Open an MCAP recording and step through it"),
+        Binding("f3", "replay", "Replay", id="app.replay", tooltip="Pick a recent recording (or type a path) and step through it"),
         Binding("f4", "next_theme", "Theme", id="app.theme", tooltip="Next colour theme", show=False),
     ]
 
@@ -73,11 +79,29 @@ class LabConsoleApp(App):
         self.show_timings = show_timings
         self.keymap = dict(self.settings.keymap)
         self._memory_bank: Any = None
+        self.notices: list[str] = []  # every notice shown, in order (tests read it)
         for theme in THEMES:
             self.register_theme(theme)
         self.theme = self.settings.theme if self.settings.theme in self.available_themes else "labevolver"
         if self.keymap:
             self.set_keymap(self.keymap)
+
+    def notify(self, message: str, *, title: str = "", severity: Any = "information", timeout: float | None = None, markup: bool = True) -> None:
+        """A notice where the person looks, covering nothing: in the open dialog's foot, else in
+        the screen's status bar; a toast (at the top) only on a screen with neither."""
+        if threading.get_ident() != self._thread_id:
+            self.call_from_thread(self.notify, message, title=title, severity=severity, timeout=timeout, markup=markup)
+            return
+        text = f"{title}: {message}" if title else message
+        self.notices.append(text)
+        screen = self.screen
+        if isinstance(screen, Dialog) and screen.show_notice(text):
+            return
+        bars = screen.query(StatusBar)
+        if bars:
+            bars.first(StatusBar).note(text, str(severity), timeout)
+            return
+        super().notify(message, title=title, severity=severity, timeout=timeout, markup=markup)
 
     def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
         # Textual's Screenshot saves into ~/Downloads and says nothing when that folder is
@@ -124,11 +148,15 @@ class LabConsoleApp(App):
             self.push_screen(MemoryScreen(self.bank))
 
     def action_replay(self) -> None:
+        from labconsole.commands._checks import default_recordings_folder, recent_recordings
+
         def done(path: Path | None) -> None:
             if path is not None:
                 self.push_screen(ReplayScreen(path))
 
-        self.push_screen(OpenRecordingScreen(str(self.replay_path or "")), done)
+        run = self.run_screen
+        folders = [f for f in (getattr(getattr(run, "spec", None), "record", None), self.replay_path, default_recordings_folder()) if f]
+        self.push_screen(OpenRecordingScreen(str(self.replay_path or ""), recent_recordings(folders)), done)
 
     def action_next_theme(self) -> None:
         names = sorted(self.available_themes)

@@ -140,6 +140,49 @@ def outcome_text(result: Mapping[str, Any] | None, goal: Mapping[str, Any] | Non
     return f"FAILED: {why}" + (f" after {steps} steps" if steps else "")
 
 
+def progress_text(goal: Mapping[str, Any] | None, state: Mapping[str, Any] | None) -> str:
+    """How far the trial is from its goal, by the agent's own readings: ``pH 6.34 -> 5.00 (1.34
+    to go)``, ``EC 217 -> 300 (83 to go)``, ``12.40 of 20 g (7.60 g to go)``; "" before any."""
+    if not goal or not state:
+        return ""
+    if goal.get("task") == "pour":
+        target = float(goal.get("target_mass_g") or 0.0)
+        poured = sum(float(p.get("delivered_g") or 0.0) for p in state.get("pours") or [])
+        tol = float(goal.get("mass_tolerance_g", 0.2))
+        return f"{poured:.2f} of {_num(target)} g" + (" (within tolerance)" if abs(target - poured) <= tol else f" ({max(target - poured, 0.0):.2f} g to go)")
+    readings = [r for r in state.get("readings") or [] if r.get("ph") is not None]
+    if not readings:
+        return "not measured yet"
+    last, adds = readings[-1], len(state.get("additions") or [])
+    stale = " (before the last addition)" if int(last.get("after_additions") or 0) < adds else ""
+    parts = [_distance("pH", float(last["ph"]), goal.get("target_ph"), goal.get("ph_tolerance", 0.2), 2)]
+    if goal.get("task") == "phec" and last.get("ec_us_cm") is not None:
+        parts.append(_distance("EC", float(last["ec_us_cm"]), goal.get("target_ec_us_cm"), goal.get("ec_tolerance_us_cm", 30.0), 0))
+    return ", ".join(p for p in parts if p) + stale
+
+
+def _distance(name: str, value: float, target: Any, tolerance: Any, places: int) -> str:
+    if target is None:
+        return f"{name} {value:.{places}f}"
+    gap = abs(value - float(target))
+    if gap <= float(tolerance or 0.0):
+        return f"{name} {value:.{places}f} (within tolerance)"
+    return f"{name} {value:.{places}f} -> {float(target):.{places}f} ({gap:.{places}f} to go)"
+
+
+def record_label(record: str | None, recording: str | None = None) -> str:
+    """The recording in the status bar: the trial's file once known, else the folder (``~`` for
+    the home folder), or ``off``."""
+    from pathlib import Path, PurePath
+
+    if recording:
+        return PurePath(recording).name
+    if not record:
+        return "off"
+    home = str(Path.home())
+    return "~" + record[len(home):] if record.startswith(home + "/") else record
+
+
 def memory_label(memory: str | None) -> str:
     """The bank in the status bar: its file name, or ``off`` (no --memory: nothing retrieved or kept)."""
     if not memory:

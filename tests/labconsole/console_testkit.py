@@ -64,3 +64,25 @@ async def approve_until(pilot: Any, app: Any, predicate: Callable[[], Any], time
             await pilot.press("a")
         await pilot.pause(0.05)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def screen_text(app: Any) -> str:
+    """What the terminal shows now, as plain text (one line per row)."""
+    return "\n".join(strip.text for strip in app.screen._compositor.render_strips())
+
+
+def fully_on_screen(app: Any, widget: Any) -> bool:
+    """Whether ``widget`` is drawn whole on the terminal: displayed, inside the screen, and not
+    clipped by a container that scrolled it (partly) out of view."""
+    from textual.errors import NoWidget
+
+    if not widget.display:
+        return False
+    try:
+        geometry = app.screen.find_widget(widget)
+    except NoWidget:
+        return False
+    region = geometry.region
+    if region.width == 0 or region.height == 0 or not app.screen.region.contains_region(region):
+        return False
+    return geometry.clip.contains_region(region)

@@ -7,11 +7,12 @@ from typing import Any
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Vertical
-from labconsole.app.screens.dialog import Dialog
-from textual.widgets import Label, Static, TextArea
+from textual.containers import Vertical, VerticalScroll
+from textual.widgets import Button, Label, Static, TextArea
 
 from agents.skills.labskill import ALL_SKILLS
+from labconsole.app.screens.dialog import Dialog, dialog_foot
+from labconsole.app.widgets.proposal import rounded
 
 
 def parse_action(text: str) -> dict[str, Any]:
@@ -44,19 +45,23 @@ class EditModal(Dialog[dict[str, Any] | None]):
 
     def __init__(self, action: dict[str, Any]) -> None:
         super().__init__()
-        self.action_json = json.dumps(action, indent=2)
+        # Floats as a person would type them (6.925, not 6.925000000000001); sent unchanged,
+        # the proposal itself goes back, not its rounded copy.
+        self.action_json = json.dumps(rounded(action), indent=2)
         self.proposed = action
         self.warning: str | None = None  # the chemistry model's flag on the edit (edit_check)
         self._warned_for: str | None = None  # the text a flagged edit was confirmed for
         self.preview_hash: str | None = None
 
     def compose(self) -> ComposeResult:
-        with Vertical(classes="dialog"):
+        with Vertical(classes="dialog", id="edit"):
             yield Label("Edit the action: ctrl+s sends it (the gate checks it again), Esc cancels. F7 selects all, F5 previews the edit.", classes="dialog-title")
             yield TextArea(self.action_json, language="json", id="edit-json", soft_wrap=True)
-            yield Static("", id="edit-check", classes="dialog-error")
-            yield Static("", id="edit-preview")
-            yield Static("", id="edit-error", classes="dialog-error")
+            with VerticalScroll(classes="dialog-body", id="edit-notes"):
+                yield Static("", id="edit-check", classes="dialog-error")
+                yield Static("", id="edit-preview")
+            yield from dialog_foot("edit-error", [Button("Send", variant="primary", id="edit-send"), Button("Preview", id="edit-preview-button"),
+                                                  Button("Cancel", id="edit-cancel")])
 
     def _trial_context(self) -> tuple[Any, Any]:
         run = getattr(self.app, "run_screen", None)
@@ -86,7 +91,15 @@ class EditModal(Dialog[dict[str, Any] | None]):
             self._warned_for = text
             self.query_one("#edit-error", Static).update("this edit is flagged above: ctrl+s again sends it anyway, Esc cancels")
             return
-        self.dismiss(value)
+        self.dismiss(self.proposed if value == rounded(self.proposed) else value)
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        if event.button.id == "edit-send":
+            self.action_save()
+        elif event.button.id == "edit-preview-button":
+            self.action_preview_edit()
+        else:
+            self.dismiss(None)
 
     def action_preview_edit(self) -> None:
         from agents.safety.approval import action_hash

@@ -15,10 +15,11 @@ from textual.binding import Binding
 from textual.containers import Horizontal, VerticalScroll
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Header, OptionList, Static, TextArea
+from textual.widgets import DataTable, Header, OptionList, Static, TextArea
 
 from labconsole.app.example_queries import EXAMPLE_QUERIES
 from labconsole.app.sql_errors import sql_error_text
+from labconsole.app.widgets.key_footer import KeyFooter
 from memory import BankError
 from memory.readonly import check_query
 
@@ -79,7 +80,7 @@ class MemoryScreen(Screen):
                 record.border_title = "Record"
                 yield Static("select a row with an experience id to see the record and its history", id="record-body")
         yield Static(id="memory-status")
-        yield Footer()
+        yield KeyFooter()
 
     def on_mount(self) -> None:
         self.sub_title = "Memory: the experience bank"

@@ -1,4 +1,4 @@
-"""New-trial dialog: task, goal values, method, policy (planner or an LLM endpoint), seed, speed."""
+"""New-trial dialog: the trial's fields (screens/trial_form.py) beside its plan, before anything moves."""
 
 from __future__ import annotations
 
@@ -6,18 +6,22 @@ import os
 from dataclasses import dataclass, replace
 from typing import Any
 
+from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Grid, Horizontal, Vertical
+from textual.containers import Grid, Horizontal, Vertical, VerticalScroll
+from textual.message import Message
 from textual.widgets import Button, Input, Label, Select, Static
 
-from agents.goals import POUR_LIQUIDS, TASKS, goal_problems
-from agents.methods import METHODS
-from labconsole.app.screens.dialog import Dialog
-from labconsole.runtime.pacing import SPEEDS, parse_speed, speed_label
+from agents.goals import POUR_LIQUIDS, goal_problems
+from labconsole.app.screens.dialog import Dialog, dialog_foot
+from labconsole.app.screens.trial_form import TRIAL_FIELDS, field_of
+from labconsole.runtime.pacing import parse_speed
 from labconsole.session import RunSpec, goal_for, llm_endpoint
 
 LIQUIDS = POUR_LIQUIDS
+#: Seconds the form must rest before its plan is worked out again.
+PLAN_DEBOUNCE_S = 0.4
 
 
 @dataclass(frozen=True)
@@ -63,8 +67,21 @@ def build_spec(fields: dict[str, str], base: RunSpec | None = None) -> RunSpec:
     return replace(base, **chosen) if base is not None else RunSpec(**chosen)
 
 
+class PlanReady(Message, bubble=False):
+    """The plan of the trial the form describes (``lines``), or why there is none (``error``)."""
+
+    def __init__(self, key: tuple[Any, ...], lines: list[str], error: str | None = None) -> None:
+        super().__init__()
+        self.key, self.lines, self.error = key, lines, error
+
+
 class NewTrialScreen(Dialog[NewTrial | None]):
-    """Start another trial on the same lab; ctrl+s starts it, Esc cancels."""
+    """Start another trial on the same lab; ctrl+s starts it, Esc cancels.
+
+    The form (its fields are :data:`TRIAL_FIELDS`) scrolls; beside it (below it on a narrow
+    terminal) the plan of the trial it describes: the bench, the first pass and an estimate
+    (``labconsole/trial_plan.py``), worked out in a thread each time the form rests.
+    """
 
     BINDINGS = [
         Binding("ctrl+s", "start", "Start trial", id="new_trial.start", tooltip="Stop the running trial (if any) and start this one"),
@@ -74,55 +91,111 @@ class NewTrialScreen(Dialog[NewTrial | None]):
     def __init__(self, spec: Any = None, speed: float | None = None) -> None:
         super().__init__()
         self.base, self.speed = spec, speed
+        self.plan_lines: list[str] = []
+        self._plan_timer: Any = None
+        self._plan_key: tuple[Any, ...] | None = None
+        self._inventories: dict[tuple[Any, ...], Any] = {}
 
     def compose(self) -> ComposeResult:
-        s, g = self.base, getattr(self.base, "goal", None)
-
-        def val(x: Any) -> str:
-            return "" if x is None else f"{x:g}" if isinstance(x, float) else str(x)
-
         with Vertical(classes="dialog", id="new-trial"):
             yield Label("New trial: ctrl+s starts it (a running trial is stopped first), Esc cancels.", classes="dialog-title")
-            with Grid(id="new-trial-grid"):
-                yield Label("task")
-                yield Select([(t, t) for t in TASKS], value=getattr(g, "task", "ph"), allow_blank=False, id="nt-task")
-                yield Label("target pH")
-                yield Input(val(getattr(g, "target_ph", 5.0)), id="nt-target", placeholder="ph: 5.0, phec: 6.0")
-                yield Label("pH tolerance")
-                yield Input(val(getattr(g, "ph_tolerance", 0.2)), id="nt-tolerance")
-                yield Label("target EC uS/cm")
-                yield Input(val(getattr(g, "target_ec_us_cm", None)), id="nt-target-ec", placeholder="phec: 300")
-                yield Label("EC tolerance")
-                yield Input(val(getattr(g, "ec_tolerance_us_cm", 30.0)), id="nt-ec-tolerance")
-                yield Label("liquid (pour)")
-                yield Select([(x, x) for x in LIQUIDS], value=getattr(g, "liquid", None) or "water", allow_blank=False, id="nt-liquid")
-                yield Label("mass g (pour)")
-                yield Input(val(getattr(g, "target_mass_g", None)), id="nt-mass", placeholder="20")
-                yield Label("method")
-                yield Select([(m, m) for m in METHODS], value=getattr(s, "method", "labevolver"), allow_blank=False, id="nt-method")
-                yield Label("policy")
-                yield Select([("planner (offline)", "planner"), ("LLM endpoint", "llm")], value=getattr(s, "policy", "planner"), allow_blank=False, id="nt-policy")
-                yield Label("LLM base URL")
-                yield Input((getattr(s, "llm", None) or {}).get("base_url", ""), id="nt-llm-base-url", placeholder="http://127.0.0.1:8080/v1")
-                yield Label("LLM model")
-                yield Input((getattr(s, "llm", None) or {}).get("model", ""), id="nt-llm-model", placeholder="model name")
-                yield Label("seed")
-                yield Input(val(getattr(s, "seed", 1)), id="nt-seed")
-                yield Label("max steps")
-                yield Input(val(getattr(s, "max_steps", 120)), id="nt-max-steps")
-                yield Label("speed")
-                yield Select([(speed_label(x), speed_label(x)) for x in SPEEDS], value=speed_label(self.speed), allow_blank=False, id="nt-speed")
-            yield Static("", id="nt-error", classes="dialog-error")
-            with Horizontal(classes="dialog-buttons"):
-                yield Button("Start", variant="primary", id="nt-start")
-                yield Button("Cancel", id="nt-cancel")
+            with Horizontal(id="nt-columns"):
+                with VerticalScroll(id="nt-form"):
+                    with Grid(id="new-trial-grid", classes="form"):
+                        for f in TRIAL_FIELDS:
+                            value = f.initial(self.base, self.speed)
+                            yield Label(f.label, id=f"{f.widget_id}-label")
+                            if f.choices is not None:
+                                yield Select(list(f.choices), value=value, allow_blank=False, id=f.widget_id, compact=True)
+                            else:
+                                yield Input(value, id=f.widget_id, placeholder=f.placeholder, compact=True)
+                with VerticalScroll(id="nt-plan") as plan:
+                    plan.border_title = "Plan"
+                    yield Static("working out the plan...", id="nt-plan-body")
+            yield from dialog_foot("nt-error", [Button("Start", variant="primary", id="nt-start"), Button("Cancel", id="nt-cancel")])
+
+    def on_mount(self) -> None:
+        super().on_mount()
+        self._apply_fields()
+        self._plan_soon()
+
+    # ------------------------------------------------------------------ the form
+
+    def _all_values(self) -> dict[str, str]:
+        out = {}
+        for f in TRIAL_FIELDS:
+            w = self.query_one(f"#{f.widget_id}")
+            out[f.key] = w.value if isinstance(w, Input) else str(w.value)  # type: ignore[union-attr]
+        return out
 
     def fields(self) -> dict[str, str]:
-        out: dict[str, str] = {}
-        for w in self.query("#new-trial-grid Input, #new-trial-grid Select"):
-            key = (w.id or "").removeprefix("nt-").replace("-", "_")
-            out[key] = str(w.value) if not isinstance(w, Input) else w.value  # type: ignore[union-attr]
-        return out
+        """The values of the fields that apply to the trial as it stands (a pH trial has no mass)."""
+        values = self._all_values()
+        return {f.key: values[f.key] for f in TRIAL_FIELDS if f.shown(values)}
+
+    def _apply_fields(self) -> None:
+        """Show the fields that apply to the chosen task and policy, hide the rest."""
+        values = self._all_values()
+        for f in TRIAL_FIELDS:
+            shown = f.shown(values)
+            self.query_one(f"#{f.widget_id}").display = shown
+            self.query_one(f"#{f.widget_id}-label").display = shown
+
+    def on_select_changed(self, event: Select.Changed) -> None:
+        self._apply_fields()
+        self._plan_soon()
+
+    def on_input_changed(self, event: Input.Changed) -> None:
+        event.input.remove_class("-invalid")
+        self._plan_soon()
+
+    # ------------------------------------------------------------------ the plan
+
+    def _plan_soon(self) -> None:
+        if self._plan_timer is not None:
+            self._plan_timer.stop()
+        self._plan_timer = self.set_timer(PLAN_DEBOUNCE_S, self._plan_now)
+
+    def _plan_now(self) -> None:
+        try:
+            spec = build_spec(self.fields(), self.base)
+        except ValueError as exc:
+            self._show_plan([], f"no plan until the form is right: {exc}")
+            return
+        key = (spec.goal.to_dict().__repr__(), spec.method, spec.max_steps, spec.lab_id, spec.profile_seed)
+        if key == self._plan_key:
+            return
+        self._plan_key = key
+        self._work_out_plan(key, spec)
+
+    @work(thread=True, exclusive=True, exit_on_error=False, group="plan", description="work out the trial's plan")
+    def _work_out_plan(self, key: tuple[Any, ...], spec: RunSpec) -> None:
+        from labconsole.trial_plan import bench_inventory, plan_trial
+
+        try:
+            bench = (spec.goal.task, spec.goal.liquid, spec.lab_id, spec.profile_seed)
+            if bench not in self._inventories:
+                self._inventories[bench] = bench_inventory(spec.goal, spec.lab_id, spec.profile_seed)
+            plan = plan_trial(spec.goal, spec.method, self._inventories[bench], max_steps=spec.max_steps, bank=self._bank())
+            self.post_message(PlanReady(key, plan.lines()))
+        except Exception as exc:  # the plan is advice: its failure must not stop a trial
+            self.post_message(PlanReady(key, [], f"no plan: {type(exc).__name__}: {exc}"))
+
+    def _bank(self) -> Any:
+        try:
+            return self.app.bank()  # type: ignore[attr-defined]
+        except Exception:
+            return None  # no bank: the plan has no past trials to lean on
+
+    def on_plan_ready(self, message: PlanReady) -> None:
+        if message.key == self._plan_key:
+            self._show_plan(message.lines, message.error)
+
+    def _show_plan(self, lines: list[str], error: str | None = None) -> None:
+        self.plan_lines = lines
+        self.query_one("#nt-plan-body", Static).update(error or "\n".join(lines))
+
+    # ------------------------------------------------------------------ start / cancel
 
     def action_start(self) -> None:
         fields = self.fields()
@@ -130,7 +203,9 @@ class NewTrialScreen(Dialog[NewTrial | None]):
             spec = build_spec(fields, self.base)
             speed = parse_speed(fields.get("speed", "max"))
         except ValueError as exc:
-            self.query_one("#nt-error", Static).update(str(exc))
+            key = field_of(str(exc))
+            widget = self.query_one("#nt-" + key.replace("_", "-")) if key else None
+            self.show_error("nt-error", f"Not started: {exc}", widget if widget is not None and widget.display else None)
             return
         self.dismiss(NewTrial(spec, speed))
 

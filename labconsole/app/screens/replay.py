@@ -11,13 +11,14 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.message import Message
 from textual.screen import Screen
-from textual.widgets import Footer, Header
+from textual.widgets import Header
 
 from labconsole.app.camera import decode_thumbnail
 from labconsole.app.model import TrialModel, fold
 from labconsole.runtime.pacing import SPEEDS, speed_label
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.scrubber import ReplayScrubber
+from labconsole.app.widgets.key_footer import KeyFooter
 from labconsole.app.widgets.status_bar import StatusBar
 from labconsole.app.widgets.trial_view import TrialView
 
@@ -63,6 +64,7 @@ class ReplayScreen(Screen):
         Binding("right_square_bracket", "faster", "Faster", id="replay.faster", tooltip="Play faster", show=False),
         Binding("left_square_bracket", "slower", "Slower", id="replay.slower", tooltip="Play slower", show=False),
         Binding("r", "toggle_raw", "Raw", id="replay.raw", tooltip="Show or hide the policy's raw output"),
+        Binding("w", "next_pane", "Panes", id="replay.next_pane", tooltip="Below 140 columns: show the next of Lab state, Gate and Experience beside the Proposal"),
         Binding("escape", "close", "Close", id="replay.close", tooltip="Close the replay (back to the run screen)"),
     ]
     AUTO_FOCUS = "ReplayScrubber"
@@ -87,7 +89,7 @@ class ReplayScreen(Screen):
         yield TrialView(id="trial-view")
         yield ReplayScrubber(id="scrubber")
         yield StatusBar(id="status")
-        yield Footer()
+        yield KeyFooter()
 
     def on_mount(self) -> None:
         self.sub_title = f"Replay: {self.path.name}"
@@ -210,6 +212,10 @@ class ReplayScreen(Screen):
 
     def action_slower(self) -> None:
         self._step_speed(-1)
+
+    def action_next_pane(self) -> None:
+        shown = self.view.next_side()
+        self.notify(f"showing {shown}" if shown else "every pane is shown at this width")
 
     def action_toggle_raw(self) -> None:
         from labconsole.app.widgets.proposal import ProposalPane

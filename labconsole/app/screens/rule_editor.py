@@ -6,9 +6,10 @@ from dataclasses import dataclass
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Grid, Horizontal, Vertical
-from labconsole.app.screens.dialog import Dialog
-from textual.widgets import Button, Input, Label, Select, Static
+from textual.containers import Grid, Vertical, VerticalScroll
+from textual.widgets import Button, Input, Label, Select
+
+from labconsole.app.screens.dialog import Dialog, dialog_foot
 
 from agents.safety.approval import ApprovalRule
 
@@ -56,29 +57,29 @@ class RuleEditor(Dialog[RuleEdit | None]):
 
     def compose(self) -> ComposeResult:
         r = self.rule
-        with Vertical(classes="dialog"):
+        with Vertical(classes="dialog", id="rule-editor"):
             yield Label(f"{self.title_text}: ctrl+s saves, Esc cancels. Rules: deny > ask > allow; 'over' lets an allow beat those ask rules.", classes="dialog-title")
-            with Grid(id="rule-grid"):
-                yield Label("id")
-                yield Input(r.id, id="rule-id")
-                yield Label("effect")
-                yield Select([(e, e) for e in ("allow", "ask", "deny")], value=r.effect, allow_blank=False, id="rule-effect")
-                yield Label("action")
-                yield Input(r.action, id="rule-action", placeholder="pour, dispense, ... or * for any")
-                yield Label("argument")
-                yield Input(r.arg or "", id="rule-arg", placeholder="e.g. mass_g (optional)")
-                yield Label("at most")
-                yield Input("" if r.max_value is None else f"{r.max_value:g}", id="rule-max", placeholder="e.g. 0.5 (optional)")
-                yield Label("over")
-                yield Input(", ".join(r.over), id="rule-over", placeholder="ask rule ids this allow rule beats")
-                yield Label("note")
-                yield Input(r.note, id="rule-note")
-            yield Static("", id="rule-error", classes="dialog-error")
-            with Horizontal(classes="dialog-buttons"):
-                yield Button("Save", variant="primary", id="rule-save")
-                if not self.new:
-                    yield Button("Delete", variant="error", id="rule-delete")
-                yield Button("Cancel", id="rule-cancel")
+            with VerticalScroll(classes="dialog-body"):
+                with Grid(id="rule-grid", classes="form"):
+                    yield Label("id")
+                    yield Input(r.id, id="rule-id", compact=True)
+                    yield Label("effect")
+                    yield Select([(e, e) for e in ("allow", "ask", "deny")], value=r.effect, allow_blank=False, id="rule-effect", compact=True)
+                    yield Label("action")
+                    yield Input(r.action, id="rule-action", placeholder="pour, dispense, ... or * for any", compact=True)
+                    yield Label("argument")
+                    yield Input(r.arg or "", id="rule-arg", placeholder="e.g. mass_g (optional)", compact=True)
+                    yield Label("at most")
+                    yield Input("" if r.max_value is None else f"{r.max_value:g}", id="rule-max", placeholder="e.g. 0.5 (optional)", compact=True)
+                    yield Label("over")
+                    yield Input(", ".join(r.over), id="rule-over", placeholder="ask rule ids this allow rule beats", compact=True)
+                    yield Label("note")
+                    yield Input(r.note, id="rule-note", compact=True)
+            buttons = [Button("Save", variant="primary", id="rule-save")]
+            if not self.new:
+                buttons.append(Button("Delete", variant="error", id="rule-delete"))
+            buttons.append(Button("Cancel", id="rule-cancel"))
+            yield from dialog_foot("rule-error", buttons)
 
     def _value(self, wid: str) -> str:
         return self.query_one(f"#{wid}", Input).value
@@ -87,7 +88,8 @@ class RuleEditor(Dialog[RuleEdit | None]):
         try:
             rule = rule_from_fields(self._value("rule-id"), str(self.query_one("#rule-effect", Select).value), self._value("rule-action"), self._value("rule-arg"), self._value("rule-max"), self._value("rule-note"), self._value("rule-over"))
         except ValueError as exc:
-            self.query_one("#rule-error", Static).update(str(exc))
+            field = {"id": "rule-id", "effect": "rule-effect", "at most": "rule-max"}.get(str(exc).split(":", 1)[0])
+            self.show_error("rule-error", f"Not saved: {exc}", self.query_one(f"#{field}") if field else None)
             return
         self.dismiss(RuleEdit(rule, None if self.new else self.rule.id))
 

@@ -36,7 +36,7 @@ from labconsole.runtime.series import SeriesSnapshot
 from labconsole.app.widgets.camera_view import CameraView
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.proposal import ProposalPane
-from labconsole.app.event_text import memory_label, outcome_text
+from labconsole.app.event_text import memory_label, outcome_text, progress_text, record_label
 from labconsole.app.widgets.key_footer import KeyFooter
 from labconsole.app.widgets.status_bar import StatusBar
 from labconsole.app.widgets.trial_view import TrialView
@@ -60,9 +60,11 @@ class RunScreen(Screen):
         Binding("z", "toggle_pause", "Pause/resume", id="trial.pause", tooltip="Pause at the next checkpoint, or resume"),
         Binding("x", "stop", "Stop", id="trial.stop", tooltip="Stop the trial now: nothing more is dispatched"),
         Binding("n", "new_trial", "New trial", id="trial.new", tooltip="Start another trial: task, goal, method, policy, seed, speed"),
+        Binding("o", "report", "Report", id="trial.report", tooltip="Write the finished trial's report (report.md, curves, CSV) beside its recording"),
         Binding("right_square_bracket", "faster", "Faster", id="trial.faster", tooltip="Run the lab faster (lab seconds per wall second)", show=False),
         Binding("left_square_bracket", "slower", "Slower", id="trial.slower", tooltip="Run the lab slower", show=False),
         Binding("c", "toggle_camera", "Camera", id="view.camera", tooltip="Show or hide the camera panel"),
+        Binding("w", "next_pane", "Panes", id="view.next_pane", tooltip="Below 140 columns: show the next of Lab state, Gate and Experience beside the Proposal"),
     ]
 
     def __init__(self, spec: Any, approval: str = "risky", speed: float | None = None, *, session: Any = None,
@@ -239,7 +241,9 @@ class RunScreen(Screen):
             r = message.result or {}
             self.model.result = r
             verdict = "SUCCESS" if r.get("success") else "goal not reached"
-            self.view.log.note(f"trial finished: {verdict}; {r.get('report') or ''} Press n for a new trial, q to quit.", "success" if r.get("success") else "warning", self.model.t_lab)
+            kept = f" Recorded to {r['recording']}: o writes its report." if r.get("recording") else " Not recorded (--no-record)."
+            self.view.log.note(f"trial finished: {verdict}; {r.get('report') or ''}{kept} Press n for a new trial, q to quit.",
+                               "success" if r.get("success") else "warning", self.model.t_lab)
         self.refresh_bindings()
         self._status()
         if self._next is not None:
@@ -257,9 +261,12 @@ class RunScreen(Screen):
             self.query_one(StatusBar).show([("", "no trial: press n to start one")])
             return
         mode = self.live.mode if self.live else self.approval
-        fields = [("task", s.goal.task), ("", s.goal.text()), ("method", s.method), ("policy", s.policy), ("seed", s.seed),
-                  ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step), ("speed", speed_label(self.live.speed if self.live else self.speed)),
-                  ("approval", mode), ("memory", memory_label(s.memory))]
+        goal = (self.model.start or {}).get("goal") or s.goal.to_dict()
+        progress = progress_text(goal, self.model.state)
+        fields = [("task", s.goal.task), ("", s.goal.text()), *([("now", progress)] if progress else []), ("method", s.method), ("policy", s.policy),
+                  ("seed", s.seed), ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step),
+                  ("speed", speed_label(self.live.speed if self.live else self.speed)), ("approval", mode), ("memory", memory_label(s.memory)),
+                  ("rec", record_label(getattr(s, "record", None), (self.model.result or {}).get("recording")))]
         self.state_text = self.trial_state()
         ended = self.live is not None and (self.error is not None or self.model.result is not None)
         outcome = outcome_text(self.model.result, (self.model.start or {}).get("goal"), error=self.error, stopped=self.live.stop_requested) if ended else ""
@@ -272,6 +279,8 @@ class RunScreen(Screen):
             return self.live is not None and self.query_one(ProposalPane).pending is not None
         if action in ("toggle_pause", "stop"):
             return self.live is not None and not self.live.finished
+        if action == "report":
+            return bool((self.model.result or {}).get("recording"))
         return True
 
     @property
@@ -405,6 +414,27 @@ class RunScreen(Screen):
             self.view.log.note("stop requested: nothing more is dispatched", "warning", self.model.t_lab)
             self._status()
 
+    def action_report(self) -> None:
+        recording = (self.model.result or {}).get("recording")
+        if not recording:
+            self.notify("this trial was not recorded: nothing to report from", severity="warning")
+            return
+        self.notify("writing the report...")
+        self._report_worker(str(recording))
+
+    @work(thread=True, exclusive=True, exit_on_error=False, group="report", description="write the trial's report")
+    def _report_worker(self, recording: str) -> None:
+        from pathlib import Path
+
+        from labconsole.trial_report import write_report
+
+        out = Path(recording).with_name(Path(recording).stem + "-report")
+        try:
+            written = write_report(recording, out)
+            self.app.notify(f"report written: {written.folder / 'report.md'}")
+        except Exception as exc:  # a damaged recording or a full disk: say so, keep the console
+            self.app.notify(f"could not write the report: {exc}", severity="error")
+
     def action_new_trial(self) -> None:
         def done(answer: NewTrial | None) -> None:
             if answer is not None:
@@ -429,6 +459,10 @@ class RunScreen(Screen):
 
     def action_slower(self) -> None:
         self._step_speed(-1)
+
+    def action_next_pane(self) -> None:
+        shown = self.view.next_side()
+        self.notify(f"showing {shown}" if shown else "every pane is shown at this width")
 
     def action_toggle_camera(self) -> None:
         cam = self.query_one(CameraView)

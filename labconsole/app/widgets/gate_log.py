@@ -6,16 +6,17 @@ from typing import Any
 
 from rich.text import Text
 from textual.containers import Vertical
-from textual.widgets import DataTable, RichLog
+from textual.widgets import DataTable
 
 from agents.safety.approval import ApprovalRule
 from labconsole.app.model import GateEntry
+from labconsole.app.widgets.reflow_log import ReflowLog
 
 #: Style (component class) per decision kind.
 _DECISION = {"approve": "gate--pass", "veto": "gate--block", "edit": "gate--edit"}
 
 
-class GateLog(RichLog):
+class GateLog(ReflowLog[GateEntry]):
     """One line per verdict or decision; a block says where, what and what to do instead."""
 
     COMPONENT_CLASSES = {"gate--pass", "gate--block", "gate--edit", "gate--dim"}
@@ -27,18 +28,16 @@ class GateLog(RichLog):
     """
 
     def __init__(self, **kw: Any) -> None:
-        super().__init__(wrap=True, markup=False, min_width=20, max_lines=2000, **kw)
+        super().__init__(min_width=20, **kw)
 
-    def entry(self, e: GateEntry) -> None:
+    def render_entry(self, e: GateEntry) -> Text:
         dim = self.get_component_rich_style("gate--dim")
         step = (f"{e.step:3d} ", dim)
         v = e.data
         if e.kind == "verdict":
             if v.get("allowed"):
-                self.write(Text.assemble(step, ("PASS ", self.get_component_rich_style("gate--pass")), (v.get("message", ""), dim)))
-            else:
-                self.write(Text.assemble(step, ("BLOCK ", self.get_component_rich_style("gate--block")), (f"{v.get('layer')}/{v.get('code')}", self.get_component_rich_style("gate--block")), f" {v.get('field') or ''}\n    {v.get('message')}\n", ("    remedy: ", dim), f"{v.get('remedy')}"))
-            return
+                return Text.assemble(step, ("PASS ", self.get_component_rich_style("gate--pass")), (v.get("message", ""), dim))
+            return Text.assemble(step, ("BLOCK ", self.get_component_rich_style("gate--block")), (f"{v.get('layer')}/{v.get('code')}", self.get_component_rich_style("gate--block")), f" {v.get('field') or ''}\n    {v.get('message')}\n", ("    remedy: ", dim), f"{v.get('remedy')}")
         kind = v.get("kind", "?")
         line = Text.assemble(step, (kind.upper(), self.get_component_rich_style(_DECISION.get(kind, "gate--dim"))), (" by ", dim), str(v.get("by")))
         if v.get("reason"):
@@ -47,12 +46,7 @@ class GateLog(RichLog):
         if regated is not None:
             line.append("\n    edit re-gated: ", dim)
             line.append("PASS" if regated.get("allowed") else f"BLOCK {regated.get('layer')}/{regated.get('code')}: {regated.get('message')}", self.get_component_rich_style("gate--pass" if regated.get("allowed") else "gate--block"))
-        self.write(line)
-
-    def replace_all(self, entries: list[GateEntry]) -> None:
-        self.clear()
-        for e in entries:
-            self.entry(e)
+        return line
 
 
 class RulesTable(DataTable):

@@ -10,9 +10,13 @@ from textual.widgets._footer import FooterKey
 
 #: Below this many columns the console uses its compact layout (see app.tcss).
 COMPACT_WIDTH = 140
+#: Below this many columns, its narrow layout: one pane beside the Proposal.
+NARROW_WIDTH = 100
+#: Below this many rows, its short layout: every row at its minimum height.
+SHORT_HEIGHT = 36
 #: The actions a compact footer keeps, in order of need.
-COMPACT_ACTIONS = ("approve", "veto", "edit", "preview", "help", "quit", "toggle_pause", "new_trial", "like", "stop", "memory",
-                   "close", "run", "toggle_play")
+COMPACT_ACTIONS = ("approve", "veto", "edit", "preview", "help", "quit", "toggle_pause", "new_trial", "report", "like", "stop", "memory",
+                   "close", "run_query", "play", "next_step", "prev_step", "next_pane")
 
 
 class KeyFooter(Footer):

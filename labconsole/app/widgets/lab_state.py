@@ -13,7 +13,13 @@ OBJECT_FIELDS = ("liquid_mass_g", "last_ph", "last_ec_us_cm", "stirred_since_add
 OBSERVATION_FIELDS = ("balance_g", "balance_stable", "ph", "ec_us_cm", "last_fault")
 
 
-def _shown(value: Any) -> str:
+#: Leaves that hold a position (x, y, z in m): shown in mm, short enough for a narrow pane.
+_POSITIONS = frozenset({"tool_pose", "pose"})
+
+
+def _shown(value: Any, key: str = "") -> str:
+    if key in _POSITIONS and isinstance(value, list) and all(isinstance(v, (int, float)) for v in value):
+        return ", ".join(f"{v * 1000:.0f}" for v in value[:3]) + " mm"
     if isinstance(value, float):
         return f"{value:.3f}"
     if isinstance(value, list):
@@ -102,11 +108,13 @@ class LabStatePane(Tree[str]):
     def _leaf_label(self, path: str, value: Any) -> Text:
         key = path.rsplit(".", 1)[-1]
         style = self.get_component_rich_style("lab-state--changed") if path in self.changed else ""
-        return Text.assemble((f"{key}: ", self.get_component_rich_style("lab-state--key")), (_shown(value), style))
+        return Text.assemble((f"{key}: ", self.get_component_rich_style("lab-state--key")), (_shown(value, key), style))
 
     def _object_label(self, obj_id: str, kind: Any, conf: str) -> Text:
         mark = " *" if any(p.startswith(f"E.{obj_id}.") for p in self.changed) else ""
-        return Text.assemble((obj_id, self.get_component_rich_style("lab-state--object")), f"  {kind}, conf {conf}", (mark, self.get_component_rich_style("lab-state--changed")))
+        # The kind only where the id does not say it already (rinse_cup is a rinse_cup).
+        kind_text = "" if kind is None or str(kind) in obj_id else f"{kind}, "
+        return Text.assemble((obj_id, self.get_component_rich_style("lab-state--object")), f"  {kind_text}conf {conf}", (mark, self.get_component_rich_style("lab-state--changed")))
 
     def _rebuild(self, state: dict[str, Any], now: dict[str, Any], objects: list[tuple[str, Any, str]]) -> None:
         self._leaves, self._objects = {}, {}

@@ -45,6 +45,14 @@ class ProposalPane(VerticalScroll):
 
     def compose(self):
         yield Static("waiting for the Operator...", id="proposal-body")
+        yield Static("", id="proposal-preview")
+        yield Static("", id="proposal-raw")
+
+    def on_resize(self) -> None:
+        # A Static's height is measured at the width it had when its text was set: measure
+        # again at the new width (the pane narrows and widens with the layout).
+        for child in self.query(Static):
+            child.refresh(layout=True)
 
     def set_raw(self, on: bool) -> None:
         self.show_raw = on
@@ -71,19 +79,24 @@ class ProposalPane(VerticalScroll):
     def set_prediction(self, prediction: Prediction | None, running: bool = False) -> None:
         self.prediction, self.preview_running = prediction, running
         self.refresh_body()
+        if prediction is not None or running:
+            # Asked for with p: bring it into view, however short the pane.
+            preview = self.query_one("#proposal-preview", Static)
+            self.call_after_refresh(lambda: self.scroll_to_widget(preview, animate=False, top=True))
 
     def refresh_body(self) -> None:
         p = self.proposal
         if p is None:
             return
         key = self.get_component_rich_style("proposal--key")
-        text = Text()
-        text.append(f"step {self.step}  ", key)
-        text.append("intent ", key)
-        text.append(str(p.get("intent", "")) + "\n", "bold")
         act = p.get("action") if isinstance(p.get("action"), dict) else {"action": repr(p.get("action"))}
         shown = self.pending if self.pending is not None else act
         edited = self.edited if self.pending is None and isinstance(self.edited, dict) else None
+        text = Text()
+        if self.pending is not None:
+            # What a person must act on comes first: a short pane shows it without scrolling.
+            text.append(" AWAITING APPROVAL ", self.get_component_rich_style("proposal--pending"))
+            text.append(f"  asked by {self.routed_by}\n" if self.routed_by else "\n", key)
         if edited is not None:
             shown = edited
             text.append("EDITED", self.get_component_rich_style("proposal--pending"))
@@ -93,29 +106,84 @@ class ProposalPane(VerticalScroll):
         proposed_args = (act.get("args") or {}) if isinstance(act.get("args"), dict) else {}
         for k, v in (shown.get("args") or {}).items():
             text.append(f"  {k} = ", key)
-            text.append(json.dumps(v))
+            text.append(argument_text(v))
             if edited is not None and proposed_args.get(k) != v:
-                text.append(f"  (proposed {json.dumps(proposed_args.get(k))})", key)
+                text.append(f"  (proposed {argument_text(proposed_args.get(k))})", key)
             text.append("\n")
         if edited is not None and edited.get("action") != act.get("action"):
             text.append(f"  (proposed {act.get('action')})\n", key)
+        text.append(f"step {self.step}  ", key)
+        text.append("intent ", key)
+        text.append(str(p.get("intent", "")) + "\n", "bold")
         if p.get("used_experience"):
             text.append(f"uses experience {', '.join(p['used_experience'])}\n", self.get_component_rich_style("proposal--experience"))
         if self.pending is not None:
-            text.append("\n")
-            text.append(" AWAITING APPROVAL ", self.get_component_rich_style("proposal--pending"))
-            text.append(f"  asked by {self.routed_by}\n" if self.routed_by else "\n", key)
             keymap = getattr(self.app, "keymap", {})
             hints = [(keymap.get(f"approval.{name}", default), label) for name, default, label in _HINTS]
             text.append("  ".join(f"[{k}] {label}" for k, label in hints) + "\n", key)
+        self.query_one("#proposal-body", Static).update(text)
+        self.query_one("#proposal-preview", Static).update(self._preview_text(key))
+        raw = Text()
+        if self.show_raw:
+            raw.append("\nraw policy output\n", key)
+            raw.append(str(p.get("raw", "")))
+        self.query_one("#proposal-raw", Static).update(raw)
+
+    def _preview_text(self, key: Any) -> Text:
+        text = Text()
         if self.preview_running:
-            text.append("\npreview: running the action on a copy of the lab...\n", self.get_component_rich_style("proposal--preview"))
+            text.append("preview: running the action on a copy of the lab...\n", self.get_component_rich_style("proposal--preview"))
         elif self.prediction is not None and self.pending is not None:
-            text.append("\npredicted on a copy of the lab\n", self.get_component_rich_style("proposal--preview"))
-            for label, value in self.prediction.lines():
+            head, rows = preview_lines(self.prediction)
+            text.append(f"predicted on a copy of the lab: {head}\n", self.get_component_rich_style("proposal--preview"))
+            for label, value in rows:
                 text.append(f"  {label}: ", key)
                 text.append(value + "\n")
-        if self.show_raw:
-            text.append("\nraw policy output\n", key)
-            text.append(str(p.get("raw", "")))
-        self.query_one("#proposal-body", Static).update(text)
+        return text
+
+
+#: Readings a preview compares, with their label, unit and decimals.
+_READINGS = (("balance_g", "balance", " g", 2), ("ph", "pH", "", 2), ("ec_us_cm", "EC", " uS/cm", 0))
+
+
+def preview_lines(prediction: Prediction) -> tuple[str, list[tuple[str, str]]]:
+    """The preview as few short lines as it takes (a short pane shows it whole): the outcome,
+    then one line per reading that was there before or after, what is held, what the action reported."""
+    if prediction.error:
+        return f"unavailable ({prediction.error})", []
+    p = prediction
+    head = ("ok" if p.ok else f"FAULT {p.fault}: {p.message}") + f" after {p.lab_time_s:.1f} s"
+    rows: list[tuple[str, str]] = []
+    for key, label, unit, places in _READINGS:
+        b, a = p.before.get(key), p.after.get(key)
+        if b is None and a is None:
+            continue
+        if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+            change = f" ({a - b:+.{places}f})" if round(a - b, places) else ""
+            rows.append((label, f"{b:.{places}f} -> {a:.{places}f}{unit}{change}"))
+        else:
+            rows.append((label, f"{b} -> {a}{unit}"))
+    if p.before.get("holding") != p.after.get("holding"):
+        rows.append(("holding", f"{p.before.get('holding')} -> {p.after.get('holding')}"))
+    shown = {k for k, *_ in _READINGS} | {"balance_stable", "holding", "gripper", "tool_pose", "joint_pos"}
+    for key, value in p.feedback.items():
+        if key not in shown:
+            rows.append((key, f"{value:.3f}" if isinstance(value, float) else str(value)))
+    return head, rows
+
+
+def argument_text(value: Any) -> str:
+    """An argument as a person reads it: JSON, with floats at most 4 decimals
+    (``6.925``, not ``6.925000000000001``)."""
+    return json.dumps(rounded(value))
+
+
+def rounded(value: Any) -> Any:
+    """``value`` with every float rounded to 4 decimals (lists and dicts copied)."""
+    if isinstance(value, float):
+        return round(value, 4)
+    if isinstance(value, list):
+        return [rounded(v) for v in value]
+    if isinstance(value, dict):
+        return {k: rounded(v) for k, v in value.items()}
+    return value

@@ -11,6 +11,8 @@ from labconsole.runtime.series import SeriesSnapshot
 
 #: Plots fewer rows high than this leave out their title and x label (compact layout).
 SHORT_ROWS = 14
+#: Plots fewer rows high than this also leave out the x ticks (the border gives the time span).
+TINY_ROWS = 9
 #: (quantity, title, y label)
 PLOTS = (("ph", "pH", "pH"), ("ec_us_cm", "EC", "uS/cm"), ("balance_g", "Balance", "g"))
 
@@ -44,18 +46,25 @@ class QuantityPlot(PlotextPlot):
         # A short plot (the compact layout) spends no rows on a title or an axis label: the
         # latest value goes in the border, the x axis is lab time in s as the border says.
         short = 0 < self.size.height < SHORT_ROWS
+        tiny = 0 < self.size.height < TINY_ROWS
         if not short:
             plt.xlabel("lab time (s)")
         self.border_subtitle = "lab time (s)" if short else ""
+        if tiny:
+            plt.xfrequency(0)  # three rows of data instead of one
+            plt.yfrequency(2)
         if self._points:
             xs = [p[0] for p in self._points]
             ys = [p[1] for p in self._points]
+            if tiny:
+                self.border_subtitle = f"lab time {xs[0]:.0f}-{xs[-1]:.0f} s"
             if self.target is not None:
                 centre, tol = self.target
                 plt.hline(centre + tol, "green")
                 plt.hline(centre - tol, "green")
             plt.plot(xs, ys, marker="braille")
-            latest = f"{self.title} {ys[-1]:.2f} {self.unit}".rstrip()
+            unit = "" if self.unit == self.title else f" {self.unit}"
+            latest = f"{self.title} {ys[-1]:.2f}{unit}"
             if short:
                 self.border_title = latest
             else:
@@ -69,7 +78,9 @@ class QuantityPlot(PlotextPlot):
         self.refresh()
 
     def on_resize(self) -> None:
-        if (0 < self.size.height < SHORT_ROWS) != (self.border_subtitle == "lab time (s)"):
+        shape = (0 < self.size.height < SHORT_ROWS, 0 < self.size.height < TINY_ROWS)
+        if shape != getattr(self, "_shape", None):
+            self._shape = shape
             self._draw()
 
     def render(self):

@@ -19,8 +19,82 @@ from labconsole.app.widgets.proposal import ProposalPane
 from labconsole.app.widgets.sensor_plots import SensorPlots
 
 
+#: The panes a narrow terminal shows one at a time beside the Proposal, in the order ``w`` cycles
+#: them (a compact one keeps Lab state and switches between Gate and Experience).
+SIDE_PANES = ("state", "gate", "experience")
+_SIDE_IDS = {"state": "lab-state", "gate": "gate", "experience": "experience"}
+_SIDE_TITLES = {"state": "Lab state", "gate": "Gate", "experience": "Experience"}
+
+
 class TrialView(Container):
-    """Draws a :class:`TrialModel`: incrementally while a trial runs, in full when replay jumps."""
+    """Draws a :class:`TrialModel`: incrementally while a trial runs, in full when replay jumps.
+
+    On a terminal narrower than the wide layout not every pane fits beside the Proposal; which
+    one shows is ``side`` (the class ``-side-<name>``, see app.tcss), and :meth:`next_side`
+    moves on to the next.
+    """
+
+    def __init__(self, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.side = "gate"
+        self.add_class("-side-gate")
+
+    def switchable(self) -> tuple[str, ...]:
+        """The panes that take turns at the current width (none in the wide layout)."""
+        screen = self.screen
+        if screen.has_class("-narrow"):
+            return SIDE_PANES
+        if screen.has_class("-compact"):
+            return ("gate", "experience")
+        return ()
+
+    def next_side(self) -> str | None:
+        """Show the next switchable pane; returns its title (None: every pane is shown)."""
+        panes = self.switchable()
+        if not panes:
+            return None
+        current = self.side if self.side in panes else panes[0]
+        self.show_side(panes[(panes.index(current) + 1) % len(panes)])
+        return _SIDE_TITLES[self.side]
+
+    def show_side(self, name: str) -> None:
+        """Make ``name`` (``state``, ``gate`` or ``experience``) the pane shown beside the Proposal."""
+        self.remove_class(f"-side-{self.side}")
+        self.side = name
+        self.add_class(f"-side-{name}")
+        self._hint()
+
+    def on_resize(self) -> None:
+        self._hint()
+        self.fit_rows()
+
+    def fit_rows(self) -> None:
+        """Split the height between the panes and the plots (app.tcss) while both get their
+        minimum; on a shorter terminal give each its minimum and let the view scroll.
+
+        (Textual gives every ``fr`` child of a scrolling container the whole visible height, so
+        the view scrolls only when it must, with fixed heights.)
+        """
+        panes, lower = self.query_one("#panes"), self.query_one("#lower")
+        need = sum(int(w.styles.min_height.value) if w.styles.min_height else 0 for w in (panes, lower))
+        short = 0 < self.size.height < need
+        if short == (self.styles.overflow_y == "auto"):
+            return
+        if short:
+            for w in (panes, lower):
+                w.styles.height = int(w.styles.min_height.value)
+            self.styles.overflow_y = "auto"
+        else:
+            for w in (panes, lower):
+                w.styles.height = None
+            self.styles.overflow_y = "hidden"
+
+    def _hint(self) -> None:
+        # Where panes take turns, their border says how to get to the others.
+        panes = self.switchable()
+        for name in SIDE_PANES:
+            pane = self.query_one(f"#{_SIDE_IDS[name]}")
+            pane.border_subtitle = "w: next pane" if name in panes else ""
 
     def compose(self):
         with Horizontal(id="panes"):
