@@ -15,7 +15,7 @@ from agents.skills.labskill import ATOMIC_NAMES, TOOLS
 from agents.skills.toolbox import ToolError
 
 if TYPE_CHECKING:
-    from agents.loop.trial import TrialRunner
+    from agents.loop.ports import StepHost
 
 TOOL_NAMES = frozenset(t.name for t in TOOLS)
 
@@ -23,10 +23,10 @@ TOOL_NAMES = frozenset(t.name for t in TOOLS)
 class Dispatcher:
     """Runs approved actions for one trial runner, updating its state and its trajectory."""
 
-    def __init__(self, runner: "TrialRunner", observer: Observer):
+    def __init__(self, runner: "StepHost", observer: Observer):
         self.runner, self.observer = runner, observer
 
-    def dispatch(self, act: dict[str, Any], used_experience: list[str]) -> Dispatched:
+    def dispatch(self, act: dict[str, Any], used_experience: list[str], intent: str = "") -> Dispatched:
         name = act["action"]
         if name in TOOL_NAMES:
             ok, fb = self._tool(act)
@@ -36,7 +36,8 @@ class Dispatcher:
         else:
             ok, fb = self._atomic(act)
         r = self.runner
-        r.trajectory.actions.append(ActionRecord(r.step_no, act, ok, fb, tuple(used_experience), len(r.state.additions)))
+        r.trajectory.actions.append(ActionRecord(r.step_no, act, ok, fb, tuple(used_experience), len(r.state.additions), intent,
+                                                 round(float(r.lab.clock()), 6)))
         return Dispatched(act, ok, fb)
 
     def _tool(self, act: dict[str, Any]) -> tuple[bool, dict[str, Any]]:

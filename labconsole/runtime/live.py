@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from agents.safety.approval import ApprovalPolicy, ApprovalRule, InteractiveApprover, evaluate_rules
 from agents.loop.trial import TrialControl
@@ -24,6 +24,9 @@ from labconsole.runtime.thumbnail import thumbnail_record
 
 #: Wall seconds between two series updates while readings stream in.
 SERIES_EVERY_S = 0.25
+
+if TYPE_CHECKING:
+    from labconsole.session import RunSpec, Session
 
 
 class LiveTrial:
@@ -39,7 +42,7 @@ class LiveTrial:
         rules: Approval rules to start with (kept across trials of one console).
     """
 
-    def __init__(self, spec: Any, approval: str, speed: float | None, sink: Sink, *, session_provider: Callable[[Any], Any] | None = None, rules: list[ApprovalRule] | None = None) -> None:
+    def __init__(self, spec: RunSpec, approval: str, speed: float | None, sink: Sink, *, session_provider: Callable[[RunSpec], Session] | None = None, rules: list[ApprovalRule] | None = None) -> None:
         self.spec = spec
         policy = ApprovalPolicy(approval)
         if rules is not None:
@@ -51,7 +54,7 @@ class LiveTrial:
         self.series = SensorSeries()
         self.sink = sink
         self.session_provider = session_provider
-        self.session: Any = None
+        self.session: Session | None = None
         self._close_session = session_provider is None
         self._done_lock = threading.Lock()
         # Held while the preview copies the lab: the trial must not move it meanwhile.
@@ -68,7 +71,7 @@ class LiveTrial:
 
         try:
             s = self.spec
-            self.session = self.session_provider(s) if self.session_provider else Session(lab_id=s.lab_id, profile_seed=s.profile_seed, memory=s.memory)
+            self.session = self.session_provider(s) if self.session_provider else Session.open(s)
             result = run_trial(self.session, self.spec, approver=self.approver, subscribers=[self._on_event], control=self.control)
             self.sink(TrialEnded(result.to_dict()))
         except Exception as exc:  # shown in the UI, not swallowed

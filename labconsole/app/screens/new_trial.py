@@ -54,7 +54,7 @@ def build_spec(fields: dict[str, str], base: RunSpec | None = None) -> RunSpec:
     tolerance, ec_tolerance = number("tolerance", "pH tolerance"), number("ec_tolerance", "EC tolerance")
     goal = goal_for(fields.get("task", "ph"), target=number("target", "target pH"), tolerance=0.2 if tolerance is None else tolerance,
                     target_ec=number("target_ec", "target EC"), ec_tolerance=30.0 if ec_tolerance is None else ec_tolerance,
-                    liquid=fields.get("liquid") or "water", mass=number("mass", "mass"))
+                    liquid=fields.get("liquid") or None, mass=number("mass", "mass"))
     if problems := goal_problems(goal):  # the same checks as the CLI's, before any trial starts
         raise ValueError("; ".join(problems))
     policy = fields.get("policy", "planner")

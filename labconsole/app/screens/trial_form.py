@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-from agents.goals import POUR_LIQUIDS, TASKS
+from agents.goals import DEFAULT_LIQUID, POUR_LIQUIDS, TASKS
 from agents.methods import METHODS
 from labconsole.runtime.pacing import SPEEDS, speed_label
 
@@ -74,7 +74,7 @@ TRIAL_FIELDS: tuple[TrialField, ...] = (
     TrialField("tolerance", "pH tolerance", _goal("ph_tolerance", 0.2), applies=_for_tasks("ph", "phec")),
     TrialField("target_ec", "target EC uS/cm", _goal("target_ec_us_cm"), placeholder="300", applies=_for_tasks("phec")),
     TrialField("ec_tolerance", "EC tolerance", _goal("ec_tolerance_us_cm", 30.0), applies=_for_tasks("phec")),
-    TrialField("liquid", "liquid", lambda spec, speed: getattr(getattr(spec, "goal", None), "liquid", None) or "water",
+    TrialField("liquid", "liquid", lambda spec, speed: getattr(getattr(spec, "goal", None), "liquid", None) or DEFAULT_LIQUID,
                choices=[(x, x) for x in POUR_LIQUIDS], applies=_for_tasks("pour")),
     TrialField("mass", "mass g", _goal("target_mass_g"), placeholder="20", applies=_for_tasks("pour")),
     TrialField("method", "method", _spec("method", "labevolver"), choices=[(m, m) for m in METHODS]),
