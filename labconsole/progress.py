@@ -86,5 +86,5 @@ class StderrProgress:
             fb = data["feedback"]
             print(prefix + f"  pH {fb.get('ph')}  EC {fb.get('ec_us_cm')} uS/cm", file=self.out)
         elif t == "trial.end":
-            print(f"trial {data['trial_id']}: {'SUCCESS' if data['success'] else 'not reached'}, {data['additions']} additions, {data['gate_intercepts']} gate intercepts, {data['lab_time_s']} s lab time", file=self.out)
+            print(f"trial {data['trial_id']}: {'SUCCESS' if data['success'] else 'not reached'}, {data['additions']} addition{'' if data['additions'] == 1 else 's'}, {data['gate_intercepts']} gate intercept{'' if data['gate_intercepts'] == 1 else 's'}, {data['lab_time_s']} s lab time", file=self.out)
         self.out.flush()

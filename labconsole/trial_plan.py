@@ -72,7 +72,7 @@ class TrialPlan:
 
     def lines(self) -> list[str]:
         """The plan as text, one line each (the CLI prints them; the dialog shows them)."""
-        from labconsole.app.event_text import action_text
+        from labconsole.event_text import action_text
 
         out = [f"{self.goal_text} ({self.method})", "", "bench (inventory sheet)"]
         for item in self.labware:

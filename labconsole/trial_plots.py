@@ -5,10 +5,7 @@ never on it."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from labconsole.trial_report import Pour, TrialRecord
+from typing import Any
 
 #: One colour per quantity and mark, kept apart (matplotlib's tab10).
 COLOURS = {"ph": "tab:blue", "ec": "tab:orange", "balance": "tab:green", "settled": "black", "goal": "tab:red", "stop": "tab:purple"}
@@ -23,7 +20,7 @@ def _pyplot() -> Any:
     return plt
 
 
-def _series(rec: "TrialRecord", index: int) -> tuple[list[float], list[float]]:
+def _series(rec: Any, index: int) -> tuple[list[float], list[float]]:
     """Column ``index`` of the sensor rows over lab time; a gap (the probe out of the liquid)
     breaks the line instead of joining its ends."""
     xs, ys = [], []
@@ -38,8 +35,8 @@ def _series(rec: "TrialRecord", index: int) -> tuple[list[float], list[float]]:
     return xs, ys
 
 
-def plot_curves(rec: "TrialRecord", path: Path) -> Path:
-    """pH, EC and balance over lab time, one panel each: the readings (at the instruments' rate
+def plot_curves(rec: Any, path: Path) -> Path:
+    """(``rec``: a :class:`labconsole.trial_report.TrialRecord`.) pH, EC and balance over lab time, one panel each: the readings (at the instruments' rate
     where the recording has them), settled measurements as dots, the goal as a band."""
     plt = _pyplot()
     goal = rec.goal
@@ -73,7 +70,7 @@ def plot_curves(rec: "TrialRecord", path: Path) -> Path:
     return path
 
 
-def plot_pours(rec: "TrialRecord", pours: list["Pour"], path: Path) -> Path:
+def plot_pours(rec: Any, pours: list[Any], path: Path) -> Path:
     """The balance during each pour, from the pour's start (net of what was on the pan then),
     against the mass it was asked for."""
     plt = _pyplot()

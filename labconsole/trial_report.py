@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-from labconsole.app.event_text import action_text, outcome_text
+from labconsole.event_text import action_text, outcome_text
 
 #: Files a report consists of (``pour.png`` only for a trial that poured).
 REPORT_FILES = ("report.md", "curves.png", "pour.png", "sensors.csv", "steps.csv")

@@ -18,6 +18,17 @@ from .writer import METADATA_NAME
 INTERRUPTED_LOG = "trial.interrupted"
 
 
+def _take_event(body: dict[str, Any], widen: Any, ranges: dict[str, Any]) -> str | None:
+    """Widen the ranges by one event envelope; the message of a ``trial.interrupted`` log event."""
+    widen("seq", body["seq"])
+    widen("step", body.get("step", 0))
+    widen("t_lab", float(body["t_lab"]))
+    ranges.setdefault("trial_id", body.get("trial_id"))
+    if body.get("type") == "log" and (body.get("data") or {}).get("name") == INTERRUPTED_LOG:
+        return str(body["data"].get("message") or "interrupted")
+    return None
+
+
 def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Summarise a recording (complete or truncated) by streaming it once.
 
@@ -68,14 +79,7 @@ def recording_info(path: str | os.PathLike[str]) -> dict[str, Any]:
                     event_types.get(topic[len(EVENT_TOPIC_PREFIX):], 0) + 1)
                 # Envelopes are small (camera pixels live on their own topics): cheap to parse.
                 where = f"{path}: message on {printable(topic)} (MCAP seq {record.sequence})"
-                body = check_event(decode_body(record.data, where), where)
-                widen("seq", body["seq"])
-                widen("step", body.get("step", 0))
-                widen("t_lab", float(body["t_lab"]))
-                if "trial_id" not in ranges:
-                    ranges["trial_id"] = body.get("trial_id")  # type: ignore[assignment]
-                if body.get("type") == "log" and (body.get("data") or {}).get("name") == INTERRUPTED_LOG:
-                    interrupted = str(body["data"].get("message") or "interrupted")
+                interrupted = _take_event(check_event(decode_body(record.data, where), where), widen, ranges) or interrupted
 
     rec_meta = metadata.get(METADATA_NAME, {})
     trial_id = rec_meta.get("trial_id") or ranges.get("trial_id")

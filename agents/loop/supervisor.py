@@ -61,7 +61,7 @@ class Supervisor:
         for fault in sorted(set(faults or [])):
             learned.append(f"the lab reported {fault} ({(faults or []).count(fault)}x)")
         remains, progress = self._remaining(state, first, last, stale)
-        parts = [f"step {step}: {len(done)} additions ({', '.join(done) or 'none'})"]
+        parts = [f"step {step}: {len(done)} addition{'' if len(done) == 1 else 's'} ({', '.join(done) or 'none'})"]
         if last is not None:
             parts.append("readings: " + " -> ".join(f"pH {r.ph:.2f}" + (f"/EC {r.ec_us_cm:.0f}" if g.task == "phec" and r.ec_us_cm is not None else "") for r in readings[-4:]) + (" (stale: added since)" if stale else ""))
         if learned:

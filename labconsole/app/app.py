@@ -148,7 +148,7 @@ class LabConsoleApp(App):
             self.push_screen(MemoryScreen(self.bank))
 
     def action_replay(self) -> None:
-        from labconsole.commands._checks import default_recordings_folder, recent_recordings
+        from labconsole.data_folder import default_recordings_folder, recent_recordings
 
         def done(path: Path | None) -> None:
             if path is not None:

@@ -13,7 +13,7 @@ QUALIFY row_number() OVER (PARTITION BY kind ORDER BY successes DESC, score DESC
 WHERE times_retrieved >= 5 AND successes = 0 ORDER BY times_retrieved DESC;"""),
     ('Gate intercepts per rule per trial', """SELECT rule, tick, intercepts FROM gate_intercepts ORDER BY rule, tick;"""),
     ('Success rate and lab time by method', """SELECT method, count(*) AS trials, avg(success::INT) AS success_rate,
-       avg((metrics->>'lab_s')::DOUBLE) AS mean_lab_s
+       avg((metrics->>'lab_time_s')::DOUBLE) AS mean_lab_s
 FROM trials WHERE success IS NOT NULL GROUP BY method ORDER BY success_rate DESC;"""),
     ('Why was a record forgotten, and when?', """SELECT event_id, op, delta, score_after, tick, reason FROM experience_events
 WHERE experience_id = 'exp-3f2a9c0b1d2e' ORDER BY event_id;"""),

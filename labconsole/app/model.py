@@ -118,7 +118,7 @@ def _level(event: dict[str, Any]) -> str:
 
 
 def summarise(event: dict[str, Any]) -> str:
-    """One readable line for the event log (see :mod:`labconsole.app.event_text`)."""
-    from labconsole.app.event_text import summarise as readable
+    """One readable line for the event log (see :mod:`labconsole.event_text`)."""
+    from labconsole.event_text import summarise as readable
 
     return readable(event)

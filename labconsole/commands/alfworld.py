@@ -44,8 +44,9 @@ errors = guarded(_data_error, _bank_error, _llm_error)
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("alfworld", help="the household agent on ALFWorld text games: setup, stream, eval",
-                              description="The same outer loop on ALFWorld (alfworld 0.4.2 text games): continual streams and frozen-bank evaluation.")
+    p = subparsers.add_parser("alfworld", help="the household agent on ALFWorld text games: setup, stream, eval, play",
+                              description="The same outer loop on ALFWorld (alfworld 0.4.2 text games): continual streams, frozen-bank "
+                                          "evaluation, and one game played in the console (play).")
     sub = p.add_subparsers(dest="alfworld_command", metavar="COMMAND")
     s = sub.add_parser("setup", help="verify the game archive's SHA256SUMS and unpack it under the user's cache folder")
     s.add_argument("--archive-dir", default=None, help="folder with the archive and SHA256SUMS (default: ../shared/alfworld beside the repository)")
@@ -65,7 +66,10 @@ def register(subparsers: Any) -> None:
     ev.add_argument("--games", type=int, default=None, help="play a seeded sample of this many games (default all)")
     ev.add_argument("--method", default="labevolver", help="method whose retrieval reads the bank (default labevolver)")
     ev.set_defaults(func=handle_eval)
-    pl = sub.add_parser("play", help="one game in the console: text state, proposal, gate verdict, retrieved experience; approve/veto/edit")
+    pl = sub.add_parser("play", help="one game in the console: text state, proposal, gate verdict, retrieved experience; approve/veto/edit",
+                        description="Play one game with a person deciding each command in the console. When stdout is not a terminal "
+                                    "(a pipe, a file) the game is played without the console, every command the gate passes approved, "
+                                    "one line per step on stdout; exit 0 won, 3 lost.")
     pl.add_argument("--split", default="valid_unseen", help="split (default valid_unseen)")
     pl.add_argument("--game", type=int, default=1, help="which game of the seeded order (default 1)")
     pl.add_argument("--seed", type=int, default=1, help="shuffle seed (default 1)")
@@ -230,12 +234,28 @@ def handle_play(args: argparse.Namespace) -> int:
                                 approve=approve, subscribers=[subscriber]).run(game)
 
     try:
+        if not sys.stdout.isatty():
+            # A console drawn into a pipe waits for keys no one types: play it plainly instead.
+            print("labconsole alfworld play: stdout is not a terminal, so the game is played without the console "
+                  "(every command the gate passes is approved)", file=sys.stderr)
+            result = run(None, _print_step)
+            print(f"{'won' if result.won else 'lost'} {result.game} in {result.steps} steps ({result.gate_intercepts} gate intercepts)")
+            return 0 if result.won else 3
         AlfworldApp(run).run()
     finally:
         if bank is not None:
             bank.close()
         world.close()
     return 0
+
+
+def _print_step(event: dict[str, Any]) -> None:
+    """One line per command and what the world answered (``alfworld play`` into a pipe)."""
+    data = event.get("data") or {}
+    if event.get("type") == "trial.start":
+        print(f"goal: {data.get('goal_text')}", flush=True)
+    elif event.get("type") == "dispatch":
+        print(f"{event.get('step', 0):>3} > {data.get('command')}\n      {' '.join(str(data.get('observation', '')).split())[:200]}", flush=True)
 
 
 def plot_stream(run: Any, path: str) -> str:

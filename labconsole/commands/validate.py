@@ -87,7 +87,7 @@ def describe(verdicts: list[dict[str, Any]], lines: list[str]) -> list[str]:
     if not total:
         out.append("the protocol is empty: nothing to check (one JSON action per line)")
     elif not blocked:
-        out.append(f"all {total} lines would pass the safety gate")
+        out.append("the 1 line would pass the safety gate" if total == 1 else f"all {total} lines would pass the safety gate")
     else:
         which = ", ".join(map(str, blocked[:10])) + (" ..." if len(blocked) > 10 else "")
         out.append(f"{len(blocked)} of {total} lines would be blocked (line{'s' if len(blocked) > 1 else ''} {which}); "

@@ -19,6 +19,8 @@ def console_env(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.Mo
     monkeypatch.setenv("XDG_CONFIG_HOME", str(home))
     monkeypatch.setenv("LABCONSOLE_CONFIG", str(home / "absent-config.toml"))
     monkeypatch.setenv("LABCONSOLE_KEYMAP", str(home / "absent-keymap.toml"))
+    # The console records into (and bare labconsole learns in) the data folder: a test's own.
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("data")))
     for name in ("LABCONSOLE_THEME", "LABCONSOLE_SPEED", "LABCONSOLE_MEMORY"):
         monkeypatch.delenv(name, raising=False)
     monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))

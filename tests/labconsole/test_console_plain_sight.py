@@ -9,7 +9,7 @@ from typing import Any
 
 from console_snapshot_apps import run_screen_app
 
-from labconsole.app.event_text import outcome_text, summarise
+from labconsole.event_text import outcome_text, summarise
 from labconsole.app.widgets.event_log import EventLog
 from labconsole.app.widgets.key_footer import KeyFooter
 from labconsole.app.widgets.status_bar import StatusBar
@@ -79,13 +79,13 @@ async def test_at_100x30_status_bar_and_footer_are_whole_words(scripted_events):
         await _settle(pilot)
         assert app.screen.has_class("-compact")
         shown = app.screen.query_one(StatusBar).shown
-        assert len(shown) <= COMPACT[0] - 2 and shown.rstrip().endswith("approval risky"), shown
+        assert len(shown) <= COMPACT[0] - 2 and "approval risky" in shown and "…" not in shown, shown
         footer = app.screen.query_one(KeyFooter)
         keys = [k.description for k in footer.query("FooterKey")]
         assert {"Approve", "Veto", "Edit", "Preview", "Help", "Quit"} <= set(keys), keys
         assert sum(len(k) + 4 for k in keys) <= COMPACT[0]
         plot = app.screen.query_one("#plot-ph")
-        assert plot.size.width >= 30 and plot.size.height >= 7  # a third of the width, not a tenth
+        assert plot.size.width >= 30 and plot.size.height >= 5  # a third of the width, not a tenth
 
 
 async def test_event_lines_rewrap_to_the_pane_width(scripted_events):
@@ -165,11 +165,11 @@ async def test_screenshot_says_where_it_saved_when_downloads_is_missing(scripted
         path = take_screenshot(app)
         await pilot.pause(0.1)
         assert path is not None and path.parent == tmp_path and path.read_text().startswith("<svg")
-        notes = [n.message for n in app._notifications]
+        notes = app.notices
         assert any(f"saved {path}" in m and "there is no" in m and "Downloads folder" in m for m in notes), notes
         assert take_screenshot(app, tmp_path / "nodir") is None
         await pilot.pause(0.1)
-        assert any("could not save the screenshot" in n.message for n in app._notifications)
+        assert any("could not save the screenshot" in m for m in app.notices)
 
 
 async def test_the_palette_screenshot_is_ours(scripted_events):

@@ -21,6 +21,8 @@ import pytest
 pytestmark = pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed (bash scripts/bootstrap.sh test installs it)")
 
 LABCONSOLE = Path(sys.executable).with_name("labconsole")
+#: The checkout under test: the program must load this code, whatever the venv was installed from.
+REPO = Path(__file__).resolve().parents[2]
 
 
 class Terminal:
@@ -82,6 +84,9 @@ def terminal(tmp_path):
         "LABCONSOLE_KEYMAP": str(tmp_path / "absent-keymap.toml"),
         "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
         "TERM": "xterm-256color",
+        "PYTHONPATH": str(REPO),
+        # The console records every trial into the data folder: a test's, not the user's.
+        "XDG_DATA_HOME": str(tmp_path / "data"),
     }
     term = Terminal(f"{LABCONSOLE} run --seed 1 --approval always --max-steps 20", env)
     yield term
@@ -107,7 +112,7 @@ def test_approve_veto_edit_and_quit_in_a_real_terminal(terminal):
         assert not re.search(r"holding: None", screen)
 
     # veto, with a reason
-    screen = t.wait_for(rf"step (?!{step}\b)\d+  intent[\s\S]*AWAITING APPROVAL")
+    screen = t.wait_for(rf"AWAITING APPROVAL[\s\S]*step (?!{step}\b)\d+  intent")
     step = _step_of(screen)
     t.keys("v")
     t.wait_for(r"Veto: why\?")
@@ -117,7 +122,7 @@ def test_approve_veto_edit_and_quit_in_a_real_terminal(terminal):
     assert re.search(rf"{step:3d} VETO by human", screen)
 
     # edit: replace the action; the gate checks the edit, then it runs
-    screen = t.wait_for(rf"step (?!{step}\b)\d+  intent[\s\S]*AWAITING APPROVAL")
+    screen = t.wait_for(rf"AWAITING APPROVAL[\s\S]*step (?!{step}\b)\d+  intent")
     step = _step_of(screen)
     t.keys("e")
     t.wait_for(r"Edit the action")

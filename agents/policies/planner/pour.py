@@ -85,7 +85,7 @@ class PourSteps:
             return self._proposal(intent, act, ctx, {"why": "no balance reading"})
         remaining = target - got
         if abs(remaining) <= goal.mass_tolerance_g * 0.75 or remaining < 0 or len(pours) >= MAX_POURS:
-            report = f"{got:.2f} g of {goal.liquid or 'liquid'} in {dst} after {len(pours)} pours (target {target:.2f} g)"
+            report = f"{got:.2f} g of {goal.liquid or 'liquid'} in {dst} after {len(pours)} pour{'' if len(pours) == 1 else 's'} (target {target:.2f} g)"
             return self._proposal("report the result", action("finish", report=report), ctx, {"balance_g": got, "pours": len(pours)})
         gains, why = self._pour_gains(ctx, remaining, first=not pours)
         held = ctx.state.A.holding if self.method.structured_state else raw_holding(ctx.history)

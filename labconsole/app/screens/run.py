@@ -36,7 +36,7 @@ from labconsole.runtime.series import SeriesSnapshot
 from labconsole.app.widgets.camera_view import CameraView
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.proposal import ProposalPane
-from labconsole.app.event_text import memory_label, outcome_text, progress_text, record_label
+from labconsole.event_text import memory_label, outcome_text, progress_text, record_label
 from labconsole.app.widgets.key_footer import KeyFooter
 from labconsole.app.widgets.status_bar import StatusBar
 from labconsole.app.widgets.trial_view import TrialView

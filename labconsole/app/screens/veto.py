@@ -37,7 +37,7 @@ class VetoModal(Dialog[str | None]):
         self.action = action
 
     def compose(self) -> ComposeResult:
-        from labconsole.app.event_text import action_text
+        from labconsole.event_text import action_text
 
         with Vertical(classes="dialog", id="veto"):
             yield Label("Veto: why? Enter confirms, Esc cancels. The agent replans from your reason; it is kept as safety experience.", classes="dialog-title")

@@ -1,0 +1,147 @@
+"""A researcher's day at the command line: the defects of issue 26 that live outside the screens.
+
+Each test runs the real program (``python -m labconsole.cli`` in a subprocess, this checkout)
+or the real bank and lab, and fails for the one reason its name gives.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _env(tmp_path: Path, **extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("LABCONSOLE_")}
+    env.update(PYTHONPATH=str(REPO), XDG_DATA_HOME=str(tmp_path / "data"), XDG_CONFIG_HOME=str(tmp_path / "config"),
+               MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), **extra)
+    return env
+
+
+def _cli(tmp_path: Path, *args: str, timeout: float = 120, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "labconsole.cli", *args], cwd=tmp_path, env=_env(tmp_path), capture_output=True,
+                          text=True, timeout=timeout, **kw)
+
+
+# ---------------------------------------------------------------------------------------- defect 2
+
+def test_alfworld_help_lists_play(tmp_path):
+    top = " ".join(_cli(tmp_path, "--help").stdout.split())
+    assert "ALFWorld text games: setup, stream, eval, play" in top, top
+    r = _cli(tmp_path, "alfworld", "--help")
+    description = " ".join(r.stdout.split("positional arguments", 1)[0].split())
+    assert r.returncode == 0 and "play" in description, description
+
+
+def test_alfworld_play_into_a_pipe_ends_instead_of_spinning(tmp_path):
+    pytest.importorskip("alfworld")
+    data = os.environ.get("ALFWORLD_DATA", "")
+    if not data or not Path(data).is_dir():
+        pytest.skip("ALFWorld games not unpacked (labconsole alfworld setup)")
+    env = _env(tmp_path, ALFWORLD_DATA=data)
+    r = subprocess.run([sys.executable, "-m", "labconsole.cli", "alfworld", "play", "--max-steps", "5"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert r.returncode in (0, 3), r.stderr
+    assert "not a terminal" in r.stderr and ("won" in r.stdout or "lost" in r.stdout), (r.stdout, r.stderr)
+
+
+# ---------------------------------------------------------------------------------------- defect 7
+
+def test_the_documented_lab_time_query_gives_each_methods_lab_time(tmp_path):
+    from labconsole.app.example_queries import EXAMPLE_QUERIES
+    from memory import ExperienceBank
+
+    bank = tmp_path / "bank.duckdb"
+    r = _cli(tmp_path, "run", "--task", "pour", "--seed", "1", "--memory", str(bank), "--headless", "--json")
+    assert r.returncode == 0, r.stderr
+    lab_time = json.loads(r.stdout)["lab_time_s"]
+    sql = dict(EXAMPLE_QUERIES)["Success rate and lab time by method"]
+    with ExperienceBank(str(bank), read_only=True) as b:
+        columns, rows = b.sql(sql)
+    mean = rows[0][columns.index("mean_lab_s")]
+    assert mean is not None and abs(mean - lab_time) < 1e-6, rows
+
+
+# ---------------------------------------------------------------------------------------- defect 8
+
+def test_a_trial_interrupted_with_ctrl_c_is_marked_interrupted_in_the_recording_and_the_bank(tmp_path):
+    from memory import ExperienceBank
+
+    bank, rec = tmp_path / "bank.duckdb", tmp_path / "runs"
+    proc = subprocess.Popen([sys.executable, "-m", "labconsole.cli", "run", "--task", "ph", "--seed", "1", "--memory", str(bank),
+                             "--record", str(rec), "--headless"], cwd=tmp_path, env=_env(tmp_path), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not list(rec.glob("*.mcap")):
+        time.sleep(0.2)
+    time.sleep(2.0)  # a few steps in
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    (path,) = rec.glob("*.mcap")
+    info = _cli(tmp_path, "recordings", "info", str(path))
+    assert "INTERRUPTED" in info.stdout and "closed normally" not in info.stdout, info.stdout
+    as_json = json.loads(_cli(tmp_path, "recordings", "info", str(path), "--json").stdout)
+    assert as_json["interrupted"] and not as_json["ended"]
+    with ExperienceBank(str(bank), read_only=True) as b:
+        _, rows = b.sql("SELECT success, metrics->>'interrupted' FROM trials")
+    assert rows == [(None, "true")], rows
+
+
+# ---------------------------------------------------------------------------------------- defect 12
+
+def test_a_mistyped_memory_folder_is_refused_and_nothing_is_created(tmp_path):
+    r = _cli(tmp_path, "run", "--memory", str(tmp_path / "no" / "such" / "dir" / "bank.duckdb"), "--headless", "--max-steps", "1")
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    assert "no such folder" in r.stderr and "mkdir -p" in r.stderr, r.stderr
+    assert not (tmp_path / "no").exists()
+
+
+def test_recording_into_an_unwritable_folder_says_it_is_not_writable(tmp_path):
+    # /sys refuses new files even to root: the case a person without permission meets.
+    r = _cli(tmp_path, "run", "--record", "/sys/labconsole-test/", "--headless", "--max-steps", "1")
+    assert r.returncode == 1, r.stderr
+    assert "cannot record into /sys/labconsole-test" in r.stderr and "does not exist" not in r.stderr, r.stderr
+
+
+# ---------------------------------------------------------------------------------------- polish
+
+def test_a_goal_flag_the_task_ignores_is_refused(tmp_path):
+    r = _cli(tmp_path, "run", "--task", "ph", "--mass", "5", "--headless")
+    assert r.returncode == 2 and "--mass is for --task pour" in r.stderr, r.stderr
+    r = _cli(tmp_path, "plan", "--task", "pour", "--target", "5")
+    assert r.returncode == 2 and "--target is for --task ph or phec" in r.stderr, r.stderr
+
+
+def test_validate_of_one_good_line_says_the_line(tmp_path):
+    (tmp_path / "one.jsonl").write_text('{"action": "observe", "args": {}}\n')
+    r = _cli(tmp_path, "validate", "one.jsonl", "--scenario", "ph")
+    assert "all 1 lines" not in r.stdout and "the 1 line would pass" in r.stdout, r.stdout
+
+
+# ---------------------------------------------------------------------------------------- every trial kept
+
+def test_headless_runs_record_only_when_asked(tmp_path):
+    r = _cli(tmp_path, "run", "--task", "pour", "--seed", "1", "--headless", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["recording"] is None
+    assert not (tmp_path / "data" / "labconsole" / "recordings").exists()
+
+
+def test_plan_prints_the_bench_the_steps_and_an_estimate_without_moving_anything(tmp_path):
+    r = _cli(tmp_path, "plan", "--task", "ph", "--target", "5", "--json")
+    assert r.returncode == 0, r.stderr
+    plan = json.loads(r.stdout)
+    assert {i["id"] for i in plan["labware"]} >= {"beaker", "probe", "rod"} and {x["reagent"] for x in plan["reagents"]} >= {"HCl", "NaOH"}
+    actions = [s["action"]["action"] for s in plan["steps"]]
+    assert actions[:2] == ["grasp", "stir"] and "dispense" in actions and "measure" in actions
+    assert plan["first_pass_lab_time_s"] > 0 and "doses again" in plan["repeats"]
+    text = _cli(tmp_path, "plan", "--task", "pour", "--liquid", "olive_oil").stdout
+    assert "source_beaker" in text and "pour beaker 20 g" in text and "estimate" in text
