@@ -240,3 +240,68 @@ class TestPolish:
             for key in footer.query("FooterKey"):
                 assert key.region.right <= size[0], (key.description, key.region)
             assert "Close" in bottom or "Clos" not in bottom, bottom
+
+
+class TestMemoryScreen:
+    """Defect 9: no select-all or clear, stale results after a failed query, error lines cut at
+    the terminal's width, 2 M rows fetched whole with no total shown."""
+
+    async def _open(self, pilot):
+        from console_testkit import wait_until
+
+        await pilot.press("f2")
+        await wait_until(pilot, lambda: getattr(pilot.app.screen, "last", None) is not None, what="the first query")
+
+    async def _run(self, pilot, sql: str):
+        from console_testkit import wait_until
+        from textual.widgets import TextArea
+
+        screen = pilot.app.screen
+        before = screen.last
+        screen.query_one(TextArea).text = sql
+        await pilot.press("ctrl+r")
+        await wait_until(pilot, lambda: screen.last is not before, what="the query", timeout=60)
+        await pilot.pause(0.2)
+
+    @sizes
+    async def test_select_all_and_clear_the_editor(self, size, memory_bank):
+        from console_snapshot_apps import memory_app
+        from textual.widgets import TextArea
+
+        app = memory_app(memory_bank)
+        async with app.run_test(size=size) as pilot:
+            await self._open(pilot)
+            editor = app.screen.query_one(TextArea)
+            await pilot.press("f7")
+            assert editor.selected_text == editor.text and editor.text
+            await pilot.press("ctrl+l")
+            await pilot.pause(0.1)
+            assert editor.text == "" and app.focused is editor
+
+    @sizes
+    async def test_a_failed_query_clears_the_old_results_and_its_error_is_shown_whole(self, size, memory_bank):
+        from console_snapshot_apps import memory_app
+
+        app = memory_app(memory_bank)
+        async with app.run_test(size=size) as pilot:
+            await self._open(pilot)
+            table = app.screen.query_one("#results")
+            assert table.row_count > 0
+            await self._run(pilot, "SELECT kind, id, text, this_column_does_not_exist_in_the_experiences_table FROM experiences")
+            assert table.row_count == 0 and "failed" in str(table.border_title), table.border_title
+            status = app.screen.query_one("#memory-status")
+            shown = " ".join(str(status.render()).split())
+            assert "this_column_does_not_exist_in_the_experiences_table" in shown, shown
+            assert fully_on_screen(app, status) and status.size.height * status.size.width >= len(shown), (status.size, len(shown))
+
+    async def test_a_two_million_row_result_shows_the_first_thousand_and_the_total(self, memory_bank):
+        from console_snapshot_apps import memory_app
+
+        app = memory_app(memory_bank)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await self._open(pilot)
+            await self._run(pilot, "SELECT range AS i, range * 2 AS j FROM range(2000000)")
+            table = app.screen.query_one("#results")
+            assert table.row_count == 1000
+            status = " ".join(str(app.screen.query_one("#memory-status").render()).split())
+            assert "2,000,000 rows" in status and "first 1,000 shown" in status, status

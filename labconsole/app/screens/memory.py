@@ -25,19 +25,49 @@ from memory.readonly import check_query
 
 #: Longest cell the results table shows (the detail pane shows a record in full).
 CELL_CHARS = 80
-#: Rows the results table shows at most.
+#: Rows the results table shows at most (the query is asked for no more, and for the total).
 MAX_ROWS = 1000
+#: The column the paged query adds for the total row count.
+_TOTAL = "__labconsole_total_rows__"
 _EXP_ID = re.compile(r"^exp-[0-9a-f]{6,}$")
 
 DEFAULT_QUERY = "SELECT kind, id, text, score, uses, successes FROM experience_usefulness ORDER BY score DESC LIMIT 50;"
 
 
-class QueryFinished(Message, bubble=False):
-    """A query ran (rows) or failed (error)."""
+def paged(query: str) -> str | None:
+    """``query`` asked for its first MAX_ROWS rows and the total, in one statement; None for a
+    statement that is not a plain query (DESCRIBE, SHOW, SUMMARIZE, EXPLAIN, PRAGMA run as typed).
 
-    def __init__(self, query: str, columns: list[str], rows: list[tuple], error: str | None, elapsed_s: float) -> None:
+    A result of two million rows is counted by DuckDB, not fetched, copied and dropped.
+    """
+    body = query.strip().rstrip(";").strip()
+    words = body.split(None, 1)
+    if not words or words[0].upper() not in ("SELECT", "WITH", "FROM", "VALUES", "TABLE"):
+        return None
+    return f'SELECT *, count(*) OVER () AS "{_TOTAL}" FROM (\n{body}\n) LIMIT {MAX_ROWS}'
+
+
+def first_page(bank: Any, query: str) -> tuple[list[str], list[tuple], int]:
+    """(columns, at most MAX_ROWS rows, total rows) of ``query`` on ``bank``."""
+    wrapped = paged(query)
+    if wrapped is not None:
+        try:
+            columns, rows = bank.sql(wrapped)
+        except BankError:
+            columns = None  # it would not wrap (a comment first, say): run it as typed
+        if columns is not None and columns and columns[-1] == _TOTAL:
+            total = int(rows[0][-1]) if rows else 0
+            return columns[:-1], [tuple(r[:-1]) for r in rows], total
+    columns, rows = bank.sql(query)
+    return columns, rows[:MAX_ROWS], len(rows)
+
+
+class QueryFinished(Message, bubble=False):
+    """A query ran (rows, and ``total`` rows in all) or failed (error)."""
+
+    def __init__(self, query: str, columns: list[str], rows: list[tuple], error: str | None, elapsed_s: float, total: int = 0) -> None:
         super().__init__()
-        self.query, self.columns, self.rows, self.error, self.elapsed_s = query, columns, rows, error, elapsed_s
+        self.query, self.columns, self.rows, self.error, self.elapsed_s, self.total = query, columns, rows, error, elapsed_s, total
 
 
 class RecordLoaded(Message, bubble=False):
@@ -54,6 +84,8 @@ class MemoryScreen(Screen):
     BINDINGS = [
         Binding("ctrl+r,f5", "run_query", "Run query", id="memory.run", tooltip="Run the SQL in the editor (read-only)"),
         Binding("ctrl+o", "focus_examples", "Examples", id="memory.examples", tooltip="Pick a saved example query"),
+        Binding("f7", "select_all", "Select all", id="memory.select_all", tooltip="Select the whole query, to type a new one over it"),
+        Binding("ctrl+l", "clear", "Clear", id="memory.clear", tooltip="Clear the editor for a new query"),
         Binding("escape,f2", "close", "Back", id="memory.close", tooltip="Back to the run screen"),
     ]
 
@@ -108,9 +140,8 @@ class MemoryScreen(Screen):
     def _run(self, query: str) -> None:
         t0 = time.perf_counter()
         try:
-            bank = self.bank_source()
-            columns, rows = bank.sql(query)
-            self.post_message(QueryFinished(query, columns, rows[:MAX_ROWS], None, time.perf_counter() - t0))
+            columns, rows, total = first_page(self.bank_source(), query)
+            self.post_message(QueryFinished(query, columns, rows, None, time.perf_counter() - t0, total))
         except Exception as exc:  # BankError, or no bank: shown in the status line
             self.post_message(QueryFinished(query, [], [], str(exc), time.perf_counter() - t0))
 
@@ -119,18 +150,34 @@ class MemoryScreen(Screen):
         table = self.query_one("#results", DataTable)
         table.clear(columns=True)
         if message.error:
+            # Nothing of the last query stays on screen to be read as this one's result.
+            table.border_title = "Results: none, the query failed (see below)"
+            self.query_one("#record-body", Static).update("")
             self._show_status(Text(sql_error_text(message.error), style="bold red"))
             return
         table.add_columns(*message.columns)
         for i, row in enumerate(message.rows):
             table.add_row(*[_cell(v) for v in row], key=str(i))
+        total = max(message.total, len(message.rows))
+        table.border_title = f"Results: {total:,} row{'' if total == 1 else 's'}"
         timing = f" in {message.elapsed_s * 1000:.0f} ms" if getattr(self.app, "show_timings", True) else ""
-        self._show_status(Text(f"{len(message.rows)} rows{timing}" + (f" (first {MAX_ROWS} shown)" if len(message.rows) >= MAX_ROWS else "")))
+        more = f", first {len(message.rows):,} shown (add ORDER BY / WHERE to choose them)" if total > len(message.rows) else ""
+        self._show_status(Text(f"{total:,} row{'' if total == 1 else 's'}{more}{timing}"))
 
     def _show_status(self, text: Text) -> None:
         self.query_one("#memory-status", Static).update(text)
 
     # ------------------------------------------------------------------ examples
+
+    def action_select_all(self) -> None:
+        editor = self.query_one("#sql-editor", TextArea)
+        editor.focus()
+        editor.select_all()
+
+    def action_clear(self) -> None:
+        editor = self.query_one("#sql-editor", TextArea)
+        editor.text = ""
+        editor.focus()
 
     def action_focus_examples(self) -> None:
         self.query_one("#examples", OptionList).focus()
