@@ -44,6 +44,8 @@ class LabConsoleApp(App):
         approval_rules: The approval rules to start with (default: agents.safety.approval.DEFAULT_RULES).
         cursor_blink: False makes every text cursor steady (snapshot tests).
         show_timings: False leaves wall-clock timings off the screen (snapshot tests).
+        scratch: The :class:`labconsole.scratch_bank.ScratchBank` the trials learn in; at quit
+            the person chooses to merge it into the real bank, drop it or keep its file.
     """
 
     TITLE = "LabEvolver lab console"
@@ -65,7 +67,7 @@ class LabConsoleApp(App):
     def __init__(self, spec: Any = None, approval: str = "risky", speed: float | None = None, *, session: Any = None,
                  settings: ConsoleSettings | None = None, replay: str | Path | None = None, memory: str | None = None,
                  script: list[dict[str, Any]] | None = None, script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None,
-                 approval_rules: list[Any] | None = None, cursor_blink: bool = True, show_timings: bool = True) -> None:
+                 approval_rules: list[Any] | None = None, cursor_blink: bool = True, show_timings: bool = True, scratch: Any = None) -> None:
         super().__init__()
         self.settings = settings if settings is not None else load_settings()
         self.spec, self.approval = spec, approval
@@ -80,6 +82,8 @@ class LabConsoleApp(App):
         self.keymap = dict(self.settings.keymap)
         self._memory_bank: Any = None
         self.notices: list[str] = []  # every notice shown, in order (tests read it)
+        #: The session's scratch bank (``run --scratch``) and, once asked at quit, what to do with it.
+        self.scratch, self.scratch_decision = scratch, None
         for theme in THEMES:
             self.register_theme(theme)
         self.theme = self.settings.theme if self.settings.theme in self.available_themes else "labevolver"
@@ -162,6 +166,24 @@ class LabConsoleApp(App):
         names = sorted(self.available_themes)
         self.theme = names[(names.index(self.theme) + 1) % len(names)] if self.theme in names else names[0]
 
+    def _ask_about_scratch(self) -> None:
+        from labconsole.app.screens.confirm import ConfirmScreen
+
+        s = self.scratch
+        summary = s.summary()
+        added = "".join(f"\n  + {t}" for t in summary.added[:20])
+        body = (f"This session's trials learned in a scratch copy of {s.original}:\n  {summary.text()}{added}\n\n"
+                f"Merge makes the copy the bank (only if nothing else changed {s.original.name} meanwhile); drop deletes the copy; "
+                f"keep leaves it at {s.path} and the bank as it was.")
+
+        def done(answer: str | None) -> None:
+            if answer is not None:
+                self.scratch_decision = answer
+                self.call_later(self.action_quit)
+
+        self.push_screen(ConfirmScreen("Scratch bank: merge what this session learned?", body,
+                                       [("merge", "Merge into the bank", "warning"), ("drop", "Drop it", "error"), ("keep", "Keep the copy", "default")]), done)
+
     def bank(self) -> Any:
         """The experience bank for the Memory screen: the one the trials write to, else the
         ``--memory`` file opened read-only. Raises BankError saying how to give one."""
@@ -180,6 +202,9 @@ class LabConsoleApp(App):
         return self._memory_bank
 
     async def action_quit(self) -> None:
+        if self.scratch is not None and self.scratch_decision is None:
+            self._ask_about_scratch()
+            return
         run = self.run_screen
         result = None
         if run is not None:

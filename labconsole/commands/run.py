@@ -86,6 +86,8 @@ def register(subparsers: Any) -> None:
                    "run records only when given --record. An existing file is never replaced: the trial records to NAME-2.mcap and says so "
                    "(--force replaces it)")
     p.add_argument("--no-record", action="store_true", help="the console records nothing (its trials cannot be replayed or reported)")
+    p.add_argument("--scratch", action="store_true", help="the console's trials learn in a copy of the bank (--memory, else the default bank); at "
+                   "quit it shows what would change and asks: merge into the bank, drop, or keep the copy (exploration without regret)")
     p.add_argument("--force", action="store_true", help="with --record FILE.mcap: replace an existing recording")
     p.add_argument("--headless", action="store_true", help="no UI: run to the end and print a summary (implied by --json and by a stdout that is not a terminal)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object (runs headless)")
@@ -107,6 +109,9 @@ def handle(args: argparse.Namespace) -> int:
         # A console drawn into a pipe or file is garbage there and waits for keys no one types.
         print("labconsole run: stdout is not a terminal, so the trial runs headless (as with --headless)", file=sys.stderr)
         headless = True
+    if headless and args.scratch:
+        print("labconsole run: --scratch is for the console (it asks at quit); a headless run learns in the bank given, or in none", file=sys.stderr)
+        return EXIT_USAGE
     if headless and args.approval not in (None, "never"):
         print("labconsole run: a headless trial has no one to ask; use --approval never (the default) or run it in a terminal without --headless/--json", file=sys.stderr)
         return EXIT_USAGE
@@ -125,7 +130,18 @@ def handle(args: argparse.Namespace) -> int:
     if not headless:
         from labconsole.app import run_console
 
-        rc = run_console(spec, approval=args.approval or "risky")
+        scratch = None
+        if args.scratch:
+            from dataclasses import replace
+
+            from labconsole.data_folder import data_folder, default_bank_path
+            from labconsole.scratch_bank import ScratchBank
+
+            # Without --memory the scratch copy is of the default bank (bare labconsole's).
+            scratch = ScratchBank.start(spec.memory or default_bank_path(), data_folder() / "scratch")
+            spec = replace(spec, memory=str(scratch.path))
+            print(f"labconsole: the trials learn in a scratch copy of {scratch.original} ({scratch.path})", file=sys.stderr)
+        rc = run_console(spec, approval=args.approval or "risky", scratch=scratch)
         if note:
             print(f"labconsole: {note}", file=sys.stderr)  # the console has cleared the screen by now
         print(f"labconsole: {record_note(spec.record)}", file=sys.stderr)

@@ -155,7 +155,8 @@ class LabClient:
 
 
 class RemoteBank:
-    """The bank held by the lab process, for the Memory screen: ``sql``, ``get``, ``history``."""
+    """The bank held by the lab process, for the Memory screen and the console's undo: ``sql``,
+    ``get``, ``history``, ``rollback``."""
 
     def __init__(self, client: LabClient) -> None:
         self.client = client
@@ -172,6 +173,10 @@ class RemoteBank:
 
     def history(self, exp_id: str) -> list[dict[str, Any]]:
         return self.client.call("history", exp_id)
+
+    def rollback(self, event_id: int) -> dict[str, Any]:
+        """Undo one bank event (``ExperienceBank.rollback``); the ROLLBACK change as a dict."""
+        return self.client.call("rollback", event_id)
 
 
 class LabProcessTrial:

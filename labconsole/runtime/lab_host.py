@@ -140,6 +140,8 @@ class LabHost:
                 value = bank.get(*call.args).to_dict()
             elif call.method == "history":
                 value = bank.history(*call.args)
+            elif call.method == "rollback":
+                value = bank.rollback(int(call.args[0])).to_dict()
             else:
                 raise ValueError(f"unknown bank call {call.method!r}")
             self.send(p.BankReply(call.call_id, value, None))

@@ -214,7 +214,7 @@ class SetSpeed:
 
 @dataclass(frozen=True)
 class BankCall:
-    """A read of the lab process's experience bank: ``sql``, ``get`` or ``history``."""
+    """A call on the lab process's experience bank: ``sql``, ``get``, ``history`` (reads) or ``rollback`` (the console's undo)."""
 
     call_id: int
     method: str

@@ -61,6 +61,7 @@ class RunScreen(Screen):
         Binding("x", "stop", "Stop", id="trial.stop", tooltip="Stop the trial now: nothing more is dispatched"),
         Binding("n", "new_trial", "New trial", id="trial.new", tooltip="Start another trial: task, goal, method, policy, seed, speed"),
         Binding("o", "report", "Report", id="trial.report", tooltip="Write the finished trial's report (report.md, curves, CSV) beside its recording"),
+        Binding("ctrl+z", "undo_memory", "Undo memory", id="trial.undo_memory", tooltip="Undo what the last trial changed in the experience bank (after a confirmation)"),
         Binding("right_square_bracket", "faster", "Faster", id="trial.faster", tooltip="Run the lab faster (lab seconds per wall second)", show=False),
         Binding("left_square_bracket", "slower", "Slower", id="trial.slower", tooltip="Run the lab slower", show=False),
         Binding("c", "toggle_camera", "Camera", id="view.camera", tooltip="Show or hide the camera panel"),
@@ -91,6 +92,7 @@ class RunScreen(Screen):
         self._like_ids = itertools.count(1)
         self._series: SeriesSnapshot | None = None
         self._series_dirty = False
+        self.memory_ops: dict[str, int] = {}  # what the running trial changed in the bank, by op
 
     # ------------------------------------------------------------------ layout
 
@@ -127,6 +129,7 @@ class RunScreen(Screen):
             self.view.clear()
         self.spec, self.speed = spec, speed
         self.model, self.error, self._series, self._changed = TrialModel(), None, None, set()
+        self.memory_ops = {}
         post, token = self.post_message, id(spec)
 
         def sink(record: Any) -> None:
@@ -170,6 +173,9 @@ class RunScreen(Screen):
             self.query_one(ProposalPane).set_pending(None)
         if e["type"] == "trial.start":
             self.sub_title = e["data"].get("goal_text", "")
+        if e["type"] == "memory":
+            op = str(e["data"].get("op"))
+            self.memory_ops[op] = self.memory_ops.get(op, 0) + 1
         if self.view_refresh_s <= 0:
             self._flush_view()
 
@@ -244,6 +250,11 @@ class RunScreen(Screen):
             kept = f" Recorded to {r['recording']}: o writes its report." if r.get("recording") else " Not recorded (--no-record)."
             self.view.log.note(f"trial finished: {verdict}; {r.get('report') or ''}{kept} Press n for a new trial, q to quit.",
                                "success" if r.get("success") else "warning", self.model.t_lab)
+            if self.memory_ops:
+                from labconsole.bank_changes import OPS
+
+                ops = ", ".join(f"{self.memory_ops[op]} {op}" for op in OPS if op in self.memory_ops)
+                self.view.log.note(f"the bank {memory_label(self.spec.memory)} changed: {ops}; ctrl+z undoes this trial's changes", "warning", self.model.t_lab)
         self.refresh_bindings()
         self._status()
         if self._next is not None:
@@ -281,6 +292,8 @@ class RunScreen(Screen):
             return self.live is not None and not self.live.finished
         if action == "report":
             return bool((self.model.result or {}).get("recording"))
+        if action == "undo_memory":
+            return self.model.result is not None and bool(self.memory_ops) and getattr(self.spec, "memory", None) is not None
         return True
 
     @property
@@ -413,6 +426,44 @@ class RunScreen(Screen):
             self.live.stop()
             self.view.log.note("stop requested: nothing more is dispatched", "warning", self.model.t_lab)
             self._status()
+
+    def action_undo_memory(self) -> None:
+        trial_id = (self.model.result or {}).get("trial_id")
+        if trial_id:
+            self._undo_worker(str(trial_id), confirmed=False)
+
+    @work(thread=True, exclusive=True, exit_on_error=False, group="undo", description="undo a trial's memory changes")
+    def _undo_worker(self, trial_id: str, confirmed: bool) -> None:
+        from labconsole.bank_changes import trial_changes, undo_trial
+
+        try:
+            bank = self.app.bank()  # type: ignore[attr-defined]
+            if not confirmed:
+                changes = trial_changes(bank, trial_id)
+                self.app.call_from_thread(self._confirm_undo, trial_id, changes)
+                return
+            undone = undo_trial(bank, trial_id)
+            self.app.call_from_thread(self._undone, trial_id, undone)
+        except Exception as exc:  # no bank, a lock, a rollback refused: say so, change nothing more
+            self.app.notify(f"could not undo the memory changes of {trial_id}: {exc}", severity="error")
+
+    def _confirm_undo(self, trial_id: str, changes: Any) -> None:
+        from labconsole.app.screens.confirm import ConfirmScreen
+
+        if not changes.events:
+            self.notify(f"{trial_id} left nothing in the bank to undo")
+            return
+        lines = [f"  {e.op:<9} {e.experience_id}  {e.delta:+.2f}  {e.reason}" for e in changes.events]
+        body = (f"Trial {trial_id} changed the bank {memory_label(self.spec.memory)}: {changes.summary()}.\n"
+                "Undo rolls each change back, newest first (the bank keeps the history, ROLLBACK events included):\n\n" + "\n".join(lines))
+        self.app.push_screen(ConfirmScreen("Undo what this trial changed in the bank?", body, [("undo", "Undo the changes", "warning"), ("keep", "Keep them", "default")]),
+                             lambda answer: answer == "undo" and self._undo_worker(trial_id, confirmed=True))
+
+    def _undone(self, trial_id: str, undone: Any) -> None:
+        self.memory_ops = {}
+        self.view.log.note(f"undid {undone.summary()} of {trial_id} in the bank", "warning", self.model.t_lab)
+        self.notify(f"undone: {undone.summary()}")
+        self.refresh_bindings()
 
     def action_report(self) -> None:
         recording = (self.model.result or {}).get("recording")
