@@ -95,8 +95,12 @@ def connect(path: str | os.PathLike[str], *, read_only: bool, private_dir: str |
             con.execute("SET allowed_directories = [?]", [str(Path(private_dir)) + os.sep])
         con.execute("SET enable_external_access = false")
         con.execute("SET python_enable_replacements = false")
-        # DuckDB's progress bar writes to stdout, which belongs to the CLI's results.
-        con.execute("SET enable_progress_bar = false")
+        # DuckDB's progress bar writes to stdout, which belongs to the CLI's results. In a
+        # Jupyter kernel DuckDB refuses to change it without ipywidgets (and draws no bar then).
+        try:
+            con.execute("SET enable_progress_bar = false")
+        except duckdb.InvalidInputException:
+            pass
         con.execute("SET lock_configuration = true")
     except BaseException:
         con.close()
