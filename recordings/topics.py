@@ -9,6 +9,9 @@ Layout of a recording (documented in docs/recordings.md):
   (``foxglove.RawImage``, 16UC1, mm): the pixels of a ``camera`` event. They are *moved* out of
   the envelope, not copied, so a frame is stored once; the envelope lists where they went.
 - ``/log`` (``foxglove.Log``): a copy of every ``log`` event in Foxglove's shape (logs are small).
+- ``/log/steps`` (``foxglove.Log``): one line per proposal, gate verdict, decision and dispatch,
+  so Foxglove's Log panel reads the trial step by step (blocks and vetoes as warnings, faults as
+  errors); the envelopes on ``/events/*`` stay the record.
 - ``/events/llm``: every model request and its reply with tokens and latency, on a topic of its
   own like every event type (the requests a cassette file replays, beside the trial they drove).
 
@@ -35,6 +38,7 @@ EVENT_TOPIC_PREFIX = "/events/"
 RGB_TOPIC = "/camera/rgb"
 DEPTH_TOPIC = "/camera/depth"
 LOG_TOPIC = "/log"
+STEP_LOG_TOPIC = "/log/steps"
 # Keys of a camera payload that travel on their own Foxglove topic.
 MOVED_CAMERA_FIELDS = {"rgb_jpeg_b64": RGB_TOPIC, "depth_u16_b64": DEPTH_TOPIC}
 PAYLOAD_TOPICS_KEY = "_payload_topics"
@@ -47,7 +51,10 @@ FOXGLOVE_SCHEMA_OF_TOPIC = {
     RGB_TOPIC: "foxglove.CompressedImage",
     DEPTH_TOPIC: "foxglove.RawImage",
     LOG_TOPIC: "foxglove.Log",
+    STEP_LOG_TOPIC: "foxglove.Log",
 }
+#: Event types with a line on STEP_LOG_TOPIC.
+STEP_LOG_TYPES = frozenset({"proposal", "gate", "decision", "dispatch"})
 
 
 @dataclass(frozen=True)
@@ -118,8 +125,38 @@ def split_event(event: dict[str, Any]) -> list[OutMessage]:
             "level": FOXGLOVE_LOG_LEVELS.get(str(data.get("level", "")).lower(), 0),
             "message": str(data.get("message", "")), "name": str(data.get("name", "")),
             "file": "", "line": 0}))
+    elif event_type in STEP_LOG_TYPES:
+        level, line = step_line(event)
+        out.append(OutMessage(STEP_LOG_TOPIC, "foxglove.Log", {
+            "timestamp": foxglove_time(event["t_wall"]), "level": FOXGLOVE_LOG_LEVELS[level], "message": line,
+            "name": event_type, "file": "", "line": 0}))
     out.append(OutMessage(event_topic(event_type), event_schema_name(event_type), envelope))
     return out
+
+
+def _act(action: Any) -> str:
+    if not isinstance(action, dict):
+        return str(action)
+    args = action.get("args") if isinstance(action.get("args"), dict) else {}
+    shown = " ".join(f"{k}={json.dumps(v, separators=(',', ':'))}" for k, v in args.items() if k not in ("at", "pose"))
+    return f"{action.get('action', '?')} {shown}".strip()
+
+
+def step_line(event: dict[str, Any]) -> tuple[str, str]:
+    """(level, text) of a proposal, gate verdict, decision or dispatch for the step log."""
+    t, d, step = event["type"], event.get("data") or {}, event.get("step", 0)
+    if t == "proposal":
+        return "info", f"step {step} proposal: {_act(d.get('action'))} ({d.get('intent', '')})"
+    if t == "gate":
+        if d.get("allowed"):
+            return "info", f"step {step} gate PASS"
+        return "warning", f"step {step} gate BLOCK {d.get('layer')}/{d.get('code')} {d.get('field') or ''}: {d.get('message')} (remedy: {d.get('remedy')})"
+    if t == "decision":
+        reason = f": {d['reason']}" if d.get("reason") else ""
+        return ("warning" if d.get("kind") == "veto" else "info"), f"step {step} {str(d.get('kind', '?')).upper()} by {d.get('by')}{reason}"
+    ok = bool(d.get("ok"))
+    result = "ok" if ok else f"FAULT {d.get('fault')}: {d.get('message')}"
+    return ("info" if ok else "error"), f"step {step} dispatch {_act(d.get('action'))} -> {result} ({d.get('lab_time_s', 0)} s lab time)"
 
 
 class EventAssembler:
