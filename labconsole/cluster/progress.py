@@ -11,10 +11,19 @@ class ClusterProgress:
     """Counts rows across units on a :class:`~labconsole.progress.ProgressBar`; shows units done,
     failed, retried, and the last row's unit."""
 
-    def __init__(self, total_rows: int, units: int, label: str = "rows") -> None:
-        self.units, self.done, self.failed, self.retried = units, 0, 0, 0
+    def __init__(self, total_rows: int, units: int, label: str = "rows", rows_per_unit: int | None = None) -> None:
+        """``rows_per_unit``: a unit counts as done once it committed this many rows (runs that
+        feed rows without reporting units done, such as the fleet's round robin)."""
+        self.units, self.failed, self.retried = units, 0, 0
+        self.rows_per_unit = rows_per_unit
+        self._done: set[str] = set()
+        self._rows: dict[str, int] = {}
         self._bar = ProgressBar(total_rows, label)
         self._last = ""
+
+    @property
+    def done(self) -> int:
+        return len(self._done)
 
     def _info(self) -> str:
         parts = [f"units {self.done}/{self.units}"]
@@ -30,10 +39,13 @@ class ClusterProgress:
         if event.attempt > 1:
             self.retried = max(self.retried, 1)
         self._last = f"{event.key} #{event.index}"
+        self._rows[event.key] = self._rows.get(event.key, 0) + 1
+        if self.rows_per_unit is not None and self._rows[event.key] >= self.rows_per_unit:
+            self._done.add(event.key)
         self._bar.advance(self._info())
 
     def unit_done(self, result: Any) -> None:
-        self.done += 1
+        self._done.add(result.key)
         self.failed += int(not result.ok)
         self.retried += int(result.attempts > 1)
         self._bar.note(self._info())

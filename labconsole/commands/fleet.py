@@ -59,7 +59,7 @@ def handle(args: argparse.Namespace) -> int:
     if not args.quiet:
         from labconsole.cluster.progress import ClusterProgress
 
-        bar = ClusterProgress(cfg.labs * cfg.trials, cfg.labs, label="trials")
+        bar = ClusterProgress(cfg.labs * cfg.trials, cfg.labs, label="trials", rows_per_unit=cfg.trials)
     try:
         run = run_fleet(cfg, cluster=args.cluster, memory=args.memory, workdir=args.cluster_dir,
                         on_row=bar.row if bar is not None else None)

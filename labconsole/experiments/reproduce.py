@@ -316,10 +316,15 @@ def units(cfg: ReproduceConfig) -> list[Any]:
 
 
 def commit() -> str:
+    """The commit of the code that runs (asked in the package's own folder, so a run started
+    anywhere names it), else the installed version."""
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).resolve().parent).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+        from labconsole import __version__
+
+        return f"not a git checkout (labevolver-console {__version__})"
 
 
 def reproduce(cfg: ReproduceConfig, *, cluster: str = "local", cluster_dir: str | None = None, progress: Any = None, argv: list[str] | None = None) -> dict[str, Any]:
