@@ -145,3 +145,23 @@ def test_plan_prints_the_bench_the_steps_and_an_estimate_without_moving_anything
     assert plan["first_pass_lab_time_s"] > 0 and "doses again" in plan["repeats"]
     text = _cli(tmp_path, "plan", "--task", "pour", "--liquid", "olive_oil").stdout
     assert "source_beaker" in text and "pour beaker 20 g" in text and "estimate" in text
+
+
+# ---------------------------------------------------------------------------------------- defect 10
+
+def test_the_readme_screenshot_shows_readable_events_not_python_dicts():
+    import html
+    import re
+
+    svg = (REPO / "docs" / "images" / "console.svg").read_text()
+    text = html.unescape(re.sub(r"<[^>]+>", "", svg))
+    assert "dispatch " in text, "the screenshot should show the Events pane"
+    assert "{'" not in text and "': " not in text, "raw Python dicts on the README's screenshot"
+
+
+def test_docs_agents_reports_the_pour_the_program_does(tmp_path):
+    doc = (REPO / "docs" / "agents.md").read_text()
+    assert "48-51 g" not in doc and "| pour | labevolver | 5/5 |" in doc
+    r = _cli(tmp_path, "run", "--task", "pour", "--seed", "1", "--headless", "--json")
+    summary = json.loads(r.stdout)
+    assert summary["success"] and abs(summary["final"]["mass_g"] - 20.0) <= 0.2, summary

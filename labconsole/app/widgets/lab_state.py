@@ -19,7 +19,7 @@ _POSITIONS = frozenset({"tool_pose", "pose"})
 
 def _shown(value: Any, key: str = "") -> str:
     if key in _POSITIONS and isinstance(value, list) and all(isinstance(v, (int, float)) for v in value):
-        return ", ".join(f"{v * 1000:.0f}" for v in value[:3]) + " mm"
+        return ", ".join(str(int(round(v * 1000))) for v in value[:3]) + " mm"  # int: no "-0"
     if isinstance(value, float):
         return f"{value:.3f}"
     if isinstance(value, list):

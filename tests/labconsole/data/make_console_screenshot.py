@@ -1,15 +1,17 @@
 """Regenerate docs/images/console.svg: the run screen on a live trial of the real lab.
 
-A first trial fills an experience bank; the second opens in the console (risky mode) and is
-photographed while a dispense waits for approval, with its preview shown.
+A first trial fills an experience bank; the second opens in the console (risky mode, recorded
+as every console trial is, so the plots have the instruments' own rate) and is photographed
+while a dispense waits for approval, with its preview shown.
 
-    MUJOCO_GL=egl python tests/labconsole/data/make_console_screenshot.py
-    chromium-headless-shell --screenshot=docs/images/console.png --window-size=2000,1100 docs/images/console.svg
+    MUJOCO_GL=egl PYTHONPATH=. python tests/labconsole/data/make_console_screenshot.py
+    chromium-headless-shell --screenshot=docs/images/console.png --window-size=2458,1270 docs/images/console.svg
 """
 
 from __future__ import annotations
 
 import asyncio
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -23,9 +25,9 @@ from labconsole.session import RunSpec, Session, open_bank, open_lab, run_trial
 OUT = Path(__file__).resolve().parents[3] / "docs" / "images" / "console.svg"
 
 
-async def photograph(bank: str) -> None:
+async def photograph(bank: str, record: str) -> None:
     posted: list = []
-    spec = RunSpec(goal=Goal(task="ph", target_ph=5.0), seed=2, memory=bank)
+    spec = RunSpec(goal=Goal(task="ph", target_ph=5.0), seed=2, memory=bank, record=record)
     app = LabConsoleApp(spec, approval="risky", settings=ConsoleSettings(), cursor_blink=False)
     async with app.run_test(size=(200, 50), message_hook=posted.append) as pilot:
         deadline = time.monotonic() + 120
@@ -51,7 +53,12 @@ def main() -> None:
             run_trial(session, RunSpec(goal=Goal(task="ph", target_ph=5.0), seed=1, camera_events=False))
         finally:
             session.close()
-        asyncio.run(photograph(bank))
+        # Where a person's console records (shown as ~/.local/share/labconsole/recordings).
+        os.environ["HOME"] = tmp
+        os.environ.pop("XDG_DATA_HOME", None)
+        from labconsole.data_folder import default_recordings_folder
+
+        asyncio.run(photograph(bank, str(default_recordings_folder())))
     print(OUT)
 
 
