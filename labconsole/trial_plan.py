@@ -62,6 +62,14 @@ class TrialPlan:
         """Lab time of the planned steps, by the skills' declared times, s."""
         return round(sum(s.lab_time_s for s in self.steps), 1)
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrialPlan":
+        """The plan back from :meth:`to_dict` (``labconsole plan --json``)."""
+        past = d.get("past_trials")
+        return cls(d["goal"], d["task"], d["method"], d["labware"], d["reagents"],
+                   [PlanStep(s["intent"], s["action"], float(s["lab_time_s"])) for s in d["steps"]], d.get("repeats", ""),
+                   PastTrials(**past) if past else None, list(d.get("notes") or []))
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "goal": self.goal_text, "task": self.task, "method": self.method, "labware": self.labware, "reagents": self.reagents,
@@ -114,6 +122,22 @@ def _describe_labware(item: dict[str, Any]) -> str:
     if item.get("reagent"):
         parts.append(str(item["reagent"]))
     return ", ".join(parts)
+
+
+def plan_command(goal: Goal, method: str, max_steps: int, lab_id: str = "lab-1", profile_seed: int = 0) -> list[str]:
+    """``labconsole plan ... --json`` for this trial (no bank): what the console runs in a
+    process of its own, so building the bench (MuJoCo) never holds the UI's interpreter."""
+    import sys
+
+    args = [sys.executable, "-m", "labconsole.cli", "plan", "--task", goal.task, "--method", method, "--max-steps", str(max_steps),
+            "--lab-id", lab_id, "--profile-seed", str(profile_seed), "--json"]
+    if goal.task in ("ph", "phec"):
+        args += ["--target", repr(goal.target_ph), "--tolerance", repr(goal.ph_tolerance)]
+    if goal.task == "phec":
+        args += ["--target-ec", repr(goal.target_ec_us_cm), "--ec-tolerance", repr(goal.ec_tolerance_us_cm)]
+    if goal.task == "pour":
+        args += ["--liquid", str(goal.liquid), "--mass", repr(goal.target_mass_g)]
+    return args
 
 
 def bench_inventory(goal: Goal, lab_id: str = "lab-1", profile_seed: int = 0) -> list[dict[str, Any]]:

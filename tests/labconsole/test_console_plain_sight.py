@@ -118,6 +118,20 @@ class TestCompactLayout:
     def test_help_at_200x50(self, snap_compare, scripted_events):
         assert snap_compare(run_screen_app(scripted_events, pending=False), press=["f1"], terminal_size=(200, 50), run_before=_settle)
 
+    def test_run_screen_at_80x24(self, snap_compare, scripted_events):
+        assert snap_compare(run_screen_app(scripted_events), terminal_size=(80, 24), run_before=_settle)
+
+    def test_new_trial_with_an_error_at_80x24(self, snap_compare, scripted_events):
+        async def before(pilot):
+            await _settle(pilot)
+            await pilot.press("n")
+            await _settle(pilot)
+            pilot.app.screen.query_one("#nt-target").value = "15"
+            await pilot.press("ctrl+s")
+            await _settle(pilot)
+
+        assert snap_compare(run_screen_app(scripted_events, pending=False), terminal_size=(80, 24), run_before=before)
+
     def test_a_finished_trial_at_100x30(self, snap_compare, scripted_events):
         assert snap_compare(run_screen_app(_end(scripted_events, True, 5.04), pending=False), terminal_size=COMPACT, run_before=_settle)
 

@@ -77,6 +77,22 @@ class TestNewTrialDialog:
                 assert fully_on_screen(app, app.screen.query_one("#nt-start"))
 
 
+    async def test_the_plan_pane_shows_the_bench_the_steps_and_follows_the_form(self, scripted_events):
+        from console_testkit import wait_until
+
+        app = run_screen_app(scripted_events, pending=False)
+        async with app.run_test(size=(160, 45)) as pilot:
+            await _settle(pilot)
+            await pilot.press("n")
+            dialog = app.screen
+            await wait_until(pilot, lambda: dialog.plan_lines, what="the plan", timeout=90)
+            text = "\n".join(dialog.plan_lines)
+            assert "bench (inventory sheet)" in text and "steps of the first pass" in text and "dispense HCl" in text, text
+            dialog.query_one("#nt-task", Select).value = "pour"
+            await wait_until(pilot, lambda: "source_beaker" in "\n".join(dialog.plan_lines), what="the pour's plan", timeout=90)
+            assert not dialog.query_one("#nt-target").display and dialog.query_one("#nt-mass").display
+
+
 class TestPreview:
     """Defect 4: the preview landed below the fold of a short Proposal pane."""
 

@@ -149,3 +149,45 @@ def test_approve_veto_edit_and_quit_in_a_real_terminal(terminal):
     while t.exit_status() is None and time.monotonic() < deadline:
         time.sleep(0.1)
     assert t.exit_status() == "0", t.screen()
+
+
+@pytest.mark.parametrize("size", [(80, 24), (100, 30)], ids=["80x24", "100x30"])
+def test_a_small_terminal_shows_the_preview_the_dialogs_error_and_keeps_the_trial(tmp_path, size):
+    """The real program at 80x24 and 100x30: the preview comes into view, the New-trial dialog
+    says what is wrong beside its buttons, the status bar says where the trial is recorded, and
+    the trial's recording is there after quitting."""
+    data = tmp_path / "data"
+    env = {"LABCONSOLE_CONFIG": str(tmp_path / "absent.toml"), "LABCONSOLE_KEYMAP": str(tmp_path / "absent-keymap.toml"),
+           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "TERM": "xterm-256color", "PYTHONPATH": str(REPO), "XDG_DATA_HOME": str(data)}
+    t = Terminal(f"{LABCONSOLE} run --seed 1 --approval always --max-steps 20", env, width=size[0], height=size[1])
+    try:
+        screen = t.wait_for(r"AWAITING APPROVAL", timeout=90)
+        assert "rec " in screen.splitlines()[-2] or "WAITING FOR YOU" in screen
+        t.keys("p")
+        t.wait_for(r"predicted on a copy of the lab", timeout=60)
+        t.keys("n")
+        t.wait_for(r"New trial: ctrl\+s starts it")
+        # Its plan (worked out in a process of its own) is there: the dialog is mounted, its
+        # first field focused, and keys land where they are typed.
+        t.wait_for(r"bench \(inventory|no plan", timeout=60)
+        t.keys("Tab")
+        time.sleep(0.5)
+        t.keys("BSpace", "BSpace", "BSpace", "BSpace")
+        time.sleep(0.5)
+        t.keys("15", literal=True)
+        t.wait_for(r"target pH +15 ")
+        t.keys("C-s")
+        screen = t.wait_for(r"Not started: target pH 15\.0 is not a pH")
+        assert "Start" in screen and "Cancel" in screen
+        t.keys("Escape")
+        t.wait_for(r"WAITING FOR YOU")  # the Proposal pane stays scrolled to the preview asked for
+        t.keys("q")
+        deadline = time.monotonic() + 30
+        while t.exit_status() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        screen = t.screen()
+        assert t.exit_status() == "0", screen
+        assert "trials recorded to" in " ".join(screen.split()), screen
+    finally:
+        t.close()
+    assert list((data / "labconsole" / "recordings").glob("*.mcap")), "the console trial was not kept"

@@ -94,7 +94,6 @@ class NewTrialScreen(Dialog[NewTrial | None]):
         self.plan_lines: list[str] = []
         self._plan_timer: Any = None
         self._plan_key: tuple[Any, ...] | None = None
-        self._inventories: dict[tuple[Any, ...], Any] = {}
 
     def compose(self) -> ComposeResult:
         with Vertical(classes="dialog", id="new-trial"):
@@ -117,6 +116,7 @@ class NewTrialScreen(Dialog[NewTrial | None]):
     def on_mount(self) -> None:
         super().on_mount()
         self._apply_fields()
+        self.query_one(f"#{TRIAL_FIELDS[0].widget_id}").focus()  # the first field, not its scroll container
         self._plan_soon()
 
     # ------------------------------------------------------------------ the form
@@ -170,16 +170,25 @@ class NewTrialScreen(Dialog[NewTrial | None]):
 
     @work(thread=True, exclusive=True, exit_on_error=False, group="plan", description="work out the trial's plan")
     def _work_out_plan(self, key: tuple[Any, ...], spec: RunSpec) -> None:
-        from labconsole.trial_plan import bench_inventory, plan_trial
+        import json
+        import subprocess
+
+        from labconsole.trial_plan import TrialPlan, past_trials, plan_command
 
         try:
-            bench = (spec.goal.task, spec.goal.liquid, spec.lab_id, spec.profile_seed)
-            if bench not in self._inventories:
-                self._inventories[bench] = bench_inventory(spec.goal, spec.lab_id, spec.profile_seed)
-            plan = plan_trial(spec.goal, spec.method, self._inventories[bench], max_steps=spec.max_steps, bank=self._bank())
+            # `labconsole plan` in a process of its own: building the bench (MuJoCo) in this one
+            # would hold the interpreter lock and freeze the keys for seconds.
+            done = subprocess.run(plan_command(spec.goal, spec.method, spec.max_steps, spec.lab_id, spec.profile_seed),
+                                  capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+            if done.returncode != 0:
+                raise RuntimeError(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"exit status {done.returncode}")
+            plan = TrialPlan.from_dict(json.loads(done.stdout))
+            bank = self._bank()
+            if bank is not None:
+                plan.past = past_trials(bank, spec.goal.task, spec.method)
             self.post_message(PlanReady(key, plan.lines()))
         except Exception as exc:  # the plan is advice: its failure must not stop a trial
-            self.post_message(PlanReady(key, [], f"no plan: {type(exc).__name__}: {exc}"))
+            self.post_message(PlanReady(key, [], f"no plan: {exc}"))
 
     def _bank(self) -> Any:
         try:

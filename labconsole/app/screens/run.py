@@ -50,7 +50,7 @@ class RunScreen(Screen):
 
     BINDINGS = [
         Binding("a", "approve", "Approve", id="approval.approve", tooltip="Dispatch the pending action as proposed"),
-        Binding("v", "veto", "Veto", id="approval.veto", tooltip="Refuse the pending action, with a reason (it becomes safety experience)"),
+        Binding("v", "veto", "Veto", id="approval.veto", tooltip="Refuse the pending action; a reason is required (the agent replans from it, and it becomes safety experience)"),
         Binding("e", "edit", "Edit", id="approval.edit", tooltip="Edit the pending action as JSON; the gate checks the edit again"),
         Binding("l", "like", "Approve like this", id="approval.like", tooltip="Approve, and add a rule that approves actions like this one from now on"),
         Binding("p", "preview", "Preview", id="approval.preview", tooltip="Run the pending action on a copy of the lab and show what it would do"),
