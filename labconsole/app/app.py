@@ -11,6 +11,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from labconsole.app.commands import ConsoleCommands, take_screenshot
+from labconsole.app.screens.confirm import ConfirmScreen
 from labconsole.app.screens.dialog import Dialog
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.help import HelpScreen
@@ -129,7 +130,7 @@ class LabConsoleApp(App):
         return [
             ("everywhere", cls), ("run", RunScreen), ("memory", MemoryScreen), ("replay", ReplayScreen),
             ("veto", VetoModal), ("edit", EditModal), ("rule", RuleEditor), ("new trial", NewTrialScreen),
-            ("open recording", OpenRecordingScreen), ("help", HelpScreen),
+            ("open recording", OpenRecordingScreen), ("confirm", ConfirmScreen), ("help", HelpScreen),
         ]
 
     @property

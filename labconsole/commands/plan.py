@@ -49,6 +49,10 @@ def _bank(memory: str | None) -> Any:
 
     if not memory or not Path(memory).is_file():
         return None
-    from memory import ExperienceBank
+    from memory import BankError, ExperienceBank
 
-    return ExperienceBank(memory, read_only=True)
+    try:
+        return ExperienceBank(memory, read_only=True)
+    except BankError as exc:  # held by a console or a run: the plan goes without its past trials
+        print(f"labconsole plan: past trials not read ({exc})", file=sys.stderr)
+        return None

@@ -154,7 +154,7 @@ def test_the_readme_screenshot_shows_readable_events_not_python_dicts():
     import re
 
     svg = (REPO / "docs" / "images" / "console.svg").read_text()
-    text = html.unescape(re.sub(r"<[^>]+>", "", svg))
+    text = html.unescape(re.sub(r"<[^>]+>", "", svg)).replace("\xa0", " ")
     assert "dispatch " in text, "the screenshot should show the Events pane"
     assert "{'" not in text and "': " not in text, "raw Python dicts on the README's screenshot"
 
@@ -165,3 +165,45 @@ def test_docs_agents_reports_the_pour_the_program_does(tmp_path):
     r = _cli(tmp_path, "run", "--task", "pour", "--seed", "1", "--headless", "--json")
     summary = json.loads(r.stdout)
     assert summary["success"] and abs(summary["final"]["mass_g"] - 20.0) <= 0.2, summary
+
+
+# ---------------------------------------------------------------------------------------- the report
+
+def test_the_report_of_a_recorded_trial_has_its_curves_tables_and_series(tmp_path):
+    import csv
+
+    from recordings import read_events
+
+    r = _cli(tmp_path, "run", "--task", "pour", "--seed", "1", "--memory", str(tmp_path / "bank.duckdb"), "--record", str(tmp_path / "runs"),
+             "--headless", "--json")
+    summary = json.loads(r.stdout)
+    out = tmp_path / "report"
+    rep = _cli(tmp_path, "recordings", "report", summary["recording"], "--out", str(out))
+    assert rep.returncode == 0, rep.stderr
+    for name in ("report.md", "curves.png", "pour.png", "sensors.csv", "steps.csv"):
+        assert (out / name).stat().st_size > 0, name
+    assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    md = (out / "report.md").read_text()
+    assert f"# Trial {summary['trial_id']}: pour 20.00 g of water" in md and "**SUCCESS" in md
+    assert "## Additions" in md and "## Gate verdicts" in md and "## Experience used" in md and "## What the trial changed in the bank" in md
+    sensors = list(csv.reader((out / "sensors.csv").open()))
+    recorded = [e for e in read_events(summary["recording"]) if e["type"] == "sensor"]
+    assert sensors[0] == ["t_lab_s", "balance_g", "balance_stable", "ph", "ec_us_cm"] and len(sensors) - 1 == len(recorded)
+    # the instruments' own rate: 10 readings a second of lab time, not one a step
+    assert len(recorded) >= 9 * summary["lab_time_s"], (len(recorded), summary["lab_time_s"])
+    steps = list(csv.reader((out / "steps.csv").open()))
+    assert len(steps) - 1 == summary["steps"]
+
+
+def test_a_report_lists_every_gate_block_with_its_remedy_and_marks_a_trial_without_an_end(tmp_path):
+    from labconsole.trial_report import write_report
+    from recordings import RecordingWriter
+
+    events = [json.loads(line) for line in (REPO / "tests" / "labconsole" / "data" / "ph_trial_events.jsonl").open()]
+    path = tmp_path / "cut.mcap"
+    with RecordingWriter(path, metadata={"trial_id": events[0]["trial_id"]}) as w:
+        for e in events:
+            w.write(e)
+    md = (write_report(path, tmp_path / "r").folder / "report.md").read_text()
+    assert "NOT ENDED" in md
+    assert "| 8 |" in md and "procedural/proc.nothing_held" in md and "grasp the right object first" in md, md
