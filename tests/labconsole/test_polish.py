@@ -1,5 +1,5 @@
-"""The reproduction report's pH-EC figure gives every trajectory its own colour and keeps its
-legend off the data; the report names the commit it ran at even when run outside the checkout."""
+"""Issue 26's polish list outside the screens: the reproduction's pH-EC figure (its own colour per
+trajectory, the legend off the data), its commit named from anywhere, the fleet bar's units, "1 addition"."""
 
 from __future__ import annotations
 
@@ -56,3 +56,20 @@ def test_the_fleet_bar_counts_a_lab_done_when_its_trials_are(capsys):
             bar.row(RowEvent(lab, i, {}))
     assert bar.done == 2 and bar._info().startswith("units 2/2")
     bar.close()
+
+
+def test_one_addition_is_one_addition_in_the_checkpoint_and_the_progress_line():
+    import io
+
+    from agents.goals import Goal
+    from agents.loop.supervisor import Supervisor
+    from agents.state import Addition, LabState
+    from labconsole.progress import StderrProgress
+
+    state = LabState(additions=[Addition("HCl", 0.47, 0.469)])
+    summary = Supervisor(Goal(task="ph", target_ph=5.0)).checkpoint(state, 10, 0)["summary"]
+    assert summary.startswith("step 10: 1 addition (0.470 g HCl)") and "1 additions" not in summary, summary
+    out = io.StringIO()
+    StderrProgress(out)({"type": "trial.end", "step": 10, "t_lab": 1.0, "data": {"trial_id": "t", "success": True, "additions": 1,
+                                                                                  "gate_intercepts": 1, "lab_time_s": 1.0}})
+    assert "1 addition, 1 gate intercept," in out.getvalue(), out.getvalue()
