@@ -159,31 +159,36 @@ def plots(rows: list[dict[str, Any]], out: Path) -> list[str]:
         ax.legend(fontsize=7)
         save(fig, "memory_growth.png")
     if exp.get("phec"):
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4.8))
-        # One colour per condition and goal (tab20 has 20; the default cycle repeats after 10).
-        labels = list(dict.fromkeys(f"{r['condition']} pH {r['goal']['target_ph']:g} / EC {r['goal']['target_ec_us_cm']:g}" for r in exp["phec"]))
-        colour = {lbl: plt.get_cmap("tab20")(i % 20) for i, lbl in enumerate(labels)}
-        for r in exp["phec"]:
-            rd = [x for x in r["readings"] if x.get("ph") is not None]
-            if not rd:
-                continue
-            lbl = f"{r['condition']} pH {r['goal']['target_ph']:g} / EC {r['goal']['target_ec_us_cm']:g}"
-            axes[0].plot([x["t_lab"] / 60 for x in rd], [x["ph"] for x in rd], marker=".", label=lbl, color=colour[lbl])
-            axes[1].plot([x["t_lab"] / 60 for x in rd], [x["ec_us_cm"] for x in rd], marker=".", label=lbl, color=colour[lbl])
-        axes[0].set_ylabel("pH")
-        axes[1].set_ylabel("EC (uS/cm)")
-        for ax in axes:
-            ax.set_xlabel("lab time (min)")
-        handles, names = axes[0].get_legend_handles_labels()
-        unique = dict(zip(names, handles))
-        # Below the plots, not on them.
-        fig.legend(list(unique.values()), list(unique), loc="lower center", ncol=4, fontsize=6, frameon=False)
-        fig.suptitle("pH-EC trajectories (measured)")
-        fig.tight_layout(rect=(0, 0.2, 1, 1))
-        fig.savefig(out / "phec_trajectories.png", dpi=110)
-        plt.close(fig)
-        made.append("phec_trajectories.png")
+        made.append(_phec_figure(plt, exp["phec"], out))
     return made
+
+
+def _phec_figure(plt: Any, rows: list[dict[str, Any]], out: Path) -> str:
+    """pH and EC of every pH-EC trial over lab time, one colour per condition and goal (tab20:
+    the default cycle repeats after 10), the legend below the plots, not on them."""
+    name = "phec_trajectories.png"
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.8))
+    labels = list(dict.fromkeys(f"{r['condition']} pH {r['goal']['target_ph']:g} / EC {r['goal']['target_ec_us_cm']:g}" for r in rows))
+    colour = {lbl: plt.get_cmap("tab20")(i % 20) for i, lbl in enumerate(labels)}
+    for r in rows:
+        rd = [x for x in r["readings"] if x.get("ph") is not None]
+        if not rd:
+            continue
+        lbl = f"{r['condition']} pH {r['goal']['target_ph']:g} / EC {r['goal']['target_ec_us_cm']:g}"
+        axes[0].plot([x["t_lab"] / 60 for x in rd], [x["ph"] for x in rd], marker=".", label=lbl, color=colour[lbl])
+        axes[1].plot([x["t_lab"] / 60 for x in rd], [x["ec_us_cm"] for x in rd], marker=".", label=lbl, color=colour[lbl])
+    axes[0].set_ylabel("pH")
+    axes[1].set_ylabel("EC (uS/cm)")
+    for ax in axes:
+        ax.set_xlabel("lab time (min)")
+    handles, names = axes[0].get_legend_handles_labels()
+    unique = dict(zip(names, handles))
+    fig.legend(list(unique.values()), list(unique), loc="lower center", ncol=4, fontsize=6, frameon=False)
+    fig.suptitle("pH-EC trajectories (measured)")
+    fig.tight_layout(rect=(0, 0.2, 1, 1))
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
 
 
 # --------------------------------------------------------------------------- markdown

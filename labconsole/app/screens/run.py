@@ -24,6 +24,7 @@ from labconsole.app.messages import (
     message_for,
 )
 from labconsole.app.model import TrialModel
+from labconsole.app.screens.after_trial import AfterTrialActions
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.new_trial import NewTrial, NewTrialScreen
 from labconsole.app.screens.rule_editor import RuleEdit, RuleEditor
@@ -45,7 +46,7 @@ from labconsole.app.widgets.trial_view import TrialView
 _NEEDS_PENDING = frozenset({"approve", "veto", "edit", "like", "preview"})
 
 
-class RunScreen(Screen):
+class RunScreen(AfterTrialActions, Screen):
     """Four panes, plots, events, camera and the status bar for the trial that runs now."""
 
     BINDINGS = [
@@ -426,65 +427,6 @@ class RunScreen(Screen):
             self.live.stop()
             self.view.log.note("stop requested: nothing more is dispatched", "warning", self.model.t_lab)
             self._status()
-
-    def action_undo_memory(self) -> None:
-        trial_id = (self.model.result or {}).get("trial_id")
-        if trial_id:
-            self._undo_worker(str(trial_id), confirmed=False)
-
-    @work(thread=True, exclusive=True, exit_on_error=False, group="undo", description="undo a trial's memory changes")
-    def _undo_worker(self, trial_id: str, confirmed: bool) -> None:
-        from labconsole.bank_changes import trial_changes, undo_trial
-
-        try:
-            bank = self.app.bank()  # type: ignore[attr-defined]
-            if not confirmed:
-                changes = trial_changes(bank, trial_id)
-                self.app.call_from_thread(self._confirm_undo, trial_id, changes)
-                return
-            undone = undo_trial(bank, trial_id)
-            self.app.call_from_thread(self._undone, trial_id, undone)
-        except Exception as exc:  # no bank, a lock, a rollback refused: say so, change nothing more
-            self.app.notify(f"could not undo the memory changes of {trial_id}: {exc}", severity="error")
-
-    def _confirm_undo(self, trial_id: str, changes: Any) -> None:
-        from labconsole.app.screens.confirm import ConfirmScreen
-
-        if not changes.events:
-            self.notify(f"{trial_id} left nothing in the bank to undo")
-            return
-        lines = [f"  {e.op:<9} {e.experience_id}  {e.delta:+.2f}  {e.reason}" for e in changes.events]
-        body = (f"Trial {trial_id} changed the bank {memory_label(self.spec.memory)}: {changes.summary()}.\n"
-                "Undo rolls each change back, newest first (the bank keeps the history, ROLLBACK events included):\n\n" + "\n".join(lines))
-        self.app.push_screen(ConfirmScreen("Undo what this trial changed in the bank?", body, [("undo", "Undo the changes", "warning"), ("keep", "Keep them", "default")]),
-                             lambda answer: answer == "undo" and self._undo_worker(trial_id, confirmed=True))
-
-    def _undone(self, trial_id: str, undone: Any) -> None:
-        self.memory_ops = {}
-        self.view.log.note(f"undid {undone.summary()} of {trial_id} in the bank", "warning", self.model.t_lab)
-        self.notify(f"undone: {undone.summary()}")
-        self.refresh_bindings()
-
-    def action_report(self) -> None:
-        recording = (self.model.result or {}).get("recording")
-        if not recording:
-            self.notify("this trial was not recorded: nothing to report from", severity="warning")
-            return
-        self.notify("writing the report...")
-        self._report_worker(str(recording))
-
-    @work(thread=True, exclusive=True, exit_on_error=False, group="report", description="write the trial's report")
-    def _report_worker(self, recording: str) -> None:
-        from pathlib import Path
-
-        from labconsole.trial_report import write_report
-
-        out = Path(recording).with_name(Path(recording).stem + "-report")
-        try:
-            written = write_report(recording, out)
-            self.app.notify(f"report written: {written.folder / 'report.md'}")
-        except Exception as exc:  # a damaged recording or a full disk: say so, keep the console
-            self.app.notify(f"could not write the report: {exc}", severity="error")
 
     def action_new_trial(self) -> None:
         def done(answer: NewTrial | None) -> None:
