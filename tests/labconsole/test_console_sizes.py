@@ -220,6 +220,7 @@ class TestNotices:
             await pilot.pause(0.3)
             app.notify("something happened")
             await pilot.pause(0.3)
+            assert "something happened" in screen_text(app), "a notice during a dialog shows in the dialog's foot"
             covered = [b.id for b in app.screen.query("Button, Input, Select, .dialog-error") for t in app.screen.query("Toast") if t.region.overlaps(b.region)]
             assert not covered, covered
 
