@@ -248,7 +248,8 @@ class Session:
         from agents.policies import make_policy
 
         policy = make_policy(spec.policy, **spec.llm, cassette=self.cassette) if spec.policy == "llm" else make_policy(spec.policy)
-        cfg = replace(spec, trial_id=spec.trial_id or new_trial_id(spec.goal.task, spec.seed), lab_profile_id=self.lab.profile_id)
+        cfg = replace(spec, trial_id=spec.trial_id or new_trial_id(spec.goal.task, spec.seed), lab_profile_id=self.lab.profile_id,
+                      sensor_samples=spec.sensor_samples or bool(spec.record))  # a recording keeps the instruments' own rate
         runner = TrialRunner(self.lab, policy, cfg, bank=self.bank, after=after_trial_for(spec, self.bank, strategist), approver=approver,
                              subscribers=subscribers, control=control)
         writer = self._recorder(cfg) if spec.record else None
@@ -316,6 +317,11 @@ def run_trial(session: Session, spec: RunSpec, **kw: Any) -> TrialResult:
     runner, writer = session.runner(spec, **kw)
     try:
         result = runner.run()
+    except BaseException as exc:  # Ctrl-C or a crash mid-trial: the recording and bank say so
+        from labconsole.interrupted import mark_interrupted
+
+        mark_interrupted(runner, session.bank, exc)
+        raise
     finally:
         if writer is not None:
             writer.close()

@@ -207,10 +207,17 @@ class ExperienceBank:
 
     @_serialised
     def mark_interrupted(self, trial_ids: Sequence[str], reason: str) -> int:
-        """Mark trials rows that never ended as interrupted (``success`` false, ``metrics``
+        """Mark trials rows that never ended as interrupted (``success`` stays NULL, ``metrics``
         ``{"interrupted": true, "reason": reason}``); returns how many were marked."""
         self._writable()
         return self._trial_log.mark_interrupted(trial_ids, reason)
+
+    @_serialised
+    def mark_trial_interrupted(self, trial_id: str, reason: str, ended_lab_s: float | None = None) -> bool:
+        """Mark a trial that never ended (Ctrl-C, a crash) as interrupted: ``success`` stays NULL,
+        ``metrics`` says ``{"interrupted": true, "reason": ...}``. False if it had ended."""
+        self._writable()
+        return self._trial_log.mark_interrupted([trial_id], reason, ended_lab_s) > 0
 
     @_serialised
     def record_step(

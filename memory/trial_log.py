@@ -61,15 +61,17 @@ class TrialLog:
         if not updated:
             raise BankError(f"trial {trial_id!r} was never recorded; call record_trial at trial start")
 
-    def mark_interrupted(self, trial_ids: Sequence[str], reason: str) -> int:
-        """End rows of trials that never ended (their process was killed): ``success`` false,
-        ``metrics`` ``{"interrupted": true, "reason": ...}``. Rows that ended are left alone."""
+    def mark_interrupted(self, trial_ids: Sequence[str], reason: str, ended_lab_s: float | None = None) -> int:
+        """Mark rows of trials that never ended (Ctrl-C, a kill, a crash) as interrupted:
+        ``metrics`` ``{"interrupted": true, "reason": ...}``; ``success`` stays NULL (the outcome
+        is unknown: no success rate counts the trial either way). Rows that ended are left alone;
+        returns how many were marked."""
         self.flush()
         marked = 0
         for trial_id in trial_ids:
             marked += len(self._con().execute(
-                "UPDATE trials SET success = false, metrics = ?, ended_at = ? WHERE trial_id = ? AND success IS NULL RETURNING trial_id",
-                [dumps({"interrupted": True, "reason": reason}), now(), trial_id],
+                "UPDATE trials SET metrics = ?, ended_lab_s = ?, ended_at = ? WHERE trial_id = ? AND success IS NULL RETURNING trial_id",
+                [dumps({"interrupted": True, "reason": reason}), ended_lab_s, now(), trial_id],
             ).fetchall())
         return marked
 

@@ -41,3 +41,6 @@ class TrialConfig(RunConfig):
     trial_id: str | None = None
     fiducials: bool = False  # the Observer also decodes ArUco tags on labware
     supervisor_every: int = 6  # Supervisor checkpoint period, dispatched steps
+    #: ``sensor`` events at the instruments' own rate (labs with a ``sensor_log``; recordings),
+    #: not only once a step.
+    sensor_samples: bool = False

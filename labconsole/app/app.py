@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -10,6 +11,8 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from labconsole.app.commands import ConsoleCommands, take_screenshot
+from labconsole.app.screens.confirm import ConfirmScreen
+from labconsole.app.screens.dialog import Dialog
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.help import HelpScreen
 from labconsole.app.screens.memory import MemoryScreen
@@ -21,7 +24,8 @@ from labconsole.app.screens.run import RunScreen
 from labconsole.app.screens.veto import VetoModal
 from labconsole.app.settings import ConsoleSettings, load_settings
 from labconsole.app.themes import THEMES
-from labconsole.app.widgets.key_footer import COMPACT_WIDTH
+from labconsole.app.widgets.key_footer import COMPACT_WIDTH, NARROW_WIDTH, SHORT_HEIGHT
+from labconsole.app.widgets.status_bar import StatusBar
 
 
 class LabConsoleApp(App):
@@ -41,25 +45,30 @@ class LabConsoleApp(App):
         approval_rules: The approval rules to start with (default: agents.safety.approval.DEFAULT_RULES).
         cursor_blink: False makes every text cursor steady (snapshot tests).
         show_timings: False leaves wall-clock timings off the screen (snapshot tests).
+        scratch: The :class:`labconsole.scratch_bank.ScratchBank` the trials learn in; at quit
+            the person chooses to merge it into the real bank, drop it or keep its file.
     """
 
     TITLE = "LabEvolver lab console"
     CSS_PATH = ["global.tcss", "app.tcss"]
-    # Below COMPACT_WIDTH columns every screen gets the class -compact (the compact layout, app.tcss).
-    HORIZONTAL_BREAKPOINTS = [(0, "-compact"), (COMPACT_WIDTH, "-wide")]
+    # Every screen gets one class by width and one by height (the layouts of app.tcss): below
+    # NARROW_WIDTH columns -narrow, below COMPACT_WIDTH -compact, else -wide; below SHORT_HEIGHT
+    # rows -short.
+    HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (NARROW_WIDTH, "-compact"), (COMPACT_WIDTH, "-wide")]
+    VERTICAL_BREAKPOINTS = [(0, "-short"), (SHORT_HEIGHT, "-tall")]
     COMMANDS = App.COMMANDS | {ConsoleCommands}
     BINDINGS = [
         Binding("q", "quit", "Quit", id="app.quit", tooltip="Stop the trial and leave the console"),
         Binding("f1,question_mark", "help", "Help", id="app.help", tooltip="Every key, its binding id and what it does"),
         Binding("f2", "memory", "Memory", id="app.memory", tooltip="SQL over the experience bank: example queries, a record and its history"),
-        Binding("f3", "replay", "Replay", id="app.replay", tooltip="Open an MCAP recording and step through it"),
+        Binding("f3", "replay", "Replay", id="app.replay", tooltip="Pick a recent recording (or type a path) and step through it"),
         Binding("f4", "next_theme", "Theme", id="app.theme", tooltip="Next colour theme", show=False),
     ]
 
     def __init__(self, spec: Any = None, approval: str = "risky", speed: float | None = None, *, session: Any = None,
                  settings: ConsoleSettings | None = None, replay: str | Path | None = None, memory: str | None = None,
                  script: list[dict[str, Any]] | None = None, script_pending: tuple[dict[str, Any], dict[str, Any]] | None = None,
-                 approval_rules: list[Any] | None = None, cursor_blink: bool = True, show_timings: bool = True) -> None:
+                 approval_rules: list[Any] | None = None, cursor_blink: bool = True, show_timings: bool = True, scratch: Any = None) -> None:
         super().__init__()
         self.settings = settings if settings is not None else load_settings()
         self.spec, self.approval = spec, approval
@@ -73,11 +82,31 @@ class LabConsoleApp(App):
         self.show_timings = show_timings
         self.keymap = dict(self.settings.keymap)
         self._memory_bank: Any = None
+        self.notices: list[str] = []  # every notice shown, in order (tests read it)
+        #: The session's scratch bank (``run --scratch``) and, once asked at quit, what to do with it.
+        self.scratch, self.scratch_decision = scratch, None
         for theme in THEMES:
             self.register_theme(theme)
         self.theme = self.settings.theme if self.settings.theme in self.available_themes else "labevolver"
         if self.keymap:
             self.set_keymap(self.keymap)
+
+    def notify(self, message: str, *, title: str = "", severity: Any = "information", timeout: float | None = None, markup: bool = True) -> None:
+        """A notice where the person looks, covering nothing: in the open dialog's foot, else in
+        the screen's status bar; a toast (at the top) only on a screen with neither."""
+        if threading.get_ident() != self._thread_id:
+            self.call_from_thread(self.notify, message, title=title, severity=severity, timeout=timeout, markup=markup)
+            return
+        text = f"{title}: {message}" if title else message
+        self.notices.append(text)
+        screen = self.screen
+        if isinstance(screen, Dialog) and screen.show_notice(text):
+            return
+        bars = screen.query(StatusBar)
+        if bars:
+            bars.first(StatusBar).note(text, str(severity), timeout)
+            return
+        super().notify(message, title=title, severity=severity, timeout=timeout, markup=markup)
 
     def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
         # Textual's Screenshot saves into ~/Downloads and says nothing when that folder is
@@ -101,7 +130,7 @@ class LabConsoleApp(App):
         return [
             ("everywhere", cls), ("run", RunScreen), ("memory", MemoryScreen), ("replay", ReplayScreen),
             ("veto", VetoModal), ("edit", EditModal), ("rule", RuleEditor), ("new trial", NewTrialScreen),
-            ("open recording", OpenRecordingScreen), ("help", HelpScreen),
+            ("open recording", OpenRecordingScreen), ("confirm", ConfirmScreen), ("help", HelpScreen),
         ]
 
     @property
@@ -124,15 +153,37 @@ class LabConsoleApp(App):
             self.push_screen(MemoryScreen(self.bank))
 
     def action_replay(self) -> None:
+        from labconsole.data_folder import default_recordings_folder, recent_recordings
+
         def done(path: Path | None) -> None:
             if path is not None:
                 self.push_screen(ReplayScreen(path))
 
-        self.push_screen(OpenRecordingScreen(str(self.replay_path or "")), done)
+        run = self.run_screen
+        folders = [f for f in (getattr(getattr(run, "spec", None), "record", None), self.replay_path, default_recordings_folder()) if f]
+        self.push_screen(OpenRecordingScreen(str(self.replay_path or ""), recent_recordings(folders)), done)
 
     def action_next_theme(self) -> None:
         names = sorted(self.available_themes)
         self.theme = names[(names.index(self.theme) + 1) % len(names)] if self.theme in names else names[0]
+
+    def _ask_about_scratch(self) -> None:
+        from labconsole.app.screens.confirm import ConfirmScreen
+
+        s = self.scratch
+        summary = s.summary()
+        added = "".join(f"\n  + {t}" for t in summary.added[:20])
+        body = (f"This session's trials learned in a scratch copy of {s.original}:\n  {summary.text()}{added}\n\n"
+                f"Merge makes the copy the bank (only if nothing else changed {s.original.name} meanwhile); drop deletes the copy; "
+                f"keep leaves it at {s.path} and the bank as it was.")
+
+        def done(answer: str | None) -> None:
+            if answer is not None:
+                self.scratch_decision = answer
+                self.call_later(self.action_quit)
+
+        self.push_screen(ConfirmScreen("Scratch bank: merge what this session learned?", body,
+                                       [("merge", "Merge into the bank", "warning"), ("drop", "Drop it", "error"), ("keep", "Keep the copy", "default")]), done)
 
     def bank(self) -> Any:
         """The experience bank for the Memory screen: the one the trials write to, else the
@@ -152,6 +203,9 @@ class LabConsoleApp(App):
         return self._memory_bank
 
     async def action_quit(self) -> None:
+        if self.scratch is not None and self.scratch_decision is None:
+            self._ask_about_scratch()
+            return
         run = self.run_screen
         result = None
         if run is not None:

@@ -8,7 +8,8 @@ lab, task and run seed) it holds and how far each got:
   the outer loop maintains the bank before the row's end is written; running it again would
   learn from it twice);
 - **unfinished**: neither (the process died in the trial). Such a row is marked interrupted
-  (``success`` false, ``metrics.interrupted``) rather than left with ``success`` NULL.
+  (``metrics.interrupted``; ``success`` stays NULL, the outcome unknown), so the next reader
+  tells it from a trial still running.
 
 A run resumes after its last finished trial when the finished ones are exactly the plan's first
 trials; anything else (a gap, a trial of another plan: other targets or tolerance) is refused
@@ -82,7 +83,7 @@ def run_in_bank(bank: ExperienceBank, cfg: EvolveConfig) -> RunInBank:
             other.add(n)
         elif (ended and not interrupted) or learned:
             finished.add(n)
-        elif not ended:
+        elif not ended and not interrupted:  # a row marked before keeps its first reason
             unfinished.append(str(trial_id))
     return RunInBank(tuple(sorted(finished)), tuple(unfinished), tuple(sorted(other)))
 

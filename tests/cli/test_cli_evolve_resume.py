@@ -74,9 +74,9 @@ def test_a_killed_evolve_goes_on_after_its_last_finished_trial(cli_env, tmp_path
     assert out["resumed_after"] == 2 and [r["trial"] for r in out["curve"]] == [3, 4]
 
     rows = _trials(killed / "bank.duckdb")
-    assert all(s is not None for _, s, _ in rows), "no row is left with success NULL"
+    assert all(s is not None or m.get("interrupted") for _, s, m in rows), "every row ended or is marked interrupted"
     assert [n for n, _, m in rows if not m.get("interrupted")] == [1, 2, 3, 4], "each trial of the plan finished exactly once"
-    assert [(n, s) for n, s, m in rows if m.get("interrupted")] == [(3, False)]
+    assert [(n, s) for n, s, m in rows if m.get("interrupted")] == [(3, None)]
 
     # The trials the resumed run ran are the ones an uninterrupted run runs.
     uninterrupted = subprocess.run([sys.executable, "-c", "from labconsole.cli import main; raise SystemExit(main())", *EVOLVE],
@@ -96,7 +96,7 @@ def test_a_terminated_evolve_marks_its_trial_interrupted_at_once(cli_env, tmp_pa
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
     rows = _trials(tmp_path / "bank.duckdb")
-    assert [(n, s, m.get("interrupted")) for n, s, m in rows] == [(1, False, True)], rows
+    assert [(n, s, m.get("interrupted")) for n, s, m in rows] == [(1, None, True)], rows
     # An interrupted trial is not a finished one: the next run starts at it again.
     from labconsole.experiments.continual import EvolveConfig
     from labconsole.experiments.resume import resume_point, run_in_bank

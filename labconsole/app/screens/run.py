@@ -24,6 +24,7 @@ from labconsole.app.messages import (
     message_for,
 )
 from labconsole.app.model import TrialModel
+from labconsole.app.screens.after_trial import AfterTrialActions
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.new_trial import NewTrial, NewTrialScreen
 from labconsole.app.screens.rule_editor import RuleEdit, RuleEditor
@@ -36,7 +37,7 @@ from labconsole.runtime.series import SeriesSnapshot
 from labconsole.app.widgets.camera_view import CameraView
 from labconsole.app.widgets.gate_log import RulesTable
 from labconsole.app.widgets.proposal import ProposalPane
-from labconsole.app.event_text import memory_label, outcome_text
+from labconsole.event_text import memory_label, outcome_text, progress_text, record_label
 from labconsole.app.widgets.key_footer import KeyFooter
 from labconsole.app.widgets.status_bar import StatusBar
 from labconsole.app.widgets.trial_view import TrialView
@@ -45,12 +46,12 @@ from labconsole.app.widgets.trial_view import TrialView
 _NEEDS_PENDING = frozenset({"approve", "veto", "edit", "like", "preview"})
 
 
-class RunScreen(Screen):
+class RunScreen(AfterTrialActions, Screen):
     """Four panes, plots, events, camera and the status bar for the trial that runs now."""
 
     BINDINGS = [
         Binding("a", "approve", "Approve", id="approval.approve", tooltip="Dispatch the pending action as proposed"),
-        Binding("v", "veto", "Veto", id="approval.veto", tooltip="Refuse the pending action, with a reason (it becomes safety experience)"),
+        Binding("v", "veto", "Veto", id="approval.veto", tooltip="Refuse the pending action; a reason is required (the agent replans from it, and it becomes safety experience)"),
         Binding("e", "edit", "Edit", id="approval.edit", tooltip="Edit the pending action as JSON; the gate checks the edit again"),
         Binding("l", "like", "Approve like this", id="approval.like", tooltip="Approve, and add a rule that approves actions like this one from now on"),
         Binding("p", "preview", "Preview", id="approval.preview", tooltip="Run the pending action on a copy of the lab and show what it would do"),
@@ -60,9 +61,12 @@ class RunScreen(Screen):
         Binding("z", "toggle_pause", "Pause/resume", id="trial.pause", tooltip="Pause at the next checkpoint, or resume"),
         Binding("x", "stop", "Stop", id="trial.stop", tooltip="Stop the trial now: nothing more is dispatched"),
         Binding("n", "new_trial", "New trial", id="trial.new", tooltip="Start another trial: task, goal, method, policy, seed, speed"),
+        Binding("o", "report", "Report", id="trial.report", tooltip="Write the finished trial's report (report.md, curves, CSV) beside its recording"),
+        Binding("ctrl+z", "undo_memory", "Undo memory", id="trial.undo_memory", tooltip="Undo what the last trial changed in the experience bank (after a confirmation)"),
         Binding("right_square_bracket", "faster", "Faster", id="trial.faster", tooltip="Run the lab faster (lab seconds per wall second)", show=False),
         Binding("left_square_bracket", "slower", "Slower", id="trial.slower", tooltip="Run the lab slower", show=False),
         Binding("c", "toggle_camera", "Camera", id="view.camera", tooltip="Show or hide the camera panel"),
+        Binding("w", "next_pane", "Panes", id="view.next_pane", tooltip="Below 140 columns: show the next of Lab state, Gate and Experience beside the Proposal"),
     ]
 
     def __init__(self, spec: Any, approval: str = "risky", speed: float | None = None, *, session: Any = None,
@@ -89,6 +93,7 @@ class RunScreen(Screen):
         self._like_ids = itertools.count(1)
         self._series: SeriesSnapshot | None = None
         self._series_dirty = False
+        self.memory_ops: dict[str, int] = {}  # what the running trial changed in the bank, by op
 
     # ------------------------------------------------------------------ layout
 
@@ -125,6 +130,7 @@ class RunScreen(Screen):
             self.view.clear()
         self.spec, self.speed = spec, speed
         self.model, self.error, self._series, self._changed = TrialModel(), None, None, set()
+        self.memory_ops = {}
         post, token = self.post_message, id(spec)
 
         def sink(record: Any) -> None:
@@ -168,6 +174,9 @@ class RunScreen(Screen):
             self.query_one(ProposalPane).set_pending(None)
         if e["type"] == "trial.start":
             self.sub_title = e["data"].get("goal_text", "")
+        if e["type"] == "memory":
+            op = str(e["data"].get("op"))
+            self.memory_ops[op] = self.memory_ops.get(op, 0) + 1
         if self.view_refresh_s <= 0:
             self._flush_view()
 
@@ -239,7 +248,14 @@ class RunScreen(Screen):
             r = message.result or {}
             self.model.result = r
             verdict = "SUCCESS" if r.get("success") else "goal not reached"
-            self.view.log.note(f"trial finished: {verdict}; {r.get('report') or ''} Press n for a new trial, q to quit.", "success" if r.get("success") else "warning", self.model.t_lab)
+            kept = f" Recorded to {r['recording']}: o writes its report." if r.get("recording") else " Not recorded (--no-record)."
+            self.view.log.note(f"trial finished: {verdict}; {r.get('report') or ''}{kept} Press n for a new trial, q to quit.",
+                               "success" if r.get("success") else "warning", self.model.t_lab)
+            if self.memory_ops:
+                from labconsole.bank_changes import OPS
+
+                ops = ", ".join(f"{self.memory_ops[op]} {op}" for op in OPS if op in self.memory_ops)
+                self.view.log.note(f"the bank {memory_label(self.spec.memory)} changed: {ops}; ctrl+z undoes this trial's changes", "warning", self.model.t_lab)
         self.refresh_bindings()
         self._status()
         if self._next is not None:
@@ -257,11 +273,15 @@ class RunScreen(Screen):
             self.query_one(StatusBar).show([("", "no trial: press n to start one")])
             return
         mode = self.live.mode if self.live else self.approval
-        fields = [("task", s.goal.task), ("", s.goal.text()), ("method", s.method), ("policy", s.policy), ("seed", s.seed),
-                  ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step), ("speed", speed_label(self.live.speed if self.live else self.speed)),
-                  ("approval", mode), ("memory", memory_label(s.memory))]
+        goal = (self.model.start or {}).get("goal") or s.goal.to_dict()
+        progress = progress_text(goal, self.model.state)
+        fields = [("task", s.goal.task), ("", s.goal.text()), *([("now", progress)] if progress else []), ("method", s.method), ("policy", s.policy),
+                  ("seed", s.seed), ("lab time", f"{self.model.t_lab:.1f} s"), ("step", self.model.step),
+                  ("speed", speed_label(self.live.speed if self.live else self.speed)), ("approval", mode), ("memory", memory_label(s.memory)),
+                  ("rec", record_label(getattr(s, "record", None), (self.model.result or {}).get("recording")))]
         if s.policy == "llm" or self.model.llm_requests:
-            fields.insert(4, ("tokens", f"{self.model.llm_tokens} ({self.model.llm_requests} requests)"))
+            fields.insert(next(i for i, (k, _) in enumerate(fields) if k == "policy") + 1,
+                          ("tokens", f"{self.model.llm_tokens} ({self.model.llm_requests} requests)"))
         self.state_text = self.trial_state()
         ended = self.live is not None and (self.error is not None or self.model.result is not None)
         outcome = outcome_text(self.model.result, (self.model.start or {}).get("goal"), error=self.error, stopped=self.live.stop_requested) if ended else ""
@@ -274,6 +294,10 @@ class RunScreen(Screen):
             return self.live is not None and self.query_one(ProposalPane).pending is not None
         if action in ("toggle_pause", "stop"):
             return self.live is not None and not self.live.finished
+        if action == "report":
+            return bool((self.model.result or {}).get("recording"))
+        if action == "undo_memory":
+            return self.model.result is not None and bool(self.memory_ops) and getattr(self.spec, "memory", None) is not None
         return True
 
     @property
@@ -431,6 +455,10 @@ class RunScreen(Screen):
 
     def action_slower(self) -> None:
         self._step_speed(-1)
+
+    def action_next_pane(self) -> None:
+        shown = self.view.next_side()
+        self.notify(f"showing {shown}" if shown else "every pane is shown at this width")
 
     def action_toggle_camera(self) -> None:
         cam = self.query_one(CameraView)
