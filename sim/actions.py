@@ -16,11 +16,11 @@ from typing import Any
 import numpy as np
 
 from sim.faults import FaultKind
+from sim.grasp import DEFAULT_GRIP_FORCE_N, MAX_GRIP_FORCE_N
 from sim.motion import SAFE_Z, ActionError, Motion
 from sim.physics import BenchPhysics
 from sim.pour_controller import POUR_DRAIN_S, PourController
 
-GRASP_TOLERANCE_M = 0.015
 HAND_ALONG_X_YAW = -math.pi / 2  # tool yaw at which the gripper's long side lies along world x
 
 
@@ -40,9 +40,13 @@ class LabActions:
             valid = ", ".join(sorted(n.removeprefix("do_") for n in dir(self) if n.startswith("do_")))
             raise ActionError("action.unknown", f"the lab has no atomic action {name!r}; valid: {valid}")
         try:
-            return fn(**args)
+            out = fn(**args)
         except TypeError as exc:
             raise ActionError("action.bad_args", f"{name}: {exc}") from None
+        # What the hand felt during an action that does not move through ``Motion.follow``
+        # (a pour's tilt, a wait): a drop or a slip fails the action too.
+        self.motion.check_grip()
+        return out
 
     # ------------------------------------------------------------------ checks
 
@@ -73,7 +77,14 @@ class LabActions:
         self.motion.transit(xy, SAFE_Z)
         return {}
 
-    def do_grasp(self, object: str, at: list[float] | None = None) -> dict[str, Any]:
+    def do_grasp(self, object: str, at: list[float] | None = None, force_n: float | None = None) -> dict[str, Any]:
+        """Descend to ``at`` with open fingers, close until each pad presses with ``force_n`` (N,
+        default ``DEFAULT_GRIP_FORCE_N``), check the grasp, lift to the transit height.
+
+        The grasp check (both fingers' pads on the object, the opening within
+        ``OPENING_TOLERANCE_M`` of its width) fails the action before the arm moves on: the
+        fingers open again and the arm lifts away empty.
+        """
         lab = self.physics
         self._object(object)
         if not lab.is_graspable(object):
@@ -82,20 +93,22 @@ class LabActions:
             raise ActionError("gripper.full", f"already holding {lab.holding}")
         if at is None:
             raise ActionError("grasp.no_pose", "grasp needs the observed grasp point 'at' [x, y, z]")
+        force = DEFAULT_GRIP_FORCE_N if force_n is None else float(force_n)
+        if not (math.isfinite(force) and 0 < force <= MAX_GRIP_FORCE_N):
+            raise ActionError("action.bad_args", f"grasp force_n must be > 0 and <= {MAX_GRIP_FORCE_N:.0f} N (the hand's continuous force), got {force_n!r}")
         goal = np.asarray(at, dtype=float)
-        lab.set_fingers(0.04)
+        hand = lab.hand
+        hand.open()
         self.motion.transit(goal[:2], goal[2])
-        true_point = self.physics.site_pos(f"{object}_grasp")
-        miss = float(np.linalg.norm(true_point - goal))
-        if miss > GRASP_TOLERANCE_M:
+        width = 2 * self._radius(object)
+        check = hand.close(object, width, force, float(np.linalg.norm(lab.site_pos(f"{object}_grasp") - goal)))
+        if check.code is not None:
+            hand.open()
             self.motion.move_linear(np.array([goal[0], goal[1], SAFE_Z]))
-            raise ActionError("grasp.missed", f"closed on air: nothing within {GRASP_TOLERANCE_M * 1000:.0f} mm of the grasp point")
-        lab.set_fingers(self._radius(object))
-        lab.advance(0.5)  # fingers close
-        lab.lighten_for_carry(object)
-        lab.attach(object)
+            raise ActionError(check.code, check.message(object), {"grasp_check": check.to_dict()})
+        hand.hold(object, width, force)
         self.motion.move_linear(np.array([goal[0], goal[1], SAFE_Z]))
-        return {"grasped": object}
+        return {"grasped": object, "grip_force_n": round(force, 2), "opening_m": round(hand.opening_m(), 4)}
 
     def do_place(self, location: str, at: list[float] | None = None) -> dict[str, Any]:
         lab = self.physics
@@ -110,7 +123,7 @@ class LabActions:
         offset = self.physics.site_pos(f"{held}_grasp") - lab.body_pos(held)
         goal = home + offset + np.array([0, 0, 0.003])
         self.motion.transit(goal[:2], goal[2])
-        lab.release()
+        lab.hand.let_go()
         lab.sync_masses()
         lab.keep_awake_on_pan()
         lab.advance(0.5)

@@ -387,6 +387,7 @@ class Lab(BenchPhysics):
         for d in other.dispensers.values():
             d._rng = other.rng
         other.kin = ArmKinematics(self.cfg.scene.arm)
+        other.hand = self.hand.copy_for(other)
         other.actions = LabActions(other)
         # The bench's own scratch and memo state (its mutable parts are per lab).
         other._synced = dict(self._synced)

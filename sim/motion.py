@@ -2,7 +2,8 @@
 
 Motions are joint-space trajectories from IK (``sim.robot``) executed on the arm's position
 servos through ``BenchPhysics``; a contact between the arm and anything but what it holds stops
-the motion and is reported as ``motion.collision``. ``ActionError`` is how the robot and the
+the motion and is reported as ``motion.collision``, and so does the hand losing its hold
+(``object.dropped``) or the held object slipping in it (``grasp.slipped``, ``sim.grasp``). ``ActionError`` is how the robot and the
 instruments report a fault; ``Lab.execute`` turns it into a faulted ``ActionResult``.
 """
 
@@ -85,6 +86,8 @@ class Motion:
             self._stop_on(hit)
             return
 
+        hand = ph.hand
+
         def tick(dt: float) -> bool:
             contacts = ph.arm_contacts()
             if contacts:
@@ -92,6 +95,9 @@ class Motion:
             if contacts:
                 hit.extend(contacts)
                 ph.hold_arm()
+                return False
+            if hand.grip is not None and (hand.dropped() or hand.slipped()):
+                ph.hold_arm()  # the hand felt it: stop where the arm is
                 return False
             ph.hold_arm(setpoints[done[0]])
             done[0] += 1
@@ -101,6 +107,41 @@ class Motion:
 
         ph.advance(duration, on_tick=tick)
         self._stop_on(hit)
+        self.check_grip()
+
+    def check_grip(self) -> None:
+        """Raise what the hand felt while it held something: a drop, or a slip in the hand.
+
+        A drop leaves the hand empty and the object where it fell (an open vessel spills what
+        it held); after a slip the object is still in the hand, and the next motion measures
+        slip from where it sits now.
+        """
+        hand = self.physics.hand
+        if hand.grip is None:
+            return
+        if hand.dropped():
+            self.drop("the pads lost it")
+        if hand.slipped():
+            fb = {"slipped": hand.grip.obj, **hand.slip_feedback()}
+            hand.rebase()
+            raise ActionError("grasp.slipped", f"{fb['slipped']} moved {fb['slip_mm']:.1f} mm and turned {fb['turned_deg']:.1f} deg in the hand; put it down and grasp it again (with more force)", fb)
+
+    def drop(self, how: str) -> None:
+        """The held object has left the hand: let the physics take it down, then raise."""
+        ph = self.physics
+        held = ph.holding
+        opening = ph.hand.opening_m()
+        ph.hand.let_go()
+        v = ph.vessels.get(held)
+        if v is not None and v.liquid_g > 0:
+            # A falling open vessel loses what it held.
+            ph.spilled_g += v.liquid_g
+            v.remove_liquid(v.liquid_g)
+        ph.sync_masses()
+        ph.hold_arm()
+        ph.advance(1.0)
+        ph.keep_awake_on_pan()
+        raise ActionError("object.dropped", f"{held} fell from the gripper ({how}); find it with the camera before grasping again", {"dropped": held, "opening_m": round(opening, 4)})
 
     def _stop_on(self, hit: list[tuple[str, str]]) -> None:
         """After a motion: the first collision, if any, as a fault (the arm held where it is)."""
@@ -159,19 +200,11 @@ class Motion:
         self.follow(traj)
 
     def maybe_drop(self) -> None:
-        """Fault: the carried object slips out of the gripper while the arm travels."""
+        """Fault: the carried object slips out of the gripper while the arm travels (the
+        fingers open: the injected fault a bench would call a gripper glitch)."""
         ph = self.physics
         held = ph.holding
         if held is None or not ph.faults.check(FaultKind.DROPPED_OBJECT, f"carry {held}"):
             return
-        ph.release()
-        v = ph.vessels.get(held)
-        if v is not None and v.liquid_g > 0:
-            # A falling open vessel loses what it held.
-            ph.spilled_g += v.liquid_g
-            v.remove_liquid(v.liquid_g)
-        ph.sync_masses()
-        ph.advance(1.0)
-        ph.keep_awake_on_pan()
         ph.fault_log.append({"kind": FaultKind.DROPPED_OBJECT.value, "object": held, "t_lab": ph.t_lab})
-        raise ActionError("object.dropped", f"{held} slipped from the gripper; find it with the camera before grasping again", {"dropped": held})
+        self.drop("the gripper opened")

@@ -1,9 +1,10 @@
 """``BenchPhysics``: what the lab and its actions share, behind public methods.
 
-The MuJoCo model and data of the bench in use, the ids the bench's code looks up (bodies, welds,
-actuators, the tool centre point, the balance's load cell), stepping in control ticks with the
-instruments and the clock, and vessel masses that follow their contents (what a vessel holds,
-and liquid moved in and out of it, is ``sim.scenarios.Vessel``'s). ``sim.lab.Lab`` builds and
+The MuJoCo model and data of the bench in use, the ids the bench's code looks up (bodies,
+actuators, the tool centre point, the balance's load cell), the hand (``sim.grasp.Hand``),
+stepping in control ticks with the instruments and the clock, and vessel masses that follow
+their contents (what a vessel holds, and liquid moved in and out of it, is
+``sim.scenarios.Vessel``'s). ``sim.lab.Lab`` builds and
 resets it; ``sim.actions``, ``sim.motion`` and ``sim.pour_controller`` act through it and
 nothing else, so none of them reaches into the Lab.
 """
@@ -20,6 +21,7 @@ import numpy as np
 from sim import scene as sc
 from sim.faults import FaultInjector
 from sim.balance import Balance
+from sim.grasp import WELD_CARRY_KG, Hand
 from sim.instruments import Dispenser, WaterQualityMeter
 from sim.pouring import Liquid
 from sim.profile import LabProfile
@@ -51,8 +53,8 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
 class BenchPhysics:
     """The bench's physical state and the operations on it that the lab's actions need.
 
-    Attributes set by the lab at reset: ``t_lab`` (s), ``holding`` (the object welded to the
-    hand, or None), ``vessels``, ``balance``, ``meter``, ``dispensers``, ``stock_left_ml``,
+    Attributes set by the lab at reset: ``t_lab`` (s), ``holding`` (the object the hand holds,
+    or None; ``hand`` says how), ``vessels``, ``balance``, ``meter``, ``dispensers``, ``stock_left_ml``,
     ``stirring`` / ``stir_target`` (the stirred vessel), ``spilled_g`` (liquid that missed its
     target), ``pan_spill_g`` (the part lying on the balance pan), ``stream_impact_g`` (a
     falling stream's force on the pan, as g), ``last_measure`` (the meter's last result),
@@ -99,11 +101,13 @@ class BenchPhysics:
         m = model
         self._substeps = max(1, round(control_dt_s / m.opt.timestep))
         self._bid = {m.body(i).name: i for i in range(m.nbody)}
-        self._eq = {m.equality(i).name.removeprefix("hold_"): i for i in range(m.neq)}
+        # Weld equalities exist only in the weld reference (``GripCfg.model == "weld"``).
+        self._eq = {m.equality(i).name.removeprefix("hold_"): i for i in range(m.neq) if m.equality(i).name.startswith("hold_")}
+        self._graspable = frozenset(scene.graspables())
         self._act = {m.actuator(i).name: i for i in range(m.nu)}
         self._arm_act = np.array([self._act[j] for j in JOINTS])
-        self._finger_act = np.array([self._act[f] for f in FINGERS])
         self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in JOINTS])
+        self._ctrl_from: np.ndarray | None = None  # the arm's set-point at the last stepped tick
         self._finger_qadr = np.array([m.joint(f"{f}_joint").qposadr[0] for f in FINGERS])
         self._tcp = m.site(sc.TCP_SITE).id
         self._balance_adr = m.sensor(sc.BALANCE_SENSOR).adr[0]
@@ -127,6 +131,8 @@ class BenchPhysics:
         self._arm_ctrl_index = _as_slice(self._arm_act)
         self._contacts_key: tuple[bytes, str | None] | None = None
         self._contacts_answer: tuple[tuple[str, str], ...] = ()
+        self.welds = scene.grip.model == "weld"
+        self.hand = Hand(self)
 
     def _is_under(self, body: int, root: int) -> bool:
         while body != 0:
@@ -141,7 +147,11 @@ class BenchPhysics:
         for f, a in self._compiled.items():
             getattr(self.model, f)[:] = a
         mujoco.mj_resetData(self.model, self.data)
-        self.data.eq_active[:] = 0
+        for eq in self._eq.values():
+            self.data.eq_active[eq] = 0
+        self.hand.grip = None
+        self.model.opt.noslip_iterations = 0
+        self._ctrl_from = None
         self._synced: dict[str, tuple[Any, ...]] = {}  # vessel -> contents its mass was set for
         self._load_mean_g: float | None = None
 
@@ -149,8 +159,9 @@ class BenchPhysics:
         """Arm at ``home_q`` with open fingers; remembers where every graspable object stands."""
         self.data.qpos[self._arm_qadr] = home_q
         self.data.qpos[self._finger_qadr] = 0.04
+        self.hand.set_point(0.04)
         mujoco.mj_forward(self.model, self.data)
-        self._home = {name: self.data.xpos[self._bid[name]].copy() for name in self._eq}
+        self._home = {name: self.data.xpos[self._bid[name]].copy() for name in self._graspable}
         self.model.tree_sleep_policy[:] = self._base_policy
 
     # ------------------------------------------------------------------ where things are
@@ -160,8 +171,8 @@ class BenchPhysics:
         return name in self._bid
 
     def is_graspable(self, name: str) -> bool:
-        """Whether the hand can hold ``name`` (it has a weld to the gripper)."""
-        return name in self._eq
+        """Whether the hand can hold ``name`` (labware and tools, not stations or the balance)."""
+        return name in self._graspable
 
     def body_pos(self, name: str) -> np.ndarray:
         """Centre of body ``name`` in the world frame, m (a copy)."""
@@ -202,12 +213,9 @@ class BenchPhysics:
     # ------------------------------------------------------------------ the arm and the hand
 
     def hold_arm(self, q: np.ndarray | None = None) -> None:
-        """Servo the arm to ``q`` (default: where it is now)."""
+        """Servo the arm to ``q`` (default: where it is now); the next stepped tick ramps the
+        set-point in over its substeps (``_step_tick``)."""
         self.data.ctrl[self._arm_act] = self.arm_q() if q is None else q
-
-    def set_fingers(self, opening_m: float) -> None:
-        """Finger set-point: each finger this far from the centre, m (0 to 0.04)."""
-        self.data.ctrl[self._finger_act] = float(np.clip(opening_m, 0.0, 0.04))
 
     def arm_contacts(self) -> list[tuple[str, str]]:
         """Pairs (arm body, other body) in contact now, excluding what the gripper holds."""
@@ -246,8 +254,11 @@ class BenchPhysics:
 
         Then a motion through free space can be played back kinematically (``pose_arm``): the
         rest of the bench would not change if it were stepped, and the balance sees the mean
-        load, as it does during the waits that skip physics.
+        load, as it does during the waits that skip physics. A friction grasp is stepped: only
+        an empty hand (or the weld reference's) is played back.
         """
+        if self.holding is not None and not self.welds:
+            return False
         v = self.data.qvel.copy()
         v[self._arm_dofs] = 0.0
         if self.holding is not None and self.holding in self._free_adr:
@@ -260,7 +271,8 @@ class BenchPhysics:
 
     def pose_arm(self, q: np.ndarray) -> None:
         """Put the arm at joint angles ``q`` (its servos' set-point too) without stepping, with
-        what the hand holds where the weld keeps it, and find the contacts of that pose.
+        what the hand holds where the weld keeps it (the weld reference: a friction grasp is
+        stepped), and find the contacts of that pose.
 
         The pose is exact (no tracking lag); the contacts are those ``mj_step`` would find at
         it, so ``arm_contacts`` answers as it does between physics steps.
@@ -268,6 +280,7 @@ class BenchPhysics:
         m, d = self.model, self.data
         d.qpos[self._arm_qpos_index] = q
         d.ctrl[self._arm_ctrl_index] = q
+        self._ctrl_from = None
         mujoco.mj_kinematics(m, d)
         if self.holding is not None and self.holding in self._free_adr:
             eq = self._eq[self.holding]
@@ -290,14 +303,22 @@ class BenchPhysics:
             d.qvel[dof : dof + 6] = 0.0
         mujoco.mj_forward(self.model, d)
 
-    def attach(self, obj: str) -> None:
-        """Weld ``obj`` to the gripper where it is now; the hand holds it."""
+    def weld(self, obj: str) -> None:
+        """The weld reference: weld ``obj`` to the gripper where it is now, its carried mass capped
+        at ``WELD_CARRY_KG`` (a heavy body on a weld at the 4 ms step blew up); its true mass
+        returns in ``sync_masses`` when it is put down."""
         m, d = self.model, self.data
+        self._synced.pop(obj, None)
+        bid = self._bid[obj]
+        kg = min(float(m.body_mass[bid]), WELD_CARRY_KG)
+        scale = kg / float(m.body_mass[bid])
+        m.body_mass[bid] = kg
+        m.body_inertia[bid] = np.maximum(m.body_inertia[bid] * scale, 2e-5)
         eq = self._eq[obj]
-        g, o = self._bid["panda/gripper"], self._bid[obj]
+        g = self._gripper
         # relpose of body2 (object) in body1 (gripper) frame, so the weld holds it where it is.
-        rg, ro = d.xmat[g].reshape(3, 3), d.xmat[o].reshape(3, 3)
-        rel_pos = rg.T @ (d.xpos[o] - d.xpos[g])
+        rg, ro = d.xmat[g].reshape(3, 3), d.xmat[bid].reshape(3, 3)
+        rel_pos = rg.T @ (d.xpos[bid] - d.xpos[g])
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, (rg.T @ ro).flatten())
         m.eq_data[eq, 0:3] = 0.0
@@ -305,33 +326,16 @@ class BenchPhysics:
         m.eq_data[eq, 6:10] = quat
         m.eq_data[eq, 10] = 1.0
         d.eq_active[eq] = 1
-        self.holding = obj
 
-    def release(self) -> None:
-        """Let go of what the hand holds: weld off, fingers open."""
-        self.data.eq_active[self._eq[self.holding]] = 0
-        self.holding = None
-        self.set_fingers(0.04)
-
-    def lighten_for_carry(self, obj: str) -> None:
-        """Give an object about to be welded to the hand a carry mass of at most 70 g.
-
-        Nothing on the bench measures what the arm carries (no wrist force sensor), but a heavy
-        body on a weld at a 4 ms step makes the constraint blow up (a 180 g beaker did). The
-        true mass returns in ``sync_masses`` when the object is put down.
-        """
-        self._synced.pop(obj, None)  # its true mass is written again when it is put down
-        bid = self._bid[obj]
-        kg = min(float(self.model.body_mass[bid]), 0.07)
-        scale = kg / float(self.model.body_mass[bid])
-        self.model.body_mass[bid] = kg
-        self.model.body_inertia[bid] = np.maximum(self.model.body_inertia[bid] * scale, 2e-5)
+    def unweld(self, obj: str) -> None:
+        """The weld reference: the weld that holds ``obj`` off."""
+        self.data.eq_active[self._eq[obj]] = 0
 
     def keep_awake_on_pan(self) -> None:
         """Labware standing on the balance pan never sleeps (a sleeping body's contact force
         vanishes from the load cell); anything else may sleep once it is at rest."""
         pan = np.array(self.scene.balance_pos)
-        for name in self._eq:
+        for name in self._graspable:
             bid = self._bid[name]
             tree = int(self.model.body_treeid[bid])
             on_pan = float(np.linalg.norm(self.data.xpos[bid][:2] - pan)) < sc.PAN_RADIUS_M + 0.01 and self.data.xpos[bid][2] > sc.BALANCE_TOP_Z
@@ -343,13 +347,13 @@ class BenchPhysics:
     def sync_masses(self) -> None:
         """Vessel masses follow their contents, so the balance feels every gram.
 
-        The held vessel keeps the mass it had when grasped until it is put down: changing the
-        mass of a body held by a weld destabilises the constraint, and nothing measures what
-        the arm carries (the arm has no wrist force sensor).
+        A held vessel's mass follows its contents too (a pour lightens what the pads hold); in
+        the weld reference it keeps its capped mass until it is put down (changing the mass of a
+        welded body destabilises the constraint).
         """
         synced = self._synced
         for name, v in self.vessels.items():
-            if name == self.holding:
+            if name == self.holding and self.welds:
                 continue
             # The pour controller syncs every tick; a vessel whose contents did not change since
             # its last sync would get the same mass, inertia and fill column again.
@@ -408,8 +412,28 @@ class BenchPhysics:
             if on_tick is not None and on_tick(dt) is False:
                 break
             if physics:
-                mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+                self._step_tick()
+                if self.hand.grip is not None:
+                    self.hand.watch()
             self._instrument_tick(dt, stepped=physics)
+
+    def _step_tick(self) -> None:
+        """One control tick of physics. A new arm set-point is ramped in over the tick's
+        substeps, as a joint controller interpolates between its commands: stepped in at once,
+        0.01 rad of a turning wrist is 20 N m of servo torque against its 12 N m limit, and the
+        clamped servo chattered at the limit, tick after tick."""
+        m, d = self.model, self.data
+        idx = self._arm_ctrl_index
+        new = d.ctrl[idx].copy()
+        prev = self._ctrl_from
+        if prev is None or np.array_equal(prev, new):
+            mujoco.mj_step(m, d, nstep=self._substeps)
+        else:
+            n = self._substeps
+            for k in range(1, n + 1):
+                d.ctrl[idx] = prev + (new - prev) * (k / n)
+                mujoco.mj_step(m, d)
+        self._ctrl_from = new
 
     def _instrument_tick(self, dt: float, *, stepped: bool = True) -> None:
         self.t_lab += dt

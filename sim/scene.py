@@ -2,9 +2,8 @@
 
 World frame: origin at the centre of the table top, x to the right, y away from the operator,
 z up (metres). A Franka Panda stands at the back edge of the bench (``sim.robot``); labware,
-stations and tools are defined in ``sim.labware``. The arm carries objects through weld
-constraints that the grasp action switches on: contact-rich grasping is not what this lab is
-about, and it would cost the real-time factor.
+stations and tools are defined in ``sim.labware``. The hand holds what it grasps by the friction
+of its finger pads (``sim.grasp``); the solver settings that make that hold are ``SceneCfg.grip``.
 """
 
 from __future__ import annotations
@@ -15,6 +14,7 @@ import mujoco
 import numpy as np
 
 from sim import labware as lw
+from sim.grasp import GripCfg
 from sim.labware import BALANCE_TOP_Z, StationCfg, ToolCfg, VesselCfg
 from sim.profile import STOCK_LABELS
 from sim.robot import GRIPPER_BODY, TCP_SITE, ArmCfg, attach_arm
@@ -74,9 +74,11 @@ class SceneCfg:
         stations: Reagent stations; ``tubes`` default to one per station.
         tools: Probe and stirring rod in their holders.
         arm: Where the Panda stands.
+        grip: How the hand holds (friction pads; the weld only as ``bench grasp``'s reference)
+            and the solver settings for it.
     """
 
-    # 4 ms: the Panda's servos and the grasp welds are stable with implicitfast at this step,
+    # 4 ms: the Panda's servos and the pads' grip are stable with implicitfast at this step,
     # and it halves the physics cost of every motion (see docs/simulator.md, benchmarks).
     timestep_s: float = 0.004
     beakers: list[VesselCfg] = field(default_factory=lambda: [lw.beaker_250ml("beaker", (0.0, 0.0))])
@@ -88,6 +90,7 @@ class SceneCfg:
     camera_pos: tuple[float, float, float] = (0.0, -0.75, 0.62)
     camera_target: tuple[float, float, float] = (0.0, 0.06, 0.02)
     arm: ArmCfg = field(default_factory=ArmCfg)
+    grip: GripCfg = field(default_factory=GripCfg)
     # Shadows cost ~25 ms a frame in software GL (llvmpipe on 2 cores), more than the rest of
     # the RGB pass; off by default to keep a 640x480 RGB-D frame under 40 ms.
     shadows: bool = False
@@ -131,7 +134,12 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
     spec.modelname = "labevolver_bench"
     spec.compiler.degree = False  # joint ranges in radians, like every other angle in our code
     spec.option.timestep = cfg.timestep_s
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # The discrete integrator solves the constraints in the same metric as the servos' implicit
+    # damping (M + hD). With implicitfast the contact solve ignores that damping, and a beaker
+    # held by the pads slid 3 mm along them in a 10 cm move at 0.2 m/s, whatever its mass or
+    # the friction (docs/simulator.md, grasp sweep).
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
+    cfg.grip.apply(spec)
     if cfg.sleep:
         spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     spec.visual.global_.offwidth = CAMERA_WIDTH
@@ -175,9 +183,10 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
     spec.cameras[-1].alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
     spec.cameras[-1].alt.xyaxes = _look_at_xyaxes(cam_pos, np.array(cfg.camera_target))
 
-    for obj in cfg.graspables():
-        # A 40 ms weld time constant: stiff enough that a full beaker sags < 1 mm, soft enough to
-        # stay stable at the 4 ms step (20 ms went unstable with 180 g in the hand).
+    for obj in cfg.graspables() if cfg.grip.model == "weld" else ():
+        # The weld reference only. A 40 ms weld time constant: stiff enough that a full beaker
+        # sags < 1 mm, soft enough to stay stable at the 4 ms step (20 ms went unstable with
+        # 180 g in the hand).
         spec.add_equality(name=f"hold_{obj}", type=mujoco.mjtEq.mjEQ_WELD, name1=GRIPPER_BODY, name2=obj, objtype=mujoco.mjtObj.mjOBJ_BODY, active=False, solref=[0.04, 1.0])
     spec.add_sensor(name=BALANCE_SENSOR, type=mujoco.mjtSensor.mjSENS_FORCE, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="load_cell")
     return spec

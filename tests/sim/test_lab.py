@@ -104,7 +104,7 @@ def test_unreachable_target_is_refused_before_the_arm_moves():
 def test_driving_the_hand_into_a_dispenser_is_reported_as_a_collision():
     lab = Lab(LabCfg(camera=False))
     assert _grasp(lab, "tube_water").ok
-    assert lab.only_the_arm_moves()  # the transit is played back kinematically: contacts still stop it
+    assert not lab.only_the_arm_moves()  # what the hand holds is stepped, and contacts stop it
     r = lab.execute({"action": "place", "args": {"location": "bench", "at": [-0.08, 0.22, 0.05]}})
     assert (r.ok, r.fault) == (False, "motion.collision")
     assert "station_base" in r.message
@@ -153,11 +153,28 @@ def test_a_move_while_labware_settles_on_the_pan_is_stepped(monkeypatch):
     assert steps[0] > 0
 
 
-def test_grasp_beyond_15_mm_of_the_object_misses():
+def _pinch_axis(lab: Lab, point: np.ndarray) -> np.ndarray:
+    """The direction the fingers close along for a tool-down grasp at ``point`` (world)."""
+    from sim.robot import tool_rotation
+
+    return tool_rotation(0.0, lab.kin.natural_yaw(point))[:, 1]
+
+
+def test_a_grasp_20_mm_beside_the_rod_across_the_fingers_closes_on_air():
     lab = Lab(LabCfg(camera=False))
-    at = (lab.data.site("rod_grasp").xpos + np.array([0.02, 0.0, 0.0])).tolist()
-    r = lab.execute({"action": "grasp", "args": {"object": "rod", "at": at}})
-    assert (r.ok, r.fault) == (False, "grasp.missed")
+    site = lab.data.site("rod_grasp").xpos.copy()
+    across = np.cross(_pinch_axis(lab, site), [0.0, 0.0, 1.0])
+    r = lab.execute({"action": "grasp", "args": {"object": "rod", "at": (site + 0.02 * across).tolist()}})
+    assert (r.ok, r.fault, r.feedback["holding"]) == (False, "grasp.missed", None)
+    assert r.feedback["grasp_check"]["opening_m"] < 0.012 - 0.004  # the fingers closed past the rod
+
+
+def test_a_grasp_20_mm_off_along_the_fingers_still_closes_on_the_rod():
+    lab = Lab(LabCfg(camera=False))
+    site = lab.data.site("rod_grasp").xpos.copy()
+    r = lab.execute({"action": "grasp", "args": {"object": "rod", "at": (site + 0.02 * _pinch_axis(lab, site)).tolist()}})
+    assert r.ok, r.message  # one finger meets it first and pushes it to the middle, as on a bench
+    assert r.feedback["opening_m"] == pytest.approx(0.012, abs=0.004)
 
 
 def test_unknown_scenario_names_the_valid_ones():

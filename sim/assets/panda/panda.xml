@@ -17,7 +17,7 @@
     <mesh name="link6_viz" file="visual/link6.stl"/>
     <mesh name="link7_viz" file="visual/link7.stl"/>
     <mesh name="hand_viz" file="visual/hand.stl"/>
-    <mesh name="finger_viz" file="visual/finger.stl" scale="1.75 1.0 1.75"/>
+    <mesh name="finger_viz" file="visual/finger.stl" scale="1.75 1.0 1.4"/>
     <mesh name="link0_col" file="collision/link0.stl"/>
     <mesh name="link1_col" file="collision/link1.stl"/>
     <mesh name="link2_col" file="collision/link2.stl"/>
@@ -42,6 +42,15 @@
       </default>
       <default class="finger">
         <joint type="slide" axis="0 1 0" range="0 0.04" damping="20" armature="0.05"/>
+      </default>
+      <!-- Fingertip pads (after MuJoCo Menagerie's Panda): what holds labware, by friction.
+           The inner face of each pad lies in its finger's sliding plane (y = 0 of the finger),
+           so the opening between the pads is the sum of the two finger joints. Three pads a
+           finger, stacked along the finger, give contacts spread over 30 mm: with condim 4
+           (torsional friction) they hold a vessel against turning about the pinch axis, which
+           is the axis a pour tilts it about. -->
+      <default class="pad">
+        <geom type="box" size="0.008 0.002 0.005" contype="8" conaffinity="6" group="3" condim="4" friction="1 0.005 0.0001" solref="-250000 -8000" solimp="0.95 0.99 0.001" priority="1" mass="0" rgba="0.2 0.2 0.2 1"/>
       </default>
     </default>
   </default>
@@ -87,11 +96,21 @@
                         <inertial pos="0 0.0119 0.0434" mass="0.0927" diaginertia="6.6e-05 6.1e-05 1.1e-05"/>
                         <joint name="finger_left_joint" class="finger"/>
                         <geom class="viz" mesh="finger_viz" material="panda_black"/>
+                        <!-- The finger's outer part: a collision, not a grip (bad poses hit it). -->
+                        <geom name="finger_left_col" type="box" size="0.015 0.006 0.025" pos="0 0.012 0.05" contype="8" conaffinity="6" group="3" mass="0"/>
+                        <geom name="finger_left_pad_upper" class="pad" pos="0 0.002 0.042"/>
+                        <geom name="finger_left_pad_mid" class="pad" pos="0 0.002 0.054"/>
+                        <geom name="finger_left_pad_tip" class="pad" pos="0 0.002 0.066"/>
                       </body>
                       <body name="finger_right" pos="0 0 0.0584" quat="0 0 0 1">
                         <inertial pos="0 0.0119 0.0434" mass="0.0927" diaginertia="6.6e-05 6.1e-05 1.1e-05"/>
                         <joint name="finger_right_joint" class="finger"/>
                         <geom class="viz" mesh="finger_viz" material="panda_black"/>
+                        <!-- The finger's outer part: a collision, not a grip (bad poses hit it). -->
+                        <geom name="finger_right_col" type="box" size="0.015 0.006 0.025" pos="0 0.012 0.05" contype="8" conaffinity="6" group="3" mass="0"/>
+                        <geom name="finger_right_pad_upper" class="pad" pos="0 0.002 0.042"/>
+                        <geom name="finger_right_pad_mid" class="pad" pos="0 0.002 0.054"/>
+                        <geom name="finger_right_pad_tip" class="pad" pos="0 0.002 0.066"/>
                       </body>
                     </body>
                   </body>
@@ -104,6 +123,18 @@
     </body>
   </worldbody>
 
+  <tendon>
+    <fixed name="split">
+      <joint joint="finger_left_joint" coef="0.5"/>
+      <joint joint="finger_right_joint" coef="0.5"/>
+    </fixed>
+  </tendon>
+
+  <!-- The fingers mimic each other (a rack and pinion in the real hand). -->
+  <equality>
+    <joint name="finger_coupling" joint1="finger_left_joint" joint2="finger_right_joint" solimp="0.95 0.99 0.001" solref="0.005 1"/>
+  </equality>
+
   <actuator>
     <position name="joint1" joint="joint1" kp="4500" kv="450" forcerange="-87 87" ctrlrange="-2.8973 2.8973"/>
     <position name="joint2" joint="joint2" kp="4500" kv="450" forcerange="-87 87" ctrlrange="-1.7628 1.7628"/>
@@ -112,7 +143,10 @@
     <position name="joint5" joint="joint5" kp="2000" kv="200" forcerange="-12 12" ctrlrange="-2.8973 2.8973"/>
     <position name="joint6" joint="joint6" kp="2000" kv="200" forcerange="-12 12" ctrlrange="-1.6573 2.1127"/>
     <position name="joint7" joint="joint7" kp="2000" kv="200" forcerange="-12 12" ctrlrange="-2.8973 2.8973"/>
-    <position name="finger_left" joint="finger_left_joint" kp="200" kv="10" ctrlrange="0 0.04"/>
-    <position name="finger_right" joint="finger_right_joint" kp="200" kv="10" ctrlrange="0 0.04"/>
+    <!-- One servo for both fingers, on the tendon that averages them (Menagerie's "split"): its
+         set-point is each finger's distance from the centre, m. Closing on an object, the lab
+         sets it inside the object by force / stiffness (sim/grasp.py), so the pads squeeze
+         with that force: a set-point below 0 is how the servo squeezes a thin tube. -->
+    <position name="gripper" tendon="split" kp="2000" kv="100" ctrlrange="-0.06 0.04" forcerange="-140 140"/>
   </actuator>
 </mujoco>
