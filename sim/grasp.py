@@ -76,15 +76,31 @@ class GripCfg:
 
     model: Literal["friction", "weld"] = "friction"
     cone: Literal["elliptic", "pyramidal"] = "elliptic"
-    impratio: float = 10.0
+    impratio: float = 30.0
     noslip_iterations: int = 0
     multiccd: bool = True
 
+    @classmethod
+    def weld_reference(cls) -> "GripCfg":
+        """The lab as it was before friction grasps: welds, pyramidal cones, implicitfast."""
+        return cls(model="weld", cone="pyramidal", impratio=1.0)
+
     def apply(self, spec: mujoco.MjSpec) -> None:
-        """Write the solver settings into a bench spec."""
+        """Write the solver settings into a bench spec (its arm already attached)."""
         opt = spec.option
         opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if self.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
         opt.impratio = self.impratio
+        # The discrete integrator solves the constraints in the same metric as the servos'
+        # implicit damping (M + hD). With implicitfast the contact solve ignores that damping,
+        # and a beaker held by the pads slid 3 mm along them in a 10 cm move at 0.2 m/s,
+        # whatever its mass or the friction (docs/simulator.md, the grasp sweep).
+        weld = self.model == "weld"
+        opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST if weld else mujoco.mjtIntegrator.mjINT_DISCRETE
+        if weld:
+            # The weld reference's fingers are visual, as they were.
+            for geom in spec.geoms:
+                if geom.name.startswith("panda/finger_") and geom.contype:
+                    geom.contype = geom.conaffinity = 0
         multiccd = int(mujoco.mjtDisableBit.mjDSBL_MULTICCD)
         opt.disableflags = opt.disableflags & ~multiccd if self.multiccd else opt.disableflags | multiccd
 
@@ -150,9 +166,11 @@ class Hand:
         self._pad_side = np.full(m.ngeom, -1)
         for g in range(m.ngeom):
             name = m.geom(g).name
-            if "_pad_" in name:
+            if "_pad" in name:
                 self._pad_side[g] = 0 if m.geom_bodyid[g] == finger["left"] else 1
+        self._pads = frozenset(int(g) for g in np.nonzero(self._pad_side >= 0)[0])
         self._object_geom = {m.body(m.geom_bodyid[g]).name: g for g in range(m.ngeom) if m.geom(g).name.endswith("_geom")}
+        self._body = {name: int(m.geom_bodyid[g]) for name, g in self._object_geom.items()}
         self.grip: Grip | None = None
 
     def copy_for(self, physics: "BenchPhysics") -> "Hand":
@@ -264,23 +282,37 @@ class Hand:
         self.set_point(OPEN_M)
 
     def _in_hand(self, obj: str) -> tuple[np.ndarray, np.ndarray]:
+        """The object's centre (m) and its own z axis in the gripper's frame."""
         d = self.ph.data
-        o = self.ph.model.body(obj).id
+        o = self._body[obj]
         rg = d.xmat[self._gripper].reshape(3, 3)
-        rel = rg.T @ (d.xpos[o] - d.xpos[self._gripper])
-        axis = rg.T @ d.xmat[o].reshape(3, 3)[:, 2]
+        rel = (d.xpos[o] - d.xpos[self._gripper]) @ rg
+        axis = d.xmat[o].reshape(3, 3)[:, 2] @ rg
         return rel, axis
+
+    def _touched(self, obj: str) -> bool:
+        """Whether any pad touches ``obj`` now (a plain loop: a few contacts, every tick)."""
+        d = self.ph.data
+        target, pads = self._object_geom[obj], self._pads
+        for a, b in d.contact.geom[: d.ncon].tolist():
+            if (a == target and b in pads) or (b == target and a in pads):
+                return True
+        return False
 
     def watch(self) -> None:
         """After a stepped control tick: has the held object slipped, turned or gone?"""
         g = self.grip
         if g is None:
             return
-        left, right = self.pads_on(g.obj)
-        g.lost_ticks = 0 if (left or right) else g.lost_ticks + 1
+        g.lost_ticks = 0 if self._touched(g.obj) else g.lost_ticks + 1
         rel, axis = self._in_hand(g.obj)
-        g.slip_m = max(g.slip_m, float(np.linalg.norm(rel - g.rel_pos)))
-        g.turn_rad = max(g.turn_rad, math.acos(float(np.clip(axis @ g.rel_axis, -1.0, 1.0))))
+        dx = rel - g.rel_pos
+        slip = math.sqrt(float(dx @ dx))
+        if slip > g.slip_m:
+            g.slip_m = slip
+        turn = math.acos(min(1.0, max(-1.0, float(axis @ g.rel_axis))))
+        if turn > g.turn_rad:
+            g.turn_rad = turn
 
     def dropped(self) -> bool:
         """Whether the pads have lost the held object (it is falling or fell)."""

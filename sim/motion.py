@@ -105,7 +105,8 @@ class Motion:
                 on_tick(dt)
             return True
 
-        ph.advance(duration, on_tick=tick)
+        with ph.carrying_steps():
+            ph.advance(duration, on_tick=tick)
         self._stop_on(hit)
         self.check_grip()
 

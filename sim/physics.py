@@ -11,9 +11,10 @@ nothing else, so none of them reaches into the Lab.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import mujoco
 import numpy as np
@@ -32,6 +33,12 @@ LOAD_MEAN_S = 0.5  # window of the load-cell mean used while physics is skipped,
 REST_SPEED = 0.02  # below this (m/s or rad/s) a body counts as at rest (labware standing on the pan
 # chatters at up to ~0.01 on its contacts)
 REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settling on the pan, g
+#: Largest step of an arm set-point within one substep, rad: a wrist servo (kp 2000 N m/rad)
+#: then asks 6 N m for it, half its 12 N m limit (``BenchPhysics._step_tick``).
+SETPOINT_RAMP_RAD = 0.003
+#: Physics substeps a control tick while a motion carries a friction grasp: (light, heavy).
+CARRY_SUBSTEPS = (2, 3)
+CARRY_LIGHT_KG = 0.1
 # The model arrays the bench writes while it runs (vessel masses and inertias, fill columns, sleep
 # policies, weld poses). ``reset_data`` puts them back as compiled: a model is reused trial after
 # trial, and masses or sleep policies read off a used one grew at every scene switch.
@@ -108,6 +115,7 @@ class BenchPhysics:
         self._arm_act = np.array([self._act[j] for j in JOINTS])
         self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in JOINTS])
         self._ctrl_from: np.ndarray | None = None  # the arm's set-point at the last stepped tick
+        self._pan_resting = False  # within ``carrying_steps``: the pan's labware may sleep
         self._finger_qadr = np.array([m.joint(f"{f}_joint").qposadr[0] for f in FINGERS])
         self._tcp = m.site(sc.TCP_SITE).id
         self._balance_adr = m.sensor(sc.BALANCE_SENSOR).adr[0]
@@ -118,6 +126,7 @@ class BenchPhysics:
         arm_bodies = {i for i in range(m.nbody) if self._is_under(i, arm_root)}
         self._is_arm_geom = np.array([m.geom_bodyid[g] in arm_bodies and bool(m.geom_contype[g]) for g in range(m.ngeom)])
         self._geom_owner = {g: m.body(m.geom_bodyid[g]).name for g in range(m.ngeom)}
+        self._arm_geoms = frozenset(int(g) for g in np.nonzero(self._is_arm_geom)[0])
         self._liquid_geom = {v.name: m.geom(f"{v.name}_liquid").id for v in scene.vessels}
         self._base_policy = m.tree_sleep_policy.copy()
         # Degrees of freedom of the arm (joints and fingers), and of each free body's joint.
@@ -234,16 +243,20 @@ class BenchPhysics:
         return out
 
     def _arm_contacts(self, geoms: np.ndarray) -> list[tuple[str, str]]:
-        hit = self._is_arm_geom[geoms]
-        rows = np.nonzero(hit[:, 0] | hit[:, 1])[0]
+        # A plain loop over the few contacts: with a friction grasp they change every tick (the
+        # pads on what they hold), and numpy's per-call cost was most of the work.
+        arm, owner, held = self._arm_geoms, self._geom_owner, self.holding
         out = []
-        for i in rows:
-            g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
-            a, b = (g1, g2) if hit[i, 0] else (g2, g1)
-            other = self._geom_owner[b]
-            if other == self.holding:
+        for g1, g2 in geoms.tolist():
+            if g1 in arm:
+                a, b = g1, g2
+            elif g2 in arm:
+                a, b = g2, g1
+            else:
                 continue
-            out.append((self._geom_owner[a], other))
+            other = owner[b]
+            if other != held:
+                out.append((owner[a], other))
         return out
 
     # ------------------------------------------------------------------ kinematic playback
@@ -259,6 +272,11 @@ class BenchPhysics:
         """
         if self.holding is not None and not self.welds:
             return False
+        return self._rest_at_rest()
+
+    def _rest_at_rest(self) -> bool:
+        """Everything but the arm and what it holds is at rest, and the load cell's running mean
+        has caught up with the load."""
         v = self.data.qvel.copy()
         v[self._arm_dofs] = 0.0
         if self.holding is not None and self.holding in self._free_adr:
@@ -415,25 +433,60 @@ class BenchPhysics:
                 self._step_tick()
                 if self.hand.grip is not None:
                     self.hand.watch()
-            self._instrument_tick(dt, stepped=physics)
+            self._instrument_tick(dt, stepped=physics and not self._pan_resting)
+
+    @contextlib.contextmanager
+    def carrying_steps(self) -> Iterator[None]:
+        """Within: a motion carrying a friction grasp steps at ``CARRY_SUBSTEPS`` a control tick.
+
+        A carried transit is the bulk of a trial's stepped time. At 10 ms (6.7 ms for an object
+        over ``CARRY_LIGHT_KG``: a 300 g beaker fell at 10 ms) the pads hold every object as at
+        4 ms, for half the steps; a fast 90 degree tilt would drift the object along the pads
+        2-4 mm instead of 0.8, so pours, grasps and placing keep the 4 ms step
+        (docs/simulator.md, the grasp sweep).
+        """
+        grip = self.hand.grip
+        carry = 0 if grip is None else CARRY_SUBSTEPS[float(self.model.body_mass[self._bid[grip.obj]]) > CARRY_LIGHT_KG]
+        if not carry or self._substeps <= carry:
+            yield
+            return
+        step, substeps = self.model.opt.timestep, self._substeps
+        self.model.opt.timestep, self._substeps = self.control_dt_s / carry, carry
+        # Labware at rest on the pan may sleep while the arm carries something elsewhere (a
+        # quarter of the step), and the balance is fed the settled load's running mean, as
+        # during a kinematically played motion; it wakes, and weighs, when the motion ends.
+        self._pan_resting = self._rest_at_rest()
+        if self._pan_resting:
+            self.model.tree_sleep_policy[:] = self._base_policy
+        try:
+            yield
+        finally:
+            self.model.opt.timestep, self._substeps = step, substeps
+            if self._pan_resting:
+                self._pan_resting = False
+                self.keep_awake_on_pan()
 
     def _step_tick(self) -> None:
-        """One control tick of physics. A new arm set-point is ramped in over the tick's
-        substeps, as a joint controller interpolates between its commands: stepped in at once,
-        0.01 rad of a turning wrist is 20 N m of servo torque against its 12 N m limit, and the
-        clamped servo chattered at the limit, tick after tick."""
+        """One control tick of physics. A large change of the arm's set-point is ramped in over
+        the first substeps, in increments of at most ``SETPOINT_RAMP_RAD``, as a joint
+        controller interpolates between its commands: stepped in at once, 0.01 rad of a turning
+        wrist is 20 N m of servo torque against its 12 N m limit, and the clamped servo
+        chattered at the limit, tick after tick (a held beaker shook loose)."""
         m, d = self.model, self.data
         idx = self._arm_ctrl_index
         new = d.ctrl[idx].copy()
         prev = self._ctrl_from
-        if prev is None or np.array_equal(prev, new):
-            mujoco.mj_step(m, d, nstep=self._substeps)
-        else:
-            n = self._substeps
-            for k in range(1, n + 1):
-                d.ctrl[idx] = prev + (new - prev) * (k / n)
-                mujoco.mj_step(m, d)
         self._ctrl_from = new
+        n = self._substeps
+        if prev is None or self.welds:
+            mujoco.mj_step(m, d, nstep=n)
+            return
+        ramp = min(n, math.ceil(float(np.max(np.abs(new - prev))) / SETPOINT_RAMP_RAD))
+        for k in range(1, ramp):
+            d.ctrl[idx] = prev + (new - prev) * (k / ramp)
+            mujoco.mj_step(m, d)
+        d.ctrl[idx] = new
+        mujoco.mj_step(m, d, nstep=n - max(ramp - 1, 0))
 
     def _instrument_tick(self, dt: float, *, stepped: bool = True) -> None:
         self.t_lab += dt

@@ -134,12 +134,6 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
     spec.modelname = "labevolver_bench"
     spec.compiler.degree = False  # joint ranges in radians, like every other angle in our code
     spec.option.timestep = cfg.timestep_s
-    # The discrete integrator solves the constraints in the same metric as the servos' implicit
-    # damping (M + hD). With implicitfast the contact solve ignores that damping, and a beaker
-    # held by the pads slid 3 mm along them in a 10 cm move at 0.2 m/s, whatever its mass or
-    # the friction (docs/simulator.md, grasp sweep).
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_DISCRETE
-    cfg.grip.apply(spec)
     if cfg.sleep:
         spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
     spec.visual.global_.offwidth = CAMERA_WIDTH
@@ -177,6 +171,7 @@ def build_spec(cfg: SceneCfg | None = None) -> mujoco.MjSpec:
     lw.add_tube_rack(world, cfg.tubes or [])
 
     attach_arm(spec, cfg.arm)
+    cfg.grip.apply(spec)
 
     cam_pos = np.array(cfg.camera_pos)
     world.add_camera(name=CAMERA, pos=cam_pos.tolist(), fovy=CAMERA_FOVY_DEG, mode=mujoco.mjtCamLight.mjCAMLIGHT_FIXED)

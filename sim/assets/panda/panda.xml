@@ -45,12 +45,16 @@
       </default>
       <!-- Fingertip pads (after MuJoCo Menagerie's Panda): what holds labware, by friction.
            The inner face of each pad lies in its finger's sliding plane (y = 0 of the finger),
-           so the opening between the pads is the sum of the two finger joints. Three pads a
-           finger, stacked along the finger, give contacts spread over 30 mm: with condim 4
-           (torsional friction) they hold a vessel against turning about the pinch axis, which
-           is the axis a pour tilts it about. -->
+           so the opening between the pads is the sum of the two finger joints. One pad a
+           finger, 16 x 34 mm, from 8 mm above the tcp to 26 mm below it: multiccd gives contacts
+           spread along it, and with condim 4 (torsional friction) they hold a vessel against
+           turning about the pinch axis, the axis a pour tilts it about. Three stacked pads held
+           the same (docs/simulator.md, the grasp sweep) at twice the step time. The contact is
+           stiff and overdamped (solref in stiffness / damping): a held object drifted along the
+           pads by up to 2.4 mm in a fast 90 degree tilt with the default 8 ms time constant,
+           0.8 mm with these. -->
       <default class="pad">
-        <geom type="box" size="0.008 0.002 0.005" contype="8" conaffinity="6" group="3" condim="4" friction="1 0.005 0.0001" solref="-250000 -8000" solimp="0.95 0.99 0.001" priority="1" mass="0" rgba="0.2 0.2 0.2 1"/>
+        <geom type="box" size="0.008 0.002 0.017" contype="8" conaffinity="6" group="3" condim="4" friction="1 0.005 0.0001" solref="-250000 -8000" solimp="0.95 0.99 0.001" priority="1" mass="0" rgba="0.2 0.2 0.2 1"/>
       </default>
     </default>
   </default>
@@ -98,9 +102,7 @@
                         <geom class="viz" mesh="finger_viz" material="panda_black"/>
                         <!-- The finger's outer part: a collision, not a grip (bad poses hit it). -->
                         <geom name="finger_left_col" type="box" size="0.015 0.006 0.025" pos="0 0.012 0.05" contype="8" conaffinity="6" group="3" mass="0"/>
-                        <geom name="finger_left_pad_upper" class="pad" pos="0 0.002 0.042"/>
-                        <geom name="finger_left_pad_mid" class="pad" pos="0 0.002 0.054"/>
-                        <geom name="finger_left_pad_tip" class="pad" pos="0 0.002 0.066"/>
+                        <geom name="finger_left_pad" class="pad" pos="0 0.002 0.054"/>
                       </body>
                       <body name="finger_right" pos="0 0 0.0584" quat="0 0 0 1">
                         <inertial pos="0 0.0119 0.0434" mass="0.0927" diaginertia="6.6e-05 6.1e-05 1.1e-05"/>
@@ -108,9 +110,7 @@
                         <geom class="viz" mesh="finger_viz" material="panda_black"/>
                         <!-- The finger's outer part: a collision, not a grip (bad poses hit it). -->
                         <geom name="finger_right_col" type="box" size="0.015 0.006 0.025" pos="0 0.012 0.05" contype="8" conaffinity="6" group="3" mass="0"/>
-                        <geom name="finger_right_pad_upper" class="pad" pos="0 0.002 0.042"/>
-                        <geom name="finger_right_pad_mid" class="pad" pos="0 0.002 0.054"/>
-                        <geom name="finger_right_pad_tip" class="pad" pos="0 0.002 0.066"/>
+                        <geom name="finger_right_pad" class="pad" pos="0 0.002 0.054"/>
                       </body>
                     </body>
                   </body>
