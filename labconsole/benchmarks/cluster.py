@@ -54,11 +54,12 @@ def _stable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def speedup(args: argparse.Namespace, ex: Any, tmp: Path) -> dict[str, Any]:
-    from labconsole.cluster import StreamUnit, open_executor
+    from labconsole.cluster import open_executor
+    from labconsole.experiments.streams import StreamUnit
     from labconsole.experiments.continual import EvolveConfig
 
     def units() -> list[StreamUnit]:
-        return [StreamUnit(f"{m}-s{s}", EvolveConfig(task="ph", trials=args.trials, seed=s, method=m, lab="chemistry"))
+        return [StreamUnit(f"{m}-s{s}", EvolveConfig.for_task("ph", trials=args.trials, seed=s, method=m, lab="chemistry"))
                 for m in ("labevolver", "inner") for s in (1, 2)]
 
     out: dict[str, Any] = {"streams": 4, "trials_per_stream": args.trials, "lab": "chemistry bench (no MuJoCo)"}
@@ -88,7 +89,7 @@ def checkpoint_cost(workdir: Path) -> dict[str, Any]:
     """What a stream's commit costs after a trial: copying its bank (file and log), best of 5."""
     import shutil
 
-    from labconsole.cluster.stream import final_bank
+    from labconsole.experiments.streams import final_bank
 
     bank = final_bank(workdir)
     if bank is None:
@@ -126,7 +127,7 @@ def overhead(args: argparse.Namespace, ex: Any) -> dict[str, Any]:
 
 
 def fleet(args: argparse.Namespace, cluster: str, tmp: Path) -> dict[str, Any]:
-    from labconsole.cluster.sweep import run_streams
+    from labconsole.experiments.sweep import run_streams
     from labconsole.experiments.continual import EvolveConfig
     from labconsole.experiments.fleet import FleetConfig, means, run_fleet
 
@@ -136,7 +137,7 @@ def fleet(args: argparse.Namespace, cluster: str, tmp: Path) -> dict[str, Any]:
     fleet_s = time.perf_counter() - t0
     # The new lab joins the fleet's bank (lab time is the lab's: the join runs here).
     joined = run_fleet(FleetConfig(labs=1, trials=args.join_trials, first_lab=1), cluster="local", memory=bank, workdir=str(tmp / "join"))
-    alone = run_streams({"alone": EvolveConfig(task="ph", trials=args.alone_trials, lab="chemistry", lab_id="lab-1", profile_seed=1)},
+    alone = run_streams({"alone": EvolveConfig.for_task("ph", trials=args.alone_trials, lab="chemistry", lab_id="lab-1", profile_seed=1)},
                         cluster=cluster, workdir=tmp / "alone", progress=False)
     rows_alone = [r.to_dict() for r in alone.runs["alone"].rows]
     rows_join = joined.rows["lab-1"]

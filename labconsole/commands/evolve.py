@@ -12,9 +12,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 from labconsole.commands.run import add_trial_arguments
+from labconsole.progress import ProgressBar, curve_progress
+
+if TYPE_CHECKING:
+    from labconsole.experiments.continual import EvolveConfig
 
 COLUMNS = (("trial", "{:>5}"), ("target_ph", "{:>6.2f}"), ("initial_ph", "{:>6.2f}"), ("success", "{!s:>5}"), ("additions", "{:>4}"),
            ("pours", "{:>5}"), ("gate_intercepts", "{:>4}"), ("lab_time_s", "{:>7.0f}"), ("first_dose_error_ph", "{:>+6.2f}"), ("used", "{:>4}"),
@@ -53,7 +58,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--plot", metavar="FILE", default=None, help="plot the curve with matplotlib into FILE.png (or .svg, .pdf); other names are refused")
     p.add_argument("--json", action="store_true", help="print the curve and summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    from labconsole.cluster.cli import add_sweep_arguments
+    from labconsole.commands._evolve_sweep import add_sweep_arguments
 
     add_sweep_arguments(p)
     p.set_defaults(func=handle)
@@ -70,7 +75,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
     if args.policy == "llm" or args.strategist == "llm":
         llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
     targets = tuple(float(t) for t in args.targets.split(",")) if args.targets else DEFAULT_TARGETS
-    return EvolveConfig(spec=spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start, lab=args.lab,
+    return EvolveConfig.of(spec_from_args(args, llm=llm, camera_events=False), trials=args.trials, first_trial=args.start, lab=args.lab,
                         new_bottle_every=args.new_bottle_every, targets=targets, fixed_target=args.target is not None,
                         vary_sample=not args.fixed_sample, forgetting=not args.no_forgetting, strategist=args.strategist, stream=args.stream)
 
@@ -86,7 +91,7 @@ def handle(args: argparse.Namespace) -> int:
         return 2
     try:
         cfg = config_from_args(args)
-        check_goal_values(args, cfg)
+        check_goal_values(cfg)
     except ValueError as exc:
         print(f"labconsole evolve: {exc}", file=sys.stderr)
         return 2
@@ -101,13 +106,13 @@ def handle(args: argparse.Namespace) -> int:
 
     check_bank(cfg.memory)
     if args.seeds or args.cluster != "local":  # several streams, through the executor
-        from labconsole.cluster.cli import evolve_seeds
+        from labconsole.commands._evolve_sweep import evolve_seeds
 
         return evolve_seeds(args, cfg, window, format_curve, plot_curve)
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
-    with ProgressBar(cfg.trials, disabled=args.quiet) as bar:
-        run = run_evolution(cfg, on_trial=bar.update)
+    with ProgressBar(cfg.trials, "evolve", disabled=args.quiet) as bar:
+        run = run_evolution(cfg, on_trial=curve_progress(bar))
     out = run.to_dict(window=window)
     if args.plot:
         out["plot"] = plot_curve(run, args.plot)
@@ -142,49 +147,13 @@ def plot_problem(path: str) -> str | None:
     return None
 
 
-def check_goal_values(args: argparse.Namespace, cfg: Any) -> None:
-    """The fixed target (if any) and tolerances, checked like ``run`` checks them (GoalError)."""
-    from agents.goals import Goal
+def check_goal_values(cfg: EvolveConfig) -> None:
+    """Every goal the run can draw (the fixed target, or each of ``targets``), checked like
+    ``run`` checks its goal (GoalError)."""
     from labconsole.commands._checks import check_goal
 
-    targets = [cfg.target] if cfg.target is not None else list(cfg.targets)
-    for target in targets:
-        if cfg.task == "phec":
-            check_goal(Goal(task="phec", target_ph=target, ph_tolerance=cfg.tolerance, target_ec_us_cm=cfg.target_ec if cfg.target_ec is not None else 300.0, ec_tolerance_us_cm=args.ec_tolerance))
-        else:
-            check_goal(Goal(task="ph", target_ph=target, ph_tolerance=cfg.tolerance))
-
-
-class ProgressBar:
-    """A rich progress bar on stderr, one step per trial, with the running figures."""
-
-    def __init__(self, total: int, disabled: bool = False):
-        self.total, self.disabled = total, disabled
-        self._ok = 0
-        self._n = 0
-
-    def __enter__(self) -> "ProgressBar":
-        if not self.disabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-            self._progress = Progress(TextColumn("evolve"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-                                      TextColumn("{task.fields[info]}"), console=Console(stderr=True), transient=False)
-            self._progress.__enter__()
-            self._task = self._progress.add_task("trials", total=self.total, info="")
-        return self
-
-    def update(self, row: Any) -> None:
-        self._n += 1
-        self._ok += int(row.success)
-        if self.disabled:
-            return
-        info = f"ok {self._ok}/{self._n}  last: {row.additions} adds, {row.lab_time_s:.0f} s lab, mem {row.memory_size}"
-        self._progress.update(self._task, advance=1, info=info)
-
-    def __exit__(self, *exc: object) -> None:
-        if not self.disabled:
-            self._progress.__exit__(*exc)
+    for target in [cfg.target] if cfg.target is not None else list(cfg.targets):
+        check_goal(replace(cfg.goal, target_ph=target))
 
 
 def format_curve(out: dict[str, Any]) -> str:
