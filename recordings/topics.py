@@ -28,7 +28,7 @@ from typing import Any
 SCHEMA_DIR = Path(__file__).parent / "schemas"
 
 EVENT_TYPES = (
-    "trial.start", "retrieval", "state", "proposal", "gate", "decision", "dispatch",
+    "trial.start", "retrieval", "state", "proposal", "gate", "decision", "dispatch", "grasp",
     "checkpoint", "sensor", "camera", "memory", "llm", "trial.end", "log",
 )
 EVENT_TOPIC_PREFIX = "/events/"

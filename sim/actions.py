@@ -119,8 +119,10 @@ class LabActions:
             home = np.asarray(at, dtype=float)
         else:
             raise ActionError("place.no_pose", f"place at {location!r} needs 'at' [x, y, z] (or location 'home')")
-        # The tcp sits at the object's grasp site; put the object's centre back at home.
-        offset = self.physics.site_pos(f"{held}_grasp") - lab.body_pos(held)
+        # Put the object's centre back at home: the tcp goes where it is over the centre now, as
+        # the hand's camera sees the object in the hand (a held object may have moved in it;
+        # the weld reference holds it at its grasp site).
+        offset = (lab.site_pos(f"{held}_grasp") if lab.welds else lab.tcp_pos()) - lab.body_pos(held)
         goal = home + offset + np.array([0, 0, 0.003])
         self.motion.transit(goal[:2], goal[2])
         lab.hand.let_go()

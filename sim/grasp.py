@@ -58,6 +58,19 @@ WELD_MISS_M = 0.015
 WELD_CARRY_KG = 0.07
 
 
+#: What the gripper's datasheet promises the agent (``robot_limits()["gripper"]``): a rubber pad
+#: on glass at 0.8 (the pads here grip at 1.0: a datasheet is conservative), the pads' torsional
+#: lever against a load turning about the pinch axis (0.004 m a pad; 0.0045 measured), and the
+#: accelerations of a carry (a pour's tap shakes a tube at up to 4 g, for 0.6 s).
+DATASHEET = {"max_force_n": MAX_GRIP_FORCE_N, "default_force_n": DEFAULT_GRIP_FORCE_N, "pad_friction": 0.8, "pad_torsion_m": 0.004,
+             "carry_accel_g": 0.5, "max_opening_m": 2 * 0.04, "grasp_below_top_m": 0.01}
+
+
+def gripper_datasheet() -> dict[str, float]:
+    """The gripper's published figures (a copy): forces in N, lengths in m."""
+    return dict(DATASHEET)
+
+
 @dataclass(frozen=True, kw_only=True)
 class GripCfg:
     """How the hand holds, and the solver settings that make friction hold (chosen from the

@@ -20,6 +20,7 @@ import numpy as np
 from sim import scene as sc
 from sim.actions import LabActions
 from sim.faults import FaultConfig, FaultInjector, FaultKind
+from sim.grasp import gripper_datasheet
 from sim.balance import Balance
 from sim.instruments import Dispenser, WaterQualityMeter
 from sim.mixing import MixingParams, MixingState
@@ -232,7 +233,8 @@ class Lab(BenchPhysics):
         items: list[dict[str, Any]] = []
         for v in self.scene.beakers:
             loc = "balance" if v.pos == self.scene.balance_pos else "bench"
-            item = {"id": v.name, "kind": "beaker", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "location": loc}
+            # ``mass_g``: the empty glass's tare, as written on the sheet (what it holds is not).
+            item = {"id": v.name, "kind": "beaker", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "mass_g": v.glass_mass_g, "location": loc}
             if self.scenario == "pour" and v.name != "beaker":
                 item["liquid"] = self.pour_liquid
             elif self.scenario == "pour":
@@ -244,9 +246,9 @@ class Lab(BenchPhysics):
         for st in self.scene.stations:
             items.append({"id": st.name, "kind": "station", "reagent": st.reagent, "label_molar": st.label_molar, "stock_ml": self.stock_left_ml[st.reagent], "tube": st.tube})
         for v in self.scene.tubes or []:
-            items.append({"id": v.name, "kind": "tube", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "reagent": self.vessels[v.name].stock_reagent, "location": "rack"})
+            items.append({"id": v.name, "kind": "tube", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "mass_g": v.glass_mass_g, "reagent": self.vessels[v.name].stock_reagent, "location": "rack"})
         for t in self.scene.tools:
-            items.append({"id": t.name, "kind": t.name, "location": "holder", "height_m": t.height_m})
+            items.append({"id": t.name, "kind": t.name, "location": "holder", "height_m": t.height_m, "radius_m": t.radius_m, "mass_g": t.mass_g})
         items.append({"id": "rinse_cup", "kind": "rinse_cup"})
         for item in items:
             item.update(self.cfg.sheet_notes.get(item["id"], {}))
@@ -274,6 +276,7 @@ class Lab(BenchPhysics):
             "probe_min_immersion_m": 0.012,
             "max_tilt_rad": 2.0,
             "joint_speed_rad_s": [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61],
+            "gripper": gripper_datasheet(),
         }
 
     def _surfaces(self) -> list[dict[str, Any]]:
@@ -341,6 +344,8 @@ class Lab(BenchPhysics):
             "joint_pos": [round(float(q), 4) for q in self.arm_q()],
             "balance_g": b.value_g,
             "balance_stable": b.stable,
+            # The fingers' encoders: how a bench tells a dropped object (they close on air).
+            "gripper_opening_m": round(self.hand.opening_m(), 4),
         }
         fb.update(extra)
         return fb

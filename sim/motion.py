@@ -105,7 +105,7 @@ class Motion:
                 on_tick(dt)
             return True
 
-        with ph.carrying_steps():
+        with ph.carrying():
             ph.advance(duration, on_tick=tick)
         self._stop_on(hit)
         self.check_grip()
@@ -123,7 +123,7 @@ class Motion:
         if hand.dropped():
             self.drop("the pads lost it")
         if hand.slipped():
-            fb = {"slipped": hand.grip.obj, **hand.slip_feedback()}
+            fb = {"slipped": hand.grip.obj, "grip_force_n": round(hand.grip.force_n, 2), **hand.slip_feedback()}
             hand.rebase()
             raise ActionError("grasp.slipped", f"{fb['slipped']} moved {fb['slip_mm']:.1f} mm and turned {fb['turned_deg']:.1f} deg in the hand; put it down and grasp it again (with more force)", fb)
 
@@ -132,6 +132,7 @@ class Motion:
         ph = self.physics
         held = ph.holding
         opening = ph.hand.opening_m()
+        force = None if ph.hand.grip is None else round(ph.hand.grip.force_n, 2)
         ph.hand.let_go()
         v = ph.vessels.get(held)
         if v is not None and v.liquid_g > 0:
@@ -142,7 +143,7 @@ class Motion:
         ph.hold_arm()
         ph.advance(1.0)
         ph.keep_awake_on_pan()
-        raise ActionError("object.dropped", f"{held} fell from the gripper ({how}); find it with the camera before grasping again", {"dropped": held, "opening_m": round(opening, 4)})
+        raise ActionError("object.dropped", f"{held} fell from the gripper ({how}); find it with the camera before grasping again", {"dropped": held, "opening_m": round(opening, 4), "grip_force_n": force})
 
     def _stop_on(self, hit: list[tuple[str, str]]) -> None:
         """After a motion: the first collision, if any, as a fault (the arm held where it is)."""

@@ -36,9 +36,6 @@ REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settlin
 #: Largest step of an arm set-point within one substep, rad: a wrist servo (kp 2000 N m/rad)
 #: then asks 6 N m for it, half its 12 N m limit (``BenchPhysics._step_tick``).
 SETPOINT_RAMP_RAD = 0.003
-#: Physics substeps a control tick while a motion carries a friction grasp: (light, heavy).
-CARRY_SUBSTEPS = (2, 3)
-CARRY_LIGHT_KG = 0.1
 # The model arrays the bench writes while it runs (vessel masses and inertias, fill columns, sleep
 # policies, weld poses). ``reset_data`` puts them back as compiled: a model is reused trial after
 # trial, and masses or sleep policies read off a used one grew at every scene switch.
@@ -115,7 +112,7 @@ class BenchPhysics:
         self._arm_act = np.array([self._act[j] for j in JOINTS])
         self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in JOINTS])
         self._ctrl_from: np.ndarray | None = None  # the arm's set-point at the last stepped tick
-        self._pan_resting = False  # within ``carrying_steps``: the pan's labware may sleep
+        self._pan_resting = False  # within ``carrying``: the pan's labware may sleep
         self._finger_qadr = np.array([m.joint(f"{f}_joint").qposadr[0] for f in FINGERS])
         self._tcp = m.site(sc.TCP_SITE).id
         self._balance_adr = m.sensor(sc.BALANCE_SENSOR).adr[0]
@@ -436,35 +433,24 @@ class BenchPhysics:
             self._instrument_tick(dt, stepped=physics and not self._pan_resting)
 
     @contextlib.contextmanager
-    def carrying_steps(self) -> Iterator[None]:
-        """Within: a motion carrying a friction grasp steps at ``CARRY_SUBSTEPS`` a control tick.
+    def carrying(self) -> Iterator[None]:
+        """Within: a motion carries a friction grasp, stepped; the rest of the bench rests.
 
-        A carried transit is the bulk of a trial's stepped time. At 10 ms (6.7 ms for an object
-        over ``CARRY_LIGHT_KG``: a 300 g beaker fell at 10 ms) the pads hold every object as at
-        4 ms, for half the steps; a fast 90 degree tilt would drift the object along the pads
-        2-4 mm instead of 0.8, so pours, grasps and placing keep the 4 ms step
-        (docs/simulator.md, the grasp sweep).
+        Labware at rest on the pan may sleep meanwhile (a quarter of each step), and the balance
+        is fed the settled load's running mean, as during a kinematically played motion; it
+        wakes, and weighs, when the motion ends. (Coarser steps while carrying were tried: at
+        10 ms a held probe drifted 5 mm along the pads over a measurement, 0.9 mm at 4 ms.)
         """
-        grip = self.hand.grip
-        carry = 0 if grip is None else CARRY_SUBSTEPS[float(self.model.body_mass[self._bid[grip.obj]]) > CARRY_LIGHT_KG]
-        if not carry or self._substeps <= carry:
+        if self.hand.grip is None or not self._rest_at_rest():
             yield
             return
-        step, substeps = self.model.opt.timestep, self._substeps
-        self.model.opt.timestep, self._substeps = self.control_dt_s / carry, carry
-        # Labware at rest on the pan may sleep while the arm carries something elsewhere (a
-        # quarter of the step), and the balance is fed the settled load's running mean, as
-        # during a kinematically played motion; it wakes, and weighs, when the motion ends.
-        self._pan_resting = self._rest_at_rest()
-        if self._pan_resting:
-            self.model.tree_sleep_policy[:] = self._base_policy
+        self._pan_resting = True
+        self.model.tree_sleep_policy[:] = self._base_policy
         try:
             yield
         finally:
-            self.model.opt.timestep, self._substeps = step, substeps
-            if self._pan_resting:
-                self._pan_resting = False
-                self.keep_awake_on_pan()
+            self._pan_resting = False
+            self.keep_awake_on_pan()
 
     def _step_tick(self) -> None:
         """One control tick of physics. A large change of the arm's set-point is ramped in over

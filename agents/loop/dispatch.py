@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 from agents.loop.outcomes import Dispatched
 from agents.loop.trajectory import ActionRecord
 from agents.perception.observer import Observer
-from agents.skills.labskill import ATOMIC_NAMES, TOOLS
+from agents.skills.labskill import ATOMIC_NAMES, TOOLS, grasp_event, grasp_failed
 from agents.skills.toolbox import ToolError
 
 if TYPE_CHECKING:
@@ -74,6 +74,8 @@ class Dispatcher:
         if not result.ok:
             fb.update(fault=result.fault, message=result.message)
         r.emit("dispatch", {"action": act, "ok": result.ok, "fault": result.fault, "message": result.message, "feedback": result.feedback, "lab_time_s": round(result.lab_time_s, 3)})
+        if grasp_failed(result.fault):
+            r.emit("grasp", grasp_event(act, result.fault, result.message, result.feedback))
         r.record_step(act, {"ok": result.ok, "fault": result.fault, "feedback": {k: v for k, v in result.feedback.items() if k != "tool_pose"}}, verdict={"allowed": True})
         r.sensor(readings)
         r.emit("state", new_state.to_dict())

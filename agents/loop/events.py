@@ -21,6 +21,7 @@ EVENT_TYPES = (
     "gate",
     "decision",
     "dispatch",
+    "grasp",
     "checkpoint",
     "sensor",
     "camera",

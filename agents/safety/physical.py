@@ -13,6 +13,7 @@ import math
 from typing import Any
 
 from agents.safety.rules import GateContext, GateVerdict, block, rule
+from agents.skills.labskill import believed_mass_g, grip_force_needed_n
 
 MIN_CONFIDENCE = 0.5
 #: Kinds of labware a gripper closes on when the lab does not list its graspable objects.
@@ -263,4 +264,23 @@ def _immersion(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
     depth = _volume_ml(vessel) * 1e-6 / (math.pi * radius_m**2)
     if depth < min_depth:
         return block("physical", "phys.immersion", "args.target", f"liquid depth ~{depth * 100:.1f} cm is below the probe's {min_depth * 100:.1f} cm immersion depth", "add liquid before measuring")
+    return None
+
+
+@rule("physical", "phys.grasp_load", "A grasp's force holds what the object is believed to weigh (its tare and the liquid the state says it holds), carried and, for a vessel, tilted to pour, by the gripper's datasheet friction.")
+def _grasp_load(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
+    gripper = ctx.limits.get("gripper")
+    if act["action"] != "grasp" or not gripper:
+        return None
+    obj_id = act["args"]["object"]
+    item = ctx.inventory.get(obj_id, {})
+    mass = believed_mass_g(ctx.state.obj(obj_id), item)
+    if mass is None:
+        return None
+    force = float(act["args"].get("force_n", gripper.get("default_force_n", 0.0)))
+    need = grip_force_needed_n(mass, str(item.get("kind")), item.get("height_m"), gripper)
+    if force < need:
+        most = float(gripper.get("max_force_n", 70.0))
+        remedy = f"grasp with force_n >= {need:.1f} N (at most {most:.0f} N)" if need <= most else f"{obj_id} is too heavy for the gripper: lighten it first (pour some out)"
+        return block("physical", "phys.grasp_load", "args.force_n", f"{force:.1f} N a finger does not hold {obj_id}: ~{mass:.0f} g needs {need:.1f} N (carried and tilted, by the gripper's datasheet)", remedy)
     return None

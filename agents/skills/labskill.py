@@ -46,7 +46,13 @@ def _args(properties: dict[str, Any], required: list[str] | None = None) -> dict
 
 ATOMIC: tuple[SkillSpec, ...] = (
     SkillSpec("move_to", "atomic", "Move the tool centre point above a named object.", _args({"target": _OBJECT, "at": _POSE}, ["target"]), 2.0),
-    SkillSpec("grasp", "atomic", "Close the gripper on an object at its observed grasp point.", _args({"object": _OBJECT, "at": _POSE}, ["object"]), 3.0),
+    SkillSpec(
+        "grasp",
+        "atomic",
+        "Close the gripper on an object at its observed grasp point, each finger pressing with force_n (N; the gripper's default without it); the grasp holds by the pads' friction, so the force must carry the object's mass.",
+        _args({"object": _OBJECT, "at": _POSE, "force_n": {"type": "number", "exclusiveMinimum": 0, "maximum": 70}}, ["object"]),
+        3.0,
+    ),
     SkillSpec("place", "atomic", "Put the held object down at a location ('home' returns it to its rack or holder).", _args({"location": _OBJECT, "at": _POSE}, ["location"]), 3.0),
     SkillSpec("dispense", "atomic", "Dispense a reagent from its station's bottle-top dispenser into the held tube.", _args({"reagent": _OBJECT, "mass_g": {"type": "number", "exclusiveMinimum": 0, "maximum": 15}}), 4.0),
     SkillSpec(
@@ -126,6 +132,76 @@ SEMANTIC: tuple[SkillSpec, ...] = (
 
 ALL_SKILLS: dict[str, SkillSpec] = {s.name: s for s in (*ATOMIC, *TOOLS, *SEMANTIC)}
 ATOMIC_NAMES = frozenset(s.name for s in ATOMIC)
+
+
+#: Vessels are poured from, so their grasp must also hold them tilted about the pinch axis.
+TILTED_KINDS = ("tube", "beaker")
+#: The planner closes with this many times the force the gripper's datasheet says the load needs.
+GRIP_MARGIN = 2.0
+#: Below this a grip is a touch: the planner never closes with less, N.
+MIN_GRIP_FORCE_N = 5.0
+
+
+def grip_force_needed_n(mass_g: float, kind: str, height_m: float | None, gripper: dict[str, Any]) -> float:
+    """Each pad's force (N) that holds ``mass_g`` by the datasheet's friction, no margin.
+
+    Two loads: the weight with a carry's accelerations, shared by two pads' friction
+    (``m g (1 + a) / (2 mu)``), and, for a vessel, its weight's turn about the pinch axis when it
+    is tilted to pour, ``m g d``, with ``d`` from the grasp point to the vessel's middle, against
+    the two pads' torsional lever (``m g d / (2 lever)``). The larger one.
+    """
+    g = 9.81
+    kg = max(float(mass_g), 0.0) / 1000.0
+    linear = kg * g * (1.0 + float(gripper.get("carry_accel_g", 0.5))) / (2.0 * float(gripper["pad_friction"]))
+    if kind not in TILTED_KINDS or not height_m:
+        return linear
+    lever = max(float(height_m) / 2.0 - float(gripper.get("grasp_below_top_m", 0.01)), 0.0)
+    return max(linear, kg * g * lever / (2.0 * float(gripper["pad_torsion_m"])))
+
+
+def planned_grip_force_n(mass_g: float, kind: str, height_m: float | None, gripper: dict[str, Any]) -> float:
+    """The force the planner closes with: ``GRIP_MARGIN`` times what the load needs, at least
+    ``MIN_GRIP_FORCE_N``, at most the gripper's continuous force; N, to 0.1 N."""
+    need = GRIP_MARGIN * grip_force_needed_n(mass_g, kind, height_m, gripper)
+    return round(min(max(need, MIN_GRIP_FORCE_N), float(gripper.get("max_force_n", 70.0))), 1)
+
+
+def believed_mass_g(obj: Any, item: dict[str, Any]) -> float | None:
+    """What the agent believes ``obj`` weighs, g: its tare from the inventory sheet and the
+    liquid the agent's state says it holds (a vessel of unknown contents counts as full to its
+    capacity, at ~1 g/mL). None when the sheet gives no tare."""
+    tare = item.get("mass_g")
+    if tare is None:
+        return None
+    liquid = getattr(obj, "liquid_mass_g", None)
+    if liquid is None and item.get("kind") in TILTED_KINDS:
+        liquid = float(item.get("capacity_ml") or 0.0)
+    return float(tare) + float(liquid or 0.0)
+
+
+#: What a grasp that failed (its check after closing), slipped in the hand or dropped its object
+#: reports: each one a ``grasp`` event on the trial's stream.
+GRASP_FAULTS = {"grasp.missed": "missed", "grasp.blocked": "blocked", "grasp.one_finger": "one_finger", "grasp.slipped": "slipped", "object.dropped": "dropped"}
+
+
+def grasp_failed(fault: str | None) -> bool:
+    """Whether a dispatch fault is a grasp's: a failed check, a slip or a drop."""
+    return fault in GRASP_FAULTS
+
+
+def grasp_event(act: dict[str, Any], fault: str, message: str, feedback: dict[str, Any]) -> dict[str, Any]:
+    """The ``grasp`` event's payload: what the hand reported, for the console, the recording
+    and the experience the recovery learns from (docs/contracts.md)."""
+    args = act.get("args", {}) if isinstance(act.get("args"), dict) else {}
+    check = feedback.get("grasp_check") or {}
+    obj = feedback.get("dropped") or feedback.get("slipped") or args.get("object") or feedback.get("holding")
+    return {
+        "outcome": GRASP_FAULTS[fault], "fault": fault, "object": obj, "during": act.get("action"), "message": message,
+        "force_n": args.get("force_n", feedback.get("grip_force_n")),
+        "opening_m": feedback.get("opening_m", check.get("opening_m", feedback.get("gripper_opening_m"))),
+        "expected_m": check.get("expected_m"), "slip_mm": feedback.get("slip_mm"), "turned_deg": feedback.get("turned_deg"),
+        "holding": feedback.get("holding"),
+    }
 
 
 def action(name: str, **args: Any) -> dict[str, Any]:

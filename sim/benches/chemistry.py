@@ -169,7 +169,8 @@ class ChemistryBench:
     def _do_move_to(self, target: str, at: list[float] | None = None) -> dict[str, Any]:
         return {}
 
-    def _do_grasp(self, object: str, at: list[float] | None = None) -> dict[str, Any]:
+    def _do_grasp(self, object: str, at: list[float] | None = None, force_n: float | None = None) -> dict[str, Any]:
+        # ``force_n`` is the MuJoCo bench's (friction grasps); here a grasp holds whatever it is.
         if object not in GRASPABLE:
             raise _Fault("grasp.not_graspable", f"{object} cannot be grasped")
         if self.holding is not None:

@@ -7,7 +7,7 @@ import pytest
 from agents.state import LabObject, LabState
 
 INVENTORY = [
-    {"id": "beaker", "kind": "beaker", "capacity_ml": 250.0, "radius_m": 0.0325, "height_m": 0.095, "location": "balance"},
+    {"id": "beaker", "kind": "beaker", "capacity_ml": 250.0, "radius_m": 0.0325, "height_m": 0.095, "mass_g": 62.0, "location": "balance"},
     {"id": "station_acid", "kind": "station", "reagent": "HCl", "label_molar": 0.1, "stock_ml": 500.0, "tube": "tube_acid"},
     {"id": "station_base", "kind": "station", "reagent": "NaOH", "label_molar": 0.1, "stock_ml": 500.0, "tube": "tube_base"},
     {"id": "tube_acid", "kind": "tube", "capacity_ml": 15.0, "radius_m": 0.008, "height_m": 0.1, "reagent": "HCl", "location": "rack"},

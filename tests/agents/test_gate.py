@@ -18,6 +18,7 @@ GATE_LIMITS = {
     "reach_envelope": {"shoulder": [0.0, 0.56, 0.333], "wrist_offset_m": 0.21, "r_max": 0.72, "r_min_horizontal": 0.30},
     "surfaces": [{"name": "balance", "z_m": 0.045, "centre": [0.0, 0.0], "radius_m": 0.06}, {"name": "bench", "z_m": 0.0, "x": [-0.65, 0.65], "y": [-0.35, 0.69]}],
     "fixtures": [{"name": "balance", "x": [-0.08, 0.08], "y": [-0.13, 0.09]}, {"name": "tube_rack", "x": [-0.35, 0.07], "y": [0.10, 0.14]}],
+    "gripper": {"max_force_n": 70.0, "default_force_n": 20.0, "pad_friction": 0.8, "pad_torsion_m": 0.004, "carry_accel_g": 0.5, "max_opening_m": 0.08, "grasp_below_top_m": 0.01},
 }
 
 
@@ -82,6 +83,8 @@ CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
     "proc.not_atomic": (_nothing, {"action": "add_reagent", "args": {"reagent": "HCl", "mass_g": 1.0, "target": "beaker"}}, {"action": "grasp", "args": {"object": "tube_acid"}}, "action"),
     "phys.not_graspable": (_nothing, {"action": "grasp", "args": {"object": "station_acid"}}, {"action": "grasp", "args": {"object": "tube_acid"}}, "args.object"),
     "phys.grasp_pose": (_nothing, {"action": "grasp", "args": {"object": "rod", "at": [0.0, 0.0, 0.0]}}, {"action": "grasp", "args": {"object": "rod", "at": [0.225, -0.12, 0.17]}}, "args.at"),
+    # The sample beaker, 62 g and 50 g of sample, tilted about the pinch axis: 5.15 N a finger.
+    "phys.grasp_load": (_nothing, {"action": "grasp", "args": {"object": "beaker", "force_n": 5.0}}, {"action": "grasp", "args": {"object": "beaker", "force_n": 5.3}}, "args.force_n"),
     "phys.place_spot": (_hold("beaker"), {"action": "place", "args": {"location": "bench", "at": [-0.2, 0.12, 0.0475]}}, {"action": "place", "args": {"location": "bench", "at": [-0.15, -0.05, 0.0475]}}, "args.at"),
     "phys.min_amount": (_hold("tube_acid"), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 5e-324}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 0.005}}, "args.mass_g"),
     "phys.overflow": (_hold("tube_acid", 0.0), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.6}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 13.4}}, "args.mass_g"),

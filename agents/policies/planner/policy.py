@@ -28,7 +28,10 @@ from agents.policies.planner.pour import POUR_SETTLE_S, PourSteps, pour_vessels
 from agents.policies.planner.precheck import PrecheckSteps
 from agents.policies.planner.react import raw_holding
 from agents.policies.planner.titration import MAX_DOSE_G, MEASURE_AFTER, MIN_DOSE_G, TitrationSteps, measure_skill
-from agents.skills.labskill import action, expand
+from agents.skills.labskill import action, believed_mass_g, expand, planned_grip_force_n
+
+#: After a slip or a drop, the next grasp of that object closes this much harder.
+GRIP_BOOST = 1.5
 
 
 class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
@@ -49,6 +52,7 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
         self.experience_applied = False
         self.safety_used: list[str] = []  # safety records whose check pre-empted a block
         self.remedied: set[tuple[str, str, str]] = set()  # (rule, action, object) a remedy was tried for
+        self.grip_boost: dict[str, float] = {}  # object -> factor on its planned grip after a slip or a drop
 
     # ------------------------------------------------------------------ helpers
 
@@ -60,12 +64,25 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
         return out
 
     def _ground(self, act: dict[str, Any], ctx: OperatorContext) -> dict[str, Any]:
-        """Fill the observed grasp point into grasp actions (theta_t from s_t)."""
-        if act["action"] == "grasp" and "at" not in act["args"]:
-            obj = ctx.state.obj(act["args"]["object"])
-            if obj is not None and obj.pose is not None:
-                act = {"action": "grasp", "args": {**act["args"], "at": [round(v, 4) for v in obj.pose[:3]]}}
-        return act
+        """Fill the observed grasp point and the grip force into grasp actions (theta_t from s_t).
+
+        The force is what the gripper's datasheet says the object's believed mass needs (its
+        tare on the inventory sheet and the liquid the state says it holds), with a margin:
+        never the simulator's mass, which the agent cannot see.
+        """
+        if act["action"] != "grasp":
+            return act
+        args = dict(act["args"])
+        obj = ctx.state.obj(args["object"])
+        if "at" not in args and obj is not None and obj.pose is not None:
+            args["at"] = [round(v, 4) for v in obj.pose[:3]]
+        gripper = ctx.limits.get("gripper")
+        item = ctx.inventory.get(args["object"], {})
+        mass = believed_mass_g(obj, item)
+        if "force_n" not in args and gripper and mass is not None:
+            force = planned_grip_force_n(mass, str(item.get("kind")), item.get("height_m"), gripper) * self.grip_boost.get(args["object"], 1.0)
+            args["force_n"] = round(min(force, float(gripper.get("max_force_n", 70.0))), 1)
+        return {"action": "grasp", "args": args}
 
     def _enqueue(self, intent: str, skill: dict[str, Any], ctx: OperatorContext) -> None:
         # ReAct keeps no structured state: its expansions are the plain templates.
@@ -126,7 +143,13 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
                 self.queue.append((f"put {held} back before stopping", action("place", location="home")))
             self.queue.append(("give up: the same exception keeps coming back", action("finish", report=f"stopped: repeated {code}")))
             return
-        if code in ("phys.unlocated", "grasp.missed", "object.dropped"):
+        if code in ("grasp.slipped", "object.dropped"):
+            # The grip did not hold what the agent believed: the next grasp of it closes harder.
+            fb = ctx.history[-1].get("feedback", {}) if ctx.history else {}
+            obj = fb.get("dropped") or fb.get("slipped")
+            if obj:
+                self.grip_boost[obj] = self.grip_boost.get(obj, 1.0) * GRIP_BOOST
+        if code in ("phys.unlocated", "grasp.missed", "grasp.blocked", "grasp.one_finger", "object.dropped"):
             self.queue.append(("refresh the state from the camera", action("observe")))
         if held is not None and (code in ("proc.hands_full", "proc.wrong_tool", "proc.wrong_station", "proc.tool_in_hand_to_finish") or exc.get("source") == "dispatch"):
             self.queue.append((f"put {held} back first", action("place", location="home")))
