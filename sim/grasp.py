@@ -24,13 +24,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
-
-if TYPE_CHECKING:  # the physics imports this module; only its type is needed here
-    from sim.physics import BenchPhysics
 
 #: Each pad's stiffness against the object, N/m: the tendon servo's kp (2000) halved, because
 #: the tendon averages the two fingers. Near what the issue measured to hold a 250 g beaker.
@@ -165,10 +162,11 @@ class Hand:
     """The gripper of one bench: close with a force, check, watch the hold, let go.
 
     Args:
-        physics: The bench (its model, data, ids; it calls :meth:`watch` after each stepped tick).
+        physics: The bench, a ``sim.physics.BenchPhysics`` (its model, data, ids; it calls
+            :meth:`watch` after each stepped tick). Untyped here: the physics imports this module.
     """
 
-    def __init__(self, physics: "BenchPhysics") -> None:
+    def __init__(self, physics: Any) -> None:
         self.ph = physics
         m = physics.model
         self.cfg: GripCfg = physics.scene.grip
@@ -186,7 +184,7 @@ class Hand:
         self._body = {name: int(m.geom_bodyid[g]) for name, g in self._object_geom.items()}
         self.grip: Grip | None = None
 
-    def copy_for(self, physics: "BenchPhysics") -> "Hand":
+    def copy_for(self, physics: Any) -> "Hand":
         """This hand's hold, on another bench's copy of the same model (``Lab.clone``)."""
         other = Hand(physics)
         if self.grip is not None:
@@ -272,11 +270,33 @@ class Hand:
         """The hand holds ``obj`` now: remember where it sits in the hand, watch it from here."""
         self.ph.holding = obj
         if self.cfg.model == "weld":
-            self.ph.weld(obj)
+            self._weld(obj)
             return
         rel_pos, rel_axis = self._in_hand(obj)
         self.grip = Grip(obj, force_n, width_m, rel_pos, rel_axis)
         self.ph.model.opt.noslip_iterations = self.cfg.noslip_iterations
+
+    def _weld(self, obj: str) -> None:
+        """The weld reference: weld ``obj`` to the gripper where it is now, its carried mass capped
+        at ``WELD_CARRY_KG``; its true mass returns in ``sync_masses`` when it is put down."""
+        ph = self.ph
+        m, d = ph.model, ph.data
+        ph._synced.pop(obj, None)
+        bid = self._body[obj]
+        kg = min(float(m.body_mass[bid]), WELD_CARRY_KG)
+        scale = kg / float(m.body_mass[bid])
+        m.body_mass[bid] = kg
+        m.body_inertia[bid] = np.maximum(m.body_inertia[bid] * scale, 2e-5)
+        eq, g = ph._eq[obj], self._gripper
+        # relpose of body2 (object) in body1 (gripper) frame, so the weld holds it where it is.
+        rg, ro = d.xmat[g].reshape(3, 3), d.xmat[bid].reshape(3, 3)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, (rg.T @ ro).flatten())
+        m.eq_data[eq, 0:3] = 0.0
+        m.eq_data[eq, 3:6] = rg.T @ (d.xpos[bid] - d.xpos[g])
+        m.eq_data[eq, 6:10] = quat
+        m.eq_data[eq, 10] = 1.0
+        d.eq_active[eq] = 1
 
     def rebase(self) -> None:
         """Measure slip from where the held object sits now (after a slip was reported)."""
@@ -288,7 +308,7 @@ class Hand:
     def let_go(self) -> None:
         """Open the fingers and forget the hold (the object is wherever it is)."""
         if self.cfg.model == "weld" and self.ph.holding is not None:
-            self.ph.unweld(self.ph.holding)
+            self.ph.data.eq_active[self.ph._eq[self.ph.holding]] = 0
         self.grip = None
         self.ph.holding = None
         self.ph.model.opt.noslip_iterations = 0

@@ -22,7 +22,7 @@ import numpy as np
 from sim import scene as sc
 from sim.faults import FaultInjector
 from sim.balance import Balance
-from sim.grasp import WELD_CARRY_KG, Hand
+from sim.grasp import Hand
 from sim.instruments import Dispenser, WaterQualityMeter
 from sim.pouring import Liquid
 from sim.profile import LabProfile
@@ -317,34 +317,6 @@ class BenchPhysics:
             dof = self._free_adr[self.holding][1]
             d.qvel[dof : dof + 6] = 0.0
         mujoco.mj_forward(self.model, d)
-
-    def weld(self, obj: str) -> None:
-        """The weld reference: weld ``obj`` to the gripper where it is now, its carried mass capped
-        at ``WELD_CARRY_KG`` (a heavy body on a weld at the 4 ms step blew up); its true mass
-        returns in ``sync_masses`` when it is put down."""
-        m, d = self.model, self.data
-        self._synced.pop(obj, None)
-        bid = self._bid[obj]
-        kg = min(float(m.body_mass[bid]), WELD_CARRY_KG)
-        scale = kg / float(m.body_mass[bid])
-        m.body_mass[bid] = kg
-        m.body_inertia[bid] = np.maximum(m.body_inertia[bid] * scale, 2e-5)
-        eq = self._eq[obj]
-        g = self._gripper
-        # relpose of body2 (object) in body1 (gripper) frame, so the weld holds it where it is.
-        rg, ro = d.xmat[g].reshape(3, 3), d.xmat[bid].reshape(3, 3)
-        rel_pos = rg.T @ (d.xpos[bid] - d.xpos[g])
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, (rg.T @ ro).flatten())
-        m.eq_data[eq, 0:3] = 0.0
-        m.eq_data[eq, 3:6] = rel_pos
-        m.eq_data[eq, 6:10] = quat
-        m.eq_data[eq, 10] = 1.0
-        d.eq_active[eq] = 1
-
-    def unweld(self, obj: str) -> None:
-        """The weld reference: the weld that holds ``obj`` off."""
-        self.data.eq_active[self._eq[obj]] = 0
 
     def keep_awake_on_pan(self) -> None:
         """Labware standing on the balance pan never sleeps (a sleeping body's contact force

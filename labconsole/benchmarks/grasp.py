@@ -29,11 +29,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +43,9 @@ NAME = "grasp"
 HELP = "friction grasps: per object and fill hold, creep (um/s), slip in a 90 deg pour tilt (mm), drops at the chosen and at a too-low force; trial wall time against the weld"
 
 _MARK = "LABCONSOLE-BENCH-GRASP "
-_CHILD = "import sys; from labconsole.benchmarks.grasp import child_main; sys.exit(child_main(sys.argv[1:]))"
+# The child times the command line itself, handed in from outside this module (a benchmark sits
+# below the commands and never imports them), as ``bench trial`` does.
+_CHILD = "import sys; from labconsole import cli; from labconsole.benchmarks.grasp import child_main; sys.exit(child_main(cli.main, sys.argv[1:]))"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -56,10 +60,160 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.seeds < 1 or args.trial_repeats < 1:
         raise SystemExit("labconsole bench grasp: --seeds and --trial-repeats must be at least 1")
-    out: dict[str, Any] = {"benchmark": NAME}
+    names = [c.object for c in CASES]
+    wanted = names if args.objects is None else [o.strip() for o in args.objects.split(",") if o.strip()]
+    unknown = [o for o in wanted if o not in names]
+    if unknown:
+        raise SystemExit(f"labconsole bench grasp: unknown object(s) {', '.join(unknown)}; valid: {', '.join(names)}")
+    out: dict[str, Any] = {"benchmark": NAME, "objects": [hold_row(c, args.seeds) for c in CASES if c.object in wanted]}
     if not args.no_trial:
         out.update(trial_ratio(args.task, args.seed, args.trial_repeats))
     return out
+
+
+@dataclass(frozen=True)
+class Case:
+    """One object through its skills: the scenario it stands in, what it holds, the atomic
+    actions after the grasp (the place ends every case)."""
+
+    object: str
+    scenario: str
+    skills: tuple[dict[str, Any], ...]
+    sample_ml: float | None = None  # the sample beaker's fill, mL
+    tilted: bool = False  # a vessel: measure its slip in a 90 degree pour tilt
+    second_beaker: bool = False  # the bench with a second 250 mL beaker holding the sample
+
+    def lab_cfg(self) -> Any:
+        from sim import LabCfg
+        from sim import labware as lw
+        from sim.scene import SceneCfg
+
+        scene = SceneCfg(beakers=[lw.beaker_250ml("beaker", (0.0, 0.0)), lw.beaker_250ml("beaker_2", (-0.17, -0.06))]) if self.second_beaker else SceneCfg()
+        return LabCfg(camera=False, scene=scene, sample_water_ml=self.sample_ml)
+
+
+def _act(name: str, **args: Any) -> dict[str, Any]:
+    return {"action": name, "args": args}
+
+
+CASES: tuple[Case, ...] = (
+    Case("tube_acid", "ph", (_act("dispense", reagent="HCl", mass_g=5.0), _act("pour", target="beaker", mass_g=5.0)), tilted=True),
+    Case("probe", "ph", (_act("measure", target="beaker", quantities=["ph"]), _act("rinse"))),
+    Case("rod", "ph", (_act("stir", target="beaker", duration_s=10.0),)),
+    Case("beaker", "pour", (_act("move_to", target="source_beaker"),)),  # the empty 100 mL beaker
+    Case("source_beaker", "pour", (_act("pour", target="beaker", mass_g=20.0, kp=0.02, kd=0.05),), tilted=True),
+    # The filled 250 mL sample beaker (240 mL + 62 g of glass >= 300 g), poured into another.
+    Case("beaker_2", "ph", (_act("pour", target="beaker", mass_g=20.0, kp=0.02, kd=0.05),), sample_ml=240.0, tilted=True, second_beaker=True),
+)
+#: The failure path: a grasp with this share of the force the gripper's datasheet says the load
+#: needs (no margin) must let the object slip or fall, and say so.
+LOW_FORCE_SHARE = 0.25
+#: The grasp point's error, m: the camera's estimate of it is off by up to this much.
+POINT_NOISE_M = 0.002
+#: A pour's tilt in the slip measurement: its fastest wrist speed, rad/s, to 90 degrees, held.
+TILT_RAD_S, TILT_RAD, TILT_HOLD_S = 1.2, math.pi / 2, 2.0
+#: How long the object hangs still after the lift for the creep figure, s.
+CREEP_S = 5.0
+GRASP_FAULTS = ("grasp.missed", "grasp.blocked", "grasp.one_finger", "grasp.slipped", "object.dropped")
+
+
+def hold_row(case: Case, seeds: int) -> dict[str, Any]:
+    """``case`` at the planner's force on ``seeds`` seeds, and at ``LOW_FORCE_SHARE`` of the
+    force the load needs on as many; creep and tilt slip are the largest over the seeds."""
+    print(f"[bench grasp] {case.object}: {seeds} seeds", file=sys.stderr, flush=True)
+    runs = [_hold_once(case, seed, low=False) for seed in range(seeds)]
+    low = [_hold_once(case, seed, low=True) for seed in range(seeds)]
+    tilts = [r["tilt_slip_mm"] for r in runs if r["tilt_slip_mm"] is not None]
+    return {
+        "object": case.object, "vessel_g": runs[0]["vessel_g"], "fill_g": runs[0]["fill_g"], "seeds": seeds,
+        "force_n": runs[0]["force_n"], "held": sum(r["held"] for r in runs),
+        "creep_um_s": max(r["creep_um_s"] for r in runs), "tilt_slip_mm": max(tilts) if tilts else None,
+        "drops": sum(not r["held"] for r in runs), "low_force_n": low[0]["force_n"], "low_force_drops": sum(not r["held"] for r in low),
+        "faults": sorted({r["fault"] for r in runs + low if r["fault"]}),
+    }
+
+
+def _hold_once(case: Case, seed: int, low: bool) -> dict[str, Any]:
+    import numpy as np
+
+    from agents.skills.labskill import grip_force_needed_n, planned_grip_force_n
+    from sim import Lab
+
+    lab = Lab(case.lab_cfg(), seed=seed, scenario=case.scenario)
+    item = next(i for i in lab.inventory() if i["id"] == case.object)
+    vessel = lab.vessels.get(case.object)
+    fill = 0.0 if vessel is None else vessel.liquid_g
+    # The agent's belief: the sheet's tare and what the vessel holds (the dispense is planned).
+    planned = fill + sum(float(a["args"]["mass_g"]) for a in case.skills if a["action"] == "dispense")
+    gripper = lab.robot_limits()["gripper"]
+    kind, height = str(item.get("kind")), item.get("height_m")
+    force = LOW_FORCE_SHARE * grip_force_needed_n(item["mass_g"] + planned, kind, height, gripper) if low else planned_grip_force_n(item["mass_g"] + planned, kind, height, gripper)
+    rng = np.random.default_rng(10_000 + seed)
+    at = lab.site_pos(f"{case.object}_grasp") + rng.uniform(-POINT_NOISE_M, POINT_NOISE_M, 3)
+    out = {"vessel_g": item["mass_g"], "fill_g": round(fill, 1), "force_n": round(force, 2), "held": False, "fault": None, "creep_um_s": None, "tilt_slip_mm": None}
+    r = lab.execute(_act("grasp", object=case.object, at=at.round(4).tolist(), force_n=round(force, 2)))
+    if r.ok:
+        out["creep_um_s"] = round(_creep_um_s(lab, case.object), 3)
+        if case.tilted and not low:
+            out["tilt_slip_mm"] = round(_tilt_slip_mm(lab, case.object), 3)
+        for act in (*case.skills, _act("place", location="home")):
+            if lab.holding is None:
+                break
+            r = lab.execute(act)
+            if not r.ok:
+                break
+    out["held"] = r.ok and lab.holding is None
+    out["fault"] = r.fault
+    return out
+
+
+def _in_hand(lab: Any, obj: str) -> Any:
+    """Where the object's grasp point is in the gripper's frame, m (what the hand camera sees)."""
+    g = lab.model.body("panda/gripper").id
+    rg = lab.data.xmat[g].reshape(3, 3)
+    return (lab.site_pos(f"{obj}_grasp") - lab.data.xpos[g]) @ rg
+
+
+def _creep_um_s(lab: Any, obj: str) -> float:
+    """The object's drift in the hand while it hangs still for ``CREEP_S`` (stepped), um/s."""
+    import numpy as np
+
+    lab.hold_arm()
+    start = _in_hand(lab, obj)
+    lab.advance(CREEP_S)
+    return float(np.linalg.norm(_in_hand(lab, obj) - start)) * 1e6 / CREEP_S
+
+
+def _tilt_slip_mm(lab: Any, obj: str) -> float:
+    """The largest move of the object's grasp point in the hand while it is turned about the
+    pinch axis to 90 degrees at the pour's wrist speed, held there, and turned back (mm): the
+    pour's own tilt table, ticks and step, with nothing poured (the motion is the test)."""
+    import numpy as np
+
+    from sim.motion import SAFE_Z
+    from sim.pour_controller import POUR_YAW, TiltTable
+
+    here = lab.tcp_pos()
+    lab.actions.motion.move_linear(np.array([here[0], here[1], SAFE_Z]), yaw=POUR_YAW)
+    top = lab.body_pos(obj) + lab.body_axis(obj) * lab.vessels[obj].cfg.height_m / 2
+    offset = (top - lab.tcp_pos()) + np.array([-lab.vessels[obj].cfg.radius_m, 0.0, 0.0])
+    table = TiltTable.solve(lab, lab.tcp_pos() + offset, offset, lab.tcp_yaw())
+    goal = min(TILT_RAD, table.reach_rad)
+    start, worst, theta, hold = _in_hand(lab, obj), [0.0], [0.0], [0.0]
+
+    def tick(dt: float) -> bool:
+        if hold[0] < TILT_HOLD_S:
+            theta[0] = min(goal, theta[0] + TILT_RAD_S * dt)
+            hold[0] += dt if theta[0] >= goal else 0.0
+        else:
+            theta[0] = max(0.0, theta[0] - TILT_RAD_S * dt)
+        lab.hold_arm(table.at(theta[0])[0])
+        worst[0] = max(worst[0], float(np.linalg.norm(_in_hand(lab, obj) - start)))
+        return not (hold[0] >= TILT_HOLD_S and theta[0] <= 0.0) and lab.hand.grip is not None and not lab.hand.dropped()
+
+    lab.advance(2 * goal / TILT_RAD_S + TILT_HOLD_S + 1.0, on_tick=tick)
+    lab.hand.rebase()  # the tilt is the test: the skills after it measure slip from here
+    return worst[0] * 1000.0
 
 
 def trial_ratio(task: str, seed: int, repeats: int) -> dict[str, Any]:
@@ -94,8 +248,9 @@ def _trial(mode: str, task: str, seed: int, memory: str) -> dict[str, Any]:
     return figures
 
 
-def child_main(argv: list[str]) -> int:
-    """``MODE run ...`` in this process: ``labconsole run`` with the lab's grasps as ``MODE``
+def child_main(command: Any, argv: list[str]) -> int:
+    """``MODE run ...`` in this process: ``command`` (``labconsole.cli.main``: ``labconsole run``)
+    with the lab's grasps as ``MODE``
     (``friction`` or ``weld``), the trial timed in wall and CPU time; one marked line of figures.
 
     Only the trial is timed, not each physics call: ``bench trial``'s per-call instrumentation
@@ -127,11 +282,9 @@ def child_main(argv: list[str]) -> int:
 
     session.run_trial = timed_trial
     stepped = _count_motion()
-    from labconsole import cli
-
     captured = _CapturedStdout()
     with captured:
-        rc = cli.main(argv)
+        rc = command(argv)
     if rc not in (0, 3) or "trial_wall_s" not in timing:
         sys.stderr.write(captured.text)
         return rc or 1

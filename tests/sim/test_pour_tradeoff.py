@@ -60,11 +60,16 @@ def test_liquids_pour_differently(lab):
     assert (e_w, fb_w["pour_s"]) != pytest.approx((e_o, fb_o["pour_s"]), rel=0.05)
 
 
-def test_adaptive_pd_re_places_its_gains_on_the_flow_it_measures_and_pours_faster(lab):
+def test_adaptive_pd_re_places_its_gains_on_the_flow_it_measures_and_stays_accurate(lab):
+    # With the weld it also poured faster than its starting gains (18.8 vs 21.3 s); held by the
+    # pads the source follows the wrist's tilt without the weld's 40 ms lag, the onset surge is
+    # steeper (a 50 g/s peak, 37 with the weld), the fitted gain higher and the re-placed gains
+    # slower: 23.4 vs 22.1 s (docs/simulator.md, grasps).
     _, fb_fixed = _pour(lab, "water", kp=0.02, kd=0.05)
     err, fb = _pour(lab, "water", kp=0.02, kd=0.05, adapt=True)
     assert fb["flow_gain_g_s_rad"] > 0 and (fb["adapted_kp"], fb["adapted_kd"]) != (0.02, 0.05)
-    assert abs(err) < 0.1 and fb["pour_s"] < fb_fixed["pour_s"]
+    assert fb["adapted_kp"] == pytest.approx(fb["adapted_kd"] * 1.0 / (2 * 0.3) / 4.0, abs=1e-5)  # the design's placement
+    assert abs(err) < 0.1 and fb["pour_s"] < 1.2 * fb_fixed["pour_s"]
     assert "adapted_kp" not in fb_fixed and fb_fixed["flow_gain_g_s_rad"] > 0, "every pour fits the flow gain; only adaptive PD uses it"
 
 
