@@ -89,6 +89,8 @@ class GripCfg:
     impratio: float = 30.0
     noslip_iterations: int = 0
     multiccd: bool = True
+    #: None: discrete for friction grasps, implicitfast for the weld (the sweep tries others).
+    integrator: Literal["discrete", "implicitfast"] | None = None
 
     @classmethod
     def weld_reference(cls) -> "GripCfg":
@@ -105,7 +107,8 @@ class GripCfg:
         # and a beaker held by the pads slid 3 mm along them in a 10 cm move at 0.2 m/s,
         # whatever its mass or the friction (docs/simulator.md, the grasp sweep).
         weld = self.model == "weld"
-        opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST if weld else mujoco.mjtIntegrator.mjINT_DISCRETE
+        integrator = self.integrator or ("implicitfast" if weld else "discrete")
+        opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST if integrator == "implicitfast" else mujoco.mjtIntegrator.mjINT_DISCRETE
         if weld:
             # The weld reference's fingers are visual, as they were.
             for geom in spec.geoms:

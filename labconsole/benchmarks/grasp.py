@@ -55,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", choices=["ph", "phec", "pour"], default="ph", help="task of the ratio's trial (default ph)")
     parser.add_argument("--seed", type=int, default=3, help="seed of the ratio's trial (default 3)")
     parser.add_argument("--trial-repeats", type=int, default=2, help="interleaved friction / weld trial pairs (default 2; medians)")
+    parser.add_argument("--sweep", action="store_true", help="instead: the solver-settings sweep behind GripCfg's defaults (the filled 250 mL beaker, one seed per setting)")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -65,6 +66,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     unknown = [o for o in wanted if o not in names]
     if unknown:
         raise SystemExit(f"labconsole bench grasp: unknown object(s) {', '.join(unknown)}; valid: {', '.join(names)}")
+    if args.sweep:
+        return {"benchmark": NAME, "sweep": [sweep_row(name, grip, pads) for name, grip, pads in SWEEP]}
     out: dict[str, Any] = {"benchmark": NAME, "objects": [hold_row(c, args.seeds) for c in CASES if c.object in wanted]}
     if not args.no_trial:
         out.update(trial_ratio(args.task, args.seed, args.trial_repeats))
@@ -214,6 +217,89 @@ def _tilt_slip_mm(lab: Any, obj: str) -> float:
     lab.advance(2 * goal / TILT_RAD_S + TILT_HOLD_S + 1.0, on_tick=tick)
     lab.hand.rebase()  # the tilt is the test: the skills after it measure slip from here
     return worst[0] * 1000.0
+
+
+def _sweep_settings() -> list[tuple[str, Any, Any]]:
+    from sim.grasp import GripCfg
+
+    default, stiff = (0.02, 1.0), (-250000.0, -8000.0)  # MuJoCo's default contact; the pads' (stiffness, damping)
+    return [
+        ("implicitfast, pyramidal, impratio 1, default pads", GripCfg(integrator="implicitfast", cone="pyramidal", impratio=1.0), default),
+        ("implicitfast, elliptic, impratio 10, 8 ms pads", GripCfg(integrator="implicitfast", impratio=10.0), (0.008, 1.0)),
+        ("implicitfast, elliptic, impratio 10, 8 ms pads, noslip 10", GripCfg(integrator="implicitfast", impratio=10.0, noslip_iterations=10), (0.008, 1.0)),
+        ("discrete, elliptic, impratio 10, default pads", GripCfg(impratio=10.0), default),
+        ("discrete, elliptic, impratio 10, 8 ms pads", GripCfg(impratio=10.0), (0.008, 1.0)),
+        ("discrete, elliptic, impratio 10, stiff pads", GripCfg(impratio=10.0), stiff),
+        ("discrete, pyramidal, impratio 1, stiff pads", GripCfg(cone="pyramidal", impratio=1.0), stiff),
+        ("discrete, elliptic, impratio 30, stiff pads (chosen)", GripCfg(), stiff),
+        ("discrete, elliptic, impratio 30, stiff pads, noslip 2", GripCfg(noslip_iterations=2), stiff),
+        ("discrete, elliptic, impratio 100, stiff pads", GripCfg(impratio=100.0), stiff),
+    ]
+
+
+SWEEP = _sweep_settings()
+
+
+def sweep_row(name: str, grip: Any, pads: tuple[float, float]) -> dict[str, Any]:
+    """The filled 250 mL sample beaker with ``grip``'s settings and the pads' solref ``pads``:
+    lifted, held still 5 s, tilted as a pour tilts it; its grasp point's moves in the hand (mm),
+    the creep (um/s), and one held step's CPU time over an empty hand's in the same lab."""
+    import time
+
+    import mujoco
+    import numpy as np
+
+    from sim import Lab, LabCfg
+    from sim import labware as lw
+    from sim.motion import SAFE_Z
+    from sim.scene import SceneCfg
+
+    print(f"[bench grasp] sweep: {name}", file=sys.stderr, flush=True)
+    scene = SceneCfg(beakers=[lw.beaker_250ml("beaker", (0.0, 0.0)), lw.beaker_250ml("beaker_2", (-0.17, -0.06))], grip=grip)
+    lab = Lab(LabCfg(camera=False, scene=scene, sample_water_ml=240.0), seed=0)
+    m, d = lab.model, lab.data
+    for g in range(m.ngeom):
+        if m.geom(g).name.endswith("_pad"):
+            m.geom_solref[g] = pads
+
+    def step_cpu_us() -> float:
+        snap = mujoco.MjData(m)
+        mujoco.mj_copyData(snap, m, d)
+        t = time.thread_time()
+        for _ in range(400):
+            mujoco.mj_step(m, snap)
+        return (time.thread_time() - t) / 400 * 1e6
+
+    empty = step_cpu_us()
+    row: dict[str, Any] = {"setting": name, "held": False, "lift_mm": None, "creep_um_s": None, "tilt_slip_mm": None, "step_cost_vs_empty": None, "fault": None}
+    r = lab.execute(_act("grasp", object="beaker_2", at=lab.site_pos("beaker_2_grasp").round(4).tolist(), force_n=28.0))
+    if not r.ok:
+        row["fault"] = r.fault
+        return row
+    # The lift again from a little lower, measured: the grasp's own lift is already done.
+    start, worst = _in_hand(lab, "beaker_2"), [0.0]
+    watch = lab.hand.watch
+
+    def measured() -> None:
+        watch()
+        worst[0] = max(worst[0], float(np.linalg.norm(_in_hand(lab, "beaker_2") - start)))
+
+    lab.hand.watch = measured
+    here = lab.tcp_pos()
+    try:
+        lab.actions.motion.move_linear(np.array([here[0], here[1], SAFE_Z - 0.1]))
+        lab.actions.motion.move_linear(np.array([here[0], here[1], SAFE_Z]))
+    except Exception as exc:  # the lab's ActionError: the hold failed in the lift
+        row["fault"] = getattr(exc, "code", type(exc).__name__)
+        return row
+    finally:
+        lab.hand.watch = watch
+    row["lift_mm"] = round(worst[0] * 1000.0, 3)
+    row["step_cost_vs_empty"] = round(step_cpu_us() / empty, 2)
+    row["creep_um_s"] = round(_creep_um_s(lab, "beaker_2"), 3)
+    row["tilt_slip_mm"] = round(_tilt_slip_mm(lab, "beaker_2"), 3)
+    row["held"] = lab.holding == "beaker_2" and not lab.hand.dropped()
+    return row
 
 
 def trial_ratio(task: str, seed: int, repeats: int) -> dict[str, Any]:
