@@ -3,8 +3,9 @@
 Motions are joint-space trajectories from IK (``sim.robot``) executed on the arm's position
 servos through ``BenchPhysics``; a contact between the arm and anything but what it holds stops
 the motion and is reported as ``motion.collision``, and so does the hand losing its hold
-(``object.dropped``) or the held object slipping in it (``grasp.slipped``, ``sim.grasp``). ``ActionError`` is how the robot and the
-instruments report a fault; ``Lab.execute`` turns it into a faulted ``ActionResult``.
+(``object.dropped``) or the held object slipping in it (``grasp.slipped``, ``sim.grasp``).
+``ActionError`` is how the robot and the instruments report a fault; ``Lab.execute`` turns it
+into a faulted ``ActionResult``.
 """
 
 from __future__ import annotations
