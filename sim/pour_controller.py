@@ -372,6 +372,8 @@ class PourController:
         if contacts:
             self.hit = contacts[0]
             return False
+        if lab.hand.dropped() or lab.hand.slipped():
+            return False  # the source is going: stop tilting (the action reports it, sim.grasp)
         reading = self.watch.read(lab.balance.reading.value_g, dt)
         _, dq = self.table.at(self.theta)
         self.phase = self.phase.tick(self, dt, reading, tilt_speed_limit(dq))

@@ -195,7 +195,9 @@ def _add_balance(world: mujoco.MjsBody, cfg: SceneCfg) -> None:
     # The pan is a child without a joint: the force sensor at its site reads the constraint
     # force that holds the pan and whatever rests on it, which is what a load cell measures.
     pan = base.add_body(name=PAN_BODY, pos=[0, 0, BALANCE_TOP_Z - 0.003])
-    pan.add_geom(name="balance_pan_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[PAN_RADIUS_M, 0.003, 0], mass=0.15, rgba=[0.75, 0.76, 0.78, 1], **lw.SURFACE)
+    # 20 mm deep (its top where a pan's is, the rest inside the housing): a 300 g beaker that
+    # slips from the hand in a pour hits it at ~2 m/s, and went through a 6 mm one into the table.
+    pan.add_geom(name="balance_pan_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[0, 0, -0.007], size=[PAN_RADIUS_M, 0.010, 0], mass=0.15, rgba=[0.75, 0.76, 0.78, 1], **lw.SURFACE)
     pan.add_site(name="load_cell", pos=[0, 0, 0], group=4)
 
 

@@ -11,7 +11,7 @@ off by up to 2 mm, as the camera's estimate is):
   grasp, dispense, pour, place; the probe: grasp, measure, rinse, place; the rod: grasp, stir,
   place; a beaker: grasp, carry, a 90 degree pour tilt, place), all through ``Lab.execute``;
 - ``creep_um_s``: the object's drift in the hand while it hangs still for 5 s after the lift
-  (the largest over the seeds), um/s;
+  has settled for 1 s (the largest over the seeds), um/s;
 - ``tilt_slip_mm``: how far the object's grasp point moved in the hand during a 90 degree tilt
   about the pinch axis at the pour's wrist speed and 2 s held there (the largest), mm;
 - ``drops``: seeds on which the object fell, slipped or the grasp check failed at that force;
@@ -117,6 +117,7 @@ POINT_NOISE_M = 0.002
 TILT_RAD_S, TILT_RAD, TILT_HOLD_S = 1.2, math.pi / 2, 2.0
 #: How long the object hangs still after the lift for the creep figure, s.
 CREEP_S = 5.0
+SETTLE_S = 1.0
 GRASP_FAULTS = ("grasp.missed", "grasp.blocked", "grasp.one_finger", "grasp.slipped", "object.dropped")
 
 
@@ -178,10 +179,12 @@ def _in_hand(lab: Any, obj: str) -> Any:
 
 
 def _creep_um_s(lab: Any, obj: str) -> float:
-    """The object's drift in the hand while it hangs still for ``CREEP_S`` (stepped), um/s."""
+    """The object's drift in the hand while it hangs still for ``CREEP_S`` (stepped), um/s,
+    after ``SETTLE_S`` for the lift's sway to die out (creep is the steady drift)."""
     import numpy as np
 
     lab.hold_arm()
+    lab.advance(SETTLE_S)
     start = _in_hand(lab, obj)
     lab.advance(CREEP_S)
     return float(np.linalg.norm(_in_hand(lab, obj) - start)) * 1e6 / CREEP_S
