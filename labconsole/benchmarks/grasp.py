@@ -226,17 +226,22 @@ def _sweep_settings() -> list[tuple[str, Any, Any]]:
     from sim.grasp import GripCfg
 
     default, stiff = (0.02, 1.0), (-250000.0, -8000.0)  # MuJoCo's default contact; the pads' (stiffness, damping)
+
+    def _fixed(**settings: Any) -> GripCfg:
+        """These settings for any load (no extra NoSlip for a heavy one)."""
+        return GripCfg(heavy_noslip_iterations=settings.get("noslip_iterations", 0), **settings)
+
     return [
-        ("implicitfast, pyramidal, impratio 1, default pads", GripCfg(integrator="implicitfast", cone="pyramidal", impratio=1.0), default),
-        ("implicitfast, elliptic, impratio 10, 8 ms pads", GripCfg(integrator="implicitfast", impratio=10.0), (0.008, 1.0)),
-        ("implicitfast, elliptic, impratio 10, 8 ms pads, noslip 10", GripCfg(integrator="implicitfast", impratio=10.0, noslip_iterations=10), (0.008, 1.0)),
-        ("discrete, elliptic, impratio 10, default pads", GripCfg(impratio=10.0), default),
-        ("discrete, elliptic, impratio 10, 8 ms pads", GripCfg(impratio=10.0), (0.008, 1.0)),
-        ("discrete, elliptic, impratio 10, stiff pads", GripCfg(impratio=10.0), stiff),
-        ("discrete, pyramidal, impratio 1, stiff pads", GripCfg(cone="pyramidal", impratio=1.0), stiff),
-        ("discrete, elliptic, impratio 30, stiff pads (chosen)", GripCfg(), stiff),
-        ("discrete, elliptic, impratio 30, stiff pads, noslip 2", GripCfg(noslip_iterations=2), stiff),
-        ("discrete, elliptic, impratio 100, stiff pads", GripCfg(impratio=100.0), stiff),
+        ("implicitfast, pyramidal, impratio 1, default pads", _fixed(integrator="implicitfast", cone="pyramidal", impratio=1.0), default),
+        ("implicitfast, elliptic, impratio 10, 8 ms pads", _fixed(integrator="implicitfast", impratio=10.0), (0.008, 1.0)),
+        ("implicitfast, elliptic, impratio 10, 8 ms pads, noslip 10", _fixed(integrator="implicitfast", impratio=10.0, noslip_iterations=10), (0.008, 1.0)),
+        ("discrete, elliptic, impratio 10, default pads", _fixed(impratio=10.0), default),
+        ("discrete, elliptic, impratio 10, 8 ms pads", _fixed(impratio=10.0), (0.008, 1.0)),
+        ("discrete, elliptic, impratio 10, stiff pads", _fixed(impratio=10.0), stiff),
+        ("discrete, pyramidal, impratio 1, stiff pads", _fixed(cone="pyramidal", impratio=1.0), stiff),
+        ("discrete, elliptic, impratio 30, stiff pads", _fixed(), stiff),
+        ("discrete, elliptic, impratio 30, stiff pads, noslip 2 (chosen over 100 g)", GripCfg(), stiff),
+        ("discrete, elliptic, impratio 100, stiff pads", _fixed(impratio=100.0), stiff),
     ]
 
 
