@@ -80,10 +80,10 @@ class GripCfg:
             with it > 1: less creep).
         noslip_iterations: MuJoCo's NoSlip post-pass iterations while the hand holds something
             (0 when it holds nothing: the pass costs time and only matters under a grip).
-        heavy_noslip_iterations: The same while it holds more than ``heavy_kg``: a filled
-            beaker crept up to 12 um/s without it, 0.02 with 2 iterations; a tube or a tool
-            creeps < 0.5 um/s without (and a trial carries those), so the pass is kept for the
-            heavy ones.
+        heavy_noslip_iterations: The same while it holds something wider than ``wide_m``: a
+            filled beaker crept up to 12 um/s without it (an empty 100 mL one 5.7), 0.02 with 2
+            iterations; a tube or a tool creeps < 0.5 um/s without (and a trial carries those),
+            so the pass is kept for the beakers.
         multiccd: Several contact points per convex pair (the pads' faces on a cylinder); on
             by default in MuJoCo 4 (a disable flag).
     """
@@ -93,7 +93,7 @@ class GripCfg:
     impratio: float = 30.0
     noslip_iterations: int = 0
     heavy_noslip_iterations: int = 2
-    heavy_kg: float = 0.1
+    wide_m: float = 0.03
     multiccd: bool = True
     #: None: discrete for friction grasps, implicitfast for the weld (the sweep tries others).
     integrator: Literal["discrete", "implicitfast"] | None = None
@@ -283,8 +283,8 @@ class Hand:
             return
         rel_pos, rel_axis = self._in_hand(obj)
         self.grip = Grip(obj, force_n, width_m, rel_pos, rel_axis)
-        heavy = float(self.ph.model.body_mass[self._body[obj]]) > self.cfg.heavy_kg
-        self.ph.model.opt.noslip_iterations = self.cfg.heavy_noslip_iterations if heavy else self.cfg.noslip_iterations
+        wide = width_m > self.cfg.wide_m
+        self.ph.model.opt.noslip_iterations = self.cfg.heavy_noslip_iterations if wide else self.cfg.noslip_iterations
 
     def _weld(self, obj: str) -> None:
         """The weld reference: weld ``obj`` to the gripper where it is now, its carried mass capped

@@ -240,7 +240,7 @@ def _sweep_settings() -> list[tuple[str, Any, Any]]:
         ("discrete, elliptic, impratio 10, stiff pads", _fixed(impratio=10.0), stiff),
         ("discrete, pyramidal, impratio 1, stiff pads", _fixed(cone="pyramidal", impratio=1.0), stiff),
         ("discrete, elliptic, impratio 30, stiff pads", _fixed(), stiff),
-        ("discrete, elliptic, impratio 30, stiff pads, noslip 2 (chosen over 100 g)", GripCfg(), stiff),
+        ("discrete, elliptic, impratio 30, stiff pads, noslip 2 (chosen for beakers)", GripCfg(), stiff),
         ("discrete, elliptic, impratio 100, stiff pads", _fixed(impratio=100.0), stiff),
     ]
 
