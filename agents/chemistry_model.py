@@ -79,6 +79,8 @@ class SampleModel:
         p = self.phosphate_mol
         comps = {"P": p, "K": p * (1 - self.basic_fraction), "Na": 2 * p * self.basic_fraction, "Cl": 0.0}
         for reagent, grams in doses.items():
+            if reagent == "water":
+                continue  # water dilutes (it counts in ``predict``'s water) and brings nothing
             brings, _sign = DOSE_REAGENTS[reagent]
             mol = self.k.get(reagent, 1.0) * label_molar[reagent] / 1000.0 * grams
             for comp, per in brings.items():

@@ -41,6 +41,7 @@ class LabObject:
     clean: bool = True  # the probe: rinsed since it was last in a solution
     last_in: str | None = None  # the probe: the vessel it was last immersed in
     location: str | None = None  # where it stands: "rack", "holder", "balance", "gripper"
+    contents: str | None = None  # a beaker: "sample", "empty", a liquid's name (the sheet, then transfers)
 
     def to_dict(self) -> dict[str, Any]:
         # asdict's generic recursion, field by field, was ~1/3 of the trial loop's own time
@@ -66,6 +67,9 @@ class Observations:
     last_feedback: dict[str, Any] = field(default_factory=dict)
     last_fault: str | None = None
     frame_t_lab: float | None = None
+    #: The balance reads zero for what stands on its pan: it read ~0 g at the start or was tared
+    #: since, and nothing was put on or taken off the pan after (None: not known).
+    balance_zeroed: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -136,12 +140,19 @@ class LabState:
     readings: list[Reading] = field(default_factory=list)
     pours: list[dict[str, Any]] = field(default_factory=list)
     dispensed_g: dict[str, float] = field(default_factory=dict)  # per reagent, from its bottle
+    #: Requests for assistance answered "cannot" in this trial ("request:target").
+    declined: list[str] = field(default_factory=list)
 
     def copy(self) -> "LabState":
         return copy.deepcopy(self)
 
     def obj(self, object_id: str) -> LabObject | None:
         return self.E.get(object_id)
+
+    def sample_vessel(self) -> str:
+        """The vessel that holds the sample now: the one noted so (after a transfer, the one it
+        went into), else ``beaker``."""
+        return next((k for k, o in self.E.items() if o.contents == "sample"), "beaker")
 
     def current_reading(self) -> Reading | None:
         """The last reading, if no addition arrived after it."""
@@ -159,6 +170,7 @@ class LabState:
             "readings": [r.to_dict() for r in self.readings],
             "pours": [dict(p) for p in self.pours],
             "dispensed_g": dict(self.dispensed_g),
+            "declined": list(self.declined),
         }
 
     @classmethod
@@ -174,6 +186,7 @@ class LabState:
             readings=[Reading.from_dict(r) for r in d.get("readings", [])],
             pours=[dict(p) for p in d.get("pours", [])],
             dispensed_g={k: float(v) for k, v in d.get("dispensed_g", {}).items()},
+            declined=[str(x) for x in d.get("declined", [])],
         )
 
     def features(self) -> dict[str, float | str]:

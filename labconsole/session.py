@@ -21,6 +21,7 @@ from agents.loop.config import TrialConfig
 if TYPE_CHECKING:  # the trial machinery loads with the first Session, not with the spec
     from agents.evolution.outer import Extractor
     from agents.loop.after import AfterTrial
+    from agents.loop.assistance import Assistant
     from agents.loop.ports import Subscriber, TrialBank
     from agents.loop.trial import TrialControl, TrialResult, TrialRunner
     from agents.safety.approval import Approver
@@ -78,6 +79,9 @@ class RunSpec(TrialConfig):
     profile_seed: int = 0
     #: Lab conditions (``sim.variants.VARIANTS``) the bench is set up with, applied in order.
     variants: tuple[str, ...] = ()
+    #: Who answers the agent's requests for help when no person does (``--assistant``):
+    #: ``auto`` (a lab assistant does the jobs the bench supports) or ``never``.
+    assistant: str = "auto"
     memory: str | None = None
     record: str | None = None
     #: An existing recording is never replaced silently: "new_name" records to NAME-2.mcap
@@ -155,10 +159,9 @@ def open_lab(lab_id: str = "lab-1", profile_seed: int = 0, *, camera: bool = Tru
 
     cfg = LabCfg(lab_id=lab_id, profile_seed=profile_seed, camera=camera)
     if variants:
-        from sim.variants import variant_cfg
+        from sim.variants import apply_variants
 
-        for name in variants:
-            cfg = variant_cfg(name, cfg)
+        cfg = apply_variants(tuple(variants), cfg)
     return Lab(cfg)
 
 
@@ -227,18 +230,21 @@ class Session:
         self.lab.close()
 
     def runner(self, spec: RunSpec, *, approver: Approver | None = None, subscribers: list[Subscriber] | None = None,
-               control: TrialControl | None = None, strategist: Extractor | None = None) -> tuple[TrialRunner, RecordingWriter | None]:
+               control: TrialControl | None = None, strategist: Extractor | None = None,
+               assistant: Assistant | None = None) -> tuple[TrialRunner, RecordingWriter | None]:
         """Build a trial runner; returns it with its recording writer (or None).
 
-        ``strategist`` extracts experience after the trial (the deterministic one when None).
+        ``strategist`` extracts experience after the trial (the deterministic one when None);
+        ``assistant`` answers requests for help (the spec's ``assistant`` when None).
         """
+        from agents.loop.assistance import assistant_for
         from agents.loop.trial import TrialRunner, new_trial_id
         from agents.policies import make_policy
 
         policy = make_policy(spec.policy, **spec.llm) if spec.policy == "llm" else make_policy(spec.policy)
         cfg = replace(spec, trial_id=spec.trial_id or new_trial_id(spec.goal.task, spec.seed), lab_profile_id=self.lab.profile_id)
         runner = TrialRunner(self.lab, policy, cfg, bank=self.bank, after=after_trial_for(spec, self.bank, strategist), approver=approver,
-                             subscribers=subscribers, control=control)
+                             subscribers=subscribers, control=control, assistant=assistant or assistant_for(spec.assistant))
         writer = self._recorder(cfg) if spec.record else None
         if writer is not None:
             runner.stream.subscribe(writer.write)

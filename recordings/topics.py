@@ -29,7 +29,7 @@ SCHEMA_DIR = Path(__file__).parent / "schemas"
 
 EVENT_TYPES = (
     "trial.start", "retrieval", "state", "proposal", "gate", "decision", "dispatch",
-    "checkpoint", "sensor", "camera", "memory", "llm", "trial.end", "log",
+    "checkpoint", "sensor", "camera", "memory", "llm", "assistance", "trial.end", "log",
 )
 EVENT_TOPIC_PREFIX = "/events/"
 RGB_TOPIC = "/camera/rgb"

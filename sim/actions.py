@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from sim.bench_services import ServiceActions
 from sim.faults import FaultKind
 from sim.motion import SAFE_Z, ActionError, Motion
 from sim.physics import BenchPhysics
@@ -24,8 +25,9 @@ GRASP_TOLERANCE_M = 0.015
 HAND_ALONG_X_YAW = -math.pi / 2  # tool yaw at which the gripper's long side lies along world x
 
 
-class LabActions:
-    """The lab's atomic actions, ``do_<name>(**args)``, dispatched by :meth:`run`."""
+class LabActions(ServiceActions):
+    """The lab's atomic actions, ``do_<name>(**args)``, dispatched by :meth:`run` (the bench's
+    services, spare bottles and the lab assistant, are ``sim.bench_services``')."""
 
     def __init__(self, physics: BenchPhysics):
         self.physics = physics
@@ -269,7 +271,15 @@ class LabActions:
         return {"rinsed": True}
 
     def do_tare(self) -> dict[str, Any]:
-        self.physics.advance(1.5, physics=False)
+        """Press the balance's tare key: it zeroes once its reading is stable (up to 10 s)."""
+        waited = [0.0]
+
+        def unsettled(dt: float) -> bool:
+            waited[0] += dt
+            return not (waited[0] >= 1.5 and self.physics.balance.reading.stable) and waited[0] < 10.0
+
+        # Stepped: the load cell reads what stands on the pan now, not a mean from before.
+        self.physics.advance(10.0, on_tick=unsettled)
         self.physics.balance.tare()
         return {"tared": True}
 

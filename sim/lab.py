@@ -51,6 +51,18 @@ class LabCfg:
             ``stock_ml``).
         sheet_notes: What a person wrote on the inventory sheet about an object, by its id
             (merged into its entry: ``{"probe": {"clean": False}}``); see ``sim.variants``.
+        empty_beakers: Beakers of the bench that start empty in every scenario (spare
+            glassware beside the sample; ``sim.variants.with_spares``).
+        spare_bottles: Full spare bottles on the shelf, reagent -> mL, one of each: the
+            ``swap_bottle`` action puts one on its station (``sim.bench_services``).
+        tare_at_reset: Tare the balance with the starting load on it (off: it reads the gross
+            load, as a balance nobody zeroed does).
+        stock_strength: Reagent -> factor on its bottle's true concentration (a bottle made up
+            at another strength than its label says).
+        viscosity_factor: Factor on the viscosity of the pour scenario's liquid (a liquid more
+            viscous than its label).
+        off_mark: Beaker -> (x, y) it stands at instead of its place in the scenario, m (the
+            sheet still gives its mark).
     """
 
     lab_id: str = "lab-1"
@@ -66,6 +78,12 @@ class LabCfg:
     pour_source_g: float = 120.0
     stock_ml_by_reagent: dict[str, float] = field(default_factory=dict)
     sheet_notes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    empty_beakers: tuple[str, ...] = ()
+    spare_bottles: dict[str, float] = field(default_factory=dict)
+    tare_at_reset: bool = True
+    stock_strength: dict[str, float] = field(default_factory=dict)
+    viscosity_factor: float = 1.0
+    off_mark: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -119,6 +137,8 @@ class Lab(BenchPhysics):
             return
         if key not in self._models:
             scene = scene_for(self.cfg.scene, scenario)
+            if self.cfg.off_mark:
+                scene = replace(scene, beakers=[replace(v, pos=self.cfg.off_mark.get(v.name, v.pos)) for v in scene.beakers])
             model, spec = sc.compile_scene(scene)
             self._models[key] = (model, scene, spec, model_arrays(model))
         model, scene, self._spec, compiled = self._models[key]
@@ -161,8 +181,11 @@ class Lab(BenchPhysics):
         self._last_read: SensorReadings | None = None
         self.last_measure = None
         self.stock_left_ml = {st.reagent: self.cfg.stock_ml_by_reagent.get(st.reagent, self.cfg.stock_ml) for st in self.scene.stations}
+        self.spares_left = dict(self.cfg.spare_bottles)
+        self.full_bottle_ml = self.cfg.stock_ml
+        self.flow_overrides = self._flow_overrides(liquid if name == "pour" else None)
         self.dispensers = {
-            st.reagent: Dispenser(st.reagent, self.profile.true_molar(st.reagent), self.rng, bias=self.profile.dispenser_bias)
+            st.reagent: Dispenser(st.reagent, self.profile.true_molar(st.reagent) * self.cfg.stock_strength.get(st.reagent, 1.0), self.rng, bias=self.profile.dispenser_bias)
             for st in self.scene.stations
             if st.reagent != "water"
         }
@@ -174,7 +197,7 @@ class Lab(BenchPhysics):
                     vessel.bulk_liquid, vessel.bulk_g = liquid, self.cfg.pour_source_g
                 else:
                     vessel.bulk_liquid = liquid
-            else:
+            elif v.name not in self.cfg.empty_beakers:
                 vessel.solution = self._sample().make_solution()
             self.vessels[v.name] = vessel
         for st in self.scene.stations:
@@ -189,7 +212,15 @@ class Lab(BenchPhysics):
         self.balance.settle(self.load_on_pan_g())
         self.advance(1.0, physics=True)
         self.t_lab = 0.0
-        self.balance.tare()
+        if self.cfg.tare_at_reset:
+            self.balance.tare()
+
+    def _flow_overrides(self, liquid: str | None) -> dict[str, Any]:
+        """This trial's flow of a liquid that differs from the profile's (``viscosity_factor``)."""
+        if liquid is None or self.cfg.viscosity_factor == 1.0:
+            return {}
+        flow = self.profile.liquids[liquid]
+        return {liquid: replace(flow, viscosity_mpa_s=round(flow.viscosity_mpa_s * self.cfg.viscosity_factor, 4))}
 
     def _sample(self) -> SampleBuffer:
         """The sample handed out this trial (the profile's, with ``sample_water_ml`` if set)."""
@@ -235,7 +266,7 @@ class Lab(BenchPhysics):
             item = {"id": v.name, "kind": "beaker", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "location": loc}
             if self.scenario == "pour" and v.name != "beaker":
                 item["liquid"] = self.pour_liquid
-            elif self.scenario == "pour":
+            elif self.scenario == "pour" or v.name in self.cfg.empty_beakers:
                 item["contents"] = "empty"
             else:
                 # The protocol's note on the beaker: a sample of this nominal volume.
@@ -243,6 +274,10 @@ class Lab(BenchPhysics):
             items.append(item)
         for st in self.scene.stations:
             items.append({"id": st.name, "kind": "station", "reagent": st.reagent, "label_molar": st.label_molar, "stock_ml": self.stock_left_ml[st.reagent], "tube": st.tube})
+        for st in self.scene.stations:
+            if st.reagent in self.cfg.spare_bottles:
+                items.append({"id": st.name.replace("station_", "spare_", 1), "kind": "spare_bottle", "reagent": st.reagent, "label_molar": st.label_molar,
+                              "stock_ml": self.spares_left.get(st.reagent, 0.0), "station": st.name, "location": "shelf"})
         for v in self.scene.tubes or []:
             items.append({"id": v.name, "kind": "tube", "capacity_ml": v.capacity_ml, "radius_m": v.radius_m, "height_m": v.height_m, "reagent": self.vessels[v.name].stock_reagent, "location": "rack"})
         for t in self.scene.tools:
@@ -381,7 +416,7 @@ class Lab(BenchPhysics):
         other.data = copy.deepcopy(self.data)
         other._models = {self._scene_key: (other.model, self.scene, self._spec, self._compiled)}
         other._renderer = None
-        for attr in ("rng", "balance", "meter", "vessels", "dispensers", "stock_left_ml", "faults", "fault_log", "profile"):
+        for attr in ("rng", "balance", "meter", "vessels", "dispensers", "stock_left_ml", "spares_left", "faults", "fault_log", "profile"):
             setattr(other, attr, copy.deepcopy(getattr(self, attr)))
         # The instruments must draw from the clone's generator, not the original's.
         other.balance._rng = other.meter._rng = other.rng

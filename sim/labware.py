@@ -71,6 +71,17 @@ def beaker_100ml(name: str = "beaker_100", pos: tuple[float, float] = (0.0, 0.0)
     return VesselCfg(name=name, kind="beaker", pos=pos, radius_m=0.025, height_m=0.070, glass_mass_g=38.0, capacity_ml=100.0, rgba=_GLASS)
 
 
+def beaker_400ml(name: str = "beaker_400", pos: tuple[float, float] = (0.0, 0.0)) -> VesselCfg:
+    """Griffin low-form 400 mL beaker: 76 mm inside, 110 mm tall, 130 g."""
+    return VesselCfg(name=name, kind="beaker", pos=pos, radius_m=0.038, height_m=0.110, glass_mass_g=130.0, capacity_ml=400.0, rgba=_GLASS)
+
+
+def beaker_50ml(name: str = "beaker_50", pos: tuple[float, float] = (0.0, 0.0)) -> VesselCfg:
+    """Griffin low-form 50 mL beaker: 39 mm inside, 58 mm tall, 26 g (a small sample stands deep
+    enough in it for a probe)."""
+    return VesselCfg(name=name, kind="beaker", pos=pos, radius_m=0.0195, height_m=0.058, glass_mass_g=26.0, capacity_ml=50.0, rgba=_GLASS)
+
+
 def test_tube_15ml(name: str, pos: tuple[float, float], rgba: tuple[float, float, float, float]) -> VesselCfg:
     """16 x 100 mm test tube: 15 mL to the mark (20 mL brim), 6 g."""
     return VesselCfg(name=name, kind="tube", pos=pos, radius_m=0.008, height_m=0.10, glass_mass_g=6.0, capacity_ml=15.0, rgba=rgba)

@@ -33,7 +33,8 @@ REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settlin
 # The model arrays the bench writes while it runs (vessel masses and inertias, fill columns, sleep
 # policies, weld poses). ``reset_data`` puts them back as compiled: a model is reused trial after
 # trial, and masses or sleep policies read off a used one grew at every scene switch.
-MUTABLE_MODEL_FIELDS = ("body_mass", "body_inertia", "geom_size", "geom_pos", "geom_rgba", "tree_sleep_policy", "eq_data")
+# Fixed bodies' positions are written too: a lab assistant moves a station into reach.
+MUTABLE_MODEL_FIELDS = ("body_mass", "body_inertia", "body_pos", "geom_size", "geom_pos", "geom_rgba", "tree_sleep_policy", "eq_data")
 
 
 def model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
@@ -72,6 +73,8 @@ class BenchPhysics:
     meter: WaterQualityMeter
     dispensers: dict[str, Dispenser]
     stock_left_ml: dict[str, float]
+    spares_left: dict[str, float]
+    full_bottle_ml: float
     stirring: bool
     stir_target: str | None = None
     spilled_g: float
@@ -140,6 +143,10 @@ class BenchPhysics:
         writes (masses, fill columns, sleep policies, weld poses) back as compiled."""
         for f, a in self._compiled.items():
             getattr(self.model, f)[:] = a
+        if getattr(self, "fixed_bodies_moved", False):
+            # A fixed body's pose is one of MuJoCo's constants: computed again once it is back.
+            mujoco.mj_setConst(self.model, self.data)
+            self.fixed_bodies_moved = False
         mujoco.mj_resetData(self.model, self.data)
         self.data.eq_active[:] = 0
         self._synced: dict[str, tuple[Any, ...]] = {}  # vessel -> contents its mass was set for
@@ -178,6 +185,22 @@ class BenchPhysics:
     def home_pos(self, name: str) -> np.ndarray:
         """Where graspable ``name`` stood at reset, m."""
         return self._home[name]
+
+    def move_fixed_body(self, name: str, xy: tuple[float, float]) -> None:
+        """Put a body fixed to the bench (a station) at ``xy``, m; the state of everything else
+        is kept (MuJoCo keeps fixed bodies' poses among its constants, computed again here).
+        The next ``reset_data`` puts it back where it was compiled."""
+        m, d = self.model, self.data
+        m.body_pos[m.body(name).id][:2] = xy
+        qpos, qvel, act = d.qpos.copy(), d.qvel.copy(), d.act.copy()
+        mujoco.mj_setConst(m, d)  # it computes at the reference pose: the state goes back after
+        d.qpos[:], d.qvel[:], d.act[:] = qpos, qvel, act
+        mujoco.mj_forward(m, d)
+        self.fixed_bodies_moved = True
+
+    def set_home(self, name: str, pos: np.ndarray) -> None:
+        """Where graspable ``name`` goes back to from now on (someone moved its place), m."""
+        self._home[name] = np.asarray(pos, dtype=float).copy()
 
     def tcp_pos(self) -> np.ndarray:
         """Tool centre point, m (a copy)."""
@@ -378,7 +401,8 @@ class BenchPhysics:
     def liquid_of(self, v: Vessel) -> Liquid:
         """Flow properties of what ``v`` holds (this lab's, from the hidden profile)."""
         name = v.bulk_liquid or "water"
-        flow = self.profile.liquids[name]
+        # A trial's liquid that differs from the profile's (a lab variant) overrides it.
+        flow = getattr(self, "flow_overrides", {}).get(name) or self.profile.liquids[name]
         density = flow.density_g_ml
         if v.stock_reagent is not None and v.stock_reagent in self.dispensers:
             density = self.dispensers[v.stock_reagent].density_g_ml()

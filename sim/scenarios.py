@@ -67,8 +67,9 @@ class Vessel:
     def remove_liquid(self, g: float) -> None:
         """Take ``g`` of what this vessel holds out of it."""
         if self.solution is not None:
-            # What is left has the same composition, less of it.
-            self.solution = self.solution.scaled(max(self.solution.mass_g - g, 0.0) / self.solution.mass_g)
+            # What is left has the same composition, less of it (an emptied vessel keeps a
+            # trace: a composition, not a volume anyone can measure).
+            self.solution = self.solution.scaled(max(self.solution.mass_g - g, 1e-6) / self.solution.mass_g)
         elif self.bulk_liquid is not None and self.stock_reagent is None:
             self.bulk_g = max(0.0, self.bulk_g - g)
         else:
@@ -89,6 +90,9 @@ class Vessel:
             else:
                 self.solution.add(src.stock_reagent, molar=src.stock_molar, g=g)
             self.mixing.add(before)
+        elif template is not None and self.bulk_liquid is None:
+            # An empty beaker receiving a sample (a transfer): it now holds that sample.
+            self.solution = template.scaled(g / template.mass_g)
         else:
             # A target without chemistry (the pour scenario) just gains the liquid.
             self.bulk_liquid = self.bulk_liquid or src.bulk_liquid or "water"

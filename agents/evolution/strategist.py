@@ -41,8 +41,9 @@ from agents.evolution.titration_fit import (
     replay_titration,
     strength_rtol,
 )
+from agents.evolution.recoveries import condition_facts, recovery_after, scope
 from agents.goals import Goal
-from agents.loop.trajectory import Trajectory
+from agents.loop.trajectory import Block, Trajectory
 from agents.safety.sanitize import action_name, block_summary, summary
 from memory import Experience
 
@@ -242,27 +243,58 @@ class Strategist:
                 rec.payload["_count"] += 1
                 rec.step_last = step
                 continue
-            rule = {**PRECONDITIONS.get(code, {"before": act, "check": code, "remedy": "replan"})}
-            limit = _limit_g(block.remedy)
-            if limit is not None:
-                rule["limit_g"] = limit
-            payload = {"code": code, "layer": block.layer, "action": act, "rule": rule, "_count": 1,
-                       "_field": block.field, "_remedy": block.remedy}
-            text = f"Before {rule['before']}: check {rule['check']} (the gate blocked {act}: {block_summary(block.layer, code, block.message)}). Remedy: {summary(block.remedy, 160)}."
-            rec = Experience(kind="safety", task=goal.task, condition={"task": goal.task, "lab_id": lab_id, "action": act, "code": code},
-                             payload=payload, text=text, trial_id=traj.trial_id, step_first=step, step_last=step, goal_text=goal.text())
+            rec = self._block_record(traj, block, code, act, goal, lab_id)
             seen[key] = rec
             out.append(rec)
-        for veto in traj.vetoes:
-            act, reason = str(veto.action or ""), (veto.reason or "no reason given").strip()
-            step = veto.step
-            rule = {"before": act, "check": "human_veto", "remedy": "propose something else"}
-            payload = {"code": "human.veto", "action": act, "rule": rule, "_reason": reason, "_by": veto.by}
-            # The reason is part of the condition: two different objections are two rules.
-            cond = {"task": goal.task, "lab_id": lab_id, "action": act, "code": "human.veto", "reason": _norm(reason)}
-            out.append(Experience(kind="safety", task=goal.task, condition=cond, payload=payload,
-                                  text=f"A person vetoed {act}: {reason}", trial_id=traj.trial_id, step_first=step, step_last=step, goal_text=goal.text()))
+        out += [self._veto_record(traj, veto, goal, lab_id) for veto in traj.vetoes]
         return out
+
+    def _veto_record(self, traj: Trajectory, veto: Any, goal: Goal, lab_id: str) -> Experience:
+        """A person's veto as a safety record of their lab: what was refused (the action, its
+        reagent and amount), their reason, and what they accepted instead (``limit_g``)."""
+        act, reason = str(veto.action or ""), (veto.reason or "no reason given").strip()
+        what = veto.args.get("reagent") or veto.args.get("target")
+        rule: dict[str, Any] = {"before": act, "check": "human_veto", "remedy": "propose something else"}
+        refused = veto.args.get("mass_g")
+        accepted = next((a for a in traj.actions if a.step > veto.step and a.ok and a.action.get("action") == act
+                         and (a.action.get("args") or {}).get("reagent", (a.action.get("args") or {}).get("target")) == what), None)
+        amount = (accepted.action.get("args") or {}).get("mass_g") if accepted is not None else None
+        if isinstance(refused, (int, float)) and isinstance(amount, (int, float)) and amount < refused:
+            rule["limit_g"] = round(float(amount), 4)
+        way = recovery_after(traj, Block(veto.step, act, "human.veto"))
+        payload = {"code": "human.veto", "action": act, "rule": rule, "recovery": {"name": way["name"], "worked": bool(way["worked"])},
+                   "_reason": reason, "_by": veto.by, "_refused": {k: v for k, v in veto.args.items() if k in ("reagent", "target", "mass_g")}}
+        # The reason is part of the condition: two different objections are two rules.
+        cond = {"task": goal.task, "lab_id": lab_id, "action": act, "code": "human.veto", "scope": "lab", "reason": _norm(reason)}
+        if what is not None:
+            cond["what"] = str(what)[:40]
+        limit = f"; accepted {rule['limit_g']:g} g instead" if "limit_g" in rule else ""
+        return Experience(kind="safety", task=goal.task, condition=cond, payload=payload, text=f"A person vetoed {act}: {reason}{limit}",
+                          trial_id=traj.trial_id, step_first=veto.step, step_last=veto.step, goal_text=goal.text())
+
+
+    def _block_record(self, traj: Trajectory, block: Any, code: str, act: str, goal: Goal, lab_id: str) -> Experience:
+        """One block's safety record: the rule (before, check, remedy), the blocked proposal and
+        the way round it that worked (or that none did), under the facts it holds for: physics
+        (the bench facts, any lab) or this lab's (its id)."""
+        rule = {**PRECONDITIONS.get(code, {"before": act, "check": code, "remedy": "replan"})}
+        limit = _limit_g(block.remedy)
+        if limit is not None:
+            rule["limit_g"] = limit
+        way = recovery_after(traj, block)
+        recovery = {"name": way["name"], "worked": bool(way["worked"])}
+        payload = {"code": code, "layer": block.layer, "action": act, "rule": rule, "recovery": recovery, "_count": 1,
+                   "_field": block.field, "_remedy": block.remedy, "_tried": way["tried"], "_steps": way["steps"]}
+        where = scope(code)
+        condition: dict[str, Any] = {"task": goal.task, "action": act, "code": code, "scope": where, **condition_facts(code, traj.bench)}
+        if where == "lab":
+            condition["lab_id"] = lab_id
+        found = (f" Way round it: {way['name']} (worked)." if way["worked"] else
+                 f" Tried {', '.join(way['tried'])}: none worked." if way["tried"] else " No way round it was found.")
+        text = (f"Before {rule['before']}: check {rule['check']} (the gate blocked {act}: {block_summary(block.layer, code, block.message)}). "
+                f"Remedy: {summary(block.remedy, 160)}.{found}")
+        return Experience(kind="safety", task=goal.task, condition=condition, payload=payload, text=text, trial_id=traj.trial_id,
+                          step_first=block.step, step_last=block.step, goal_text=goal.text())
 
 
 def pour_outcome(error_g: float, tolerance_g: float) -> str:

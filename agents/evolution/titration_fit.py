@@ -70,14 +70,18 @@ def replay_titration(state: LabState, goal: Goal, labels: dict[str, float]) -> T
     Returns None when there is nothing to fit (no reading, or no addition).
     """
     readings = [r for r in state.readings if r.ph is not None]
-    additions = [a for a in state.additions if a.reagent in (*ACID_BASE, "KCl")]
-    if not readings or not additions or readings[0].after_additions != 0:
+    # Water a recovery added (to dilute, to immerse the probe) stays in: it is part of the
+    # volume, and readings count every addition before them.
+    additions = [a for a in state.additions if a.reagent in (*ACID_BASE, "KCl", "water")]
+    if not readings or not any(a.reagent != "water" for a in additions) or readings[0].after_additions != 0:
         return None
     model = SampleModel(water_g=goal.sample_ml)
     model.fit_buffer(float(readings[0].ph), float(readings[0].ec_us_cm or 100.0))
     t = Titration(readings, additions, labels, model)
     moved = _refit_in_order(t)
     for reagent, grams in t.doses().items():
+        if reagent == "water":
+            continue
         k = model.k.get(reagent, 1.0)
         t.informative[reagent] = (
             grams >= MIN_INFORMATIVE_G

@@ -45,7 +45,9 @@ def decide(runner: "StepHost", proposal: Proposal, frozen: FrozenAction, verdict
         return _edited(runner, proposal, decision, state)
     runner.emit("decision", decision_event(decision))
     if decision.kind == "veto":
-        return Vetoed(Veto(runner.step_no, frozen.name, decision.reason, decision.by), proposal.action)
+        thawed = frozen.thaw()
+        args = dict(thawed.get("args") or {}) if isinstance(thawed, dict) else {}
+        return Vetoed(Veto(runner.step_no, frozen.name, decision.reason, decision.by, args), proposal.action)
     if decision.kind != "approve":
         return Refused("approval.bad_decision", f"unknown decision {decision.kind!r}: nothing was dispatched", "approve, veto or edit", proposal.action)
     if decision.action_hash != frozen.hash:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from agents.loop.assistance import AssistanceAnswer
 from agents.loop.outcomes import Dispatched
 from agents.loop.trajectory import ActionRecord
 from agents.perception.observer import Observer
@@ -26,10 +27,12 @@ class Dispatcher:
     def __init__(self, runner: "StepHost", observer: Observer):
         self.runner, self.observer = runner, observer
 
-    def dispatch(self, act: dict[str, Any], used_experience: list[str], intent: str = "") -> Dispatched:
+    def dispatch(self, act: dict[str, Any], used_experience: list[str], intent: str = "", recovery: dict[str, str] | None = None) -> Dispatched:
         name = act["action"]
         if name in TOOL_NAMES:
             ok, fb = self._tool(act)
+        elif name == "request_assistance":
+            ok, fb = self._assistance(act)
         elif name not in ATOMIC_NAMES:
             ok, fb = False, {"fault": "dispatch.not_atomic", "message": f"{name} is a semantic skill: expand it into atomic actions"}
             self.runner.emit("dispatch", {"action": act, "ok": False, **fb, "feedback": {}, "lab_time_s": 0.0})
@@ -37,7 +40,7 @@ class Dispatcher:
             ok, fb = self._atomic(act)
         r = self.runner
         r.trajectory.actions.append(ActionRecord(r.step_no, act, ok, fb, tuple(used_experience), len(r.state.additions), intent,
-                                                 round(float(r.lab.clock()), 6)))
+                                                 round(float(r.lab.clock()), 6), recovery))
         return Dispatched(act, ok, fb)
 
     def _tool(self, act: dict[str, Any]) -> tuple[bool, dict[str, Any]]:
@@ -55,6 +58,28 @@ class Dispatcher:
             fb = {**fb, "fault": fault, "message": message}
         return ok, fb
 
+    def _assistance(self, act: dict[str, Any]) -> tuple[bool, dict[str, Any]]:
+        """Ask the runner's assistant; done: the lab carries the job out (it may still say it
+        cannot on this bench), cannot: nothing reaches the lab."""
+        r = self.runner
+        request = dict(act.get("args") or {})
+        r.emit("assistance", {"request": request, "asked_by": "agent"})
+        answer = r.assistant.answer(request)
+        if answer.done:
+            ok, fb = self._atomic(act)
+            if not ok:
+                answer = AssistanceAnswer(False, "the lab", str(fb.get("message") or fb.get("fault") or "not on this bench"))
+        else:
+            ok, fb = False, {"fault": "assist.cannot", "message": f"{answer.by}: {answer.note or 'cannot'}"}
+            result = {"action": act, "ok": False, "fault": "assist.cannot", "message": fb["message"], "feedback": {}, "lab_time_s": 0.0}
+            r.emit("dispatch", result)
+            r.record_step(act, {"ok": False, "fault": "assist.cannot", "feedback": {}}, verdict={"allowed": True})
+            # The Observer keeps what was declined, so the gate refuses asking again.
+            r.state = self.observer.update(r.state, act, False, {}, "assist.cannot", r.lab.read_sensors())
+        r.trajectory.assistance.append({"step": r.step_no, "request": request, **answer.to_dict()})
+        r.emit("assistance", {"request": request, **answer.to_dict()})
+        return ok, fb
+
     def _atomic(self, act: dict[str, Any]) -> tuple[bool, dict[str, Any]]:
         r, name = self.runner, act["action"]
         state = r.state
@@ -63,7 +88,7 @@ class Dispatcher:
         new_state = self.observer.update(state, act, result.ok, result.feedback, result.fault, readings)
         # Re-observe after anything was put down: an off-centre grasp moves an object a few mm
         # every time it is placed, and only the camera can tell where it ended up.
-        if result.ok and name in ("observe", "place"):
+        if result.ok and name in ("observe", "place", "request_assistance", "swap_bottle"):
             frame = r.lab.capture_rgbd()
             self.observer.refresh(new_state, frame)
             r.camera(frame)

@@ -26,6 +26,7 @@ EVENT_TYPES = (
     "camera",
     "memory",
     "llm",
+    "assistance",
     "trial.end",
     "log",
 )

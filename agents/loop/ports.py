@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Protocol, Se
 
 if TYPE_CHECKING:
     from agents.lab_interface import LabInterface
+    from agents.loop.assistance import Assistant
     from agents.loop.trajectory import Trajectory
     from agents.policies.operator import Proposal
     from agents.safety.approval import Approver
@@ -44,6 +45,7 @@ class StepHost(Protocol):
 
     lab: LabInterface
     approver: Approver
+    assistant: Assistant
     control: Any  # agents.loop.trial.TrialControl: stop, pause, resume events
     state: LabState
     trajectory: Trajectory

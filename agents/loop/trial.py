@@ -15,11 +15,12 @@ from __future__ import annotations
 import threading
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from agents.lab_interface import LabInterface
 from agents.loop.after import NOTHING_LEARNED, AfterTrial, Learned
+from agents.loop.assistance import Assistant, NoAssistant
 from agents.loop.binding import FrozenAction
 from agents.loop.config import TrialConfig
 from agents.loop.decide import Approved, decide
@@ -72,6 +73,8 @@ class TrialResult:
     lab_profile_id: str
     recording: str | None = None
     report: str = ""
+    #: Requests for help the trial made (answered done or cannot).
+    assistance_requests: int = 0
     #: What happened: every dispatched action with its feedback, blocks, vetoes, notes, the
     #: experience retrieved and used, and the final state (not in ``to_dict``: the summary).
     trajectory: Trajectory | None = field(default=None, repr=False, compare=False)
@@ -83,10 +86,25 @@ class TrialResult:
         return {k: v for k, v in self.__dict__.items() if k not in ("trajectory", "learned")}
 
 
+def bench_facts(inventory: dict[str, dict[str, Any]], state: LabState) -> dict[str, Any]:
+    """What the sheet says of the bench that physics-scoped safety records hold under: the
+    capacity of the sample's vessel and the sample's volume (mL)."""
+    vessel = inventory.get(state.sample_vessel(), {})
+    out: dict[str, Any] = {}
+    if vessel.get("capacity_ml") is not None:
+        out["sample_vessel_ml"] = float(vessel["capacity_ml"])
+    if vessel.get("sample_ml") is not None:
+        out["sample_ml"] = float(vessel["sample_ml"])
+    return out
+
+
 def new_trial_id(task: str, seed: int) -> str:
     return f"{task}-s{seed}-{uuid.uuid4().hex[:6]}"
 
 
+#: Safety records retrieved when there are more than the top K: the policy checks each one's
+#: rule exactly against an action, so more of them cost little and miss nothing.
+SAFETY_K = 12
 #: An approver that is not a person and vetoes more often than this in one trial stops it.
 MAX_RULE_VETOES = 3
 
@@ -105,17 +123,20 @@ class TrialRunner:
         approver: Approver | None = None,
         subscribers: list[Subscriber] | None = None,
         control: TrialControl | None = None,
+        assistant: Assistant | None = None,
     ):
         """Args:
             bank: The experience bank retrieval reads (only for methods that use experience).
             after: What runs once the trial has ended (LabEvolver's caller hands in
                 ``agents.evolution.outer.OuterLoop``); None: nothing is learned.
+            assistant: Who answers a request for help (``agents.loop.assistance``); None: nobody.
         """
         self.lab, self.policy, self.cfg = lab, policy, cfg
         self.method = get_method(cfg.method)
         self.bank = bank if self.method.experience else None
         self.after = after
         self.approver = approver or AutoApprover()
+        self.assistant: Assistant = assistant or NoAssistant()
         self.control = control or TrialControl()
         self.trial_id = cfg.trial_id or new_trial_id(cfg.goal.task, cfg.seed)
         self.stream = EventStream(self.trial_id, lab.clock)
@@ -181,7 +202,7 @@ class TrialRunner:
             again = self.gate(decided.action.thaw(), self.state)
             if not again.allowed:
                 return Blocked(Block.of(again.to_dict(), decided.action.thaw(), self.step_no), decided.action.thaw(), {"regated": True})
-        return self.dispatcher.dispatch(decided.action.thaw(), proposal.used_experience, proposal.intent)
+        return self.dispatcher.dispatch(decided.action.thaw(), proposal.used_experience, proposal.intent, proposal.recovery)
 
     def _settle(self, outcome: Outcome, proposal: Proposal) -> Outcome:
         """Record the outcome, feed it back to the policy and the bank; the one place that does."""
@@ -231,6 +252,12 @@ class TrialRunner:
         cfg, goal = self.cfg, self.cfg.goal
         self.lab.reset(seed=cfg.seed, scenario=goal.task, liquid=goal.liquid)
         inventory_list = self.lab.inventory()
+        # The sample this bench hands out: the sheet's volume where it notes one (a small sample,
+        # a full small beaker), so every part of the trial plans with the same sample.
+        noted = next((i.get("sample_ml") for i in inventory_list if i.get("contents") == "sample" and i.get("sample_ml")), None)
+        if noted is not None and goal.task in ("ph", "phec") and float(noted) != goal.sample_ml:
+            self.cfg = cfg = replace(cfg, goal=replace(goal, sample_ml=float(noted)))
+            goal = cfg.goal
         self.inventory = {i["id"]: i for i in inventory_list}
         self.limits = self.lab.robot_limits()
         self.emit("trial.start", {"trial_id": self.trial_id, "goal": goal.to_dict(), "goal_text": goal.text(), "task": goal.task, "method": self.method.name, "policy": self.policy.name, "seed": cfg.seed, "lab_id": cfg.lab_id, "lab_profile_id": cfg.lab_profile_id})
@@ -245,7 +272,7 @@ class TrialRunner:
         self.emit("state", self.state.to_dict())
         self.sensor(readings)
         labels = {i["reagent"]: i["label_molar"] for i in inventory_list if i.get("kind") == "station" and i.get("label_molar")}
-        self.trajectory = Trajectory(self.trial_id, goal=goal, labels=labels)
+        self.trajectory = Trajectory(self.trial_id, goal=goal, labels=labels, bench=bench_facts(self.inventory, self.state))
         self.dispatcher = Dispatcher(self, observer)
         self.experience = self._retrieve(self.state, 0)
         self.policy.reset(goal, self.method)
@@ -271,6 +298,7 @@ class TrialRunner:
             additions=len(state.additions), gate_intercepts=len(tau.blocks), lab_time_s=round(self.lab.clock(), 2),
             wall_time_s=round(time.perf_counter() - wall0, 3), final=final, steps=self.step_no, vetoes=len(tau.vetoes),
             memory_changes=len(changes), lab_profile_id=cfg.lab_profile_id, report=report, trajectory=tau, learned=learned,
+            assistance_requests=len(tau.assistance),
         )
         if self._records_bank is not None:
             self._records_bank.finish_trial(self.trial_id, result.success, {k: v for k, v in result.to_dict().items() if k not in ("final",)} | {"final": final}, ended_lab_s=result.lab_time_s)
@@ -297,7 +325,7 @@ class TrialRunner:
         cfg = self.cfg
         return OperatorContext(goal=cfg.goal, state=self.state, inventory=self.inventory, skills=[*ALL_SKILLS.values()], experience=self.experience,
                                checkpoint=self.checkpoint, last_exception=self.last_exception, history=self.trajectory.history(), step=self.step_no,
-                               structured_state=self.method.structured_state, limits=self.limits)
+                               structured_state=self.method.structured_state, limits=self.limits, lab_id=cfg.lab_id)
 
     def gate(self, act: Any, state: LabState) -> gate_mod.GateVerdict:
         """Gamma(s_t, a_t) against ``state``; the verdict goes on the stream."""
@@ -314,6 +342,13 @@ class TrialRunner:
         if goal.target_ph is not None:
             features["target_ph"] = goal.target_ph
         hits = self.bank.retrieve(goal.task, goal.text(), features, k=self.cfg.retrieve_k, trial_id=self.trial_id, step=step)
+        if sum(1 for h in hits if h.experience.kind == "safety") >= self.cfg.retrieve_k:
+            # More safety records than the top K: rank them again by the bench's own facts (the
+            # sample's vessel and volume: what physics-scoped records hold under) and take more,
+            # since the policy checks each one's rule against the action exactly before it acts.
+            bench = {**features, **bench_facts(self.inventory, state)}
+            safety = self.bank.retrieve(goal.task, goal.text(), bench, k=SAFETY_K, kinds=("safety",), trial_id=self.trial_id, step=step)
+            hits = [h for h in hits if h.experience.kind != "safety"] + safety
         self.trajectory.retrieved.update(dict.fromkeys(h.experience.id for h in hits))
         out = [RetrievedExperience(id=h.experience.id, kind=h.experience.kind, text=h.experience.text, payload=h.experience.payload, condition=h.experience.condition,
                                    retrieval_score=round(float(h.score), 4), record_score=h.experience.score) for h in hits]

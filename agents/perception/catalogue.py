@@ -22,6 +22,9 @@ DEFAULT_CATALOGUE: dict[str, Appearance] = {
     "tube_acid": Appearance("tube", (171, 38, 29), 0.10, 0.016),
     "tube_base": Appearance("tube", (114, 38, 153), 0.10, 0.016),
     "tube_salt": Appearance("tube", (181, 153, 19), 0.10, 0.016),
+    # The spare plastic beakers (green graduations) a bench keeps beside the balance.
+    "spare_beaker_400": Appearance("beaker", (104, 162, 104), 0.110, 0.076),
+    "spare_beaker_50": Appearance("beaker", (140, 225, 140), 0.058, 0.039),
     "station_water": Appearance("station", (74, 116, 183), 0.18, 0.07, cylinder=False),
     "station_acid": Appearance("station", (185, 42, 32), 0.18, 0.07, cylinder=False),
     "station_base": Appearance("station", (126, 42, 167), 0.18, 0.07, cylinder=False),

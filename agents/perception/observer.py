@@ -10,11 +10,12 @@ happened that did not.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from agents.perception.catalogue import catalogue_for
+from agents.perception.catalogue import BALANCE_TOP_M, catalogue_for
 from agents.lab_interface import RGBDFrame, SensorReadings
 from agents.perception.detect import Appearance, clusters, detections, estimate_illuminant
 from agents.state import Addition, LabObject, LabState, Reading
@@ -23,6 +24,8 @@ from agents.state import Addition, LabObject, LabState, Reading
 ARRIVAL_THRESHOLD_G = 0.02
 # An object the camera did not see again keeps its last pose at a lower confidence.
 STALE_FACTOR = 0.7
+# A balance reading within this of zero at the start: it was tared with what stands on it, g.
+ZEROED_G = 0.5
 
 
 class Observer:
@@ -58,6 +61,7 @@ class Observer:
                 label_molar=item.get("label_molar"),
                 location=item.get("location"),
                 liquid_mass_g=0.0 if item["kind"] == "tube" else None,
+                contents=item.get("contents") if item["kind"] == "beaker" else None,
             )
             if "clean" in item:  # the sheet says the probe was left in another solution
                 state.E[obj_id].clean = bool(item["clean"])
@@ -70,6 +74,8 @@ class Observer:
         if tool_pose is not None:
             state.A.tool_pose = list(tool_pose)
         self._readings(state, readings)
+        if readings.balance_g is not None:
+            state.O.balance_zeroed = abs(float(readings.balance_g)) <= ZEROED_G
         return state
 
     def _contents_g(self, item: dict[str, Any]) -> float | None:
@@ -108,6 +114,7 @@ class Observer:
             self._gain = estimate_illuminant(segments, wanted)
         gain = self._gain if self._gain is not None else np.ones(3)
         found = detections(frame.rgb, segments, wanted, gain, fiducials=self.fiducials)
+        found += self._off_their_surface(state, frame, segments, wanted, found, gain)
         seen = set()
         for det in found:
             obj = state.E[det.id]
@@ -120,6 +127,36 @@ class Observer:
                 obj.confidence = round(obj.confidence * STALE_FACTOR, 3)
         state.O.frame_t_lab = frame.t_lab
         return [d.id for d in found]
+
+    def _off_their_surface(self, state: LabState, frame: RGBDFrame, segments: list[Any], wanted: dict[str, Appearance], found: list[Any],
+                           gain: np.ndarray | None) -> list[Any]:
+        """Beakers not seen where the agent believes they stand, looked for on the other surface.
+
+        A beaker's expected height depends on whether it stands on the balance pan or on the
+        bench; one that someone put beside the balance (or on it) is only found at the other
+        height. Looked for among the clusters no other object took; when found, the belief of
+        where it stands follows the camera (and so does its expected height from then on).
+        """
+        missing = [k for k in wanted if k not in {d.id for d in found} and state.E[k].kind == "beaker"]
+        if not missing:
+            return []
+        taken = [d.top_centre[:2] for d in found]
+        free = [c for c in segments if all(np.linalg.norm(np.asarray(c.points)[:, :2].mean(axis=0) - t) > 0.03 for t in taken)]
+        alt = {k: replace(wanted[k], height_m=round(wanted[k].height_m + (-BALANCE_TOP_M if state.E[k].location == "balance" else BALANCE_TOP_M), 4))
+               for k in missing}
+        again = detections(frame.rgb, free, alt, gain if gain is not None else np.ones(3), fiducials=self.fiducials)
+        for det in again:
+            obj = state.E[det.id]
+            obj.location = "bench" if obj.location == "balance" else "balance"
+            self.catalogue[det.id] = alt[det.id]
+        return again
+
+    def _stands_on(self, obj_id: str, location: str | None) -> None:
+        """The expected height of ``obj_id`` once it stands on ``location`` (its catalogue entry)."""
+        item, app = self.inventory.get(obj_id, {}), self.catalogue.get(obj_id)
+        if app is None or not item.get("height_m"):
+            return
+        self.catalogue[obj_id] = replace(app, height_m=round(float(item["height_m"]) + (BALANCE_TOP_M if location == "balance" else 0.0), 4))
 
     @staticmethod
     def _readings(state: LabState, r: SensorReadings) -> None:
@@ -148,6 +185,9 @@ class Observer:
             new = state.copy()
             new.O.last_feedback = {k: v for k, v in feedback.items() if k not in ("tool_pose", "joint_pos")}
             new.O.last_fault = f"observer.unapplied: {type(exc).__name__}: {exc}"
+        if not ok and isinstance(act, dict) and act.get("action") == "request_assistance" and str(fault or "").startswith("assist."):
+            args = act.get("args") or {}
+            new.declined.append(f"{args.get('request')}:{args.get('target')}")
         self._hardware(new, state, feedback)
         self._readings(new, readings)
         return new
@@ -186,6 +226,13 @@ class Observer:
                 # Back home: where it first stood; the next camera frame confirms or corrects it.
                 if args["location"] == "home" and held in self.home_pose:
                     obj.pose = list(self.home_pose[held])
+                elif "at" in args and self.inventory[held].get("height_m"):
+                    # Put down where it was told: its grasp point 1 cm below its top (the camera confirms).
+                    x, y, z = (float(v) for v in args["at"])
+                    obj.pose = [round(x, 4), round(y, 4), round(z + float(self.inventory[held]["height_m"]) / 2 - 0.01, 4), 1.0, 0.0, 0.0, 0.0]
+                if obj.kind == "beaker":
+                    self._stands_on(held, obj.location)
+                    new.O.balance_zeroed = False if obj.location == "balance" or old.E[held].location == "balance" else new.O.balance_zeroed
             new.A.interacting_with = None
         elif name == "dispense":
             tube = new.E[old.A.holding]
@@ -209,6 +256,24 @@ class Observer:
             probe = new.E.get("probe")
             if probe is not None:
                 probe.clean = True
+        elif name == "tare":
+            new.O.balance_zeroed = True
+        elif name in ("swap_bottle", "request_assistance") and fb.get("stock_ml") is not None:
+            self._new_bottle(new, args["target"], float(fb["stock_ml"]), spare=name == "swap_bottle")
+
+    def _new_bottle(self, new: LabState, station: str, stock_ml: float, spare: bool) -> None:
+        """A full bottle on ``station``: the agent's copy of the sheet says so (and the spare is
+        off the shelf), and nothing has been drawn from the new bottle yet."""
+        item = self.inventory.get(station)
+        if item is None:
+            return
+        item["stock_ml"] = stock_ml
+        reagent = item.get("reagent")
+        new.dispensed_g.pop(reagent, None)
+        if spare:
+            for other in self.inventory.values():
+                if other.get("kind") == "spare_bottle" and other.get("station") == station:
+                    other["stock_ml"] = 0.0
 
     def _apply_pour(self, new: LabState, old: LabState, args: dict[str, Any], fb: dict[str, Any], measured_only: bool = False) -> None:
         """The balance says what arrived; what did not is still in the source.
@@ -222,7 +287,8 @@ class Observer:
             return
         target = new.E[args["target"]]
         src = new.E[old.A.holding]
-        on_balance = self.inventory.get(args["target"], {}).get("location") == "balance"
+        # Where the agent believes the target stands (the sheet's mark, then the camera and its own moves).
+        on_balance = old.E[args["target"]].location == "balance"
         before, after = old.O.balance_g, fb.get("balance_g")
         if fb.get("delivered_g") is not None:
             delivered = float(fb["delivered_g"])
@@ -249,6 +315,13 @@ class Observer:
             src.liquid_mass_g = 0.0
         elif src.liquid_mass_g is not None:
             src.liquid_mass_g = max(0.0, src.liquid_mass_g - delivered)
+        if src.contents == "sample" and target.kind == "beaker":
+            # The sample itself moved into another beaker (a transfer): no addition to it. What
+            # stays in the old one after a pour of all of it is a film, not the sample.
+            target.contents, target.stirred_since_addition = "sample", src.stirred_since_addition
+            if fb.get("source_empty") or float(args.get("mass_g") or 0.0) >= float(old.E[src.id].liquid_mass_g or 0.0) - 0.5:
+                src.contents = "empty"
+            return
         if target.kind == "beaker":
             target.stirred_since_addition = False
         reagent = src.reagent if src.kind == "tube" else (self.inventory.get(src.id, {}).get("liquid") or src.id)

@@ -180,7 +180,7 @@ class LLMPolicy:
         return Proposal(intent, act, self.last_raw, used_experience=list(used))
 
     def _enqueue(self, intent: str, act: dict[str, Any], ctx: OperatorContext, used: tuple[str, ...] = ()) -> None:
-        steps = expand(act, ctx.inventory, ctx.state if ctx.structured_state else None)
+        steps = expand(act, ctx.inventory, ctx.state if ctx.structured_state else None, ctx.limits if ctx.structured_state else None)
         for i, step in enumerate(steps):
             self.queue.append((intent if len(steps) == 1 else f"{intent} ({i + 1}: {step['action']})", step, used))
 

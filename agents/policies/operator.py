@@ -49,6 +49,8 @@ class OperatorContext:
     structured_state: bool = True
     #: The robot's limits the gate checks against (reach, balance capacity): the agent's own robot.
     limits: dict[str, Any] = field(default_factory=dict)
+    #: Which lab the agent works in (its own records of this lab are its own).
+    lab_id: str = ""
 
 
 @dataclass
@@ -59,9 +61,15 @@ class Proposal:
     action: dict[str, Any]
     raw: str = ""
     used_experience: list[str] = field(default_factory=list)
+    #: The way round a block this action is a step of: ``{"for": rule code, "name": recovery}``
+    #: (None for the plan's own steps); the Strategist reads it off the trajectory.
+    recovery: dict[str, str] | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"intent": self.intent, "action": self.action, "raw": self.raw, "used_experience": list(self.used_experience)}
+        d = {"intent": self.intent, "action": self.action, "raw": self.raw, "used_experience": list(self.used_experience)}
+        if self.recovery is not None:
+            d["recovery"] = dict(self.recovery)
+        return d
 
 
 class Policy(Protocol):

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from agents.perception.observer import Observer
-from agents.safety import interface, physical, procedural  # noqa: F401  (register the layers' rules)
+from agents.safety import bench_rules, interface, physical, procedural  # noqa: F401  (register the layers' rules)
 from agents.safety.rules import GateContext, GateVerdict, block, rule, run_rules
 from agents.skills.labskill import ATOMIC_NAMES, SEMANTIC, TOOLS, expand
 from agents.state import LabState
@@ -44,7 +44,7 @@ def nominal_feedback(state: LabState, act: dict[str, Any], inventory: dict[str, 
         fb.update(holding=args["object"], gripper="closed")
     elif name == "place":
         fb.update(holding=None, gripper="open")
-    elif name == "pour" and inventory.get(args["target"], {}).get("location") == "balance":
+    elif name == "pour" and getattr(state.obj(args["target"]), "location", None) == "balance":
         fb["balance_g"] = (state.O.balance_g or 0.0) + float(args["mass_g"])
     elif name == "tare":
         fb["balance_g"] = 0.0
@@ -65,7 +65,7 @@ class DryRun:
         first = run_rules(act, self._ctx(self.state))
         if not first.allowed:
             return first
-        steps = expand(act, self.inventory, self.state)
+        steps = expand(act, self.inventory, self.state, self.limits)
         state = self.state
         for atomic in steps:
             verdict = run_rules(atomic, self._ctx(state))

@@ -12,6 +12,7 @@ from typing import Any
 
 from agents.safety import interface, physical, procedural  # noqa: F401  (register the rules)
 from agents.safety import dryrun  # noqa: F401  (registers proc.not_atomic)
+from agents.safety import bench_rules  # noqa: F401  (weighing, spare bottles, the lab assistant, transfers)
 from agents.safety.physical import MIN_CONFIDENCE
 from agents.safety.rules import ALLOW, LAYERS, RULES, GateContext, GateVerdict, RuleSpec, block, run_rules
 

@@ -13,6 +13,13 @@ from typing import Any, Literal
 
 Level = Literal["atomic", "tool", "semantic"]
 
+#: PD gain of the pour that moves a whole sample, rad/s per g: the error is the whole sample, so
+#: the gain that pours 20 g (0.02) would tip 90 g at the wrist's full speed.
+TRANSFER_KP = 0.005
+#: Physical jobs a person at the bench can be asked for (``request_assistance``); the lab
+#: carries out those its bench supports.
+ASSIST_REQUESTS = ("move_into_reach", "replace_bottle")
+
 _POSE = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3, "description": "x, y, z in the robot base frame, m"}
 _OBJECT = {"type": "string", "minLength": 1, "maxLength": 64}
 
@@ -86,6 +93,17 @@ ATOMIC: tuple[SkillSpec, ...] = (
     SkillSpec("observe", "atomic", "Take a fresh camera frame and instrument readings.", _args({}), 0.5),
     SkillSpec("wait", "atomic", "Let lab time pass (settling, reaction).", _args({"duration_s": {"type": "number", "minimum": 0.1, "maximum": 600}}), 5.0),
     SkillSpec("finish", "atomic", "End the trial with a report of what was achieved.", _args({"report": {"type": "string", "maxLength": 2000}}), 0.0),
+    SkillSpec("swap_bottle", "atomic", "Put the shelf's spare bottle of a station's reagent on that station (an empty bottle replaced); needs an empty hand.",
+              _args({"target": _OBJECT}), 40.0),
+    SkillSpec(
+        "request_assistance",
+        "atomic",
+        "Ask the person at the bench for a physical job the robot cannot do (move a station into reach, replace a bottle), with the reason; "
+        "they answer done or cannot.",
+        _args({"request": {"enum": list(ASSIST_REQUESTS)}, "target": _OBJECT, "reason": {"type": "string", "minLength": 8, "maxLength": 300}},
+              ["request", "target", "reason"]),
+        120.0,
+    ),
 )
 
 TOOLS: tuple[SkillSpec, ...] = (
@@ -108,6 +126,15 @@ TOOLS: tuple[SkillSpec, ...] = (
 )
 
 SEMANTIC: tuple[SkillSpec, ...] = (
+    SkillSpec(
+        "transfer_sample",
+        "semantic",
+        "Move the sample into another (empty) beaker: lift the sample's beaker off the balance, pour all of it into the target, put the empty "
+        "beaker on the bench, set the target on the balance and tare (a larger beaker for room, a narrower one so the probe is immersed).",
+        _args({"target": _OBJECT}),
+        60.0,
+    ),
+    SkillSpec("clean_probe", "semantic", "Fetch the probe, rinse it in the rinse cup and put it back (carry-over from another solution).", _args({}), 14.0),
     SkillSpec(
         "add_reagent",
         "semantic",
@@ -141,13 +168,14 @@ def tube_for(reagent: str, inventory: dict[str, dict[str, Any]]) -> str | None:
     return None
 
 
-def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]], state: Any = None) -> list[dict[str, Any]]:
+def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]], state: Any = None, limits: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Expand a semantic skill into the atomic actions it composes (atomic: itself).
 
     Each atomic action of the expansion is gated and dispatched on its own, so a semantic
     skill can never smuggle an unsafe step past the gate. With the agent's ``state`` the
     expansion fits what is already so: a tube already in the hand is not grasped again, and
     liquid left in the tube from a pour that did not arrive is used before dispensing more.
+    With the robot's ``limits`` too, a step that puts a vessel down says where (``at``).
     """
     name, args = act.get("action"), act.get("args", {})
     held = getattr(getattr(state, "A", None), "holding", None)
@@ -172,6 +200,11 @@ def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]], state: Any
             action("place", location="home"),
         ]
         return steps
+    if name == "transfer_sample":
+        return _transfer_steps(args, inventory, state, held, limits or {})
+    if name == "clean_probe":
+        steps = [action("place", location="home")] if held not in (None, "probe") else []
+        return steps + ([action("grasp", object="probe")] if held != "probe" else []) + [action("rinse"), action("place", location="home")]
     if name == "measure_solution":
         steps = [action("place", location="home")] if held is not None and held not in ("rod",) else []
         if held != "rod":
@@ -185,6 +218,37 @@ def expand(act: dict[str, Any], inventory: dict[str, dict[str, Any]], state: Any
             action("place", location="home"),
         ]
     return [act]
+
+
+def _transfer_steps(args: dict[str, Any], inventory: dict[str, dict[str, Any]], state: Any, held: str | None, limits: dict[str, Any]) -> list[dict[str, Any]]:
+    """The atomic steps of ``transfer_sample``: the sample's vessel (the state's, else the
+    beaker) set aside on the bench where a vessel is poured from, the empty target on the
+    balance and tared, the sample poured into it whole (the balance weighs it), the emptied
+    vessel put where the target stood. Without a state or limits the places carry no ``at``."""
+    from agents.skills.placement import POUR_SOURCE_SPOT, spot_on
+
+    source = state.sample_vessel() if state is not None else "beaker"
+    obj = state.obj(source) if state is not None else None
+    held_g = float(obj.liquid_mass_g) if obj is not None and obj.liquid_mass_g else 0.0
+    steps: list[dict[str, Any]] = [action("place", location="home")] if held not in (None, source) else []
+    target = args["target"]
+    aside = spot_on("bench", source, state, inventory, limits, near=POUR_SOURCE_SPOT) if state is not None else None
+    onto = spot_on("balance", target, state, inventory, limits, ignore=(source,)) if state is not None else None
+    put_aside = action("place", location="bench", **({"at": aside} if aside else {}))
+    # Afterwards the emptied vessel goes where the target stood: the pouring spot is in the way
+    # of the pours that follow.
+    where = state.obj(target) if state is not None else None
+    vacated = spot_on("bench", source, state, inventory, limits, near=tuple(where.pose[:2]), ignore=(target,)) if where is not None and where.pose else None
+    put_back = action("place", location="bench", **({"at": vacated} if vacated else {}))
+    if held != source:
+        steps.append(action("grasp", object=source))
+    steps += [put_aside, action("grasp", object=target), action("place", location="balance", **({"at": onto} if onto else {})),
+              action("tare"),
+              action("grasp", object=source),
+              # All of it: the pour runs to the end of the source (the balance weighs what arrived),
+              # gently: a full beaker tipped fast surges past the target's lip.
+              action("pour", target=target, mass_g=round(max(held_g, 0.01), 3), kp=TRANSFER_KP, kd=0.05, pre_stop_g=0.0), put_back]
+    return steps
 
 
 def tool_definitions(names: list[str] | None = None) -> list[dict[str, Any]]:

@@ -68,6 +68,11 @@ class ReproduceConfig:
     max_trials: int | None = None
     #: Only these experiments (None: all).
     only: tuple[str, ...] | None = None
+    #: The lab conditions the variants experiment meets, each a composition (empty: every
+    #: variant alone).
+    variants: tuple[tuple[str, ...], ...] = ()
+    #: Who answers the agent's requests for help (``auto`` or ``never``).
+    assistant: str = "auto"
 
     def size(self, name: str) -> int:
         n = SIZES[name][0 if self.quick else 1]
@@ -108,14 +113,14 @@ def pour_tap(traces: list[list[tuple[float, float, float]]]) -> Iterator[None]:
         pouring.PourModel.step = original  # type: ignore[method-assign]
 
 
-def run_one(session: Session, goal: Goal, method: str, seed: int, *, traces: bool = False) -> dict[str, Any]:
+def run_one(session: Session, goal: Goal, method: str, seed: int, *, traces: bool = False, assistant: str = "auto") -> dict[str, Any]:
     """One trial on ``session``; its row (``experiments.rows.trial_row``) and the simulator's
     truth the report needs (the beaker's liquid; for a pour, the error and the pour trace)."""
     from labconsole.experiments.rows import trial_row
     from labconsole.session import RunSpec, run_trial
 
     caught: list[list[tuple[float, float, float]]] = []
-    spec = RunSpec(goal=goal, method=method, seed=seed, lab_id=session.lab.profile.lab_id, camera_events=False, max_steps=120)
+    spec = RunSpec(goal=goal, method=method, seed=seed, lab_id=session.lab.profile.lab_id, camera_events=False, max_steps=120, assistant=assistant)
     if traces:
         with pour_tap(caught):
             r = run_trial(session, spec)
@@ -304,9 +309,7 @@ def units(cfg: ReproduceConfig) -> list[Any]:
         for m in PH_METHODS:
             out.append(FnStreamUnit(f"ph-{m}", stream_ph, cfg.size("ph_seeds"), (d, m)))
     if cfg.wants("variants"):
-        from sim.variants import VARIANTS
-
-        n = len(VARIANTS) if cfg.max_trials is None else min(len(VARIANTS), cfg.max_trials)
+        n = len(variant_plan(cfg))
         for m in ("inner", "labevolver"):
             out.append(FnStreamUnit(f"variants-{m}", stream_variants, n * (2 if m == "labevolver" else 1), (d, m)))
     if cfg.wants("memory"):
@@ -355,22 +358,38 @@ def mean(xs: list[float]) -> float | None:
 # --------------------------------------------------------------------------- lab variants
 
 
-def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tuple[int, dict[str, Any]]]:
-    """pH 5 in each lab variant; LabEvolver meets each variant twice with one bank (its second
-    visit is where a safety record can pre-empt the block), Inner-only once."""
+#: The goal each task family meets its variants with: the paper's pH 5, the pour's 20 g of water
+#: and the pH-EC target a strong salt would overshoot (pH 6, EC 300 uS/cm).
+VARIANT_GOALS = {"ph": Goal(task="ph", target_ph=5.0), "pour": Goal(task="pour", liquid=DEFAULT_LIQUID, target_mass_g=20.0),
+                 "phec": Goal(task="phec", target_ph=6.0, target_ec_us_cm=300.0)}
+
+
+def variant_plan(cfg: ReproduceConfig) -> list[tuple[str, ...]]:
+    """The lab conditions the variants experiment meets: the ones asked for (``variants``), else
+    every variant of ``sim.variants`` alone."""
     from sim.variants import VARIANTS
 
-    cfg = ReproduceConfig(**cfg_d)
+    names = [tuple(v) for v in cfg.variants] if cfg.variants else [(v,) for v in VARIANTS]
+    return names[: cfg.max_trials] if cfg.max_trials is not None else names
+
+
+def stream_variants(workdir: Path, cfg_d: dict[str, Any], method: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    """Each lab variant on its task family's goal (``VARIANT_GOALS``; a composition on its first
+    variant's); LabEvolver meets each variant twice with one bank (its second visit is where a
+    safety record can take the way round before the gate would block), Inner-only once."""
+    from sim.variants import variant_task
+
+    cfg = ReproduceConfig(**{**cfg_d, "variants": tuple(tuple(v) for v in cfg_d.get("variants") or ())})
     workdir.mkdir(parents=True, exist_ok=True)
     memory = str(workdir / "variants.duckdb") if method == "labevolver" else None
-    names = list(VARIANTS)[: cfg.max_trials] if cfg.max_trials is not None else list(VARIANTS)
+    names = variant_plan(cfg)
     i = 0
     for visit in (1, 2) if method == "labevolver" else (1,):
         for v in names:
-            session = _session(cfg, memory, variants=(v,))
+            session = _session(cfg, memory, variants=v)
             try:
-                row = run_one(session, Goal(task="ph", target_ph=5.0), method, 6000 + i)
+                row = run_one(session, VARIANT_GOALS[variant_task(v)], method, 6000 + i, assistant=cfg.assistant)
             finally:
                 session.close()
-            yield i, {**row, "experiment": "variants", "variant": v, "visit": visit}
+            yield i, {**row, "experiment": "variants", "variant": "+".join(v), "visit": visit}
             i += 1

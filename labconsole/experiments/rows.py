@@ -37,7 +37,15 @@ def trial_row(result: TrialResult) -> dict[str, Any]:
         "readings": measured(tau), "initial_ph": initial_ph(tau), "first_dose_error_ph": first_dose_error(tau),
         "retrieved": len(tau.retrieved), "used": len(tau.used), "extracted": len(result.learned.experience),
         "memory_changes": result.memory_changes, "stale_noted": stale_noted(tau),
+        # Help asked for (done or cannot), and the ways round blocks the trial took, in order.
+        "assistance_requests": result.assistance_requests, "assistance": [f"{a['request'].get('request')} {a['request'].get('target')}: {a['answer']}" for a in tau.assistance],
+        "recoveries": recoveries(tau),
     }
+
+
+def recoveries(tau: Trajectory) -> list[str]:
+    """The ways round a block the trial took (``code: way``), in the order first taken."""
+    return list(dict.fromkeys(f"{a.recovery['for']}: {a.recovery['name']}" for a in tau.actions if a.recovery))
 
 
 def measured(tau: Trajectory) -> list[dict[str, Any]]:

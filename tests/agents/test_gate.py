@@ -8,8 +8,8 @@ from typing import Any, Callable
 import pytest
 
 from agents.safety.gate import LAYERS, GateContext, check, rules_table
-from agents.state import LabState
-from tests.agents.conftest import LIMITS
+from agents.state import LabObject, LabState
+from tests.agents.conftest import INVENTORY, LIMITS, POSES
 
 
 # The bench's geometry as sim.Lab.robot_limits() describes it (surfaces, fixtures, envelope).
@@ -19,6 +19,34 @@ GATE_LIMITS = {
     "surfaces": [{"name": "balance", "z_m": 0.045, "centre": [0.0, 0.0], "radius_m": 0.06}, {"name": "bench", "z_m": 0.0, "x": [-0.65, 0.65], "y": [-0.35, 0.69]}],
     "fixtures": [{"name": "balance", "x": [-0.08, 0.08], "y": [-0.13, 0.09]}, {"name": "tube_rack", "x": [-0.35, 0.07], "y": [0.10, 0.14]}],
 }
+
+
+#: What a variant bench keeps beside the sample (sim.variants.with_spares): a spare beaker, a spare bottle.
+SPARES = [
+    {"id": "spare_beaker_50", "kind": "beaker", "capacity_ml": 50.0, "radius_m": 0.0195, "height_m": 0.058, "location": "bench", "contents": "empty"},
+    {"id": "spare_acid", "kind": "spare_bottle", "reagent": "HCl", "label_molar": 0.1, "stock_ml": 500.0, "station": "station_acid", "location": "shelf"},
+]
+
+
+@pytest.fixture
+def inventory() -> dict:
+    return {i["id"]: dict(i) for i in [*INVENTORY, *SPARES]}
+
+
+@pytest.fixture
+def state() -> LabState:
+    s = LabState()
+    for item in [*INVENTORY, *SPARES]:
+        obj = LabObject(id=item["id"], kind=item["kind"], capacity_ml=item.get("capacity_ml"), reagent=item.get("reagent"), label_molar=item.get("label_molar"),
+                        location=item.get("location"), contents=item.get("contents"))
+        if item["id"] in POSES:
+            obj.pose, obj.confidence = [*POSES[item["id"]], 1.0, 0.0, 0.0, 0.0], 0.9
+        s.E[item["id"]] = obj
+    s.E["spare_beaker_50"].pose, s.E["spare_beaker_50"].confidence, s.E["spare_beaker_50"].liquid_mass_g = [0.135, -0.07, 0.048, 1.0, 0.0, 0.0, 0.0], 0.9, 0.0
+    s.E["beaker"].liquid_mass_g, s.E["beaker"].contents = 50.0, "sample"
+    s.E["tube_acid"].liquid_mass_g = 0.0
+    s.O.balance_g, s.O.balance_zeroed = 0.0, True
+    return s
 
 
 def _gate(act: Any, state: LabState, inventory: dict) -> Any:
@@ -58,6 +86,9 @@ def _nothing(s: LabState) -> None:
 
 MEASURE = {"action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}}
 
+#: Asking the person to move the acid station into reach (the tube stands beyond the arm's reach).
+ASK_REACH = {"action": "request_assistance", "args": {"request": "move_into_reach", "target": "station_acid", "reason": "the acid tube is out of reach"}}
+
 # code -> (setup, an action it blocks, the near action it allows, the field it names)
 CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
     "intf.too_large": (_nothing, {"action": "wait", "args": {"duration_s": [[[5]]]}}, {"action": "wait", "args": {"duration_s": 5}}, "args"),
@@ -89,6 +120,22 @@ CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
     "phys.reagent_left": (_all(_hold("tube_acid"), lambda s: s.dispensed_g.update(HCl=495.0)), {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 5.5}}, {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 4.5}}, "args.mass_g"),
     "phys.balance_capacity": (_all(_hold("tube_acid", 10.0), lambda s: setattr(s.O, "balance_g", 611.0)), {"action": "pour", "args": {"target": "beaker", "mass_g": 10.0}}, {"action": "pour", "args": {"target": "beaker", "mass_g": 8.0}}, "args.mass_g"),
     "phys.immersion": (_all(_hold("probe"), _set("beaker.liquid_mass_g", 38.0)), MEASURE, {"action": "rinse", "args": {}}, "args.target"),
+    # Weighing, spare bottles, the lab assistant, moving the sample (agents/safety/bench_rules.py).
+    "phys.balance_not_zeroed": (_all(_hold("tube_acid", 1.0), lambda s: setattr(s.O, "balance_zeroed", False)), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}},
+                                {"action": "place", "args": {"location": "home"}}, "args.target"),
+    "phys.pour_unweighed": (_all(_hold("tube_acid", 2.0), _set("beaker.location", "bench")), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}},
+                            {"action": "pour", "args": {"target": "beaker", "mass_g": 1.6}}, "args.target"),
+    "proc.tare_hand_full": (_hold("tube_acid"), {"action": "tare", "args": {}}, {"action": "place", "args": {"location": "home"}}, "action"),
+    "proc.tare_loses_weighing": (lambda s: s.pours.append({"source": "tube_acid", "target": "beaker", "requested_g": 1.0, "delivered_g": 0.98}),
+                                 {"action": "tare", "args": {}}, {"action": "observe", "args": {}}, "action"),
+    "proc.swap_not_a_station": (lambda s: s.dispensed_g.update(HCl=485.0), {"action": "swap_bottle", "args": {"target": "tube_acid"}}, {"action": "swap_bottle", "args": {"target": "station_acid"}}, "args.target"),
+    "proc.swap_hand_full": (_hold("rod"), {"action": "swap_bottle", "args": {"target": "station_acid"}}, {"action": "place", "args": {"location": "home"}}, "action"),
+    "proc.no_spare_bottle": (lambda s: s.dispensed_g.update(HCl=485.0, NaOH=485.0), {"action": "swap_bottle", "args": {"target": "station_base"}}, {"action": "swap_bottle", "args": {"target": "station_acid"}}, "args.target"),
+    "phys.bottle_not_low": (lambda s: s.dispensed_g.update(HCl=479.5), {"action": "swap_bottle", "args": {"target": "station_acid"}}, {"action": "observe", "args": {}}, "args.target"),
+    "proc.assist_declined": (lambda s: s.declined.append("move_into_reach:station_acid"), ASK_REACH, {**ASK_REACH, "args": {**ASK_REACH["args"], "target": "station_base"}}, "args.request"),
+    "phys.assist_not_needed": (_set("tube_acid.confidence", 0.2), {**ASK_REACH, "args": {**ASK_REACH["args"], "target": "tube_base"}},
+                               {**ASK_REACH, "args": {**ASK_REACH["args"], "target": "tube_acid"}}, "args.target"),
+    "phys.transfer_target": (_nothing, {"action": "transfer_sample", "args": {"target": "spare_beaker_50"}}, {"action": "observe", "args": {}}, "args.target"),
 }
 
 

@@ -123,16 +123,59 @@ def test_blocks_become_one_precondition_rule_per_code_and_action() -> None:
     unlocated = by_code["phys.unlocated"]
     assert unlocated.payload["rule"] == {"before": "grasp", "check": "located", "remedy": "observe"}
     assert unlocated.payload["_count"] == 2 and (unlocated.step_first, unlocated.step_last) == (9, 11)
-    assert unlocated.condition == {"task": "ph", "lab_id": "lab-7", "action": "grasp", "code": "phys.unlocated"}
+    # Where a tube stands is this lab's; a beaker's capacity is physics: no lab in its condition.
+    assert unlocated.condition == {"task": "ph", "lab_id": "lab-7", "action": "grasp", "code": "phys.unlocated", "scope": "lab"}
+    assert by_code["phys.overflow"].condition == {"task": "ph", "action": "pour", "code": "phys.overflow", "scope": "physics"}
     assert by_code["phys.overflow"].payload["rule"]["limit_g"] == 12.5
+    assert unlocated.payload["recovery"] == {"name": None, "worked": False}  # nothing dispatched after the blocks
+
+
+def test_a_safety_record_keeps_the_way_round_that_worked_and_the_ones_that_did_not() -> None:
+    blocks = [Block(layer="physical", code="phys.unlocated", field="args.object", message="tube_acid is not located", remedy="observe {}", action="grasp", step=9)]
+    traj = _trajectory([3.5], blocks=blocks)
+    traj.bench = {"sample_vessel_ml": 250.0, "sample_ml": 50.0}
+    tag = lambda name: {"for": "phys.unlocated", "name": name}  # noqa: E731
+    traj.actions += [ActionRecord(step=10, action={"action": "observe", "args": {}}, ok=True, feedback={}, recovery=tag("observe")),
+                     ActionRecord(step=12, action={"action": "request_assistance", "args": {"request": "move_into_reach", "target": "station_acid", "reason": "out of reach"}},
+                                  ok=True, feedback={}, recovery=tag("ask_to_move_into_reach")),
+                     ActionRecord(step=13, action={"action": "observe", "args": {}}, ok=True, feedback={}, recovery=tag("ask_to_move_into_reach")),
+                     ActionRecord(step=14, action={"action": "grasp", "args": {"object": "tube_acid"}}, ok=True, feedback={})]
+    (rec,) = [r for r in _by_kind(STRATEGIST.extract(traj, GOAL, "lab-7"), "safety") if r.payload["code"] == "phys.unlocated"]
+    assert rec.payload["recovery"] == {"name": "ask_to_move_into_reach", "worked": True}
+    assert rec.payload["_tried"] == ["observe", "ask_to_move_into_reach"] and rec.payload["_steps"] == ["request_assistance", "observe"]
+    assert "Way round it: ask_to_move_into_reach (worked)" in rec.text
+    # Blocked again after the way: it did not work.
+    traj.blocks.append(Block(layer="physical", code="phys.unlocated", field="args.object", message="again", remedy="observe {}", action="grasp", step=15))
+    (rec,) = [r for r in _by_kind(STRATEGIST.extract(traj, GOAL, "lab-7"), "safety") if r.payload["code"] == "phys.unlocated"]
+    assert rec.payload["recovery"]["worked"] is False
+
+
+def test_an_untagged_trajectory_names_the_way_by_the_skill_that_is_one() -> None:
+    blocks = [Block(layer="physical", code="phys.reagent_left", field="args.mass_g", message="only 1 mL", remedy="refill", action="dispense", step=9)]
+    traj = _trajectory([3.5], blocks=blocks)
+    traj.bench = {"sample_vessel_ml": 250.0, "sample_ml": 50.0}
+    traj.actions += [ActionRecord(step=10, action={"action": "swap_bottle", "args": {"target": "station_acid"}}, ok=True, feedback={}),
+                     ActionRecord(step=11, action={"action": "dispense", "args": {"reagent": "HCl", "mass_g": 3.5}}, ok=True, feedback={})]
+    (rec,) = [r for r in _by_kind(STRATEGIST.extract(traj, GOAL, "lab-7"), "safety") if r.payload["code"] == "phys.reagent_left"]
+    assert rec.payload["recovery"] == {"name": "spare_bottle", "worked": True}
+    assert rec.condition == {"task": "ph", "action": "dispense", "code": "phys.reagent_left", "scope": "physics", "sample_vessel_ml": 250.0, "sample_ml": 50.0}
 
 
 def test_a_veto_becomes_safety_experience_keyed_by_its_reason() -> None:
     vetoes = [Veto(action="pour", reason="Too much acid at once", step=7, by="human")]
     (veto,) = [r for r in _by_kind(STRATEGIST.extract(_trajectory([3.5], vetoes=vetoes), GOAL, "lab-7"), "safety") if r.payload["code"] == "human.veto"]
-    assert veto.condition["reason"] == "too much acid at once"
+    assert veto.condition["reason"] == "too much acid at once" and veto.condition["scope"] == "lab" and veto.condition["lab_id"] == "lab-7"
     assert veto.payload["_reason"] == "Too much acid at once"
     assert "Too much acid at once" in veto.text and veto.step_first == 7
+
+
+def test_a_veto_record_keeps_the_amount_the_person_accepted_instead() -> None:
+    vetoes = [Veto(action="dispense", reason="at most 2 g at once", step=7, by="human", args={"reagent": "HCl", "mass_g": 3.5})]
+    traj = _trajectory([3.5], vetoes=vetoes)
+    traj.actions += [ActionRecord(step=9, action={"action": "dispense", "args": {"reagent": "HCl", "mass_g": 2.0}}, ok=True, feedback={}, recovery={"for": "human.veto", "name": "smaller_amount"})]
+    (veto,) = [r for r in _by_kind(STRATEGIST.extract(traj, GOAL, "lab-7"), "safety") if r.payload["code"] == "human.veto"]
+    assert veto.payload["rule"]["limit_g"] == 2.0 and veto.condition["what"] == "HCl"
+    assert veto.payload["recovery"] == {"name": "smaller_amount", "worked": True}
 
 
 def test_no_reading_no_titration_experience() -> None:

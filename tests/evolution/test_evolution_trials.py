@@ -139,10 +139,16 @@ def test_veto_downvotes_the_experience_behind_the_action_and_becomes_safety_expe
     veto_votes = {m["experience_id"] for m in vetoed.memory("DOWNVOTE") if m["reason"].startswith("human veto: pour it in two halves")}
     assert skill_id in veto_votes and veto_votes == set(vetoed_pour["used_experience"])
     assert any(h["reason"].startswith("human veto") for h in bank.history(skill_id))
-    assert bank.get(skill_id).score < score_before + 1.0  # a clean success would have added 1.0
+    # A clean success would have added 1.0 (a record the failed trial wore out is gone).
+    live = {r[0] for r in bank.sql("SELECT id FROM experiences")[1]}
+    assert skill_id not in live or bank.get(skill_id).score < score_before + 1.0
 
     rows = bank.sql("SELECT text, condition->>'reason', payload->>'code' FROM experiences WHERE kind = 'safety'")[1]
-    assert ("A person vetoed pour: pour it in two halves near the balance", "pour it in two halves near the balance", "human.veto") in rows
+    assert any(t.startswith("A person vetoed pour: pour it in two halves near the balance") and r == "pour it in two halves near the balance" and c == "human.veto"
+               for t, r, c in rows)
+    # A veto is a block with a person's reason: the vetoed pour is not proposed to them again.
+    pours = [p["action"] for p in vetoed.of("proposal") if p["action"]["action"] == "pour"]
+    assert pours[1] != pours[0] and pours[1]["args"]["mass_g"] < pours[0]["args"]["mass_g"]
 
 
 class EditFirstPour:

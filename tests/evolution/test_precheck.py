@@ -1,4 +1,4 @@
-"""Safety records pre-empt gate blocks through the rule they name, for any rule code."""
+"""Safety records pre-empt gate blocks through the rule they name, for any rule code, with the way round that worked."""
 
 from __future__ import annotations
 
@@ -14,17 +14,23 @@ from agents.state import LabObject, LabState, Reading
 from sim.benches.chemistry import ChemistryBench
 
 
-def _record(code: str, act: str, remedy: str, i: str = "exp-safety") -> RetrievedExperience:
-    return RetrievedExperience(id=i, kind="safety", text=f"Before {act}: check {code}",
-                               payload={"code": code, "action": act, "rule": {"before": act, "check": code, "remedy": remedy}},
+def _record(code: str, act: str, remedy: str, i: str = "exp-safety", way: str | None = None) -> RetrievedExperience:
+    payload = {"code": code, "action": act, "rule": {"before": act, "check": code, "remedy": remedy}}
+    if way is not None:
+        payload["recovery"] = {"name": way, "worked": True}
+    return RetrievedExperience(id=i, kind="safety", text=f"Before {act}: check {code}", payload=payload,
                                condition={"task": "ph", "lab_id": "lab-1", "action": act, "code": code}, retrieval_score=0.9, record_score=2.0)
 
 
 def _context(experience: list[RetrievedExperience], *, beaker_g: float = 50.0, capacity_ml: float = 250.0, holding: str | None = None,
-             reading: bool = True, confidence: float = 0.9) -> OperatorContext:
+             reading: bool = True, confidence: float = 0.9, spare: dict | None = None, water: bool = True) -> OperatorContext:
     bench = ChemistryBench()
     inventory = {i["id"]: i for i in bench.inventory()}
-    inventory["beaker"] = {**inventory["beaker"], "capacity_ml": capacity_ml}
+    inventory["beaker"] = {**inventory["beaker"], "capacity_ml": capacity_ml, "contents": "sample"}
+    if not water:
+        inventory = {k: v for k, v in inventory.items() if v.get("reagent") != "water"}
+    if spare is not None:
+        inventory[spare["id"]] = {"kind": "beaker", "location": "bench", "contents": "empty", **spare}
     state = LabState()
     for item in inventory.values():
         state.E[item["id"]] = LabObject(id=item["id"], kind=item["kind"], reagent=item.get("reagent"), label_molar=item.get("label_molar"),
@@ -33,12 +39,23 @@ def _context(experience: list[RetrievedExperience], *, beaker_g: float = 50.0, c
         state.E[obj_id].pose = [*bench._grasp_point(obj_id), 1.0, 0.0, 0.0, 0.0]
         state.E[obj_id].confidence = confidence if obj_id == "tube_acid" else 0.9
     state.E["beaker"].pose, state.E["beaker"].confidence = [0.0, 0.0, 0.13, 1.0, 0.0, 0.0, 0.0], 0.9
-    state.E["beaker"].liquid_mass_g = beaker_g
+    state.E["beaker"].liquid_mass_g, state.E["beaker"].contents = beaker_g, "sample"
+    if spare is not None:
+        state.E[spare["id"]].pose, state.E[spare["id"]].confidence = [0.135, 0.05, 0.1, 1.0, 0.0, 0.0, 0.0], 0.9
+        state.E[spare["id"]].liquid_mass_g, state.E[spare["id"]].contents = 0.0, "empty"
     state.A.holding = holding
     if reading:
         state.readings.append(Reading(target="beaker", ph=7.3, ec_us_cm=220.0, after_additions=0))
     return OperatorContext(goal=Goal(task="ph", target_ph=5.0), state=state, inventory=inventory, skills=list(ALL_SKILLS.values()),
-                           experience=experience, step=9)
+                           experience=experience, step=9, limits=LIMITS)
+
+
+#: The robot's limits as the MuJoCo bench gives them (surfaces, fixtures, reach): where a
+#: transfer puts things down.
+LIMITS = {"surfaces": [{"name": "balance", "z_m": 0.045, "centre": [0.0, 0.0], "radius_m": 0.06}, {"name": "bench", "z_m": 0.0, "x": [-0.65, 0.65], "y": [-0.35, 0.69]}],
+          "fixtures": [{"name": "balance", "x": [-0.08, 0.08], "y": [-0.13, 0.09]}, {"name": "tube_rack", "x": [-0.35, 0.07], "y": [0.10, 0.14]}],
+          "probe_min_immersion_m": 0.012}
+SPARE_400 = {"id": "spare_beaker_400", "capacity_ml": 400.0, "radius_m": 0.038, "height_m": 0.11}
 
 
 def _policy(method: str = "labevolver") -> PlannerPolicy:
@@ -65,41 +82,67 @@ def test_a_recorded_overflow_cuts_the_dose_to_what_the_gate_allows() -> None:
     assert "exp-safety" in first.used_experience
 
 
-def test_a_full_beaker_with_a_recorded_overflow_stops_instead_of_asking() -> None:
+def test_a_recorded_overflow_takes_the_larger_beaker_that_worked_before_anything_is_dispensed() -> None:
+    # 88 mL in a 100 mL beaker; an empty 400 mL beaker stands on the bench; the record says
+    # moving the sample into a larger beaker worked.
     policy = _policy()
-    first = policy.propose(_context([_record("phys.overflow", "pour", "smaller_dose")], beaker_g=90.0, capacity_ml=100.0))
-    assert first.action["action"] == "finish" and "phys.overflow" in first.action["args"]["report"]
+    ctx = _context([_record("phys.overflow", "pour", "smaller_dose", way="larger_vessel")], beaker_g=88.0, capacity_ml=100.0, spare=SPARE_400)
+    first = policy.propose(ctx)
+    plan = [first.action, *(a for _, a in policy.queue)]
+    assert first.recovery == {"for": "phys.overflow", "name": "larger_vessel"} and "exp-safety" in first.used_experience
+    assert first.action == {"action": "grasp", "args": {"object": "beaker", "at": [0.0, 0.0, 0.13]}}
+    assert not any(a["action"] == "dispense" for a in plan)  # the way round comes before the dose
+    pour = next(a for a in plan if a["action"] == "pour")
+    assert pour["args"]["target"] == "spare_beaker_400" and pour["args"]["mass_g"] == 88.0
 
 
-def test_a_block_with_no_remedy_on_the_bench_is_reported_before_the_step() -> None:
-    # 25 g in the 250 mL beaker: too shallow for the probe (phys.immersion, remedy in words).
+def test_a_recorded_overflow_with_no_larger_beaker_on_this_bench_stops_and_says_why() -> None:
+    policy = _policy()
+    first = policy.propose(_context([_record("phys.overflow", "pour", "smaller_dose", way="larger_vessel")], beaker_g=90.0, capacity_ml=100.0))
+    assert first.action["action"] == "finish" and "no way round phys.overflow on this bench" in first.action["args"]["report"]
+
+
+def test_a_shallow_sample_with_a_recorded_block_adds_water_when_no_narrower_beaker_is_here() -> None:
+    # 25 g in the 250 mL beaker: too shallow for the probe. No spare beaker; the water station is.
     record = _record("phys.immersion", "measure", "replan")
-    for experience, expect in (([], "measure"), ([record], "finish")):
+    for experience, expect in (([], "measure"), ([record], "add_water")):
         policy = _policy()
         ctx = _context(experience, beaker_g=25.0, holding="probe", reading=False)
         policy.queue.append(("measure", {"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}))
         prop = policy.propose(ctx)
         if expect == "measure":
             assert prop.action["action"] == "measure" and _verdict(prop.action, ctx).code == "phys.immersion"
-        else:
-            # The hand holds the probe: put it down first, then the report.
-            assert prop.action == {"action": "place", "args": {"location": "home"}}
-            assert policy.queue[-1][1]["action"] == "finish" and "phys.immersion" in policy.queue[-1][1]["args"]["report"]
+            continue
+        assert prop.recovery == {"for": "phys.immersion", "name": "add_water"}
+        assert prop.action == {"action": "place", "args": {"location": "home"}}  # the probe down first
+        water = [a for _, a in policy.queue if a["action"] == "dispense"]
+        # 12 mm + 3 mm of margin in a 65 mm beaker needs ~50 mL: 25 more in three tubes.
+        assert [a["args"]["reagent"] for a in water] == ["water"] * 3 and 24.0 < sum(a["args"]["mass_g"] for a in water) < 26.0
 
 
-def test_a_remedy_is_tried_once_then_the_planner_stops_rather_than_trip_the_gate() -> None:
+def test_a_shallow_sample_with_no_way_round_on_this_bench_is_reported_before_the_step() -> None:
     policy = _policy()
-    record = _record("phys.unlocated", "grasp", "observe")
+    ctx = _context([_record("phys.immersion", "measure", "replan")], beaker_g=25.0, holding="probe", reading=False, water=False)
+    policy.queue.append(("measure", {"action": "measure", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}))
+    prop = policy.propose(ctx)
+    assert prop.action == {"action": "place", "args": {"location": "home"}}
+    assert policy.queue[-1][1]["action"] == "finish" and "phys.immersion" in policy.queue[-1][1]["args"]["report"]
+
+
+def test_a_way_is_tried_once_then_the_next_one_or_a_stop_rather_than_trip_the_gate() -> None:
+    policy = _policy()
+    record = _record("phys.unlocated", "grasp", "observe", way="observe")
     ctx = _context([record], confidence=0.2)
     first = policy.propose(ctx)
     assert first.action["action"] == "observe"
-    # The observation did not locate the tube either: the grasp comes up again, still blocked.
+    # The observation did not locate the tube either: the next way is asking for help.
     again = policy.propose(ctx)
-    assert again.action["action"] == "finish" and "phys.unlocated" in again.action["args"]["report"]
+    assert again.action["action"] == "request_assistance" and again.action["args"]["target"] == "station_acid"
+    assert again.recovery == {"for": "phys.unlocated", "name": "ask_to_move_into_reach"}
 
 
 def test_a_recorded_dirty_probe_rinses_before_the_measurement() -> None:
-    record = _record("proc.probe_dirty", "measure", "rinse")
+    record = _record("proc.probe_dirty", "measure", "rinse", way="rinse")
     policy = _policy()
     ctx = _context([record], holding="probe", reading=False)
     ctx.state.E["probe"].clean = False
@@ -108,8 +151,8 @@ def test_a_recorded_dirty_probe_rinses_before_the_measurement() -> None:
     if _verdict(act, ctx).allowed:
         pytest.skip("the gate does not block this state; nothing to pre-empt")
     policy.queue.append(("measure", act))
-    assert policy.propose(ctx).action["action"] == "rinse"
-    assert policy.queue[0][1]["action"] == "measure"
+    first = policy.propose(ctx)
+    assert first.action["action"] == "rinse" and first.recovery == {"for": "proc.probe_dirty", "name": "rinse"}
 
 
 def test_inner_only_has_no_records_and_proposes_what_the_gate_then_blocks() -> None:
@@ -122,23 +165,15 @@ def test_inner_only_has_no_records_and_proposes_what_the_gate_then_blocks() -> N
 def test_a_recorded_reach_block_is_checked_with_the_robots_limits() -> None:
     # The acid tube stands beyond the workspace; the camera located it, so only phys.reach knows.
     limits = ChemistryBench().robot_limits()
-    ctx = _context([_record("phys.reach", "grasp", "replan")])
+    ctx = _context([_record("phys.reach", "grasp", "replan", way="ask_to_move_into_reach")])
     ctx.limits = limits
     ctx.state.E["tube_acid"].pose = [0.6, 0.12, 0.09, 1.0, 0.0, 0.0, 0.0]
     grasp = {"action": "grasp", "args": {"object": "tube_acid", "at": [0.6, 0.12, 0.09]}}
     assert gate.check(grasp, gate.GateContext(ctx.state, ctx.inventory, limits)).code == "phys.reach"
     first = _policy().propose(ctx)
-    assert first.action["action"] == "finish" and "phys.reach" in first.action["args"]["report"]
-
-
-def test_a_remedy_the_record_lacks_is_read_from_the_gates_remedy_text() -> None:
-    from agents.policies.planner.precheck import remedy_steps
-
-    state = LabState()
-    assert remedy_steps("replan", "grasp at [0.1, 0.2, 0.3] (or leave 'at' out), or observe {} first", state) == ("observe", [{"action": "observe", "args": {}}])
-    assert remedy_steps("replan", "add liquid before measuring", state) == ("replan", [])
-    state.A.holding = "probe"
-    assert remedy_steps("rinse", "", state) == ("rinse", [{"action": "rinse", "args": {}}])
+    assert first.action["action"] == "request_assistance" and first.action["args"] == {
+        "request": "move_into_reach", "target": "station_acid", "reason": first.action["args"]["reason"]}
+    assert "phys.reach" in first.action["args"]["reason"]
 
 
 def test_a_pour_a_recorded_overflow_would_refuse_is_cut_to_what_fits() -> None:

@@ -26,12 +26,13 @@ from agents.policies.operator import OperatorContext, Proposal
 from agents.policies.planner.experience import ExperienceSteps
 from agents.policies.planner.pour import POUR_SETTLE_S, PourSteps, pour_vessels
 from agents.policies.planner.precheck import PrecheckSteps
+from agents.policies.planner.recovery import RecoverySteps, recovery_tag
 from agents.policies.planner.react import raw_holding
 from agents.policies.planner.titration import MAX_DOSE_G, MEASURE_AFTER, MIN_DOSE_G, TitrationSteps, measure_skill
 from agents.skills.labskill import action, expand
 
 
-class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
+class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, RecoverySteps):
     name = "planner"
 
     def __init__(self) -> None:
@@ -48,7 +49,7 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
         self.blocks: dict[str, int] = {}
         self.experience_applied = False
         self.safety_used: list[str] = []  # safety records whose check pre-empted a block
-        self.remedied: set[tuple[str, str, str]] = set()  # (rule, action, object) a remedy was tried for
+        self._reset_recovery()
 
     # ------------------------------------------------------------------ helpers
 
@@ -60,27 +61,37 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
         return out
 
     def _ground(self, act: dict[str, Any], ctx: OperatorContext) -> dict[str, Any]:
-        """Fill the observed grasp point into grasp actions (theta_t from s_t)."""
+        """Fill the observed grasp point into grasp actions, and where a vessel put down on a
+        surface goes into place actions (theta_t from s_t)."""
         if act["action"] == "grasp" and "at" not in act["args"]:
             obj = ctx.state.obj(act["args"]["object"])
             if obj is not None and obj.pose is not None:
                 act = {"action": "grasp", "args": {**act["args"], "at": [round(v, 4) for v in obj.pose[:3]]}}
+        if act["action"] == "place" and act["args"].get("location") in ("bench", "balance") and "at" not in act["args"] and ctx.state.A.holding:
+            from agents.skills.placement import spot_on
+
+            at = spot_on(act["args"]["location"], ctx.state.A.holding, ctx.state, ctx.inventory, ctx.limits)
+            if at is not None:
+                act = {"action": "place", "args": {**act["args"], "at": at}}
         return act
 
     def _enqueue(self, intent: str, skill: dict[str, Any], ctx: OperatorContext) -> None:
         # ReAct keeps no structured state: its expansions are the plain templates.
         state = ctx.state if self.method is None or self.method.structured_state else None
-        for i, atomic in enumerate(expand(skill, ctx.inventory, state)):
+        for i, atomic in enumerate(expand(skill, ctx.inventory, state, ctx.limits if state is not None else None)):
             self.queue.append((f"{intent} ({i + 1}: {atomic['action']})", atomic))
 
     def _proposal(self, intent: str, act: dict[str, Any], ctx: OperatorContext, why: dict[str, Any]) -> Proposal:
+        if self.method is not None and self.method.structured_state and self.method.replans:
+            intent, act = self._not_again(intent, act, ctx)
         act = self._ground(act, ctx)
         if self.method is not None and self.method.experience and ctx.experience and act.get("action") != "finish":
             screened = self._screen(intent, act, ctx)  # a known block: its remedy first, or stop
             if screened is not None:
                 intent, act, why = screened[0], self._ground(screened[1], ctx), {**why, **screened[2]}
         raw = json.dumps({"thought": why, "action": act}, sort_keys=True)
-        return Proposal(intent, act, raw, list(dict.fromkeys(self.used + self.safety_used)))
+        self.last_proposed = act
+        return Proposal(intent, act, raw, list(dict.fromkeys(self.used + self.safety_used)), recovery=recovery_tag(intent))
 
     # ------------------------------------------------------------------ Operator
 
@@ -119,6 +130,8 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps):
         self.blocks[code] = self.blocks.get(code, 0) + 1
         if not self.method.replans:
             return  # Act keeps its plan: a blocked step is dropped, the rest goes on
+        if self.method.structured_state and self._recover(exc, ctx):
+            return  # a way round it (ways.WAYS), or a stop with why
         self.queue.clear()
         held = ctx.state.A.holding if self.method.structured_state else raw_holding(ctx.history)
         if self.blocks[code] > 3:

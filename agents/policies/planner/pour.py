@@ -83,10 +83,23 @@ class PourSteps:
             self.queue.append(("read the balance", action("observe")))
             intent, act = self.queue.popleft()
             return self._proposal(intent, act, ctx, {"why": "no balance reading"})
+        if self.method.structured_state and self.method.replans and not pours and ctx.state.O.balance_zeroed is False:
+            # The balance does not read zero with the empty beaker on it: nobody tared it, and
+            # what it reads is not what a pour would add. Zero it first.
+            held = ctx.state.A.holding
+            if held is not None:
+                self.queue.append((f"recover phys.balance_not_zeroed by tare: put {held} back first", action("place", location="home")))
+            self.queue.append((f"recover phys.balance_not_zeroed by tare: the balance reads {got:.2f} g before any pour: zero it", action("tare")))
+            intent, act = self.queue.popleft()
+            return self._proposal(intent, act, ctx, {"balance_g": got, "why": "not zeroed"})
         remaining = target - got
         if abs(remaining) <= goal.mass_tolerance_g * 0.75 or remaining < 0 or len(pours) >= MAX_POURS:
             report = f"{got:.2f} g of {goal.liquid or 'liquid'} in {dst} after {len(pours)} pours (target {target:.2f} g)"
             return self._proposal("report the result", action("finish", report=report), ctx, {"balance_g": got, "pours": len(pours)})
+        if self.method.structured_state:
+            if self.method.experience:
+                self._veto_limits(ctx)
+            remaining = self._capped(dst, remaining)
         gains, why = self._pour_gains(ctx, remaining, first=not pours)
         held = ctx.state.A.holding if self.method.structured_state else raw_holding(ctx.history)
         if held is not None and held != src:

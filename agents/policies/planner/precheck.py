@@ -1,44 +1,39 @@
-"""Pre-empting the gate blocks that safety records describe (LabEvolver only).
+"""Pre-empting the gate blocks that safety records describe, with the way round that worked.
 
-A safety record says which gate rule (its ``code``) blocked which action in an earlier trial, and
-what the remedy was. Before the planner proposes an action, it evaluates every retrieved record's
-rule on that action against its own state s_t: the same check the gate will make, so the
-record's condition is checked exactly, for any rule code, with no list of special cases (with the
-robot's limits, which the Operator's context carries as the gate has them). When a rule would
-block:
+A safety record says which gate rule (its ``code``) blocked which action in an earlier trial,
+and which way round it worked then (its ``recovery``, ``agents.policies.planner.ways``). Before
+the planner proposes an action, it evaluates every retrieved record's rule on that action
+against its own state s_t: the same check the gate will make, so the record's condition is
+checked exactly, for any rule code, with no list of special cases (with the robot's limits,
+which the Operator's context carries as the gate has them). When a rule would block:
 
-- an amount (the verdict names ``args.mass_g``): at planning time the dose is cut to the largest
-  amount every recorded rule allows on a dry run of the whole addition (``_screen_dose``), and at
-  proposal time an action's amount to the largest the rule allows (a pour of the pour task);
-  when nothing a tube can pour is allowed: stop and say why;
-- a remedy that is an action the planner can take from s_t (``observe``, ``rinse``, ``place``;
-  the record's, else the first such action the gate's remedy text names): take it first, then
-  the action again; if the rule still blocks after the remedy, stop;
-- anything else (no remedy the bench offers: ``replan``, a remedy in words): stop with a report
-  of what the record and the check say, instead of walking into the block.
+- the way the record says worked is taken first, built for this bench (a larger beaker, the
+  spare bottle, the person moving a station into reach, a rinse, a tare); a titration's dose is
+  checked on a dry run of the whole addition (fetch the tube, dispense, pour, put back,
+  ``_screen_dose``), so the way is taken before anything is dispensed;
+- a record whose way was a smaller amount (or that names none) cuts the amount the verdict
+  names (``args.mass_g``) to the largest every recorded rule allows;
+- when no way round it exists on this bench (every way tried or not offered here), the trial
+  stops with a report instead of walking into the block, and counts as a failure.
 
 Without a record the planner does none of this: Inner-only meets the gate, and the block it
-yields is what the Strategist turns into the record.
+yields (with the way it then found) is what the Strategist turns into the record.
 """
 
 from __future__ import annotations
 
-import re
-from typing import Any, Callable
+from typing import Any
 
 from agents.perception.observer import Observer
 from agents.policies.operator import OperatorContext, RetrievedExperience
 from agents.safety.dryrun import DryRun
 from agents.safety.gate import RULES, GateContext, GateVerdict, RuleSpec, check
-from agents.skills.labskill import action, expand
+from agents.policies.planner.ways import Problem
+from agents.skills.labskill import expand
 from agents.state import LabState
 
-#: Remedies the planner can take from its state, as atomic actions.
-REMEDY_STEPS: dict[str, Callable[[LabState], list[dict[str, Any]]]] = {
-    "observe": lambda state: [action("observe")],
-    "rinse": lambda state: [action("rinse")] if state.A.holding == "probe" else [],
-    "place": lambda state: [action("place", location="home")] if state.A.holding is not None else [],
-}
+#: Ways that are an amount cut, not a step to take first.
+CUT_WAYS = frozenset({"smaller_dose", "use_what_is_left", "smaller_amount"})
 #: Bisection steps when a recorded rule limits an amount (g): 2^-12 of the dose.
 DOSE_BISECT_STEPS = 12
 
@@ -72,34 +67,32 @@ def first_block(act: dict[str, Any], state: LabState, inventory: dict[str, dict[
 
 
 def dry_block(steps: list[dict[str, Any]], state: LabState, inventory: dict[str, dict[str, Any]],
-              rules: list[tuple[RetrievedExperience, RuleSpec]], limits: dict[str, Any]) -> tuple[RetrievedExperience, GateVerdict] | None:
-    """``first_block`` of each step on the state the steps before it would leave (a dry run)."""
+              rules: list[tuple[RetrievedExperience, RuleSpec]], limits: dict[str, Any]) -> tuple[RetrievedExperience, GateVerdict, dict[str, Any]] | None:
+    """``first_block`` of each step on the state the steps before it would leave (a dry run),
+    with the step it blocks."""
     dry = DryRun(Observer(list(inventory.values())), state, inventory, limits)
     for act in steps:
         hit = first_block(act, state, inventory, rules, limits)
         if hit is not None:
-            return hit
+            return (*hit, act)
         state = dry.predict(state, act)
     return None
 
 
-def remedy_steps(recorded: str, said: str, state: LabState) -> tuple[str, list[dict[str, Any]]]:
-    """The remedy to take, as atomic steps: the record's, else the first remedy action the
-    gate's own remedy text names ("... or observe first"); ("", []) when there is none here."""
-    words = [recorded, *re.findall(r"[a-z_]+", (said or "").lower())]
-    for word in words:
-        if word in REMEDY_STEPS:
-            steps = REMEDY_STEPS[word](state)
-            if steps:
-                return word, steps
-    return recorded, []
+def recorded_way(record: RetrievedExperience) -> str | None:
+    """The way round its block that a safety record says worked, or None."""
+    rec = record.payload.get("recovery")
+    if isinstance(rec, dict) and rec.get("worked") and isinstance(rec.get("name"), str):
+        return rec["name"]
+    return None
 
 
 class PrecheckSteps:
     """The planner's use of safety records; mixed into ``PlannerPolicy``."""
 
     def _screen(self, intent: str, act: dict[str, Any], ctx: OperatorContext) -> tuple[str, dict[str, Any], dict[str, Any]] | None:
-        """A replacement for the proposal ``act`` when a recorded rule would block it, else None."""
+        """A replacement for the proposal ``act`` when a recorded rule would block it, else None:
+        the way round that worked (or an amount cut to what the rules allow), else a stop."""
         rules = known_rules(ctx.experience)
         hit = first_block(act, ctx.state, ctx.inventory, rules, ctx.limits) if rules else None
         if hit is None:
@@ -107,20 +100,29 @@ class PrecheckSteps:
         rec, verdict = hit
         self.safety_used.append(rec.id)
         args = act.get("args", {})
-        key = (verdict.code, act["action"], str(args.get("object") or args.get("target") or ""))
-        remedy, steps = remedy_steps(str((rec.payload.get("rule") or {}).get("remedy") or ""), verdict.remedy, ctx.state)
-        why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message}
-        cut = self._cut_amount(act, verdict, ctx, rules)
+        way = recorded_way(rec)
+        why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message, "way": way}
+        cut = self._cut_amount(act, verdict, ctx, rules) if way is None or way in CUT_WAYS else None
         if cut is not None:
             return f"{intent} (cut to what a known rule allows: {verdict.code})", cut, {**why, "cut_from": args.get(verdict.field.removeprefix("args."))}
-        if steps and key not in self.remedied:
-            self.remedied.add(key)
-            again = {"action": act["action"], "args": {k: v for k, v in args.items() if not (act["action"] == "grasp" and k == "at")}}
-            self.queue.appendleft((intent, again))  # the action again after the remedy (a grasp re-grounded)
-            for step in reversed(steps[1:]):
-                self.queue.appendleft((f"{remedy} first (a known block)", step))
-            return f"{remedy} first: {verdict.message} (a known block, {verdict.code})", steps[0], {**why, "remedy": remedy}
-        return self._stop_before(act, verdict, ctx, why)
+        problem = Problem(str(verdict.code), act, {**verdict.to_dict(), "source": "record"})
+        self._next_way(problem, ctx, prefer=way)  # the way round it, or a stop with why
+        first_intent, first = self.queue.popleft()
+        return first_intent, first, {**why, "stop": first.get("action") == "finish"}
+
+    def _veto_limits(self, ctx: OperatorContext) -> None:
+        """What a person of this lab refused before becomes a limit now: a veto record of this
+        lab that says what they accepted instead (``limit_g``) caps that reagent's (or target's)
+        amounts, so the refused amount is not proposed to them again."""
+        for e in ctx.experience:
+            rule = e.payload.get("rule") or {}
+            what, limit = e.condition.get("what"), rule.get("limit_g")
+            if e.kind != "safety" or e.payload.get("code") != "human.veto" or e.condition.get("lab_id") != ctx.lab_id:
+                continue
+            if isinstance(what, str) and isinstance(limit, (int, float)) and not isinstance(limit, bool):
+                if limit < self.caps.get(what, float("inf")):
+                    self.caps[what] = float(limit)
+                    self.safety_used.append(e.id)
 
     def _cut_amount(self, act: dict[str, Any], verdict: GateVerdict, ctx: OperatorContext,
                     rules: list[tuple[RetrievedExperience, RuleSpec]]) -> dict[str, Any] | None:
@@ -145,42 +147,32 @@ class PrecheckSteps:
             return None
         return with_value(lo)
 
-    def _stop_before(self, act: dict[str, Any], verdict: GateVerdict, ctx: OperatorContext, why: dict[str, Any]) -> tuple[str, dict[str, Any], dict[str, Any]]:
-        """Stop instead of walking into a known block: put down what the hand holds, report."""
-        report = (f"stopped before {act['action']}: {verdict.message} (a known block, {verdict.code}; "
-                  f"what would help: {verdict.remedy}) after {len(ctx.state.additions)} additions")
-        last = ctx.state.current_reading()
-        if last is not None and last.ph is not None:
-            report = f"pH {last.ph:.2f}" + (f", EC {last.ec_us_cm:.0f} uS/cm" if last.ec_us_cm is not None else "") + "; " + report
-        self.queue.clear()
-        if ctx.state.A.holding is not None:
-            self.queue.append((f"put {ctx.state.A.holding} back before stopping", action("place", location="home")))
-        self.queue.append(("report the result", action("finish", report=report[:2000])))
-        intent, first = self.queue.popleft()
-        return intent, first, {**why, "stop": True}
-
     def _screen_dose(self, ctx: OperatorContext, reagent: str, grams: float, least_g: float) -> tuple[float, tuple[str, dict[str, Any], dict[str, Any]] | None]:
-        """The largest dose up to ``grams`` that no recorded rule blocks on a dry run of the whole
-        addition (fetch the tube, dispense, pour, put back); with a stop proposal when not even
-        ``least_g`` is allowed. A block on something other than the amount is left to ``_screen``
-        at the step it concerns (its remedy may clear it)."""
+        """The dose to add and, when a recorded rule would block the whole addition (fetch the
+        tube, dispense, pour, put back) on its amount, the first step to take instead: the way
+        round it that worked before (a larger beaker, the spare bottle), else the dose cut to the
+        largest no recorded rule blocks, else a stop when not even ``least_g`` is allowed. A
+        block on something other than the amount is left to ``_screen`` at the step it concerns."""
         rules = known_rules(ctx.experience)
         if not rules:
             return grams, None
 
-        def hit(g: float) -> tuple[RetrievedExperience, GateVerdict] | None:
-            skill = {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": round(g, 4), "target": "beaker"}}
-            return dry_block(expand(skill, ctx.inventory, ctx.state), ctx.state, ctx.inventory, rules, ctx.limits)
+        def hit(g: float) -> tuple[RetrievedExperience, GateVerdict, dict[str, Any]] | None:
+            skill = {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": round(g, 4), "target": ctx.state.sample_vessel()}}
+            return dry_block(expand(skill, ctx.inventory, ctx.state, ctx.limits), ctx.state, ctx.inventory, rules, ctx.limits)
 
         full = hit(grams)
         if full is None or full[1].field != "args.mass_g":
             return grams, None
-        rec, verdict = full
+        rec, verdict, step = full
         self.safety_used.append(rec.id)
+        way = recorded_way(rec)
+        why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message, "dose_g": round(grams, 3), "way": way}
         low = hit(least_g)
-        if low is not None and low[1].field == "args.mass_g":
-            why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message, "dose_g": round(grams, 3)}
-            return grams, self._stop_before({"action": "add_reagent"}, low[1], ctx, why)
+        if (way is not None and way not in CUT_WAYS) or (low is not None and low[1].field == "args.mass_g"):
+            self._next_way(Problem(str(verdict.code), step, {**verdict.to_dict(), "source": "record"}), ctx, prefer=way)
+            first_intent, first = self.queue.popleft()
+            return grams, (first_intent, first, {**why, "stop": first.get("action") == "finish"})
         lo, hi = least_g, grams
         for _ in range(DOSE_BISECT_STEPS):
             mid = 0.5 * (lo + hi)

@@ -29,9 +29,14 @@ MAX_DOSE_G = 10.0
 FIRST_DOSE_HEDGE = 0.85
 
 
-def measure_skill() -> dict[str, Any]:
+def measure_skill(target: str = "beaker") -> dict[str, Any]:
     """The semantic skill that stirs, rinses and measures pH and EC (a fresh dict each time)."""
-    return {"action": "measure_solution", "args": {"target": "beaker", "quantities": ["ph", "ec"]}}
+    return {"action": "measure_solution", "args": {"target": target, "quantities": ["ph", "ec"]}}
+
+
+def reagent_additions(state: Any) -> int:
+    """Additions of a reagent (water a recovery added to dilute or to fill is none)."""
+    return sum(1 for a in state.additions if a.reagent != "water")
 
 
 def pours_that_did_not_arrive(pours: list[dict[str, Any]]) -> int:
@@ -53,8 +58,9 @@ class TitrationSteps:
 
     def _titrate(self, ctx: OperatorContext) -> Proposal:
         reading = self._latest_reading(ctx) if self.method.structured_state else latest_raw_reading(ctx.history)
+        sample = ctx.state.sample_vessel()
         if reading is None:
-            self._enqueue("measure the sample", measure_skill(), ctx)
+            self._enqueue("measure the sample", measure_skill(sample), ctx)
             intent, act = self.queue.popleft()
             return self._proposal(intent, act, ctx, {"why": "no reading since the last addition"})
         ph, ec = float(reading.ph), reading.ec_us_cm
@@ -73,14 +79,18 @@ class TitrationSteps:
             joint = self._joint_doses(ctx, reagent, grams, why)
             if joint is not None:
                 return joint
+        if self.method.structured_state:
+            if self.method.experience:
+                self._veto_limits(ctx)
+            grams = self._capped(reagent, grams)
         if self.method.structured_state and grams < TUBE_MIN_DOSE_G:
             small = self._below_tube_minimum(ctx, ph, ec, reagent, grams, why)
             if small is not None:
                 return small
             grams = TUBE_MIN_DOSE_G
         grams = round(min(max(grams, MIN_DOSE_G), MAX_DOSE_G), 3)
-        self._enqueue(f"add {grams:.3f} g {reagent}", {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": grams, "target": "beaker"}}, ctx)
-        self._enqueue(MEASURE_AFTER, measure_skill(), ctx)
+        self._enqueue(f"add {grams:.3f} g {reagent}", {"action": "add_reagent", "args": {"reagent": reagent, "mass_g": grams, "target": sample}}, ctx)
+        self._enqueue(MEASURE_AFTER, measure_skill(sample), ctx)
         intent, act = self.queue.popleft()
         return self._proposal(intent, act, ctx, why)
 
@@ -112,16 +122,39 @@ class TitrationSteps:
         ec_ok = goal.task != "phec" or (ec is not None and abs(ec - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm * 0.75)
         # EC only goes up with what the shelf offers (salt, acid, base): past it, stop honestly.
         ec_past = goal.task == "phec" and ec is not None and ec > goal.target_ec_us_cm + goal.ec_tolerance_us_cm
-        n_add = len(ctx.state.additions) if self.method.structured_state else sum(1 for h in ctx.history if h.get("ok") and h["action"].get("action") == "pour")
+        n_add = reagent_additions(ctx.state) if self.method.structured_state else sum(1 for h in ctx.history if h.get("ok") and h["action"].get("action") == "pour")
         lost = pours_that_did_not_arrive(ctx.state.pours) if self.method.structured_state else 0
+        if ph_ok and ec_past and self.method.structured_state and self.method.replans and n_add < MAX_ADDITIONS and lost < MAX_LOST_POURS:
+            diluted = self._dilute(ctx, float(ec))
+            if diluted is not None:
+                return diluted
         if not ((ph_ok and ec_ok) or n_add >= MAX_ADDITIONS or (ph_ok and ec_past) or lost >= MAX_LOST_POURS):
             return None
         report = f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {n_add} additions"
         if ph_ok and ec_past and not ec_ok:
-            report += "; EC is above its target and no reagent on the shelf lowers it"
+            report += "; EC is above its target, and water would take the sample past 90 % of its beaker (nothing else on the shelf lowers it)"
         if lost >= MAX_LOST_POURS:
             report += f"; stopped: the last {lost} pours delivered nothing (by the balance)"
         return self._proposal("report the result", action("finish", report=report), ctx, {"ph": ph, "ec": ec, "done": ph_ok and ec_ok})
+
+    def _dilute(self, ctx: OperatorContext, ec: float) -> Proposal | None:
+        """EC above its target (a salt stronger than its label): water brings it down. The
+        grams of water that take the EC to its target, EC being about inversely proportional to
+        the volume; None when that would fill the beaker past 90 % or there is no water here."""
+        goal, vessel = self.goal, ctx.state.sample_vessel()
+        item, obj = ctx.inventory.get(vessel, {}), ctx.state.obj(vessel)
+        if obj is None or not item.get("capacity_ml") or not any(v.get("reagent") == "water" and v.get("kind") == "station" for v in ctx.inventory.values()):
+            return None
+        volume = float(obj.liquid_mass_g or goal.sample_ml)
+        water = volume * (ec / float(goal.target_ec_us_cm) - 1.0)
+        if water < TUBE_MIN_DOSE_G or volume + water > 0.9 * float(item["capacity_ml"]):
+            return None
+        grams = round(min(water, 12.0), 3)  # what one tube carries; the reading after says what is left
+        self._enqueue(f"recover ec.above_target by dilute: add {grams:.2f} g water (EC {ec:.0f} uS/cm, target {goal.target_ec_us_cm:.0f})",
+                      {"action": "add_reagent", "args": {"reagent": "water", "mass_g": grams, "target": vessel}}, ctx)
+        self._enqueue(MEASURE_AFTER, measure_skill(vessel), ctx)
+        intent, act = self.queue.popleft()
+        return self._proposal(intent, act, ctx, {"ec": ec, "dilute_g": grams})
 
     def _model_dose(self, ctx: OperatorContext, ph: float, ec: float | None) -> tuple[str, float, dict[str, Any]]:
         goal, labels = self.goal, self._label_molar(ctx)
@@ -177,8 +210,8 @@ class TitrationSteps:
         ph_after, ec_after = self.model.predict(dict(plan), labels)
         self.used.extend(self._xp.pending.pop("KCl", []))
         for r, g in plan:
-            self._enqueue(f"add {g:.3f} g {r}", {"action": "add_reagent", "args": {"reagent": r, "mass_g": g, "target": "beaker"}}, ctx)
-        self._enqueue(MEASURE_AFTER, measure_skill(), ctx)
+            self._enqueue(f"add {g:.3f} g {r}", {"action": "add_reagent", "args": {"reagent": r, "mass_g": g, "target": ctx.state.sample_vessel()}}, ctx)
+        self._enqueue(MEASURE_AFTER, measure_skill(ctx.state.sample_vessel()), ctx)
         intent, act = self.queue.popleft()
         return self._proposal(intent, act, ctx, {**why, "joint": {r: g for r, g in plan}, "predicted": {"ph": round(ph_after, 2), "ec_us_cm": round(ec_after, 1)}})
 
