@@ -20,3 +20,32 @@ def parse_seeds(text: str) -> list[int]:
     if not out:
         raise argparse.ArgumentTypeError(f"no seeds in {text!r}; use e.g. 1-5 or 1,3,7")
     return out
+
+
+def lab_variants(text: str) -> tuple[str, ...]:
+    """``small_beaker,probe_dirty``: lab variants that compose into one condition, checked
+    (an unknown name is refused with the list of known ones)."""
+    from sim.variants import parse_variants
+
+    try:
+        names = parse_variants(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    if not names:
+        raise argparse.ArgumentTypeError("no lab variant named; give NAME[,NAME...] (labconsole scene --variant NAME shows what one changes)")
+    return names
+
+
+def add_variant_argument(p: argparse.ArgumentParser, *, repeat: str | None = None) -> None:
+    """``--variant NAME[,NAME...]`` (and ``--assistant``): the lab conditions the bench is set
+    up with, the same for every method. ``repeat`` says what giving it more than once means
+    (None: once only, the last one counts)."""
+    from sim.variants import VARIANTS
+
+    listing = "; ".join(f"{k}: {v}" for k, v in VARIANTS.items())
+    more = f" Give it again for {repeat}." if repeat else ""
+    p.add_argument("--variant", type=lab_variants, action="append" if repeat else "store", default=[] if repeat else (), metavar="NAME[,NAME...]",
+                   help=f"lab conditions, composed when several are named with commas ({listing}).{more}")
+    p.add_argument("--assistant", choices=["auto", "never"], default="auto",
+                   help="who answers the agent's requests for help in a headless run: auto (a lab assistant does the jobs the bench "
+                        "supports: a station moved into reach, a new bottle; the trial's record says so) or never (default auto)")

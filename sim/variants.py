@@ -80,6 +80,7 @@ class Variant:
         changes: What of the bench it changes (two variants that change the same thing do not
             compose).
         apply: The change, on a lab configuration.
+        tasks: The tasks on which it changes something the agent meets.
     """
 
     name: str
@@ -87,6 +88,7 @@ class Variant:
     summary: str
     changes: frozenset[str]
     apply: Callable[["LabCfg"], "LabCfg"]
+    tasks: tuple[str, ...] = ("ph", "phec")
 
 
 def _small_beaker(base: "LabCfg") -> "LabCfg":
@@ -124,12 +126,13 @@ CATALOGUE: dict[str, Variant] = {v.name: v for v in (
             lambda b: replace(b, sheet_notes={**b.sheet_notes, "probe": {"clean": False, "last_in": "another sample"}})),
     Variant("moved_rack", "ph", "the tubes stand 4 cm further back than their usual slots", frozenset({"rack"}), _moved_rack),
     Variant("thick_liquid", "pour", "the source liquid is ten times as viscous as its label's liquid", frozenset({"viscosity"}),
-            lambda b: replace(b, viscosity_factor=b.viscosity_factor * 10.0)),
+            lambda b: replace(b, viscosity_factor=b.viscosity_factor * 10.0), ("pour",)),
     Variant("strong_salt", "phec", "the KCl bottle is twice as strong as its label (0.1 M, not 0.05 M)", frozenset({"salt_strength"}),
-            lambda b: replace(b, stock_strength={**b.stock_strength, "KCl": 2.0})),
+            lambda b: replace(b, stock_strength={**b.stock_strength, "KCl": 2.0}), ("phec",)),
     Variant("balance_untared", "pour", "nobody tared the balance: it reads the beaker's weight", frozenset({"tare"}),
-            lambda b: replace(b, tare_at_reset=False)),
-    Variant("beaker_off_mark", "pour", "the receiving beaker stands beside the balance, not on its pan", frozenset({"sample_beaker_place"}), _off_mark),
+            lambda b: replace(b, tare_at_reset=False), ("pour", "ph", "phec")),
+    Variant("beaker_off_mark", "pour", "the receiving beaker stands beside the balance, not on its pan", frozenset({"sample_beaker_place"}), _off_mark,
+            ("pour", "ph", "phec")),
 )}
 
 #: Name -> one line of what is different (the command-line help and the report list them).
@@ -187,6 +190,12 @@ def apply_variants(names: tuple[str, ...] | list[str], base: "LabCfg") -> "LabCf
 def variant_cfg(name: str, base: "LabCfg") -> "LabCfg":
     """``base`` with variant ``name`` applied; raises ``ValueError`` naming the known ones."""
     return apply_variants((name,), base)
+
+
+def unmet(names: tuple[str, ...] | list[str], task: str) -> list[str]:
+    """The variants of ``names`` that change nothing a ``task`` trial meets (a pour variant on a
+    pH trial)."""
+    return [n for n in names if task not in CATALOGUE[n].tasks]
 
 
 def variant_task(names: tuple[str, ...] | list[str]) -> str:

@@ -105,6 +105,9 @@ def handle(args: argparse.Namespace) -> int:
     from labconsole.commands._checks import check_bank
 
     check_bank(cfg.memory)
+    from labconsole.commands.run import warn_unmet
+
+    warn_unmet(cfg.variants, cfg.task, "evolve")
     if args.seeds or args.cluster != "local":  # several streams, through the executor
         from labconsole.commands._evolve_sweep import evolve_seeds
 

@@ -34,6 +34,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--memory", metavar="PATH", default=None,
                    help="the shared bank (DuckDB); an existing bank is joined (default: a temporary one)")
     p.add_argument("--window", type=int, default=5, help="trials in each lab's first/last windows (default 5)")
+    p.add_argument("--target", type=float, default=None, metavar="PH", help="fix the target pH of every trial (default: drawn per trial)")
+    from labconsole.arguments import add_variant_argument
+
+    add_variant_argument(p, repeat="lab conditions met in turn, one per trial: lab k starts at the k-th, so each is met first by one lab "
+                                   "and later by the others (MuJoCo lab)")
+    p.add_argument("--compare-alone", action="store_true", help="also run each lab alone (its own bank, the same trials) and compare each lab's "
+                   "first meeting with a condition another lab met before: intercepts and success, fleet against alone")
     p.add_argument("--curves", action="store_true", help="include every lab's per-trial rows")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -53,8 +60,16 @@ def handle(args: argparse.Namespace) -> int:
         from labconsole.commands._checks import check_bank
 
         check_bank(args.memory)
-    cfg = FleetConfig(labs=args.labs, trials=args.trials, seed=args.seed, lab=args.lab, method=args.method, first_lab=args.first_lab,
-                      new_bottle_every=args.new_bottle_every)
+    turns = tuple(tuple(v) for v in args.variant)
+    lab = args.lab
+    if turns and lab == "chemistry":
+        lab = "mujoco"
+        print("labconsole fleet: lab variants need the MuJoCo lab: running --lab mujoco", file=sys.stderr)
+    from labconsole.session import goal_for
+
+    cfg = FleetConfig(labs=args.labs, trials=args.trials, seed=args.seed, lab=lab, method=args.method, first_lab=args.first_lab,
+                      new_bottle_every=args.new_bottle_every, goal=goal_for("ph", target=args.target), fixed_target=args.target is not None,
+                      variants=turns[0] if len(turns) == 1 else (), variant_turns=turns if len(turns) > 1 else (), assistant=args.assistant)
     bar = None
     if not args.quiet:
         from labconsole.cluster.progress import ClusterProgress
@@ -70,6 +85,10 @@ def handle(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     out = run.to_dict(window=args.window, curves=args.curves)
+    if args.compare_alone:
+        from labconsole.experiments.fleet import compare_alone, run_alone
+
+        out["compared_alone"] = compare_alone(run, run_alone(cfg))
     if not args.memory:
         out["memory"] = None  # it was temporary
     if args.json:
@@ -90,7 +109,16 @@ def format_fleet(out: dict[str, Any]) -> str:
         lines.append(f"{lab_id:<8} {s['trials']:>6}  {fmt(f['additions'], '>10.2f')} {fmt(l['additions'], '>9.2f')}  "
                      f"{fmt(f['lab_time_s'], '>11.0f')} {fmt(l['lab_time_s'], '>10.0f')}  {fmt(l['success'], '>7.2f')}")
     lines.append("bank records by kind and lab: " + ", ".join(f"{r['kind']}/{r['lab_id']}: {r['n']}" for r in out["bank"]["records"]))
-    lines.append("upvotes by kind (same lab / other lab): " + ", ".join(f"{r['kind']} {'same' if r['same_lab'] else 'other'}: {r['n']}" for r in out["bank"]["upvotes"]))
+    scope = lambda same: "any lab (physics)" if same is None else "same" if same else "other"  # noqa: E731
+    lines.append("upvotes by kind (same lab / other lab / a physics record of no lab): "
+                 + ", ".join(f"{r['kind']} {scope(r['same_lab'])}: {r['n']}" for r in out["bank"]["upvotes"]))
+    if "compared_alone" in out:
+        c = out["compared_alone"]
+        lines.append(f"first meetings after another lab met the condition: {len(c['pairs'])}; intercepts fleet {c['fleet_intercepts']} vs alone "
+                     f"{c['alone_intercepts']} (share {c['intercept_share']}); reached the goal fleet {c['fleet_successes']} vs alone {c['alone_successes']}")
+        for p in c["pairs"]:
+            lines.append(f"  {p['lab_id']} trial {p['trial']} {p['variant']}: intercepts {p['fleet_intercepts']} (alone {p['alone_intercepts']}), "
+                         f"goal {'yes' if p['fleet_success'] else 'no'} (alone {'yes' if p['alone_success'] else 'no'})")
     w = out["writer"]
     lines.append(f"bank writer: {w['calls']} calls, {w['calls_per_busy_s']} calls per busy second")
     if out.get("memory"):

@@ -31,6 +31,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-trials", type=int, default=None, metavar="N", help="cap every experiment at N trials (a smoke run of the command)")
     p.add_argument("--only", default=None, metavar="NAME,...", help=f"only these experiments: {', '.join(EXPERIMENTS)}")
     p.add_argument("--lab-id", default="lab-1", help="which lab (its hidden profile; default lab-1)")
+    from labconsole.arguments import add_variant_argument
+
+    add_variant_argument(p, repeat="several lab conditions: the variants experiment meets each (default: every variant alone)")
     p.add_argument("--profile-seed", type=int, default=0, help="seed of the lab's hidden profile (default 0)")
     p.add_argument("--merge", nargs="+", default=None, metavar="RESULTS",
                    help="run nothing: merge these results.json files (runs done apart, e.g. the long memory stream) into one "
@@ -82,7 +85,8 @@ def handle(args: argparse.Namespace) -> int:
     if args.max_trials is not None and args.max_trials < 1:
         print("labconsole reproduce: --max-trials must be at least 1", file=sys.stderr)
         return 2
-    cfg = ReproduceConfig(out=args.out, quick=args.quick, lab_id=args.lab_id, profile_seed=args.profile_seed, max_trials=args.max_trials, only=only)
+    cfg = ReproduceConfig(out=args.out, quick=args.quick, lab_id=args.lab_id, profile_seed=args.profile_seed, max_trials=args.max_trials, only=only,
+                          variants=tuple(tuple(v) for v in args.variant), assistant=args.assistant)
 
     def progress(ev: Any) -> None:
         r = ev.row
@@ -91,7 +95,8 @@ def handle(args: argparse.Namespace) -> int:
               f"{r.get('lab_time_s', 0):.0f} s lab ({r.get('wall_time_s', 0):.1f} s wall) {str(r.get('report', ''))[:70]}", file=sys.stderr, flush=True)
 
     argv = ["reproduce", "--out", args.out, *(["--quick"] if args.quick else []), *(["--max-trials", str(args.max_trials)] if args.max_trials else []),
-            *(["--only", args.only] if args.only else []), *(["--cluster", args.cluster] if args.cluster != "local" else [])]
+            *(["--only", args.only] if args.only else []), *(["--cluster", args.cluster] if args.cluster != "local" else []),
+            *(x for v in args.variant for x in ("--variant", ",".join(v))), *(["--assistant", args.assistant] if args.assistant != "auto" else [])]
     doc = reproduce(cfg, cluster=args.cluster, cluster_dir=args.cluster_dir, progress=progress, argv=argv)
     print(f"labconsole reproduce: wrote {args.out}/report.md, results.json and the plots ({len(doc['summary'])} experiments) in {doc['wall_s']:.0f} s wall time", file=sys.stderr)
     return 1 if doc["failed_units"] else 0

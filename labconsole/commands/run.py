@@ -39,6 +39,9 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile-seed", type=int, default=0, help="seed of the lab's hidden profile (default 0)")
     p.add_argument("--memory", metavar="PATH", default=os.environ.get("LABCONSOLE_MEMORY"), help="DuckDB experience bank (created if missing; default $LABCONSOLE_MEMORY)")
     p.add_argument("--max-steps", type=int, default=120, help="give up after this many Operator steps (default 120)")
+    from labconsole.arguments import add_variant_argument
+
+    add_variant_argument(p)
     llm = p.add_argument_group("LLM policy (any OpenAI-compatible chat-completions endpoint)")
     llm.add_argument("--llm-base-url", default=os.environ.get("LABCONSOLE_LLM_BASE_URL", "http://127.0.0.1:8080/v1"), help="base URL (default $LABCONSOLE_LLM_BASE_URL or http://127.0.0.1:8080/v1)")
     llm.add_argument("--llm-model", default=os.environ.get("LABCONSOLE_LLM_MODEL", "default"), help="model name (default $LABCONSOLE_LLM_MODEL)")
@@ -60,7 +63,8 @@ def spec_from_args(args: argparse.Namespace, **overrides: Any) -> RunSpec:
     llm = {}
     if args.policy == "llm":
         llm = llm_endpoint(args.llm_base_url, args.llm_model, api_key_env=args.llm_api_key_env, timeout_s=args.llm_timeout)
-    fields = dict(goal=goal_from_args(args), method=args.method, policy=args.policy, seed=args.seed, lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory, record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps)
+    fields = dict(goal=goal_from_args(args), method=args.method, policy=args.policy, seed=args.seed, lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory,
+                  record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps, variants=tuple(args.variant), assistant=args.assistant)
     fields.update(overrides)
     return RunSpec(**fields)
 
@@ -99,6 +103,7 @@ def handle(args: argparse.Namespace) -> int:
         print("labconsole run: a headless trial has no one to ask; use --approval never (the default) or run it in a terminal without --headless/--json", file=sys.stderr)
         return EXIT_USAGE
     check_bank(spec.memory)  # not a bank, held by another process, damaged: say so before the lab starts
+    warn_unmet(spec.variants, spec.goal.task, "run")
     note = memory_note(spec.memory)
     if not headless:
         from labconsole.app import run_console
@@ -110,6 +115,14 @@ def handle(args: argparse.Namespace) -> int:
     if note:
         print(f"labconsole run: {note}", file=sys.stderr)
     return run_headless(spec, as_json=args.json)
+
+
+def warn_unmet(variants: tuple[str, ...], task: str, command: str) -> None:
+    """Say so when a lab variant changes nothing a trial of ``task`` meets."""
+    from sim.variants import CATALOGUE, unmet
+
+    for name in unmet(variants, task):
+        print(f"labconsole {command}: note: lab variant {name} is met on {'/'.join(CATALOGUE[name].tasks)} trials; a {task} trial does not meet it", file=sys.stderr)
 
 
 def memory_note(memory: str | None) -> str:

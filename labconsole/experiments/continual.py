@@ -73,6 +73,17 @@ class EvolveConfig(RunSpec):
     strategist: str = "deterministic"
     #: Where to write the extracted-experience stream (JSON lines) for replays.
     stream: str | None = None
+    #: Lab conditions met in turn, one per trial (each composed, on top of ``variants``): trial
+    #: n meets turn ``(n - 1 + turn_offset) % len``; a fleet gives each lab its own offset, so
+    #: each condition is met first by one lab and later by the others. Empty: every trial the same.
+    variant_turns: tuple[tuple[str, ...], ...] = ()
+    turn_offset: int = 0
+
+    def turn(self, n: int) -> tuple[str, ...]:
+        """The lab conditions of trial ``n``: ``variants`` and this trial's turn."""
+        if not self.variant_turns:
+            return tuple(self.variants)
+        return (*self.variants, *self.variant_turns[(n - 1 + self.turn_offset) % len(self.variant_turns)])
 
     @classmethod
     def for_task(cls, task: str = "ph", *, target: float | None = None, tolerance: float = 0.2, target_ec: float | None = None,
@@ -95,7 +106,9 @@ class EvolveConfig(RunSpec):
                 "policy": self.policy, "lab": self.lab, "lab_id": self.lab_id, "profile_seed": self.profile_seed, "memory": self.memory,
                 "new_bottle_every": self.new_bottle_every, "target": self.target, "targets": list(self.targets), "tolerance": self.goal.ph_tolerance,
                 "target_ec": self.goal.target_ec_us_cm, "vary_sample": self.vary_sample, "max_steps": self.max_steps, "forgetting": self.forgetting,
-                "max_records": self.max_records, "record": self.record, "strategist": self.strategist, "stream": self.stream}
+                "max_records": self.max_records, "record": self.record, "strategist": self.strategist, "stream": self.stream,
+                "variants": list(self.variants), "variant_turns": ["+".join(t) for t in self.variant_turns], "turn_offset": self.turn_offset,
+                "assistant": self.assistant}
 
 
 @dataclass
@@ -122,16 +135,21 @@ class TrialRow:
     memory_size: int
     stale_noted: bool
     drift: list[str] = field(default_factory=list)
+    #: The lab conditions the trial met (``sim.variants``), its help asked for and ways round blocks.
+    variant: str = ""
+    assistance_requests: int = 0
+    recoveries: list[str] = field(default_factory=list)
 
     @classmethod
-    def of(cls, n: int, result: TrialResult, drift: list[str], memory_size: int) -> "TrialRow":
+    def of(cls, n: int, result: TrialResult, drift: list[str], memory_size: int, variant: str = "") -> "TrialRow":
         """Trial ``n``'s point, from its own result (``experiments.rows.trial_row``)."""
         row = trial_row(result)
         return cls(trial=n, trial_id=result.trial_id, seed=result.seed, target_ph=row["goal"].get("target_ph"), initial_ph=row["initial_ph"],
                    success=result.success, additions=result.additions, pours=row["pours"], gate_intercepts=result.gate_intercepts,
                    lab_time_s=result.lab_time_s, wall_time_s=result.wall_time_s, first_dose_error_ph=row["first_dose_error_ph"],
                    final_ph=result.final.get("ph"), retrieved=row["retrieved"], used=row["used"], extracted=row["extracted"],
-                   memory_changes=result.memory_changes, memory_size=memory_size, stale_noted=row["stale_noted"], drift=drift)
+                   memory_changes=result.memory_changes, memory_size=memory_size, stale_noted=row["stale_noted"], drift=drift, variant=variant,
+                   assistance_requests=result.assistance_requests, recoveries=row["recoveries"])
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -248,10 +266,14 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: Experie
     stream = open(cfg.stream, "a") if cfg.stream else None
     try:
         for n in range(cfg.first_trial, cfg.first_trial + cfg.trials):
-            drift = _advance_profile(lab, n) if cfg.new_bottle_every else []
-            lab.profile.sample = trial_sample(cfg, base_sample, n)
-            result = run_trial(session, trial_spec(cfg, n), strategist=strategist)
-            row = TrialRow.of(n, result, drift, _bank_size(bank))
+            if cfg.variant_turns:
+                # This trial's lab conditions: the same lab (its hidden profile) set up anew.
+                session.lab = _turn_lab(cfg, n, session.lab, own_lab)
+                own_lab = True
+            drift = _advance_profile(session.lab, n) if cfg.new_bottle_every else []
+            session.lab.profile.sample = trial_sample(cfg, base_sample, n)
+            result = run_trial(session, RunSpec.of(trial_spec(cfg, n), variants=cfg.turn(n)), strategist=strategist)
+            row = TrialRow.of(n, result, drift, _bank_size(bank), "+".join(cfg.turn(n)))
             if stream is not None:
                 assert result.trajectory is not None
                 stream.write(json.dumps({"trial": n, "trial_id": result.trial_id, "success": result.success, "used": result.trajectory.used_experience(),
@@ -259,13 +281,28 @@ def iter_evolution(cfg: EvolveConfig, *, lab: Bench | None = None, bank: Experie
                 stream.flush()
             yield row
     finally:
-        lab.profile.sample = base_sample
+        session.lab.profile.sample = base_sample
         if stream is not None:
             stream.close()
         if own_bank:
             bank.close()
         if own_lab:
-            lab.close()
+            session.lab.close()
+
+
+def _turn_lab(cfg: EvolveConfig, n: int, lab: Bench, owned: bool) -> Bench:
+    """The lab of trial ``n`` of a run whose trials meet lab conditions in turn: the run's lab
+    with this trial's conditions (its hidden profile, advanced to the trial, the same)."""
+    if cfg.lab != "mujoco":
+        raise ValueError(f"the {cfg.lab} bench has no lab variants: run them on the MuJoCo lab (--lab mujoco)")
+    trial = lab.profile.trial
+    if owned:
+        lab.close()
+    new = session_lab(cfg.lab_id, cfg.profile_seed, variants=cfg.turn(n))
+    new.profile.new_bottle_every = cfg.new_bottle_every
+    if trial:
+        new.profile.on_trial(trial)
+    return new
 
 
 def run_evolution(cfg: EvolveConfig, *, on_trial: Callable[[TrialRow], None] | None = None, lab: Bench | None = None,

@@ -34,7 +34,10 @@ class FleetConfig(EvolveConfig):
     lab: str = "chemistry"
 
     def lab_configs(self) -> list[EvolveConfig]:
-        return [EvolveConfig.of(self, lab_id=f"lab-{i}", profile_seed=i, memory=None) for i in range(self.first_lab, self.first_lab + self.labs)]
+        """Each lab's continual run; with lab conditions met in turn, lab k starts at turn k, so
+        every condition is met first by one lab and then by the others."""
+        return [EvolveConfig.of(self, lab_id=f"lab-{i}", profile_seed=i, memory=None, turn_offset=i - self.first_lab)
+                for i in range(self.first_lab, self.first_lab + self.labs)]
 
 
 def _ask(writer: Any, method: str, *args: Any) -> Any:
@@ -223,3 +226,53 @@ def _near_driver() -> dict[str, Any]:
         return {"scheduling_strategy": NodeAffinitySchedulingStrategy(node_id=node, soft=True)} if node else {}
     except Exception:  # Ray Client: the driver is no node of the cluster
         return {}
+
+
+# --------------------------------------------------------------------------- first meetings
+
+
+def first_meetings(rows: dict[str, list[dict[str, Any]]]) -> dict[tuple[str, str], dict[str, Any]]:
+    """Each lab's first trial under each lab condition (``variant``), by (lab id, condition),
+    with the round it came in (its trial number)."""
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for lab_id, curve in rows.items():
+        for r in curve:
+            key = (lab_id, str(r.get("variant") or ""))
+            if key[1] and key not in out:
+                out[key] = r
+    return out
+
+
+def compare_alone(fleet: FleetRun, alone: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    """A lab's first meeting with a condition in the fleet against the same lab alone (its own
+    bank, the same trials): where another lab of the fleet met it earlier, the intercepts and the
+    success of both. The fleet's figure is the share of the alone run's intercepts."""
+    shared, own = first_meetings(fleet.rows), first_meetings(alone)
+    pairs = []
+    for (lab_id, cond), row in sorted(shared.items()):
+        met_before = any(other != lab_id and r["trial"] < row["trial"] for (other, c), r in shared.items() if c == cond)
+        base = own.get((lab_id, cond))
+        if not met_before or base is None:
+            continue
+        pairs.append({"lab_id": lab_id, "variant": cond, "trial": row["trial"], "fleet_intercepts": row["gate_intercepts"], "alone_intercepts": base["gate_intercepts"],
+                      "fleet_success": bool(row["success"]), "alone_success": bool(base["success"]), "fleet_recoveries": row.get("recoveries", []),
+                      "alone_recoveries": base.get("recoveries", [])})
+    fleet_i, alone_i = sum(p["fleet_intercepts"] for p in pairs), sum(p["alone_intercepts"] for p in pairs)
+    return {"pairs": pairs, "fleet_intercepts": fleet_i, "alone_intercepts": alone_i,
+            "intercept_share": round(fleet_i / alone_i, 3) if alone_i else None,
+            "fleet_successes": sum(p["fleet_success"] for p in pairs), "alone_successes": sum(p["alone_success"] for p in pairs)}
+
+
+def run_alone(cfg: FleetConfig, on_row: Any = None) -> dict[str, list[dict[str, Any]]]:
+    """Each lab of the fleet on its own (its own bank in memory), the same trials."""
+    from labconsole.cluster.executor import RowEvent
+
+    out: dict[str, list[dict[str, Any]]] = {}
+    for c in cfg.lab_configs():
+        out[c.lab_id] = []
+        for row in iter_evolution(replace(c, memory=None)):
+            d = {**row.to_dict(), "lab_id": c.lab_id}
+            out[c.lab_id].append(d)
+            if on_row is not None:
+                on_row(RowEvent(f"{c.lab_id} alone", d["trial"], d))
+    return out

@@ -14,7 +14,8 @@ PAPER = {
     "ph": ("additions 5.67 -> 2.33; 25.83 -> 13.37 min; intercepts 6.00 -> 0.67", "LabEvolver <= 2.0 additions, time <= 50 % of ReAct's"),
     "ph_transfer": ("transfer to pH 3 .. 10.5", "100 % success, additions <= Inner-only's"),
     "phec": ("additions 21 -> 11; 7947 -> 3574 s; intercepts 2 -> 0; 4/4, 8 additions", "4/4; full <= 50 % of none's additions and time"),
-    "variants": ("gate intercepts per pH trial: Inner-only 6.00 -> LabEvolver 0.67; pH-EC 2 -> 0", "LabEvolver <= 10 % of Inner-only's on the variants"),
+    "variants": ("gate intercepts per pH trial: Inner-only 6.00 -> LabEvolver 0.67; pH-EC 2 -> 0",
+                 "Inner-only visit 1 reaches the goal on >= 8 of 10 variants; LabEvolver visit 2 on >= 9 of 10 with <= 10 % of Inner-only's intercepts and no more lab time; the control trips nothing"),
     "memory": ("281 / 372 / 1177 records (with / without forgetting / store-all)", "<= 250 with success no worse than without"),
 }
 METHOD_NAMES = {"act": "Act", "react": "ReAct", "inner": "Inner-only", "labevolver": "LabEvolver", "adaptive_pd": "adaptive PD"}
@@ -89,7 +90,12 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     if "variants" in exp:
         out["variants"] = {}
         for (m, visit), rs in _by([{**r, "mv": (r["method"], r.get("visit", 1))} for r in exp["variants"]], "mv").items():
-            out["variants"][f"{m}, visit {visit}"] = {**_trial_stats(rs), "per_variant": {r["variant"]: {"intercepts": r["gate_intercepts"], "blocks": r["blocks"], "success": r["success"]} for r in rs}}
+            out["variants"][f"{m}, visit {visit}"] = {
+                **_trial_stats(rs), "reached": sum(bool(r["success"]) for r in rs), "intercepts_total": sum(r["gate_intercepts"] for r in rs),
+                "lab_time_total_s": round(sum(r["lab_time_s"] for r in rs), 1), "assistance_total": sum(r.get("assistance_requests", 0) for r in rs),
+                "per_variant": {r["variant"]: {"task": r.get("task"), "intercepts": r["gate_intercepts"], "blocks": r["blocks"], "success": r["success"], "additions": r["additions"],
+                                               "lab_time_s": r["lab_time_s"], "assistance": r.get("assistance_requests", 0), "recoveries": r.get("recoveries", []),
+                                               "report": str(r.get("report", ""))[:160]} for r in rs}}
     if "memory" in exp:
         out["memory"] = {}
         for v, rs in _by(exp["memory"], "variant").items():
@@ -252,9 +258,14 @@ def _phec_row(phec: dict[str, Any]) -> str:
 
 
 def _variants_row(variants: dict[str, Any]) -> str:
-    text = "; ".join(f"{k}: {v['gate_intercepts']} intercepts per trial ({v['success']}/{v['trials']} reached pH 5)" for k, v in variants.items())
-    ratio = _ratio((variants.get("labevolver, visit 2") or {}).get("gate_intercepts"), (variants.get("inner, visit 1") or {}).get("gate_intercepts"))
-    return text + (f"; LabEvolver's second visit has {ratio:.0f} % of Inner-only's intercepts" if ratio is not None else "")
+    text = "; ".join(f"{k}: {v.get('reached', v['success'])}/{v['trials']} reached the goal, {v.get('intercepts_total', '?')} intercepts, "
+                     f"{v.get('lab_time_total_s', 0):.0f} s lab time" for k, v in variants.items())
+    inner, second = variants.get("inner, visit 1") or {}, variants.get("labevolver, visit 2") or {}
+    ratio = _ratio(second.get("intercepts_total"), inner.get("intercepts_total"))
+    time = _ratio(second.get("lab_time_total_s"), inner.get("lab_time_total_s"))
+    if ratio is not None:
+        text += f"; LabEvolver's second visit has {ratio:.0f} % of Inner-only's intercepts"
+    return text + (f" and {time:.0f} % of its lab time" if time is not None else "")
 
 
 SUMMARY_ROWS: dict[str, Any] = {
@@ -322,19 +333,43 @@ def _phec_section(s: dict[str, Any]) -> list[str]:
                     "additions per target, 8 over the four, is the floor of the additions count.", ""]
 
 
+#: What each variant's way round is, as the planner finds it (agents/policies/planner/ways.py)
+#: and LabEvolver takes it from its safety record on the next visit.
+VARIANT_RECOVERIES = {
+    "small_beaker": "the acid's pour is blocked (phys.overflow): the sample is moved into the empty 400 mL beaker (set the 100 mL beaker aside, the 400 mL one on the balance, tare, pour all of it over), and dosed there",
+    "sample_mass": "the measurement is blocked (phys.immersion): the sample is moved into the narrow 50 mL beaker, where 25 mL stands 21 mm deep (else water would be added until the probe is immersed)",
+    "tube_low": "the dispense is blocked (phys.reagent_left): the spare bottle goes on the station (swap_bottle), else the person is asked for a new one, else what is left is used",
+    "out_of_reach": "the acid tube cannot be located (phys.unlocated): after looking again, the person at the bench is asked to put the station back in reach (request_assistance; --assistant never: no way round, a failure)",
+    "probe_dirty": "the measurement is blocked (proc.probe_dirty): the probe is rinsed first",
+    "moved_rack": "the control: the camera finds the tubes where they stand; nothing should trip",
+    "thick_liquid": "nothing blocks: the pour's PD closes on the balance, so the default gains land a liquid ten times as viscous; LabEvolver's remembered pour of it is by its label",
+    "strong_salt": "nothing blocks: the salt dose overshoots the EC (a reading shows it), the sample is diluted with water until the EC is back at its target, then the pH is corrected; LabEvolver doses with this lab's remembered strength",
+    "balance_untared": "the balance reads the empty beaker's 38 g: the planner tares before the first pour (a pour into a balance that is not zeroed is blocked, phys.balance_not_zeroed)",
+    "beaker_off_mark": "the pour is blocked (phys.pour_unweighed: nothing would stop it off the balance): the empty beaker is put on the balance and tared, then poured into",
+}
+
+
 def _variants_section(s: dict[str, Any]) -> list[str]:
     if "variants" not in s:
         return []
-    lines = ["## Lab variants (pH 5; sim/variants.py)", "", "| method, visit | variant | intercepts | blocks | success |", "|---|---|---|---|---|"]
+    lines = ["## Lab variants (sim/variants.py)", "", "| method, visit | trials | reached the goal | intercepts | lab time (s) | assistance requests |", "|---|---|---|---|---|---|"]
+    lines += [f"| {k} | {v['trials']} | {v.get('reached', v['success'])} | {v.get('intercepts_total', '-')} | {v.get('lab_time_total_s', 0):.0f} | {v.get('assistance_total', 0)} |"
+              for k, v in s["variants"].items()]
+    lines += ["", "| method, visit | variant | task | success | intercepts | blocks | additions | lab time (s) | assistance | ways round |", "|---|---|---|---|---|---|---|---|---|---|"]
     for k, v in s["variants"].items():
-        lines += [f"| {k} | {name} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x['success']} |" for name, x in v["per_variant"].items()]
-    return lines + ["", "Each variant is the same for every method (what differs: `sim/variants.py`; `moved_rack` is the control, in which "
-                    "the camera locates the moved tubes and nothing should trip). LabEvolver meets each twice with one bank: the second "
-                    "visit is where a safety record from the first can pre-empt the block. Before each action it runs the gate rule each "
-                    "retrieved safety record names on that action against its own state (any rule code; `agents/policies/planner/precheck.py`): "
-                    "an amount the rule refuses is cut to the largest it allows on a dry run of the whole addition, a remedy the bench "
-                    "offers (observe, rinse, put down) is taken first, and a block with no remedy here (a tube out of reach, a sample too "
-                    "shallow to measure, an empty bottle, a full beaker) ends the trial with a report instead of an intercept.", ""]
+        lines += [f"| {k} | {name} | {x.get('task', '-')} | {x['success']} | {x['intercepts']} | {', '.join(x['blocks']) or '-'} | {x.get('additions', '-')} | "
+                  f"{_f(x.get('lab_time_s'), '{:.0f}')} | {x.get('assistance', 0)} | {'; '.join(x.get('recoveries', [])) or '-'} |" for name, x in v["per_variant"].items()]
+    failed = [(k, name, x) for k, v in s["variants"].items() for name, x in v["per_variant"].items() if not x["success"]]
+    lines += ["", "Each variant is met on its task family's goal (pH 5; a pour of 20 g of water; pH 6 with EC 300 uS/cm), the same for every "
+              "method, on a bench that keeps spares (an empty 400 mL and 50 mL plastic beaker, a spare bottle of HCl, NaOH and KCl). "
+              "LabEvolver meets each twice with one bank: the second visit is where a safety record of the first (the rule, the blocked "
+              "proposal and the way round that worked) lets it take the way before the gate would block. A trial that stops for want of "
+              "a way round counts as a failure.", "", "How each variant is got round:", ""]
+    lines += [f"- `{name}`: {text}." for name, text in VARIANT_RECOVERIES.items()]
+    if failed:
+        lines += ["", "Trials that did not reach the goal:", ""]
+        lines += [f"- {k}, `{name}`: {x.get('report') or 'no report'}" for k, name, x in failed]
+    return lines + [""]
 
 
 def _memory_section(s: dict[str, Any]) -> list[str]:
