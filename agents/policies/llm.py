@@ -31,6 +31,7 @@ from typing import Any, Callable
 
 from agents.safety import gate as gate_mod
 from agents.goals import Goal
+from agents.policies.planner.recovery import same_action
 from agents.skills.labskill import ALL_SKILLS, TOOLS, action, expand, tool_definitions
 from agents.methods import Method
 from agents.policies.operator import OperatorContext, Proposal
@@ -141,9 +142,13 @@ class LLMPolicy:
         self.planned = False
         self.last_raw = ""
         self.turns: list[dict[str, Any]] = []  # every request's attempts (for tests and the console)
+        self.last_proposed: Any = None
+        self.blocked: Any = None  # the action the gate or a person refused last, until another one goes
 
     def propose(self, ctx: OperatorContext) -> Proposal:
         assert self.method is not None, "call reset() first"
+        refused = ctx.last_exception is not None and ctx.last_exception.get("source") in ("gate", "human")
+        self.blocked = self.last_proposed if refused else None
         if ctx.last_exception is not None:
             self.refusals += 1
             self.idle += 1
@@ -177,6 +182,7 @@ class LLMPolicy:
             if obj is not None and obj.pose is not None:
                 # Grounding: the model names the object, the Observer knows where it is.
                 act = {"action": "grasp", "args": {**act["args"], "at": [round(v, 4) for v in obj.pose[:3]]}}
+        self.last_proposed = act
         return Proposal(intent, act, self.last_raw, used_experience=list(used))
 
     def _enqueue(self, intent: str, act: dict[str, Any], ctx: OperatorContext, used: tuple[str, ...] = ()) -> None:
@@ -263,6 +269,12 @@ class LLMPolicy:
         verdict = gate_mod.check(act, gate_mod.GateContext(ctx.state, ctx.inventory, {}), layers=("interface",))
         if not verdict.allowed:
             exc = WireError(verdict.code or "intf", f"{verdict.message}. {verdict.remedy}", verdict.field)
+            exc.candidate = act
+            raise exc
+        if self.blocked is not None and same_action(act, self.blocked):
+            # A block is information: the same action again would meet the same rule.
+            exc = WireError("parse.blocked_again", f"that is the action just refused ({(ctx.last_exception or {}).get('code')}): take a way round it "
+                            "(the remedy; another beaker: transfer_sample; the spare bottle: swap_bottle; the person at the bench: request_assistance)")
             exc.candidate = act
             raise exc
         return act, intent

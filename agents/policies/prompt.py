@@ -132,7 +132,8 @@ def system_message(ctx: OperatorContext, skill_names: list[str], json_mode: bool
     skills = f"Skills:\n{skill_lines(skill_names, detail.skill_descriptions)}\n" if json_mode else ""
     text = (
         "You operate a lab robot, one action per turn. Every action passes a safety gate; a blocked action "
-        "comes back with the rule, a message and a remedy: follow the remedy. Numbers are JSON numbers, "
+        "comes back with the rule, a message and a remedy: follow the remedy, never the same action again (a way round: "
+        "another beaker, the spare bottle, asking the person at the bench). Numbers are JSON numbers, "
         "never strings. Grasp before you dispense, pour, stir or measure; place what you hold before you grasp "
         "something else; stir before you measure; rinse the probe after measuring.\n"
         f"Goal: {ctx.goal.text()}.\n"
@@ -153,6 +154,8 @@ def state_summary(ctx: OperatorContext, detail: Detail = Detail()) -> dict[str, 
             entry["liquid_g"] = round(o.liquid_mass_g, 2)
         if o.kind == "beaker" and not o.stirred_since_addition:
             entry["needs_stirring"] = True
+        if o.kind == "beaker" and o.contents == "sample" and k != "beaker":
+            entry["holds_the_sample"] = True  # after a transfer: dose and measure here
         if o.kind == "probe" and not o.clean:
             entry["needs_rinse"] = True
         objects[k] = entry
@@ -168,6 +171,8 @@ def state_summary(ctx: OperatorContext, detail: Detail = Detail()) -> dict[str, 
         out["additions"] = {"count": len(s.additions), "total_g": {r: round(g, 3) for r, g in sorted(totals.items())}}
     if s.O.balance_g is not None:
         out["balance_g"] = round(s.O.balance_g, 2)
+    if s.O.balance_zeroed is False:
+        out["balance_zeroed"] = False  # tare before a pour it weighs
     return out
 
 
