@@ -165,7 +165,8 @@ class Corpus:
 
     def _valid_args(self, name: str) -> dict[str, Any]:
         example = {"target": "beaker", "object": "rod", "location": "home", "reagent": self.reagents[0], "mass_g": 0.5, "duration_s": 20, "at": [0.1, 0.0, 0.3],
-                   "quantities": ["ph"], "report": "done", "text": "note", "kp": 0.02, "kd": 0.05, "pre_stop_g": 0.0, "target_ph": 5.0, "target_ec_us_cm": 300.0}
+                   "quantities": ["ph"], "report": "done", "text": "note", "kp": 0.02, "kd": 0.05, "pre_stop_g": 0.0, "target_ph": 5.0, "target_ec_us_cm": 300.0,
+                   "request": "move_into_reach", "reason": "the station is out of the arm's reach"}
         spec = ALL_SKILLS[name]
         return {k: example[k] for k in spec.args_schema["properties"] if k in spec.args_schema.get("required", [])}
 

@@ -102,4 +102,4 @@ def test_a_run_of_a_task_builds_its_goal_and_replace_keeps_working():
 def test_the_evolve_json_config_keeps_its_keys():
     assert list(EvolveConfig().to_dict()) == ["task", "trials", "first_trial", "seed", "method", "policy", "lab", "lab_id", "profile_seed", "memory",
                                               "new_bottle_every", "target", "targets", "tolerance", "target_ec", "vary_sample", "max_steps",
-                                              "forgetting", "max_records", "record", "strategist", "stream"]
+                                              "forgetting", "max_records", "record", "strategist", "stream", "variants", "variant_turns", "turn_offset", "assistant"]

@@ -28,7 +28,7 @@ from agents.perception.observer import Observer
 from agents.policies.operator import OperatorContext, RetrievedExperience
 from agents.safety.dryrun import DryRun
 from agents.safety.gate import RULES, GateContext, GateVerdict, RuleSpec, check
-from agents.policies.planner.ways import Problem
+from agents.policies.planner.ways import Problem, ways_for
 from agents.skills.labskill import expand
 from agents.state import LabState
 
@@ -102,10 +102,13 @@ class PrecheckSteps:
         args = act.get("args", {})
         way = recorded_way(rec)
         why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message, "way": way}
-        cut = self._cut_amount(act, verdict, ctx, rules) if way is None or way in CUT_WAYS else None
+        problem = Problem(str(verdict.code), act, {**verdict.to_dict(), "source": "record"})
+        offered = self._has_way(problem, ctx)
+        cut = self._cut_amount(act, verdict, ctx, rules) if way is None or way in CUT_WAYS or not offered else None
         if cut is not None:
             return f"{intent} (cut to what a known rule allows: {verdict.code})", cut, {**why, "cut_from": args.get(verdict.field.removeprefix("args."))}
-        problem = Problem(str(verdict.code), act, {**verdict.to_dict(), "source": "record"})
+        if not ways_for(str(verdict.code)) and way is None:
+            return None  # no way round this rule is known: the gate says so, and the replanning goes on from there
         self._next_way(problem, ctx, prefer=way)  # the way round it, or a stop with why
         first_intent, first = self.queue.popleft()
         return first_intent, first, {**why, "stop": first.get("action") == "finish"}
@@ -169,8 +172,11 @@ class PrecheckSteps:
         way = recorded_way(rec)
         why = {"known_block": verdict.code, "record": rec.id, "check": verdict.message, "dose_g": round(grams, 3), "way": way}
         low = hit(least_g)
-        if (way is not None and way not in CUT_WAYS) or (low is not None and low[1].field == "args.mass_g"):
-            self._next_way(Problem(str(verdict.code), step, {**verdict.to_dict(), "source": "record"}), ctx, prefer=way)
+        problem = Problem(str(verdict.code), step, {**verdict.to_dict(), "source": "record"})
+        can_cut = low is None or low[1].field != "args.mass_g"
+        # The way that worked first (if this bench offers one), else a cut dose, else a stop.
+        if (way is not None and way not in CUT_WAYS and self._has_way(problem, ctx)) or not can_cut:
+            self._next_way(problem, ctx, prefer=way)
             first_intent, first = self.queue.popleft()
             return grams, (first_intent, first, {**why, "stop": first.get("action") == "finish"})
         lo, hi = least_g, grams

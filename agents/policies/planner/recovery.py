@@ -92,6 +92,11 @@ class RecoverySteps:
         self._no_way_round(problem, ctx, tried)
         return True
 
+    def _has_way(self, problem: Problem, ctx: OperatorContext) -> bool:
+        """Whether this bench offers a way round ``problem`` not tried yet."""
+        tried = self.tried.get(problem.key, [])
+        return any((w := b(problem, ctx)) is not None and w.name not in tried for b in ways_for(problem.code))
+
     def _take(self, way: Way, problem: Problem, ctx: OperatorContext) -> None:
         self.queue.clear()
         self.recovering = problem

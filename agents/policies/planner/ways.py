@@ -266,6 +266,9 @@ WAYS: dict[str, tuple[Builder, ...]] = {
     "phys.pour_unweighed": (onto_balance,),
     "proc.tare_hand_full": (put_down,),
     "proc.swap_hand_full": (put_down,),
+    "proc.hands_full": (put_down,),
+    "proc.wrong_tool": (put_down,),
+    "proc.wrong_station": (put_down,),
     "human.veto": (smaller_amount,),
 }
 
