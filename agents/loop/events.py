@@ -27,6 +27,7 @@ EVENT_TYPES = (
     "camera",
     "memory",
     "llm",
+    "assistance",
     "trial.end",
     "log",
 )

@@ -119,6 +119,9 @@ def handle(args: argparse.Namespace) -> int:
     if cassettes and cfg.policy != "llm" and cfg.strategist != "llm":
         print("labconsole evolve: --llm-record/--llm-replay need a model to record: --policy llm or --strategist llm", file=sys.stderr)
         return 2
+    from labconsole.commands.run import warn_unmet
+
+    warn_unmet(cfg.variants, cfg.task, "evolve")
     if args.seeds or args.cluster != "local":  # several streams, through the executor
         if cassettes:
             print("labconsole evolve: cassettes record one stream; run each seed on its own (without --seeds/--cluster) to record it", file=sys.stderr)

@@ -37,6 +37,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-trials", type=int, default=None, metavar="N", help="cap every experiment at N trials (a smoke run of the command)")
     p.add_argument("--only", default=None, metavar="NAME,...", help=f"only these experiments: {', '.join(EXPERIMENTS)}")
     p.add_argument("--lab-id", default="lab-1", help="which lab (its hidden profile; default lab-1)")
+    from labconsole.arguments import add_variant_argument
+
+    add_variant_argument(p, repeat="several lab conditions: the variants experiment meets each (default: every variant alone)")
     p.add_argument("--profile-seed", type=int, default=0, help="seed of the lab's hidden profile (default 0)")
     p.add_argument("--merge", nargs="+", default=None, metavar="RESULTS",
                    help="run nothing: merge these results.json files (runs done apart, e.g. the long memory stream) into one "
@@ -216,7 +219,8 @@ def handle(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"labconsole reproduce: {exc}", file=sys.stderr)
         return 2
-    cfg = ReproduceConfig(out=args.out, quick=args.quick, lab_id=args.lab_id, profile_seed=args.profile_seed, max_trials=args.max_trials, only=only, **fields)
+    cfg = ReproduceConfig(out=args.out, quick=args.quick, lab_id=args.lab_id, profile_seed=args.profile_seed, max_trials=args.max_trials, only=only,
+                          variants=tuple(tuple(v) for v in args.variant), assistant=args.assistant, **fields)
     if endpoints and not cfg.wants("ph"):
         print("labconsole reproduce: --models runs the pH 5 experiment per model (the backbone table); add ph to --only", file=sys.stderr)
         return 2

@@ -40,6 +40,9 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile-seed", type=int, default=0, help="seed of the lab's hidden profile (default 0)")
     p.add_argument("--memory", metavar="PATH", default=os.environ.get("LABCONSOLE_MEMORY"), help="DuckDB experience bank (created if missing; default $LABCONSOLE_MEMORY)")
     p.add_argument("--max-steps", type=int, default=120, help="give up after this many Operator steps (default 120)")
+    from labconsole.arguments import add_variant_argument
+
+    add_variant_argument(p)
     add_llm_arguments(p)
 
 
@@ -64,7 +67,8 @@ def goal_from_args(args: argparse.Namespace) -> Goal:
 
 def spec_from_args(args: argparse.Namespace, **overrides: Any) -> RunSpec:
     llm = llm_from_args(args) if args.policy == "llm" else {}
-    fields = dict(goal=goal_from_args(args), method=args.method, policy=args.policy, seed=args.seed, lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory, record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps)
+    fields = dict(goal=goal_from_args(args), method=args.method, policy=args.policy, seed=args.seed, lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory,
+                  record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps, variants=tuple(args.variant), assistant=args.assistant)
     fields.update(overrides)
     return RunSpec(**fields)
 
@@ -125,6 +129,7 @@ def handle(args: argparse.Namespace) -> int:
         spec = replace(spec, record=str(default_recordings_folder()))  # every console trial is kept
     check_bank(spec.memory)  # not a bank, held by another process, damaged: say so before the lab starts
     check_recording_target(spec.record)  # the folder must take a file: say so now, not after the lab started
+    warn_unmet(spec.variants, spec.goal.task, "run")
     note = memory_note(spec.memory)
     if not headless:
         from labconsole.app import run_console
@@ -170,6 +175,14 @@ def record_note(record: str | None) -> str:
     if not record:
         return "recording off (--no-record): this session's trials cannot be replayed"
     return f"trials recorded to {record} (labconsole replay FILE, labconsole recordings report FILE --out DIR)"
+
+
+def warn_unmet(variants: tuple[str, ...], task: str, command: str) -> None:
+    """Say so when a lab variant changes nothing a trial of ``task`` meets."""
+    from sim.variants import CATALOGUE, unmet
+
+    for name in unmet(variants, task):
+        print(f"labconsole {command}: note: lab variant {name} is met on {'/'.join(CATALOGUE[name].tasks)} trials; a {task} trial does not meet it", file=sys.stderr)
 
 
 def memory_note(memory: str | None) -> str:

@@ -39,7 +39,15 @@ def trial_row(result: TrialResult) -> dict[str, Any]:
         "memory_changes": result.memory_changes, "stale_noted": stale_noted(tau),
         # What the trial's model requests cost (None for the planner): tokens, latency, parse failures.
         "llm": result.llm,
+        # Help asked for (done or cannot), and the ways round blocks the trial took, in order.
+        "assistance_requests": result.assistance_requests, "assistance": [f"{a['request'].get('request')} {a['request'].get('target')}: {a['answer']}" for a in tau.assistance],
+        "recoveries": recoveries(tau),
     }
+
+
+def recoveries(tau: Trajectory) -> list[str]:
+    """The ways round a block the trial took (``code: way``), in the order first taken."""
+    return list(dict.fromkeys(f"{a.recovery['for']}: {a.recovery['name']}" for a in tau.actions if a.recovery))
 
 
 def measured(tau: Trajectory) -> list[dict[str, Any]]:
