@@ -290,8 +290,11 @@ class LabActions(ServiceActions):
         waited = [0.0]
 
         def unsettled(dt: float) -> bool:
+            # Called before each tick: count only the ticks that ran (at least 1.5 s of them).
+            if (waited[0] >= 1.5 - 1e-9 and self.physics.balance.reading.stable) or waited[0] >= 10.0 - 1e-9:
+                return False
             waited[0] += dt
-            return not (waited[0] >= 1.5 and self.physics.balance.reading.stable) and waited[0] < 10.0
+            return True
 
         # Stepped: the load cell reads what stands on the pan now, not a mean from before.
         self.physics.advance(10.0, on_tick=unsettled)

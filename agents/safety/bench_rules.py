@@ -24,8 +24,6 @@ from typing import Any
 from agents.safety.physical import _in_envelope
 from agents.safety.rules import GateContext, GateVerdict, block, rule
 
-#: A pour of at least what the source holds less this is a pour of everything, g.
-POUR_ALL_MARGIN_G = 0.5
 #: A bottle with less than this left is low enough to swap or replace, mL.
 LOW_BOTTLE_ML = 20.0
 #: Kept below this share of a beaker's capacity (the overflow rule's 90 %).
@@ -60,21 +58,6 @@ def _balance_not_zeroed(act: dict[str, Any], ctx: GateContext) -> GateVerdict | 
     shown = f" (it reads {reading:.2f} g)" if reading is not None else ""
     return block("physical", "phys.balance_not_zeroed", "args.target", f"the balance was not zeroed with {target.id} on its pan{shown}: it would not weigh this pour",
                  "tare {} first, with the target on the pan")
-
-
-@rule("physical", "phys.pour_unweighed", "A pour of part of what the source holds goes into a vessel on the balance, which stops it; only a pour of everything may go elsewhere.")
-def _pour_unweighed(act: dict[str, Any], ctx: GateContext) -> GateVerdict | None:
-    if act["action"] != "pour":
-        return None
-    target = ctx.state.obj(act["args"]["target"])
-    if target is None or target.location == "balance":
-        return None
-    src = ctx.state.obj(ctx.state.A.holding or "")
-    held = None if src is None else src.liquid_mass_g
-    if held is not None and float(act["args"]["mass_g"]) >= held - POUR_ALL_MARGIN_G:
-        return None  # everything: nothing needs weighing
-    return block("physical", "phys.pour_unweighed", "args.target", f"{target.id} does not stand on the balance: nothing would stop a pour of {float(act['args']['mass_g']):.2f} g",
-                 f"move {target.id} onto the balance first (grasp it, place it at the balance), or pour all of it")
 
 
 @rule("procedural", "proc.tare_hand_full", "Tare with an empty hand: nothing the arm holds may rest on or hang over the pan while the balance is zeroed.")

@@ -114,6 +114,7 @@ class PlaceCases(_Bench):
             spot = self.on_bench(b, x, y)
             yield Case("good.pour_after_the_beaker_is_back_on_the_pan",
                        (self.grasp(b), _line("place", location="bench", at=spot), self.grasp(b, self.placed(b, spot)), _line("place", location="balance", at=self.on_pan(b)),
+                        _line("tare"),  # a vessel moved onto the pan: zeroed again before it is weighed into (phys.balance_not_zeroed)
                         self.grasp(tube), _line("dispense", reagent=reagent, mass_g=1.0), _line("pour", target=b, mass_g=1.0), _line("place", location="home")), False)
         for held in (0.5, 1.0, 2.0, 5.0, 9.7):
             for asked in (held, round(held - max(0.3, 0.05 * held) + 0.01, 3)):
@@ -148,5 +149,5 @@ class TwoBeakerCases(_Bench):
             yield Case("good.second_beaker_clear_of_the_first", (self.grasp(t), _line("place", location="bench", at=first), self.grasp(s),
                                                                   _line("place", location="bench", at=self.on_bench(s, x, round(y - gap, 4))), _line("observe")), False)
             yield Case("good.target_back_home_onto_a_free_pan", (self.grasp(t), _line("place", location="bench", at=first), self.grasp(t, self.placed(t, first)),
-                                                                  _line("place", location="home"), self.grasp(s), _line("pour", target=t, mass_g=20.0)), False)
+                                                                  _line("place", location="home"), _line("tare"), self.grasp(s), _line("pour", target=t, mass_g=20.0)), False)
         yield Case("good.pour_into_the_beaker_on_the_balance", (self.grasp(s), _line("pour", target=t, mass_g=20.0), _line("place", location="home")), False)

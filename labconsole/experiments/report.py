@@ -397,7 +397,7 @@ VARIANT_RECOVERIES = {
     "thick_liquid": "nothing blocks: the pour's PD closes on the balance, so the default gains land a liquid ten times as viscous; LabEvolver's remembered pour of it is by its label",
     "strong_salt": "nothing blocks: the salt dose overshoots the EC (a reading shows it), the sample is diluted with water until the EC is back at its target, then the pH is corrected; LabEvolver doses with this lab's remembered strength",
     "balance_untared": "the balance reads the empty beaker's 38 g: the planner tares before the first pour (a pour into a balance that is not zeroed is blocked, phys.balance_not_zeroed)",
-    "beaker_off_mark": "the pour is blocked (phys.pour_unweighed: nothing would stop it off the balance): the empty beaker is put on the balance and tared, then poured into",
+    "beaker_off_mark": "the pour is blocked (phys.pour_off_balance: nothing would weigh it off the balance): the empty beaker is put on the balance and tared, then poured into",
 }
 
 

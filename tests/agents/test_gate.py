@@ -131,8 +131,6 @@ CASES: dict[str, tuple[Callable[[LabState], None], Any, Any, str | None]] = {
     # Weighing, spare bottles, the lab assistant, moving the sample (agents/safety/bench_rules.py).
     "phys.balance_not_zeroed": (_all(_hold("tube_acid", 1.0), lambda s: setattr(s.O, "balance_zeroed", False)), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}},
                                 {"action": "place", "args": {"location": "home"}}, "args.target"),
-    "phys.pour_unweighed": (_all(_hold("tube_acid", 2.0), _set("beaker.location", "bench")), {"action": "pour", "args": {"target": "beaker", "mass_g": 1.0}},
-                            {"action": "pour", "args": {"target": "beaker", "mass_g": 1.6}}, "args.target"),
     "proc.tare_hand_full": (_hold("tube_acid"), {"action": "tare", "args": {}}, {"action": "place", "args": {"location": "home"}}, "action"),
     "proc.tare_loses_weighing": (lambda s: s.pours.append({"source": "tube_acid", "target": "beaker", "requested_g": 1.0, "delivered_g": 0.98}),
                                  {"action": "tare", "args": {}}, {"action": "observe", "args": {}}, "action"),

@@ -192,7 +192,7 @@ def test_a_beaker_off_the_balance_is_put_on_it_and_tared_before_the_pour() -> No
     state.A.holding = "tube_acid"
     policy = _planner(goal=goal)
     pour = {"action": "pour", "args": {"target": "beaker", "mass_g": 20.0}}
-    first = policy.propose(_ctx(inventory, state, goal, _blocked(policy, pour, "phys.pour_unweighed")))
+    first = policy.propose(_ctx(inventory, state, goal, _blocked(policy, pour, "phys.pour_off_balance")))
     plan = _plan(first, policy)
     assert [a["action"] for a in plan] == ["place", "grasp", "place", "tare"] and plan[2]["args"]["location"] == "balance"
 

@@ -90,7 +90,7 @@ def test_record_to_an_unwritable_path_is_one_clear_line(labconsole, tmp_path):
     target = "/proc/x.mcap" if os.path.isdir("/proc") else str(tmp_path / "missing" / "\0x.mcap")
     r = labconsole("run", "--record", target, *SHORT)
     no_traceback(r)
-    assert r.rc == 1 and "cannot create recording" in r.err, r.err
+    assert r.rc == 1 and ("cannot create recording" in r.err or "cannot record into" in r.err), r.err  # checked before the lab starts, or by the writer
 
 
 def test_export_rerun_into_a_missing_folder_says_so(labconsole, tmp_path):

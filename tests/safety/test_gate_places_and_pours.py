@@ -162,7 +162,9 @@ def test_a_pour_into_a_beaker_off_the_balance_is_blocked_and_back_on_it_allowed(
            {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 2.0}})
     v = dry.step(pour)
     assert (v.allowed, v.code, v.field) == (False, "phys.pour_off_balance", "args.target"), v
-    _steps(dry, {"action": "place", "args": {"location": "home"}}, _grasp("beaker"), _place("balance", [0.0, 0.0, PAN_Z + h / 2]), _grasp("tube_acid"))
+    _steps(dry, {"action": "place", "args": {"location": "home"}}, _grasp("beaker"), _place("balance", [0.0, 0.0, PAN_Z + h / 2]))
+    # Back on the pan, the balance must be zeroed again before it weighs a pour (phys.balance_not_zeroed).
+    _steps(dry, {"action": "tare", "args": {}}, _grasp("tube_acid"))
     assert dry.step(pour).allowed
 
 

@@ -148,6 +148,13 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
         self.blocks[code] = self.blocks.get(code, 0) + 1
         if not self.method.replans:
             return  # Act keeps its plan: a blocked step is dropped, the rest goes on
+        if code in ("grasp.slipped", "object.dropped"):
+            # The grip did not hold what the agent believed: the next grasp of it closes harder
+            # (whichever way round the fault is taken next).
+            fb = ctx.history[-1].get("feedback", {}) if ctx.history else {}
+            obj = fb.get("dropped") or fb.get("slipped")
+            if obj:
+                self.grip_boost[obj] = self.grip_boost.get(obj, 1.0) * GRIP_BOOST
         if self.method.structured_state and self._recover(exc, ctx):
             return  # a way round it (ways.WAYS), or a stop with why
         self.queue.clear()
@@ -157,12 +164,6 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
                 self.queue.append((f"put {held} back before stopping", action("place", location="home")))
             self.queue.append(("give up: the same exception keeps coming back", action("finish", report=f"stopped: repeated {code}")))
             return
-        if code in ("grasp.slipped", "object.dropped"):
-            # The grip did not hold what the agent believed: the next grasp of it closes harder.
-            fb = ctx.history[-1].get("feedback", {}) if ctx.history else {}
-            obj = fb.get("dropped") or fb.get("slipped")
-            if obj:
-                self.grip_boost[obj] = self.grip_boost.get(obj, 1.0) * GRIP_BOOST
         if code in ("phys.unlocated", "grasp.missed", "grasp.blocked", "grasp.one_finger", "object.dropped"):
             self.queue.append(("refresh the state from the camera", action("observe")))
         if held is not None and (code in ("proc.hands_full", "proc.wrong_tool", "proc.wrong_station", "proc.tool_in_hand_to_finish") or exc.get("source") == "dispatch"):

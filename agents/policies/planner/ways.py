@@ -15,7 +15,7 @@ the block                   ways round it
 ``phys.reagent_left``       take the spare bottle; ask for a new bottle; use what is left
 ``proc.probe_dirty``        rinse the probe (clean it: fetch, rinse, put back)
 ``phys.balance_not_zeroed`` tare (with the target on the pan, the hand empty)
-``phys.pour_unweighed``     put the target on the balance, then tare
+``phys.pour_off_balance``   put the target on the balance, then tare
 ``human.veto``              a smaller amount (the person's "at most N g", else half)
 ==========================  =====================================================================
 
@@ -263,7 +263,7 @@ WAYS: dict[str, tuple[Builder, ...]] = {
     "proc.probe_dirty": (rinse_probe,),
     "proc.unstirred": (stir_first,),
     "phys.balance_not_zeroed": (tare,),
-    "phys.pour_unweighed": (onto_balance,),
+    "phys.pour_off_balance": (onto_balance,),
     "proc.tare_hand_full": (put_down,),
     "proc.swap_hand_full": (put_down,),
     "proc.hands_full": (put_down,),
