@@ -36,16 +36,25 @@ def lab_variants(text: str) -> tuple[str, ...]:
     return names
 
 
-def add_variant_argument(p: argparse.ArgumentParser, *, repeat: str | None = None) -> None:
+def add_variant_argument(p: argparse.ArgumentParser, *, repeat: str | None = None, console: bool = False) -> None:
     """``--variant NAME[,NAME...]`` (and ``--assistant``): the lab conditions the bench is set
     up with, the same for every method. ``repeat`` says what giving it more than once means
-    (None: once only, the last one counts)."""
+    (None: once only, the last one counts). ``console``: the command can open the console, where
+    the person at it answers requests for help unless ``--assistant`` is given (its default is
+    then None: the caller picks ``auto`` headless, the person in the console)."""
     from sim.variants import VARIANTS
 
     listing = "; ".join(f"{k}: {v}" for k, v in VARIANTS.items())
     more = f" Give it again for {repeat}." if repeat else ""
     p.add_argument("--variant", type=lab_variants, action="append" if repeat else "store", default=[] if repeat else (), metavar="NAME[,NAME...]",
                    help=f"lab conditions, composed when several are named with commas ({listing}).{more}")
-    p.add_argument("--assistant", choices=["auto", "never"], default="auto",
-                   help="who answers the agent's requests for help in a headless run: auto (a lab assistant does the jobs the bench "
-                        "supports: a station moved into reach, a new bottle; the trial's record says so) or never (default auto)")
+    jobs = ("auto (a lab assistant does the jobs the bench supports: a station moved into reach, a new bottle; the trial's record "
+            "says so) or never (nobody: every request is answered cannot)")
+    if console:
+        p.add_argument("--assistant", choices=["auto", "never"], default=None,
+                       help=f"who answers the agent's requests for help: {jobs}. Headless the default is auto; in the console the person "
+                            "at the console answers (a dialog: Done / Cannot) unless --assistant is given, which hands the requests to "
+                            "that assistant there too")
+    else:
+        p.add_argument("--assistant", choices=["auto", "never"], default="auto",
+                       help=f"who answers the agent's requests for help: {jobs} (default auto)")

@@ -90,7 +90,20 @@ def summarise(event: Mapping[str, Any]) -> str:
             f"; {data.get('gate_intercepts')} gate intercepts, {_num(data.get('lab_time_s'))} s lab time"
     if t == "log":
         return f"{data.get('name', '')}: {data.get('message', '')}"
+    if t == "assistance":
+        return assistance_text(data)
     return ""
+
+
+def assistance_text(data: Mapping[str, Any]) -> str:
+    """A request for help, or its answer: ``asked for help: move_into_reach station_acid`` /
+    ``help move_into_reach station_acid: done by the person at the console (moved it)``."""
+    req = data.get("request") if isinstance(data.get("request"), Mapping) else {}
+    what = f"{req.get('request', '?')} {req.get('target') or ''}".rstrip()
+    if "answer" not in data:
+        return f"asked for help: {what}"
+    note = data.get("note") or ""
+    return f"help {what}: {data.get('answer')} by {data.get('by')}" + (f" ({note})" if note else "")
 
 
 def _measured(task: str | None, final: Mapping[str, Any]) -> str:

@@ -66,6 +66,11 @@ def llm_endpoint(base_url: str, model: str, *, api_key_env: str = "OPENAI_API_KE
     return {"base_url": base_url, "model": model, "api_key": os.environ.get(api_key_env, ""), "timeout_s": timeout_s, **policy}
 
 
+#: ``RunSpec.assistant`` when the person at the console answers requests for help (the console's
+#: default; ``labconsole.runtime.assistance.ConsoleAssistant`` asks them).
+CONSOLE_ASSISTANT = "console"
+
+
 @dataclass(kw_only=True)
 class Wiring:
     """What the wiring adds to any world's loop: which policy proposes (``planner`` or ``llm``,
@@ -92,8 +97,9 @@ class RunSpec(TrialConfig, Wiring):
     profile_seed: int = 0
     #: Lab conditions (``sim.variants.VARIANTS``) the bench is set up with, applied in order.
     variants: tuple[str, ...] = ()
-    #: Who answers the agent's requests for help when no person does (``--assistant``):
-    #: ``auto`` (a lab assistant does the jobs the bench supports) or ``never``.
+    #: Who answers the agent's requests for help (``--assistant``): ``auto`` (a lab assistant
+    #: does the jobs the bench supports), ``never`` (nobody), or :data:`CONSOLE_ASSISTANT` (the
+    #: person at the console: a console trial only; ``labconsole.runtime.assistance``).
     assistant: str = "auto"
     #: An existing recording is never replaced silently: "new_name" records to NAME-2.mcap
     #: (and says so), "replace" is ``--force``, "error" refuses.
@@ -251,6 +257,9 @@ class Session:
         """
         from agents.loop.assistance import assistant_for
         from agents.loop.trial import TrialRunner, new_trial_id
+
+        if assistant is None and spec.assistant == CONSOLE_ASSISTANT:
+            raise ValueError("assistant 'console' is the person at the console: only a console trial has one; use auto or never")
         from agents.policies import make_policy
 
         policy = make_policy(spec.policy, **spec.llm, cassette=self.cassette) if spec.policy == "llm" else make_policy(spec.policy)

@@ -124,7 +124,7 @@ def _describe_labware(item: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
-def plan_command(goal: Goal, method: str, max_steps: int, lab_id: str = "lab-1", profile_seed: int = 0) -> list[str]:
+def plan_command(goal: Goal, method: str, max_steps: int, lab_id: str = "lab-1", profile_seed: int = 0, variants: tuple[str, ...] = ()) -> list[str]:
     """``labconsole plan ... --json`` for this trial (no bank): what the console runs in a
     process of its own, so building the bench (MuJoCo) never holds the UI's interpreter."""
     import sys
@@ -137,15 +137,19 @@ def plan_command(goal: Goal, method: str, max_steps: int, lab_id: str = "lab-1",
         args += ["--target-ec", repr(goal.target_ec_us_cm), "--ec-tolerance", repr(goal.ec_tolerance_us_cm)]
     if goal.task == "pour":
         args += ["--liquid", str(goal.liquid), "--mass", repr(goal.target_mass_g)]
+    if variants:
+        args += ["--variant", ",".join(variants)]
     return args
 
 
-def bench_inventory(goal: Goal, lab_id: str = "lab-1", profile_seed: int = 0) -> list[dict[str, Any]]:
-    """The inventory sheet of the goal's scenario, from a lab built for it (no camera), in s ~1."""
+def bench_inventory(goal: Goal, lab_id: str = "lab-1", profile_seed: int = 0, variants: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+    """The inventory sheet of the goal's scenario, from a lab built for it (no camera) with the
+    lab ``variants`` (``sim.variants``) applied, in s ~1."""
     from sim import Lab, LabCfg
+    from sim.variants import apply_variants
 
     scenario = f"pour:{goal.liquid}" if goal.task == "pour" else goal.task
-    lab = Lab(LabCfg(lab_id=lab_id, profile_seed=profile_seed, camera=False), seed=1, scenario=scenario)
+    lab = Lab(apply_variants(tuple(variants), LabCfg(lab_id=lab_id, profile_seed=profile_seed, camera=False)), seed=1, scenario=scenario)
     try:
         return lab.inventory()
     finally:

@@ -11,6 +11,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 
 from labconsole.app.commands import ConsoleCommands, take_screenshot
+from labconsole.app.screens.assistance import AssistanceModal
 from labconsole.app.screens.confirm import ConfirmScreen
 from labconsole.app.screens.dialog import Dialog
 from labconsole.app.screens.edit import EditModal
@@ -129,7 +130,7 @@ class LabConsoleApp(App):
         """(scope, class) for each class that declares key bindings (help screen, docs, tests)."""
         return [
             ("everywhere", cls), ("run", RunScreen), ("memory", MemoryScreen), ("replay", ReplayScreen),
-            ("veto", VetoModal), ("edit", EditModal), ("rule", RuleEditor), ("new trial", NewTrialScreen),
+            ("veto", VetoModal), ("help request", AssistanceModal), ("edit", EditModal), ("rule", RuleEditor), ("new trial", NewTrialScreen),
             ("open recording", OpenRecordingScreen), ("confirm", ConfirmScreen), ("help", HelpScreen),
         ]
 

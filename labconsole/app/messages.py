@@ -80,6 +80,25 @@ class ApprovalResolved(Message, bubble=False):
         self.kind, self.action, self.reason = kind, action, reason
 
 
+class AssistanceRequested(Message, bubble=False):
+    """The trial waits for the person at the console to do a job at the bench (done / cannot).
+
+    ``request`` has ``request``, ``target`` and ``reason`` (the agent's text); ``context`` ``step``.
+    """
+
+    def __init__(self, request: dict[str, Any], context: dict[str, Any]) -> None:
+        super().__init__()
+        self.request, self.context = request, context
+
+
+class AssistanceAnswered(Message, bubble=False):
+    """The person answered a request for help (posted by the console as it hands the answer over)."""
+
+    def __init__(self, done: bool, note: str = "") -> None:
+        super().__init__()
+        self.done, self.note = done, note
+
+
 class PreviewReady(Message, bubble=False):
     """The predicted effect of the pending action with hash ``action_hash``."""
 
@@ -125,6 +144,8 @@ def message_for(record: Any) -> Message:
         return CameraFrame(thumbnail_pixels(record), record.t_lab, record.seq)
     if isinstance(record, protocol.ApprovalRequest):
         return ApprovalRequested(record.action, record.context)
+    if isinstance(record, protocol.AssistanceRequest):
+        return AssistanceRequested(record.request, record.context)
     if isinstance(record, protocol.PreviewResult):
         return PreviewReady(record.action_hash, record.prediction)
     if isinstance(record, protocol.TrialEnded):

@@ -13,7 +13,7 @@ from typing import Any
 from labconsole.runtime.series import SensorSeries
 
 #: Event types the event log shows (sensor, camera and state would drown it).
-LOGGED = frozenset({"trial.start", "dispatch", "checkpoint", "memory", "trial.end", "log"})
+LOGGED = frozenset({"trial.start", "dispatch", "checkpoint", "memory", "trial.end", "log", "assistance"})
 
 
 @dataclass(frozen=True)
@@ -120,6 +120,8 @@ def _level(event: dict[str, Any]) -> str:
         return str(data.get("level", "info"))
     if t == "trial.end":
         return "success" if data.get("success") else "warning"
+    if t == "assistance":
+        return {"done": "success", "cannot": "warning"}.get(str(data.get("answer")), "info")
     return "info"
 
 

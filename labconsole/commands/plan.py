@@ -35,7 +35,7 @@ def handle(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     bank = _bank(args.memory)
     try:
-        plan = plan_trial(goal, args.method, bench_inventory(goal, args.lab_id, args.profile_seed), max_steps=args.max_steps, bank=bank)
+        plan = plan_trial(goal, args.method, bench_inventory(goal, args.lab_id, args.profile_seed, tuple(args.variant)), max_steps=args.max_steps, bank=bank)
     finally:
         if bank is not None:
             bank.close()

@@ -23,8 +23,8 @@ EXIT_CODES = """exit codes:
 """
 
 
-def add_trial_arguments(p: argparse.ArgumentParser) -> None:
-    """Arguments shared by ``run`` and ``evolve``."""
+def add_trial_arguments(p: argparse.ArgumentParser, *, console: bool = False) -> None:
+    """Arguments shared by ``run``, ``evolve`` and ``plan`` (``console``: the command can open the console)."""
     p.add_argument("--task", choices=TASKS, default="ph", help="ph (target pH), phec (pH and EC), pour (mass of a liquid); default ph")
     lo, hi = REACHABLE_PH
     p.add_argument("--target", type=float, default=None, metavar="PH", help=f"target pH, {lo}..{hi} on this bench; default {DEFAULT_TARGET_PH['ph']} for ph, {DEFAULT_TARGET_PH['phec']} for phec")
@@ -42,7 +42,7 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-steps", type=int, default=120, help="give up after this many Operator steps (default 120)")
     from labconsole.arguments import add_variant_argument
 
-    add_variant_argument(p)
+    add_variant_argument(p, console=console)
     add_llm_arguments(p)
 
 
@@ -68,7 +68,7 @@ def goal_from_args(args: argparse.Namespace) -> Goal:
 def spec_from_args(args: argparse.Namespace, **overrides: Any) -> RunSpec:
     llm = llm_from_args(args) if args.policy == "llm" else {}
     fields = dict(goal=goal_from_args(args), method=args.method, policy=args.policy, seed=args.seed, lab_id=args.lab_id, profile_seed=args.profile_seed, memory=args.memory,
-                  record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps, variants=tuple(args.variant), assistant=args.assistant)
+                  record=getattr(args, "record", None), llm=llm, max_steps=args.max_steps, variants=tuple(args.variant), assistant=args.assistant or "auto")
     fields.update(overrides)
     return RunSpec(**fields)
 
@@ -79,7 +79,7 @@ def register(subparsers: Any) -> None:
                                           "--json, or when stdout is not a terminal) the trial runs without UI, progress goes to stderr and a "
                                           "summary (one JSON object with --json) to stdout.",
                               epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_trial_arguments(p)
+    add_trial_arguments(p, console=True)
     p.add_argument("--record", metavar="PATH", default=None, help="MCAP recording: a .mcap file, or a folder for one file per trial. "
                    "The console records every trial, by default into $XDG_DATA_HOME/labconsole/recordings (~/.local/share/...); a headless "
                    "run records only when given --record. An existing file is never replaced: the trial records to NAME-2.mcap and says so "
@@ -145,6 +145,12 @@ def handle(args: argparse.Namespace) -> int:
             scratch = ScratchBank.start(spec.memory or default_bank_path(), data_folder() / "scratch")
             spec = replace(spec, memory=str(scratch.path))
             print(f"labconsole: the trials learn in a scratch copy of {scratch.original} ({scratch.path})", file=sys.stderr)
+        from dataclasses import replace
+
+        from labconsole.session import CONSOLE_ASSISTANT
+
+        # In the console the person at it answers requests for help, unless --assistant was given.
+        spec = replace(spec, assistant=args.assistant or CONSOLE_ASSISTANT)
         rc = run_console(spec, approval=args.approval or "risky", scratch=scratch)
         if note:
             print(f"labconsole: {note}", file=sys.stderr)  # the console has cleared the screen by now

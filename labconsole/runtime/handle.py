@@ -61,6 +61,9 @@ class TrialHandle(Protocol):
     def resolve(self, kind: str, action: dict[str, Any] | None = None, reason: str = "") -> None:
         """Hand a person's decision (``approve``, ``veto``, ``edit``) to the waiting trial."""
 
+    def answer_assistance(self, done: bool, note: str = "") -> None:
+        """Hand the person's answer to the waiting request for help: done, or cannot with ``note``."""
+
     def preview(self, action: dict[str, Any], holding: Any, action_hash: str) -> None:
         """Run ``action`` on a copy of the lab; the sink gets a ``PreviewResult``."""
 
@@ -74,7 +77,7 @@ class TrialHandle(Protocol):
     def resume(self) -> None: ...
 
     def stop(self) -> None:
-        """Stop now: no further action is dispatched; a pending request is cancelled."""
+        """Stop now: no further action is dispatched; a pending request (approval or help) is cancelled."""
 
     def close_session_when_done(self) -> None:
         """The console is quitting: close the lab and bank once the trial has stopped."""
@@ -95,7 +98,7 @@ def trial_state(live: TrialHandle | None, *, error: str | None = None, ended: bo
         live: The trial's handle (None: no trial yet).
         error: The error the trial ended with, if any.
         ended: Its result has arrived.
-        waiting: An action waits for a person's decision.
+        waiting: An action waits for a person's decision, or a request for help for their answer.
     """
     if live is None:
         return "NO TRIAL"

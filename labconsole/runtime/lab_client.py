@@ -254,6 +254,9 @@ class LabProcessTrial:
     def resolve(self, kind: str, action: dict[str, Any] | None = None, reason: str = "") -> None:
         self._send(p.Decide(kind, action, reason))
 
+    def answer_assistance(self, done: bool, note: str = "") -> None:
+        self._send(p.AnswerAssistance(done, note))
+
     def preview(self, action: dict[str, Any], holding: Any, action_hash: str) -> None:
         self._send(p.RequestPreview(action, holding, action_hash))
 

@@ -4,7 +4,7 @@ The simulator and the agent are CPU-bound Python: in the console's own process a
 takes half of the interpreter lock and every key waits for it. In a child process the trial
 has a core of its own and the UI keeps the other. The child holds the one Session (lab + bank)
 and runs trials in its main thread, through the same :class:`LiveTrial` the in-process mode
-uses; a reader thread takes the console's commands (decisions, previews, pause, stop, mode,
+uses; a reader thread takes the console's commands (decisions, answers to requests for help, previews, pause, stop, mode,
 rules, speed, bank reads) while a trial runs.
 
 Every frame either way is one record of ``runtime/protocol.py``, packed to JSON bytes: the
@@ -111,6 +111,8 @@ class LabHost:
             return
         if isinstance(record, p.Decide):
             trial.resolve(record.kind, action=record.action, reason=record.reason)
+        elif isinstance(record, p.AnswerAssistance):
+            trial.answer_assistance(record.done, record.note)
         elif isinstance(record, p.Pause):
             trial.pause()
         elif isinstance(record, p.Resume):

@@ -15,10 +15,11 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from agents.safety.approval import ApprovalPolicy, ApprovalRule, InteractiveApprover, evaluate_rules
 from agents.loop.trial import TrialControl
+from labconsole.runtime.assistance import CONSOLE, ConsoleAssistant
 from labconsole.runtime.handle import Sink, pause_signal
 from labconsole.runtime.pacing import LabPacer
 from labconsole.runtime.preview import clone_lab, predict
-from labconsole.runtime.protocol import ApprovalRequest, PreviewResult, SeriesUpdate, TrialEnded, TrialEvent
+from labconsole.runtime.protocol import ApprovalRequest, AssistanceRequest, PreviewResult, SeriesUpdate, TrialEnded, TrialEvent
 from labconsole.runtime.series import SensorSeries
 from labconsole.runtime.thumbnail import thumbnail_record
 
@@ -50,6 +51,10 @@ class LiveTrial:
         self.approver = InteractiveApprover(policy)
         self.approver.on_request = self._on_request
         self.control = TrialControl()
+        # The person at the console answers requests for help unless the spec names a headless
+        # assistant (``--assistant auto|never`` given to the console).
+        self.assistant = ConsoleAssistant(self._on_assistance) if spec.assistant == CONSOLE else None
+        self._step = 0
         self.pacer = LabPacer(speed, interrupt=self.control.stop)
         self.series = SensorSeries()
         self.sink = sink
@@ -72,7 +77,8 @@ class LiveTrial:
         try:
             s = self.spec
             self.session = self.session_provider(s) if self.session_provider else Session.open(s)
-            result = run_trial(self.session, self.spec, approver=self.approver, subscribers=[self._on_event], control=self.control)
+            result = run_trial(self.session, self.spec, approver=self.approver, subscribers=[self._on_event], control=self.control,
+                               assistant=self.assistant)
             self.sink(TrialEnded(result.to_dict()))
         except Exception as exc:  # shown in the UI, not swallowed
             self.sink(TrialEnded(None, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
@@ -97,6 +103,7 @@ class LiveTrial:
 
     def _on_event(self, event: dict[str, Any]) -> None:
         t = event["type"]
+        self._step = event.get("step", self._step)
         self.pacer.wait_for(float(event["t_lab"]))
         if self.series.observe(event):
             self._series_news = True
@@ -119,6 +126,9 @@ class LiveTrial:
 
     def _on_request(self, action: dict[str, Any], context: dict[str, Any]) -> None:
         self.sink(ApprovalRequest(action, {k: v for k, v in context.items() if k != "state"}))
+
+    def _on_assistance(self, request: dict[str, Any], context: dict[str, Any]) -> None:
+        self.sink(AssistanceRequest(request, {**context, "step": self._step}))
 
     # ------------------------------------------------------------------ from the UI thread
 
@@ -159,6 +169,16 @@ class LiveTrial:
         with self.lab_lock:
             self.approver.resolve(kind, action=action, reason=reason)
 
+    @property
+    def assistance_pending(self) -> dict[str, Any] | None:
+        """The request for help waiting for the person now (None: none)."""
+        return self.assistant.pending if self.assistant is not None else None
+
+    def answer_assistance(self, done: bool, note: str = "") -> None:
+        """Hand the person's answer (done, or cannot with ``note``) to the waiting request for help."""
+        if self.assistant is not None:
+            self.assistant.resolve(done, note)
+
     def preview(self, action: dict[str, Any], holding: Any, action_hash: str) -> None:
         """Run ``action`` on a copy of the lab; the sink gets a :class:`PreviewResult` (a worker's body)."""
         with self.lab_lock:
@@ -183,9 +203,11 @@ class LiveTrial:
             self.control.resume.set()
 
     def stop(self) -> None:
-        """Stop now: no further action is dispatched; a pending request is cancelled."""
+        """Stop now: no further action is dispatched; a pending request (approval or help) is cancelled."""
         self.control.stop.set()
         self.approver.cancelled = True
+        if self.assistant is not None:
+            self.assistant.cancel()
         self.control.pause_at_checkpoint.clear()
 
 

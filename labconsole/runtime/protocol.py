@@ -71,6 +71,18 @@ class ApprovalRequest:
 
 
 @dataclass(frozen=True)
+class AssistanceRequest:
+    """The trial waits for the person at the console to do a job at the bench, or say they cannot.
+
+    ``request`` is the agent's ``request_assistance`` arguments (``request``, ``target``,
+    ``reason``: the reason is the agent's own text, shown as data); ``context`` has ``step``.
+    """
+
+    request: dict[str, JSON]
+    context: dict[str, JSON]
+
+
+@dataclass(frozen=True)
 class Prediction:
     """What a copy of the lab did with a pending action (see ``runtime/preview.py``): readings
     a person could see before and after (g, pH, uS/cm), what is held, the fault, lab time (s)."""
@@ -168,6 +180,14 @@ class Decide:
 
 
 @dataclass(frozen=True)
+class AnswerAssistance:
+    """The person's answer to the waiting :class:`AssistanceRequest`: done, or cannot (with ``note``)."""
+
+    done: bool
+    note: str = ""
+
+
+@dataclass(frozen=True)
 class RequestPreview:
     """Run ``action`` on a copy of the lab; ``holding`` is what the state says is held."""
 
@@ -227,9 +247,9 @@ class Close:
 
 
 #: Records a trial hands to the console (through the sink, or over the wire).
-TO_CONSOLE: tuple[type, ...] = (TrialEvent, SeriesUpdate, CameraThumbnail, ApprovalRequest, PreviewResult, TrialEnded, TrialClosed, BankReply)
+TO_CONSOLE: tuple[type, ...] = (TrialEvent, SeriesUpdate, CameraThumbnail, ApprovalRequest, AssistanceRequest, PreviewResult, TrialEnded, TrialClosed, BankReply)
 #: Records the console sends to the lab process.
-TO_LAB: tuple[type, ...] = (StartTrial, Decide, RequestPreview, Pause, Resume, Stop, SetMode, SetRules, SetSpeed, BankCall, Close)
+TO_LAB: tuple[type, ...] = (StartTrial, Decide, AnswerAssistance, RequestPreview, Pause, Resume, Stop, SetMode, SetRules, SetSpeed, BankCall, Close)
 #: Every record of the protocol, by the name its frames carry.
 RECORDS: dict[str, type] = {cls.__name__: cls for cls in TO_CONSOLE + TO_LAB}
 

@@ -39,12 +39,14 @@ STRATEGIES: dict[type, st.SearchStrategy] = {
     p.SeriesUpdate: st.builds(p.SeriesUpdate, points, finite),
     p.CameraThumbnail: thumbnails(),
     p.ApprovalRequest: st.builds(p.ApprovalRequest, json_objects, json_objects),
+    p.AssistanceRequest: st.builds(p.AssistanceRequest, json_objects, json_objects),
     p.PreviewResult: st.builds(p.PreviewResult, st.text(max_size=16), predictions),
     p.TrialEnded: st.builds(p.TrialEnded, st.none() | json_objects, opt_text),
     p.TrialClosed: st.builds(p.TrialClosed),
     p.BankReply: st.builds(p.BankReply, st.integers(0, 10**9), json_values, opt_text),
     p.StartTrial: st.builds(p.StartTrial, json_objects, st.sampled_from(["always", "risky", "never"]), st.lists(json_objects, max_size=3), speeds),
     p.Decide: st.builds(p.Decide, st.sampled_from(["approve", "veto", "edit"]), st.none() | json_objects, st.text(max_size=20)),
+    p.AnswerAssistance: st.builds(p.AnswerAssistance, st.booleans(), st.text(max_size=20)),
     p.RequestPreview: st.builds(p.RequestPreview, json_objects, opt_text, st.text(max_size=16)),
     p.Pause: st.builds(p.Pause),
     p.Resume: st.builds(p.Resume),
@@ -115,7 +117,7 @@ def test_odd_values_in_a_free_payload_arrive_as_what_a_person_would_read():
 
 
 def test_the_console_turns_each_shown_record_into_its_message(scripted_events):
-    from labconsole.app.messages import ApprovalRequested, CameraFrame, LabEvent, PreviewReady, SensorsUpdated, TrialFinished, message_for
+    from labconsole.app.messages import ApprovalRequested, AssistanceRequested, CameraFrame, LabEvent, PreviewReady, SensorsUpdated, TrialFinished, message_for
 
     camera = next(e for e in scripted_events if e["type"] == "camera")
     from labconsole.runtime.thumbnail import thumbnail_record
@@ -125,8 +127,10 @@ def test_the_console_turns_each_shown_record_into_its_message(scripted_events):
     assert isinstance(frame, CameraFrame) and frame.rgb.shape == (thumb.height, thumb.width, 3) and frame.seq == camera["seq"]
     prediction = p.Prediction({"action": "wait", "args": {}}, True, None, "ok", 2.0, {}, {})
     shown = [message_for(r) for r in (p.TrialEvent(scripted_events[3]), p.SeriesUpdate({"ph": [(1.0, 7.3)]}, 1.0), p.ApprovalRequest({"action": "wait"}, {"step": 2}),
-                                       p.PreviewResult("h", prediction), p.TrialEnded({"success": True}))]
-    assert [type(m) for m in shown] == [LabEvent, SensorsUpdated, ApprovalRequested, PreviewReady, TrialFinished]
+                                       p.PreviewResult("h", prediction), p.TrialEnded({"success": True}),
+                                       p.AssistanceRequest({"request": "move_into_reach", "target": "station_acid", "reason": "[b]x[/b]"}, {"step": 11}))]
+    assert [type(m) for m in shown] == [LabEvent, SensorsUpdated, ApprovalRequested, PreviewReady, TrialFinished, AssistanceRequested]
+    assert shown[5].request["reason"] == "[b]x[/b]" and shown[5].context == {"step": 11}
     assert shown[0].event == scripted_events[3] and shown[1].snapshot.latest("ph") == 7.3 and shown[3].prediction is prediction
     for internal in (p.TrialClosed(), p.BankReply(1, None), p.Stop()):
         with pytest.raises(TypeError):

@@ -17,7 +17,7 @@ from agents.goals import POUR_LIQUIDS, goal_problems
 from labconsole.app.screens.dialog import Dialog, dialog_foot
 from labconsole.app.screens.trial_form import TRIAL_FIELDS, field_of
 from labconsole.runtime.pacing import parse_speed
-from labconsole.session import RunSpec, goal_for, llm_endpoint
+from labconsole.session import CONSOLE_ASSISTANT, RunSpec, goal_for, llm_endpoint
 
 LIQUIDS = POUR_LIQUIDS
 #: Seconds the form must rest before its plan is worked out again.
@@ -67,8 +67,20 @@ def build_spec(fields: dict[str, str], base: RunSpec | None = None) -> RunSpec:
                            fields.get("llm_model") or os.environ.get("LABCONSOLE_LLM_MODEL", "default"), api_key_env=key_env,
                            mode=fields.get("llm_mode") or "auto")
     chosen = dict(goal=goal, method=fields.get("method", "labevolver"), policy=policy, seed=1 if seed is None else seed,
-                  max_steps=120 if max_steps is None else max_steps, llm=llm)
-    return replace(base, **chosen) if base is not None else RunSpec(**chosen)
+                  max_steps=120 if max_steps is None else max_steps, llm=llm, variants=lab_variants(fields.get("variants", "")))
+    # A trial started from the console with nothing to keep: the person at it answers requests for help.
+    return replace(base, **chosen) if base is not None else RunSpec(**chosen, assistant=CONSOLE_ASSISTANT)
+
+
+def lab_variants(text: str) -> tuple[str, ...]:
+    """``"out_of_reach, probe_dirty"`` -> the variants, checked (``sim.variants``); empty: the plain
+    bench. ValueError starts ``lab variants:`` and names the known ones for an unknown name."""
+    from sim.variants import parse_variants
+
+    try:
+        return parse_variants(text)
+    except ValueError as exc:
+        raise ValueError(f"lab variants: {exc}") from None
 
 
 class PlanReady(Message, bubble=False):
@@ -166,7 +178,7 @@ class NewTrialScreen(Dialog[NewTrial | None]):
         except ValueError as exc:
             self._show_plan([], f"no plan until the form is right: {exc}")
             return
-        key = (spec.goal.to_dict().__repr__(), spec.method, spec.max_steps, spec.lab_id, spec.profile_seed)
+        key = (spec.goal.to_dict().__repr__(), spec.method, spec.max_steps, spec.lab_id, spec.profile_seed, spec.variants)
         if key == self._plan_key:
             return
         self._plan_key = key
@@ -182,7 +194,7 @@ class NewTrialScreen(Dialog[NewTrial | None]):
         try:
             # `labconsole plan` in a process of its own: building the bench (MuJoCo) in this one
             # would hold the interpreter lock and freeze the keys for seconds.
-            done = subprocess.run(plan_command(spec.goal, spec.method, spec.max_steps, spec.lab_id, spec.profile_seed),
+            done = subprocess.run(plan_command(spec.goal, spec.method, spec.max_steps, spec.lab_id, spec.profile_seed, spec.variants),
                                   capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
             if done.returncode != 0:
                 raise RuntimeError(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"exit status {done.returncode}")

@@ -15,6 +15,8 @@ from agents.safety.approval import MODES, ApprovalRule, action_hash
 from labconsole.app.messages import (
     ApprovalRequested,
     ApprovalResolved,
+    AssistanceAnswered,
+    AssistanceRequested,
     CameraFrame,
     LabEvent,
     PreviewReady,
@@ -25,6 +27,7 @@ from labconsole.app.messages import (
 )
 from labconsole.app.model import TrialModel
 from labconsole.app.screens.after_trial import AfterTrialActions
+from labconsole.app.screens.assistance import AssistanceModal, HelpAnswer, job_text
 from labconsole.app.screens.edit import EditModal
 from labconsole.app.screens.new_trial import NewTrial, NewTrialScreen
 from labconsole.app.screens.rule_editor import RuleEdit, RuleEditor
@@ -55,6 +58,7 @@ class RunScreen(AfterTrialActions, Screen):
         Binding("e", "edit", "Edit", id="approval.edit", tooltip="Edit the pending action as JSON; the gate checks the edit again"),
         Binding("l", "like", "Approve like this", id="approval.like", tooltip="Approve, and add a rule that approves actions like this one from now on"),
         Binding("p", "preview", "Preview", id="approval.preview", tooltip="Run the pending action on a copy of the lab and show what it would do"),
+        Binding("h", "answer_help", "Answer help", id="assistance.answer", tooltip="Answer the agent's request for help (done / cannot): the trial waits for it"),
         Binding("m", "cycle_mode", "Mode", id="approval.mode", tooltip="Approval mode: always (every action), risky (rules decide), never"),
         Binding("u", "new_rule", "Rule", id="approval.rules", tooltip="Add an approval rule (select one in the rules table to change or delete it)"),
         Binding("r", "toggle_raw", "Raw", id="proposal.raw", tooltip="Show or hide the policy's raw output"),
@@ -94,6 +98,8 @@ class RunScreen(AfterTrialActions, Screen):
         self._series: SeriesSnapshot | None = None
         self._series_dirty = False
         self.memory_ops: dict[str, int] = {}  # what the running trial changed in the bank, by op
+        #: The request for help waiting for the person, ``(request, context)`` (None: none waits).
+        self.assistance: tuple[dict[str, Any], dict[str, Any]] | None = None
 
     # ------------------------------------------------------------------ layout
 
@@ -130,7 +136,7 @@ class RunScreen(AfterTrialActions, Screen):
             self.view.clear()
         self.spec, self.speed = spec, speed
         self.model, self.error, self._series, self._changed = TrialModel(), None, None, set()
-        self.memory_ops = {}
+        self.memory_ops, self.assistance = {}, None
         post, token = self.post_message, id(spec)
 
         def sink(record: Any) -> None:
@@ -221,6 +227,49 @@ class RunScreen(AfterTrialActions, Screen):
         self._status()
         self.app.bell()
 
+    # ------------------------------------------------------------------ requests for help
+
+    def on_assistance_requested(self, message: AssistanceRequested) -> None:
+        if not self._current(message):
+            return
+        self._flush_view()
+        self.assistance = (message.request, message.context)
+        self.view.log.note(f"the agent asks for your help: {job_text(message.request)}; the trial waits for Done or Cannot (h)", "warning", self.model.t_lab)
+        self.refresh_bindings()
+        self._status()
+        self.app.bell()
+        self.action_answer_help()
+
+    def action_answer_help(self) -> None:
+        """Open the help dialog on the waiting request (again, after Esc closed it)."""
+        if self.assistance is None or isinstance(self.app.screen, AssistanceModal):
+            return
+        request, context = self.assistance
+
+        def done(answer: HelpAnswer | None) -> None:
+            if answer is None:
+                if self.assistance is not None:
+                    self.notify("the request for help still waits: h answers it")
+                return
+            self._answer_help(answer)
+
+        self.app.push_screen(AssistanceModal(request, context), done)
+
+    def _answer_help(self, answer: HelpAnswer) -> None:
+        if self.live is None or self.assistance is None:
+            return
+        self.live.answer_assistance(answer.done, answer.note)
+        self.assistance = None
+        self.post_message(AssistanceAnswered(answer.done, answer.note))
+        self.refresh_bindings()
+        self._status()
+
+    def _drop_help_request(self) -> None:
+        """The trial ended or stopped: its request for help no longer waits (the dialog closes)."""
+        self.assistance = None
+        if isinstance(self.app.screen, AssistanceModal):
+            self.app.screen.dismiss(None)
+
     def on_preview_ready(self, message: PreviewReady) -> None:
         pane = self.query_one(ProposalPane)
         if self._current(message) and pane.pending is not None and action_hash(pane.pending) == message.action_hash:
@@ -241,6 +290,7 @@ class RunScreen(AfterTrialActions, Screen):
             return
         self._flush_view()
         self.query_one(ProposalPane).set_pending(None)
+        self._drop_help_request()
         self.error = message.error
         if message.error:
             self.view.log.note(f"the trial stopped with an error:\n{message.error}", "error", self.model.t_lab)
@@ -265,7 +315,7 @@ class RunScreen(AfterTrialActions, Screen):
     # ------------------------------------------------------------------ status
 
     def trial_state(self) -> str:
-        return trial_state(self.live, error=self.error, ended=self.model.result is not None, waiting=self.query_one(ProposalPane).pending is not None)
+        return trial_state(self.live, error=self.error, ended=self.model.result is not None, waiting=self.query_one(ProposalPane).pending is not None or self.assistance is not None)
 
     def _status(self) -> None:
         s = self.spec
@@ -292,6 +342,8 @@ class RunScreen(AfterTrialActions, Screen):
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action in _NEEDS_PENDING:
             return self.live is not None and self.query_one(ProposalPane).pending is not None
+        if action == "answer_help":
+            return self.live is not None and self.assistance is not None
         if action in ("toggle_pause", "stop"):
             return self.live is not None and not self.live.finished
         if action == "report":
@@ -428,6 +480,7 @@ class RunScreen(AfterTrialActions, Screen):
     def action_stop(self) -> None:
         if self.live is not None and not self.live.finished:
             self.live.stop()
+            self._drop_help_request()  # stopping answers it: cannot, "the trial was stopped"
             self.view.log.note("stop requested: nothing more is dispatched", "warning", self.model.t_lab)
             self._status()
 

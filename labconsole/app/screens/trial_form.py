@@ -4,7 +4,7 @@ Each :class:`TrialField` says what the person types or picks, where its first va
 (the running trial's spec), and when it applies (a pour's liquid only for ``pour``; the LLM's
 endpoint only for the ``llm`` policy). The dialog builds its widgets from :data:`TRIAL_FIELDS`
 and hands the values of the fields that apply to :func:`labconsole.app.screens.new_trial.build_spec`,
-so a new choice (a lab variant, say) is one entry here and one argument there.
+so a new choice is one entry here and one argument there (the lab variants are one).
 """
 
 from __future__ import annotations
@@ -77,6 +77,8 @@ TRIAL_FIELDS: tuple[TrialField, ...] = (
     TrialField("liquid", "liquid", lambda spec, speed: getattr(getattr(spec, "goal", None), "liquid", None) or DEFAULT_LIQUID,
                choices=[(x, x) for x in POUR_LIQUIDS], applies=_for_tasks("pour")),
     TrialField("mass", "mass g", _goal("target_mass_g"), placeholder="20", applies=_for_tasks("pour")),
+    TrialField("variants", "lab variants", lambda spec, speed: ",".join(getattr(spec, "variants", None) or ()),
+               placeholder="none: the plain bench (e.g. out_of_reach,probe_dirty)"),
     TrialField("method", "method", _spec("method", "labevolver"), choices=[(m, m) for m in METHODS]),
     TrialField("policy", "policy", _spec("policy", "planner"), choices=[("planner (offline)", "planner"), ("LLM endpoint", "llm")]),
     TrialField("llm_base_url", "LLM base URL", _llm("base_url"), placeholder="http://127.0.0.1:8080/v1", applies=lambda v: v.get("policy") == "llm"),
@@ -93,7 +95,8 @@ TRIAL_FIELDS: tuple[TrialField, ...] = (
 #: Which field a goal problem (agents.goals.goal_problems) is about, by how its sentence starts.
 PROBLEM_FIELDS = (("target pH", "target"), ("pH tolerance", "tolerance"), ("target EC", "target_ec"), ("EC tolerance", "ec_tolerance"),
                   ("target mass", "mass"), ("unknown liquid", "liquid"), ("seed", "seed"), ("max steps", "max_steps"), ("speed", "speed"),
-                  ("mass", "mass"), ("EC", "target_ec"), ("LLM key variable", "llm_key_env"))
+                  ("mass", "mass"), ("EC", "target_ec"), ("LLM key variable", "llm_key_env"),
+                  ("lab variants", "variants"))
 
 
 def field_of(problem: str) -> str | None:

@@ -15,7 +15,7 @@ NARROW_WIDTH = 100
 #: Below this many rows, its short layout: every row at its minimum height.
 SHORT_HEIGHT = 36
 #: The actions a compact footer keeps, in order of need.
-COMPACT_ACTIONS = ("approve", "veto", "edit", "preview", "help", "quit", "toggle_pause", "new_trial", "report", "like", "stop", "memory",
+COMPACT_ACTIONS = ("approve", "veto", "edit", "preview", "answer_help", "help", "quit", "toggle_pause", "new_trial", "report", "like", "stop", "memory",
                    "close", "run_query", "play", "next_step", "prev_step", "next_pane")
 
 
