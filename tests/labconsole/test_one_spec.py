@@ -103,3 +103,29 @@ def test_the_evolve_json_config_keeps_its_keys():
     assert list(EvolveConfig().to_dict()) == ["task", "trials", "first_trial", "seed", "method", "policy", "lab", "lab_id", "profile_seed", "memory",
                                               "new_bottle_every", "target", "targets", "tolerance", "target_ec", "vary_sample", "max_steps",
                                               "forgetting", "max_records", "record", "strategist", "stream", "variants", "variant_turns", "turn_offset", "assistant"]
+
+
+def test_the_dialogs_lab_variants_reach_the_spec_as_the_clis_do():
+    from labconsole.app.screens.new_trial import build_spec
+    from labconsole.commands.run import spec_from_args
+
+    cli = spec_from_args(_run_args("--variant", "out_of_reach,probe_dirty"))
+    dialog = build_spec({"task": "ph", "variants": " out_of_reach, probe_dirty "})
+    assert dialog == cli and dialog.variants == ("out_of_reach", "probe_dirty")
+    base = RunSpec(goal=goal_for("ph"), variants=("small_beaker",), assistant="console")
+    assert build_spec({"task": "ph", "variants": ""}, base).variants == ()  # empty: the plain bench
+    assert build_spec({"task": "ph", "variants": "tube_low"}, base).assistant == "console"  # who answers stays
+
+
+def test_the_dialog_refuses_an_unknown_lab_variant_naming_the_known_ones():
+    from labconsole.app.screens.new_trial import build_spec
+    from labconsole.app.screens.trial_form import field_of
+    from sim.variants import CATALOGUE
+
+    with pytest.raises(ValueError) as refused:
+        build_spec({"task": "ph", "variants": "out_of_reach,mouldy_beaker"})
+    said = str(refused.value)
+    assert "mouldy_beaker" in said and all(name in said for name in CATALOGUE) and field_of(said) == "variants"
+    with pytest.raises(ValueError, match="sample_mass") as clash:  # two that change the same thing do not compose
+        build_spec({"task": "ph", "variants": "small_beaker,sample_mass"})
+    assert field_of(str(clash.value)) == "variants"

@@ -17,7 +17,7 @@ from agents.goals import POUR_LIQUIDS, goal_problems
 from labconsole.app.screens.dialog import Dialog, dialog_foot
 from labconsole.app.screens.trial_form import TRIAL_FIELDS, field_of
 from labconsole.runtime.pacing import parse_speed
-from labconsole.session import CONSOLE_ASSISTANT, RunSpec, goal_for, llm_endpoint
+from labconsole.session import RunSpec, goal_for, llm_endpoint
 
 LIQUIDS = POUR_LIQUIDS
 #: Seconds the form must rest before its plan is worked out again.
@@ -68,8 +68,8 @@ def build_spec(fields: dict[str, str], base: RunSpec | None = None) -> RunSpec:
                            mode=fields.get("llm_mode") or "auto")
     chosen = dict(goal=goal, method=fields.get("method", "labevolver"), policy=policy, seed=1 if seed is None else seed,
                   max_steps=120 if max_steps is None else max_steps, llm=llm, variants=lab_variants(fields.get("variants", "")))
-    # A trial started from the console with nothing to keep: the person at it answers requests for help.
-    return replace(base, **chosen) if base is not None else RunSpec(**chosen, assistant=CONSOLE_ASSISTANT)
+    # The running trial's spec keeps who answers requests for help (the person, unless --assistant).
+    return replace(base, **chosen) if base is not None else RunSpec(**chosen)
 
 
 def lab_variants(text: str) -> tuple[str, ...]:

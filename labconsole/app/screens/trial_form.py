@@ -78,7 +78,7 @@ TRIAL_FIELDS: tuple[TrialField, ...] = (
                choices=[(x, x) for x in POUR_LIQUIDS], applies=_for_tasks("pour")),
     TrialField("mass", "mass g", _goal("target_mass_g"), placeholder="20", applies=_for_tasks("pour")),
     TrialField("variants", "lab variants", lambda spec, speed: ",".join(getattr(spec, "variants", None) or ()),
-               placeholder="none: the plain bench (e.g. out_of_reach,probe_dirty)"),
+               placeholder="plain bench; e.g. tube_low"),
     TrialField("method", "method", _spec("method", "labevolver"), choices=[(m, m) for m in METHODS]),
     TrialField("policy", "policy", _spec("policy", "planner"), choices=[("planner (offline)", "planner"), ("LLM endpoint", "llm")]),
     TrialField("llm_base_url", "LLM base URL", _llm("base_url"), placeholder="http://127.0.0.1:8080/v1", applies=lambda v: v.get("policy") == "llm"),
