@@ -129,3 +129,24 @@ def test_the_dialog_refuses_an_unknown_lab_variant_naming_the_known_ones():
     with pytest.raises(ValueError, match="sample_mass") as clash:  # two that change the same thing do not compose
         build_spec({"task": "ph", "variants": "small_beaker,sample_mass"})
     assert field_of(str(clash.value)) == "variants"
+
+
+@pytest.mark.parametrize("flags, answers", [((), "console"), (("--assistant", "never"), "never"), (("--assistant", "auto"), "auto")])
+def test_in_the_console_the_person_answers_requests_for_help_unless_assistant_is_given(monkeypatch, tmp_path, flags, answers):
+    import sys
+
+    import labconsole.app
+    from labconsole.commands.run import handle
+
+    opened = []
+    monkeypatch.setattr(labconsole.app, "run_console", lambda spec, **kw: opened.append(spec) or 0)
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True)
+    assert handle(_run_args("--no-record", "--memory", str(tmp_path / "bank.duckdb"), *flags)) == 0
+    assert opened[0].assistant == answers
+    assert spec_headless(flags).assistant == (answers if flags else "auto")  # headless: auto unless told
+
+
+def spec_headless(flags):
+    from labconsole.commands.run import spec_from_args
+
+    return spec_from_args(_run_args(*flags))
