@@ -179,3 +179,19 @@ def test_the_console_assistant_answers_once_and_cancel_frees_it():
     assistant.cancel()
     after = assistant.answer({"request": "replace_bottle", "target": "station_acid", "reason": "empty bottle"})
     assert after.done is False and after.note == STOPPED_NOTE and len(seen) == 1  # never shown once stopped
+
+
+async def test_quitting_while_a_request_waits_answers_it_and_the_trial_ends(reach_session):
+    posted = Posted()
+    app = LabConsoleApp(_spec(), approval="risky", session=reach_session, cursor_blink=False)
+    async with app.run_test(size=SIZE, message_hook=posted) as pilot:
+        await _the_request(pilot, app, posted)
+        live = app.run_screen.live
+        await pilot.press("q")  # quit while the dialog waits (the app closes either way as the block ends)
+    import time
+
+    deadline = time.monotonic() + 30
+    while not live.finished and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert live.finished, "the trial still waits for an answer after the console quit"
+    assert live.assistant.pending is None
