@@ -46,3 +46,15 @@ async def test_a_valid_composition_starts_the_trial_on_that_bench(scripted_event
         dialog.dismiss = answers.append  # what the dialog hands the run screen
         await pilot.press("ctrl+s")
         assert answers and answers[0].spec.variants == ("small_beaker", "probe_dirty")
+
+
+def test_the_plan_is_of_the_variants_bench():
+    from agents.goals import Goal
+    from labconsole.trial_plan import bench_inventory, plan_command
+
+    goal = Goal(task="ph", target_ph=5.0)
+    command = plan_command(goal, "inner", 30, variants=("small_beaker", "probe_dirty"))
+    assert command[command.index("--variant") + 1] == "small_beaker,probe_dirty"
+    assert "--variant" not in plan_command(goal, "inner", 30)
+    beaker = next(i for i in bench_inventory(goal, variants=("small_beaker",)) if i["id"] == "beaker")
+    assert beaker["capacity_ml"] == 100.0 and beaker["sample_ml"] == 88.0
