@@ -36,6 +36,7 @@ from agents.loop.after import AfterTrial, Learned
 from agents.loop.events import EventStream
 from agents.loop.outcomes import Blocked, Dispatched, Finished, Outcome, Refused, Vetoed
 from agents.loop.trajectory import Block, Veto
+from agents.policies.llm_costs import ModelCosts
 from agents.safety.approval import Approver, Decision, action_hash
 
 #: Re-proposals after a gate block within one step; then the step is spent on "look".
@@ -67,6 +68,8 @@ class EpisodeResult:
     overhead_ms: float = 0.0  # retrieval before + what ran after the episode
     search_order: list[str] = field(default_factory=list)  # receptacle types advised for the object
     wall_s: float = 0.0
+    #: What the episode's model requests cost (``ModelCosts.to_dict``); None: no model asked.
+    llm: dict[str, Any] | None = None
     #: What happened (the episode's record) and what was learned from it (None: nothing ran after).
     trajectory: xp.Episode | None = None
     learned: Learned | None = None
@@ -218,6 +221,11 @@ class HouseholdEpisode:
         self.stream = EventStream(self.trial_id, clock=lambda: float(self.step_no))
         for fn in self.subscribers:
             self.stream.subscribe(fn)
+        # A policy that asks a model puts each request on this episode's stream (an ``llm`` event).
+        if hasattr(self.policy, "bind_events"):
+            self.policy.bind_events(self.stream.emit)
+        self.model_costs = ModelCosts()
+        self.stream.subscribe(self.model_costs)
         view = self.view = self.world.reset(game)
         t0 = time.perf_counter()
         self.state = TextState(remember_contents=self.method.notes)
@@ -247,15 +255,21 @@ class HouseholdEpisode:
         changes = learned.changes if learned is not None else []
         for ch in changes:
             self.stream.emit("memory", ch.to_dict())
+        llm = self.model_costs.to_dict() if self.model_costs.requests else None
         if self.bank is not None and not self.frozen:
-            self.bank.finish_trial(self.trial_id, won, {"steps": self.step_no, "gate_intercepts": len(self.blocks)}, float(self.step_no))
+            metrics: dict[str, Any] = {"steps": self.step_no, "gate_intercepts": len(self.blocks)}
+            if llm is not None:
+                metrics["llm"] = llm  # the bank's model_costs view reads it
+            self.bank.finish_trial(self.trial_id, won, metrics, float(self.step_no))
         self.overhead_ms += (time.perf_counter() - t_after) * 1000.0
         result = EpisodeResult(self.trial_id, game, self.goal.to_dict(), won, self.step_no, len(self.blocks), self.parse_retries,
                                self.advice.used_ids(), len(changes), self.agent_ms, self.agent_cpu_ms, self.overhead_ms,
-                               self.advice.ranked(self.goal.obj), time.perf_counter() - self._t_start, self.record, learned)
+                               self.advice.ranked(self.goal.obj), time.perf_counter() - self._t_start,
+                               llm, self.record, learned)
         self.stream.emit("trial.end", {"trial_id": self.trial_id, "success": won, "steps": self.step_no, "gate_intercepts": len(self.blocks),
                                        "parse_retries": self.parse_retries, "used": result.used, "memory_changes": len(changes),
-                                       "additions": 0, "lab_time_s": float(self.step_no), "wall_s": round(result.wall_s, 3)})
+                                       "additions": 0, "lab_time_s": float(self.step_no), "wall_s": round(result.wall_s, 3),
+                                       "llm": result.llm})
         return result
 
     # ------------------------------------------------------------------ parts of a step

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from typing import Any
+from typing import Any, Callable
 
 from labconsole.commands._errors import guarded, usage
+from labconsole.commands._llm_args import add_llm_arguments, close_cassette, llm_from_args, open_cassette
 from labconsole.progress import ProgressBar
 
 
@@ -91,12 +91,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing --out or --plot file (never an input, never through a symlink)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    llm = p.add_argument_group("LLM policy (any OpenAI-compatible chat-completions endpoint)")
-    llm.add_argument("--llm-base-url", default=os.environ.get("LABCONSOLE_LLM_BASE_URL", "http://127.0.0.1:8080/v1"), help="base URL (default $LABCONSOLE_LLM_BASE_URL)")
-    llm.add_argument("--llm-model", default=os.environ.get("LABCONSOLE_LLM_MODEL", "default"), help="model name (default $LABCONSOLE_LLM_MODEL)")
-    llm.add_argument("--llm-api-key-env", default="OPENAI_API_KEY", help="environment variable that holds the API key (default OPENAI_API_KEY)")
-    llm.add_argument("--llm-timeout", type=float, default=60.0, help="seconds per request (default 60)")
-    llm.add_argument("--llm-mode", choices=["auto", "tools", "json"], default="auto", help="act tool call, JSON mode, or tools then JSON (default)")
+    add_llm_arguments(p)
 
 
 def _config(args: argparse.Namespace, split: str, tasks: int, method: str) -> Any:
@@ -104,10 +99,9 @@ def _config(args: argparse.Namespace, split: str, tasks: int, method: str) -> An
     from labconsole.experiments.alfworld import StreamConfig
 
     get_household_method(method)
-    llm: dict[str, Any] = {}
-    if args.policy == "llm":
-        llm = {"base_url": args.llm_base_url, "model": args.llm_model, "api_key": os.environ.get(args.llm_api_key_env, ""),
-               "timeout_s": args.llm_timeout, "mode": args.llm_mode}
+    llm = llm_from_args(args) if args.policy == "llm" else {}
+    if (args.llm_record or args.llm_replay) and args.policy != "llm":
+        raise ValueError("--llm-record/--llm-replay record a model's requests: they need --policy llm")
     return StreamConfig(split=split, tasks=tasks, seed=args.seed, method=method, policy=args.policy, memory=args.memory,
                         max_steps=args.max_steps, record=args.record, llm=llm)
 
@@ -155,6 +149,32 @@ def _outputs(args: argparse.Namespace, command: str) -> tuple[Any, int | None]:
         return None, 2
 
 
+def _open_cassette(args: argparse.Namespace, command: str) -> tuple[Any, int | None]:
+    """The stream's cassette (None without --llm-record/--llm-replay), checked before any game
+    runs; (cassette, None), or (None, exit status) after saying why."""
+    from agents.policies.cassette import CassetteError
+
+    try:
+        return open_cassette(args), None
+    except (ValueError, CassetteError) as exc:
+        print(f"labconsole alfworld {command}: {exc}", file=sys.stderr)
+        return None, 2 if isinstance(exc, ValueError) else 1
+
+
+def _with_cassette(cassette: Any, command: str, play: Callable[[Any], Any]) -> tuple[Any, int | None]:
+    """Run ``play(track)`` with the stream's one cassette track (``stream``, as evolve's) and
+    close the cassette; (the run, None), or (None, 1) after saying why."""
+    from agents.policies.cassette import CassetteError
+
+    prog = f"labconsole alfworld {command}"
+    try:
+        run = play(cassette.track("stream") if cassette is not None else None)
+    except CassetteError as exc:  # a replay that met a request the cassette does not hold
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return None, 1
+    return (None, 1) if close_cassette(cassette, prog) else (run, None)
+
+
 def _print(args: argparse.Namespace, run: Any, out_file: Any, extra: dict[str, Any] | None = None) -> None:
     out = run.to_dict()
     out.update(extra or {})
@@ -171,6 +191,10 @@ def _print(args: argparse.Namespace, run: Any, out_file: Any, extra: dict[str, A
     print(f"  agent step cost p50 {s['agent_step_ms_p50']} ms, p95 {s['agent_step_ms_p95']} ms wall "
           f"({s['agent_step_cpu_ms_p50']} / {s['agent_step_cpu_ms_p95']} ms CPU); per-episode retrieval+maintenance p50 {s['episode_overhead_ms_p50']} ms")
     print(f"  gate intercepts {s['gate_intercepts']}, parse retries {s['parse_retries']}, wall {s['wall_s']} s")
+    if s.get("llm"):
+        m = s["llm"]
+        print(f"  model: {m['requests']} requests, {m['prompt_tokens']} prompt + {m['completion_tokens']} completion tokens, "
+              f"{m['latency_s']:.1f} s waiting, {m['parse_failures']} parse failures, {m['errors']} errors")
     if "plot" in out:
         print(f"  plot: {out['plot']}")
 
@@ -191,15 +215,20 @@ def handle_stream(args: argparse.Namespace) -> int:
     if cfg.memory is None and method not in ("act", "react"):
         print("labconsole alfworld stream: no --memory given: the bank lives in memory for this run only", file=sys.stderr)
     out_file, status = _outputs(args, "stream")
+    if status is None:
+        cassette, status = _open_cassette(args, "stream")
     if status is not None:
         return status
     ref: list[Any] = []
     with ProgressBar(cfg.tasks, f"{method}", disabled=args.quiet) as bar:
         try:
-            run = run_stream(cfg, on_task=_task_progress(bar, out_file, ref), on_start=ref.append, time_limit_s=args.time_limit_s)
+            run, status = _with_cassette(cassette, "stream", lambda track: run_stream(
+                cfg, on_task=_task_progress(bar, out_file, ref), on_start=ref.append, time_limit_s=args.time_limit_s, cassette=track))
         except ValueError as exc:
             print(f"labconsole alfworld stream: {exc}", file=sys.stderr)
             return 2
+    if status is not None:
+        return status
     extra = {}
     if args.plot:
         extra["plot"] = plot_stream(run, args.plot, inputs=[args.memory, args.out], force=args.force)
@@ -219,11 +248,16 @@ def handle_eval(args: argparse.Namespace) -> int:
     if cfg.memory is None and args.method not in ("act", "react"):
         print("labconsole alfworld eval: no --memory given: the frozen bank is empty", file=sys.stderr)
     out_file, status = _outputs(args, "eval")
+    if status is None:
+        cassette, status = _open_cassette(args, "eval")
     if status is not None:
         return status
     ref: list[Any] = []
     with ProgressBar(args.games or 134, f"eval {args.method}", disabled=args.quiet) as bar:
-        run = run_eval(cfg, games_limit=args.games, on_task=_task_progress(bar, out_file, ref), on_start=ref.append)
+        run, status = _with_cassette(cassette, "eval", lambda track: run_eval(
+            cfg, games_limit=args.games, on_task=_task_progress(bar, out_file, ref), on_start=ref.append, cassette=track))
+    if status is not None:
+        return status
     _print(args, run, out_file)
     return 0
 

@@ -3,7 +3,9 @@
 `run_stream` plays `tasks` games of a split in a seeded shuffled order (the same order for
 every method), one `HouseholdEpisode` each, and reports the cumulative Success@20 curve and the
 memory size along it. `run_eval` plays games with the bank frozen (retrieval only: nothing is
-written). This module is the only place that wires the text world (sim), the agent, the bank
+written). With the LLM policy every row carries what its model requests cost (``llm``: tokens,
+latency, parse failures) and the summary their totals; a cassette track (``cassette=``) records
+every request of the stream, or replays them with no endpoint. This module is the only place that wires the text world (sim), the agent, the bank
 and the recorder together for ALFWorld.
 """
 
@@ -23,6 +25,7 @@ from agents.household.methods import HouseholdMethod, get_household_method
 from agents.household.outer import outer_loop
 from agents.household.policy import PlannerPolicy
 from agents.loop.config import RunConfig
+from agents.policies.llm_costs import ModelCosts
 from labconsole.session import Wiring
 
 CHECKPOINTS = (100, 250, 500)
@@ -62,6 +65,8 @@ class TaskRow:
     cumulative_success: float
     search_order: list[str]
     wall_s: float
+    #: The game's model costs (``ModelCosts.to_dict``); None with the offline player.
+    llm: dict[str, Any] | None = None
 
 
 @dataclass
@@ -103,7 +108,24 @@ class StreamRun:
             "episode_overhead_ms_p50": round(float(np.percentile(ov, 50)), 3),
             "episode_overhead_ms_p95": round(float(np.percentile(ov, 95)), 3),
             "wall_s": round(self.wall_s, 1),
+            "llm": self.model_costs(),
         }
+
+    def model_costs(self) -> dict[str, Any] | None:
+        """The stream's model costs, summed over its games (None: no model was asked)."""
+        rows = [r.llm for r in self.rows if r.llm]
+        if not rows:
+            return None
+        total = ModelCosts()
+        for d in rows:
+            for name, value in ModelCosts.from_dict(d).to_dict().items():
+                if name == "max_prompt_tokens":
+                    total.max_prompt_tokens = max(total.max_prompt_tokens, value)
+                elif name == "latency_s":
+                    total.latency_s = round(total.latency_s + value, 6)
+                elif name != "tokens":
+                    setattr(total, name, getattr(total, name) + value)
+        return total.to_dict()
 
     def to_dict(self) -> dict[str, Any]:
         return {"config": self.config.to_dict(), "summary": self.summary(), "curve": [asdict(r) for r in self.rows]}
@@ -138,13 +160,16 @@ def open_bank(path: str | None, method: HouseholdMethod, frozen: bool = False) -
     return ExperienceBank(path or ":memory:", forgetting=method.forgetting, max_records=None)
 
 
-def make_policy(cfg: StreamConfig) -> Any:
+def make_policy(cfg: StreamConfig, cassette: Any = None) -> Any:
+    """The stream's Operator; ``cassette``: the track the LLM policy records into or replays from."""
     if cfg.policy == "planner":
+        if cassette is not None:
+            raise ValueError("a cassette records a model's requests: it needs --policy llm")
         return PlannerPolicy()
     if cfg.policy == "llm":
         from agents.household.llm import HouseholdLLMPolicy
 
-        return HouseholdLLMPolicy(**cfg.llm)
+        return HouseholdLLMPolicy(**cfg.llm, cassette=cassette)
     raise ValueError(f"unknown policy {cfg.policy!r}; choose planner or llm")
 
 
@@ -168,10 +193,11 @@ def memory_size(bank: Any) -> int:
 
 def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games: list[str] | None = None,
                on_task: Callable[[TaskRow], None] | None = None, subscribers: list[Callable[[dict[str, Any]], None]] | None = None,
-               on_start: Callable[[StreamRun], None] | None = None, time_limit_s: float | None = None) -> StreamRun:
+               on_start: Callable[[StreamRun], None] | None = None, time_limit_s: float | None = None, cassette: Any = None) -> StreamRun:
     """Play the stream; `world`/`bank` may be passed in (tests, benchmarks), else opened here.
 
     `time_limit_s`: stop after the game that passes it (the run reports the games played).
+    `cassette`: a cassette track (``agents.policies.cassette``) for the LLM policy's requests.
     """
     method = get_household_method(cfg.method)
     own_world = world is None
@@ -179,7 +205,7 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
     own_bank = bank is None and method.learns
     if own_bank:
         bank = open_bank(cfg.memory, method, cfg.frozen)
-    policy = make_policy(cfg)
+    policy = make_policy(cfg, cassette)
     # What learns from each episode: a frozen bank (an evaluation) learns nothing.
     after = outer_loop(method, bank) if bank is not None and not cfg.frozen else None
     order = games if games is not None else task_order(world.game_ids(), cfg.tasks, cfg.seed)
@@ -204,7 +230,7 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
             wins += res.won
             row = TaskRow(i, game, res.goal["task_type"], res.goal["object"], res.won, res.steps, res.gate_intercepts,
                           res.parse_retries, len(res.used), memory_size(bank), round(100.0 * wins / i, 2), res.search_order,
-                          round(res.wall_s, 3))
+                          round(res.wall_s, 3), res.llm)
             run.rows.append(row)
             run.agent_ms.extend(res.agent_ms)
             run.agent_cpu_ms.extend(res.agent_cpu_ms)
@@ -227,7 +253,8 @@ def run_stream(cfg: StreamConfig, *, world: Any = None, bank: Any = None, games:
 
 
 def run_eval(cfg: StreamConfig, *, games_limit: int | None = None, world: Any = None, bank: Any = None,
-             on_task: Callable[[TaskRow], None] | None = None, on_start: Callable[[StreamRun], None] | None = None) -> StreamRun:
+             on_task: Callable[[TaskRow], None] | None = None, on_start: Callable[[StreamRun], None] | None = None,
+             cassette: Any = None) -> StreamRun:
     """Success@20 on a split with the bank frozen (every game of it, or the first `games_limit`)."""
     cfg.frozen = True
     world_ = world or open_world(cfg.split)
@@ -235,7 +262,7 @@ def run_eval(cfg: StreamConfig, *, games_limit: int | None = None, world: Any = 
         ids = world_.game_ids()
         # A capped evaluation takes a seeded sample: the sorted ids group games by task type.
         games = task_order(ids, games_limit, cfg.seed) if games_limit and games_limit < len(ids) else ids
-        return run_stream(cfg, world=world_, bank=bank, games=games, on_task=on_task, on_start=on_start)
+        return run_stream(cfg, world=world_, bank=bank, games=games, on_task=on_task, on_start=on_start, cassette=cassette)
     finally:
         if world is None:
             world_.close()
