@@ -88,8 +88,6 @@ def config_from_args(args: argparse.Namespace) -> Any:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from labconsole.experiments.continual import run_evolution
-
     if args.trials < 1:
         print("labconsole evolve: --trials must be at least 1", file=sys.stderr)
         return 2
@@ -129,6 +127,14 @@ def handle(args: argparse.Namespace) -> int:
         from labconsole.commands._evolve_sweep import evolve_seeds
 
         return evolve_seeds(args, cfg, window, format_curve, functools.partial(plot_curve, force=args.force))
+    return run_stream(args, cfg, window)
+
+
+def run_stream(args: argparse.Namespace, cfg: EvolveConfig, window: int) -> int:
+    """One continual stream in this process: resumed from its bank, recorded or replayed from a
+    cassette, its curve printed (a table, or JSON)."""
+    from labconsole.experiments.continual import run_evolution
+
     if cfg.memory is None and cfg.method == "labevolver":
         print("labconsole evolve: no --memory given: the experience bank lives in memory for this run only", file=sys.stderr)
     resume = resume_from_bank(cfg, start_given=args.start is not None)

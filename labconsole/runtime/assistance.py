@@ -18,7 +18,8 @@ import threading
 from typing import Any, Callable
 
 from agents.loop.assistance import AssistanceAnswer
-from labconsole.session import CONSOLE_ASSISTANT as CONSOLE
+from labconsole.session import CONSOLE_ASSISTANT as CONSOLE  # noqa: F401  (the name the docstring gives)
+
 #: Who the trial's record says answered.
 PERSON = "the person at the console"
 STOPPED_NOTE = "the trial was stopped"
