@@ -109,6 +109,8 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
     raw = sum(t["raw_replay_wall_s"] for t in trials)
     physics = breakdown["physics"]
     pose_wall = sum(t.get("kinematic_pose_wall_s", 0.0) for t in trials)
+    end_to_end = wall_s + sum(startups)
+    parts = {**breakdown, "startup": sum(startups)}
     return {
         "benchmark": NAME,
         "command": "labconsole bench trial " + " ".join(sys.argv[3:]) if sys.argv[1:3] == ["bench", "trial"] else None,
@@ -126,6 +128,13 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
         # With PYTHONDONTWRITEBYTECODE set no .pyc is ever written, and every trial process
         # compiles the project's modules from source again: ~0.2 s of its start-up (measured).
         "bytecode_cache": not sys.flags.dont_write_bytecode,
+        # The ratio: everything a person waits for (start-up included) over bare MuJoCo
+        # stepping the same trial's physics, measured in this run; then each part in units of
+        # that raw physics (they add up to the ratio) and as a share of the end-to-end wall.
+        "end_to_end_wall_s": round(end_to_end, 3),
+        "overhead_vs_raw_physics": round(end_to_end / raw, 2) if raw else None,
+        "overhead_parts_vs_raw": {c: round(v / raw, 2) for c, v in parts.items()} if raw else None,
+        "overhead_share": {c: round(v / end_to_end, 3) for c, v in parts.items()} if end_to_end else None,
         "breakdown_s": breakdown,
         "breakdown_share": {c: round(v / wall_s, 3) if wall_s else None for c, v in breakdown.items()},
         "breakdown_cpu_s": breakdown_cpu,
