@@ -60,12 +60,14 @@ if TYPE_CHECKING:
 #: the rack, the arm's sweep when it pours and the spot a vessel is poured from.
 #: Polypropylene beakers with green graduations: they look green to the camera.
 SPARE_RGBA = (0.35, 0.75, 0.35, 0.6)
-SPARE_BEAKERS = (("spare_beaker_400", lw.beaker_400ml, (0.135, 0.05)), ("spare_beaker_50", lw.beaker_50ml, (0.135, -0.07)))
+SPARE_BEAKERS = (("spare_beaker_400", lw.beaker_400ml, (0.135, 0.05)), ("spare_beaker_50", lw.beaker_50ml, (0.16, -0.07)))
 #: The spare bottles on the shelf, mL each.
 SPARE_BOTTLE_ML = 500.0
 SPARE_REAGENTS = ("HCl", "NaOH", "KCl")
-#: Where the beaker off its mark stands: beside the balance, on the bench, m.
-OFF_MARK_XY = (-0.12, -0.125)
+#: Where the beaker off its mark stands: beside the balance, on the bench, m. Far enough from
+#: the balance's housing and the source beaker for an open hand to close round it (at
+#: (-0.12, -0.125) a finger of the open friction gripper hit the housing), inside the reach.
+OFF_MARK_XY = (-0.15, -0.14)
 
 
 @dataclass(frozen=True)

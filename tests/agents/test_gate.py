@@ -43,7 +43,7 @@ def state() -> LabState:
         if item["id"] in POSES:
             obj.pose, obj.confidence = [*POSES[item["id"]], 1.0, 0.0, 0.0, 0.0], 0.9
         s.E[item["id"]] = obj
-    s.E["spare_beaker_50"].pose, s.E["spare_beaker_50"].confidence, s.E["spare_beaker_50"].liquid_mass_g = [0.135, -0.07, 0.048, 1.0, 0.0, 0.0, 0.0], 0.9, 0.0
+    s.E["spare_beaker_50"].pose, s.E["spare_beaker_50"].confidence, s.E["spare_beaker_50"].liquid_mass_g = [0.16, -0.07, 0.048, 1.0, 0.0, 0.0, 0.0], 0.9, 0.0
     s.E["beaker"].liquid_mass_g, s.E["beaker"].contents = 50.0, "sample"
     s.E["tube_acid"].liquid_mass_g = 0.0
     s.O.balance_g, s.O.balance_zeroed = 0.0, True

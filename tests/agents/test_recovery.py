@@ -26,7 +26,7 @@ SPARES = [
     {"id": "station_water", "kind": "station", "reagent": "water", "label_molar": None, "stock_ml": 500.0, "tube": "tube_water"},
     {"id": "tube_water", "kind": "tube", "capacity_ml": 15.0, "radius_m": 0.008, "height_m": 0.1, "reagent": "water", "location": "rack"},
 ]
-SPARE_POSES = {"spare_beaker_400": [0.135, 0.05, 0.1], "spare_beaker_50": [0.135, -0.07, 0.048], "tube_water": [-0.32, 0.12, 0.09]}
+SPARE_POSES = {"spare_beaker_400": [0.135, 0.05, 0.1], "spare_beaker_50": [0.16, -0.07, 0.048], "tube_water": [-0.32, 0.12, 0.09]}
 
 
 def _bench(*, spares: bool = True, sample_g: float = 50.0, capacity_ml: float = 250.0, task: str = "ph") -> tuple[dict[str, Any], LabState]:
@@ -188,7 +188,7 @@ def test_an_untared_balance_is_tared_before_the_first_pour() -> None:
 def test_a_beaker_off_the_balance_is_put_on_it_and_tared_before_the_pour() -> None:
     goal = Goal(task="pour", liquid="water", target_mass_g=20.0)
     inventory, state = _bench(task="pour")
-    state.E["beaker"].location, state.E["beaker"].pose = "bench", [-0.12, -0.125, 0.06, 1.0, 0.0, 0.0, 0.0]
+    state.E["beaker"].location, state.E["beaker"].pose = "bench", [-0.15, -0.14, 0.06, 1.0, 0.0, 0.0, 0.0]
     state.A.holding = "tube_acid"
     policy = _planner(goal=goal)
     pour = {"action": "pour", "args": {"target": "beaker", "mass_g": 20.0}}
@@ -216,6 +216,6 @@ def test_transfer_sample_and_clean_probe_expand_into_gated_atomic_steps() -> Non
     assert [s["action"] for s in steps] == ["grasp", "place", "grasp", "place", "tare", "grasp", "pour", "place"]
     assert all("at" in s["args"] for s in steps if s["action"] == "place")
     # The emptied beaker goes where the 50 mL one stood (the grid spot next to it).
-    assert abs(steps[-1]["args"]["at"][0] - 0.135) <= 0.015 and abs(steps[-1]["args"]["at"][1] + 0.07) <= 0.015
+    assert abs(steps[-1]["args"]["at"][0] - 0.16) <= 0.015 and abs(steps[-1]["args"]["at"][1] + 0.07) <= 0.015
     state.A.holding = "rod"
     assert [s["action"] for s in expand({"action": "clean_probe", "args": {}}, inventory, state)] == ["place", "grasp", "rinse", "place"]

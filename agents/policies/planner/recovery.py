@@ -29,6 +29,11 @@ from agents.policies.operator import OperatorContext
 from agents.policies.planner.ways import WAY_FAILED, Problem, Way, way_named, ways_for
 from agents.skills.labskill import action
 
+#: Lab faults of the hand that cut a way round short without refusing it.
+HAND_FAULTS = frozenset({"grasp.missed", "grasp.one_finger", "grasp.blocked", "grasp.slipped", "object.dropped", "motion.collision"})
+#: How often a way the hand cut short is tried again for one problem.
+MAX_WAY_RETRIES = 1
+
 #: How a recovery step's intent starts: ``recover <code> by <way>: ...``.
 RECOVER_INTENT = re.compile(r"^recover (?P<code>\S+) by (?P<name>\S+): ")
 
@@ -58,6 +63,7 @@ class RecoverySteps:
         self.last_proposed: dict[str, Any] | None = None
         self.last_blocked: tuple[dict[str, Any], dict[str, Any]] | None = None  # (action, exception)
         self.ways_taken: list[dict[str, str]] = []
+        self.retried: dict[str, int] = {}  # problem key -> ways retried after the hand failed them
 
     def _recover(self, exc: dict[str, Any], ctx: OperatorContext) -> bool:
         """Plan a way round ``exc`` into the queue; False when no way is known for its code
@@ -66,6 +72,15 @@ class RecoverySteps:
         blocked = dict(self.last_proposed or {})
         if exc.get("source") in ("gate", "human"):
             self.last_blocked = (blocked, exc)
+        if self.recovering is not None and code in HAND_FAULTS:
+            # The way round was cut short by the hand (a grasp that did not hold, a collision on
+            # the way down), not refused: when the problem comes back, the same way is tried once
+            # more, after the generic handling has looked again and put down what is held.
+            tried = self.tried.get(self.recovering.key, [])
+            if tried and self.retried.get(self.recovering.key, 0) < MAX_WAY_RETRIES:
+                self.retried[self.recovering.key] = self.retried.get(self.recovering.key, 0) + 1
+                tried.pop()
+            return False
         if self.recovering is not None and (code in WAY_FAILED or code == self.recovering.code):
             problem = self.recovering  # the way taken did not get round it: the next one
         else:
