@@ -38,6 +38,8 @@ class VesselCfg:
         capacity_ml: Nominal capacity (graduation mark), mL; the brim holds more.
         rgba: Colour.
         graspable: The arm may pick it up.
+        outside_friction: Factor on the friction between its outside and the gripper's pads
+            (None: the pads' own; a wet tube's is a fraction of it). The agent is not told.
     """
 
     name: str
@@ -49,6 +51,7 @@ class VesselCfg:
     capacity_ml: float
     rgba: tuple[float, float, float, float]
     graspable: bool = True
+    outside_friction: float | None = None
 
     @property
     def brim_ml(self) -> float:
@@ -131,6 +134,9 @@ class StationCfg:
 #: How far the spout reaches toward the operator from the bottle axis, m: the nozzle hangs
 #: clear of the tube rack and far enough from the dispenser body for the hand to fit under it.
 NOZZLE_REACH_M = 0.06
+#: The gripper pads' friction (sliding, torsional, rolling; ``sim/assets/panda/panda.xml``).
+PAD_FRICTION = (1.0, 0.005, 0.0001)
+PAD_SOLREF, PAD_SOLIMP, PAD_CONDIM = (-250000.0, -8000.0), (0.95, 0.99, 0.001), 4
 NOZZLE_Z = 0.15
 
 
@@ -139,7 +145,16 @@ def add_vessel(world: mujoco.MjsBody, v: VesselCfg, *, z0: float) -> None:
     body = world.add_body(name=v.name, pos=[v.pos[0], v.pos[1], z0 + v.height_m / 2 + 0.0005])
     body.add_freejoint(name=f"{v.name}_free")
     # Collision: one solid cylinder (mass lumped, updated at run time as liquid moves).
-    body.add_geom(name=f"{v.name}_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[v.radius_m, v.height_m / 2, 0], mass=v.glass_mass_g / 1000.0, rgba=list(v.rgba), **LABWARE)
+    geom = body.add_geom(name=f"{v.name}_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[v.radius_m, v.height_m / 2, 0], mass=v.glass_mass_g / 1000.0,
+                         rgba=list(v.rgba), **LABWARE)
+    if v.outside_friction is not None:
+        # A wet outside: its own friction, a fraction of the pads', wins the contact (a pad's
+        # priority is 1), with the pads' stiffness and torsional cone (the higher priority's
+        # contact parameters are all taken: without them the pads sank into the tube).
+        # Against the bench and the rack it slides as easily.
+        geom.friction = [f * v.outside_friction for f in PAD_FRICTION]
+        geom.priority, geom.condim = 2, PAD_CONDIM
+        geom.solref, geom.solimp[:3] = list(PAD_SOLREF), list(PAD_SOLIMP)
     # Visual liquid column, resized as the fill level changes (geom_size at run time).
     body.add_geom(name=f"{v.name}_liquid", type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=[0, 0, -v.height_m / 2 + 0.001], size=[v.radius_m * 0.92, 0.0005, 0], mass=0, rgba=[0.75, 0.9, 1.0, 0.9], **VISUAL)
     body.add_site(name=f"{v.name}_lip", pos=[0, -v.radius_m, v.height_m / 2], group=4)

@@ -27,6 +27,9 @@ variant                task    what is different
                                beaker's weight, not zero
 ``beaker_off_mark``    pour    the receiving beaker stands beside the balance, not on its pan
                                (the sheet gives its mark, the pan); the camera sees where
+``wet_tube``           ph      the HCl tube is wet outside: its friction against the pads is a
+                               small share of a dry tube's (the sheet does not say), so the usual
+                               grip lets it slip or drop; only the hand's hold watch shows it
 =====================  ======  ==================================================================
 
 Every variant bench also has what a bench keeps for when things go wrong (:func:`with_spares`):
@@ -36,7 +39,7 @@ NaOH and KCl on the shelf. The control has them too; they are the same for every
 Every variant but ``moved_rack`` makes an Operator without experience meet what differs: the
 safety gate blocks an action (an addition that would overflow, a measurement the probe cannot
 make, a dispense from an empty bottle, a tube out of reach, a dirty probe, a pour the balance
-would not weigh), or a measurement shows it (a salt that is too strong, a liquid that pours like
+would not weigh), the hand reports a fault (a tube that slipped), or a measurement shows it (a salt that is too strong, a liquid that pours like
 syrup). ``moved_rack`` is the control: the Observer locates the tubes where they stand, so no
 method should trip anything there.
 
@@ -68,6 +71,11 @@ SPARE_REAGENTS = ("HCl", "NaOH", "KCl")
 #: the balance's housing and the source beaker for an open hand to close round it (at
 #: (-0.12, -0.125) a finger of the open friction gripper hit the housing), inside the reach.
 OFF_MARK_XY = (-0.15, -0.14)
+#: The wet tube's friction against the gripper's pads, as a share of a dry tube's: the
+#: planner's usual grip on a tube (5 N) lets the empty tube slide down the pads as it is lifted;
+#: 16.9 N lets a 3.7 g dose turn it out of the hand in a pour's tilt, 25 N and more hold it
+#: (measured on seed 0, docs/simulator.md).
+WET_TUBE_FRICTION = 0.006
 
 
 @dataclass(frozen=True)
@@ -113,6 +121,12 @@ def _moved_rack(base: "LabCfg") -> "LabCfg":
     return replace(base, scene=replace(scene, tubes=[replace(t, pos=(t.pos[0], t.pos[1] - 0.04)) for t in tubes]))
 
 
+def _wet_tube(base: "LabCfg") -> "LabCfg":
+    scene = base.scene
+    tubes = [replace(t, outside_friction=WET_TUBE_FRICTION) if t.name == "tube_acid" else t for t in (scene.tubes or tubes_for(scene.stations))]
+    return replace(base, scene=replace(scene, tubes=tubes))
+
+
 def _off_mark(base: "LabCfg") -> "LabCfg":
     return replace(base, off_mark={**base.off_mark, "beaker": OFF_MARK_XY},
                    sheet_notes={**base.sheet_notes, "beaker": {**base.sheet_notes.get("beaker", {}), "location": "balance"}})
@@ -135,6 +149,7 @@ CATALOGUE: dict[str, Variant] = {v.name: v for v in (
             lambda b: replace(b, tare_at_reset=False), ("pour", "ph", "phec")),
     Variant("beaker_off_mark", "pour", "the receiving beaker stands beside the balance, not on its pan", frozenset({"sample_beaker_place"}), _off_mark,
             ("pour", "ph", "phec")),
+    Variant("wet_tube", "ph", "the HCl tube is wet outside: it slips in the usual grip", frozenset({"acid_tube"}), _wet_tube),
 )}
 
 #: Name -> one line of what is different (the command-line help and the report list them).

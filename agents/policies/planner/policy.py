@@ -31,8 +31,26 @@ from agents.policies.planner.react import raw_holding
 from agents.policies.planner.titration import MAX_DOSE_G, MEASURE_AFTER, MIN_DOSE_G, TitrationSteps, measure_skill
 from agents.skills.labskill import action, believed_mass_g, expand, planned_grip_force_n
 
-#: After a slip or a drop, the next grasp of that object closes this much harder.
+#: After a slip or a drop, the next grasp of that object closes at least this much harder.
 GRIP_BOOST = 1.5
+
+
+def slip_boost(obj: str, feedback: dict[str, Any], ctx: OperatorContext) -> float:
+    """How much harder to close on ``obj`` after it slipped or dropped at ``grip_force_n``.
+
+    The pads let go of a load they held by friction: the friction of that object against them
+    is at most what holding its believed weight (with a carry's acceleration) at that force
+    takes. When that bound is below the datasheet's pad friction, the grip the datasheet's sizing
+    needs scales by their ratio (a wet or oily outside); never less than ``GRIP_BOOST``.
+    """
+    gripper = ctx.limits.get("gripper") or {}
+    force = feedback.get("grip_force_n")
+    mass = believed_mass_g(ctx.state.obj(obj), ctx.inventory.get(obj, {}))
+    if not gripper.get("pad_friction") or not isinstance(force, (int, float)) or force <= 0 or mass is None:
+        return GRIP_BOOST
+    load_n = mass / 1000.0 * 9.81 * (1.0 + float(gripper.get("carry_accel_g", 0.5)))
+    bound = load_n / (2.0 * float(force))
+    return max(GRIP_BOOST, float(gripper["pad_friction"]) / bound)
 
 
 class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, RecoverySteps):
@@ -154,7 +172,7 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
             fb = ctx.history[-1].get("feedback", {}) if ctx.history else {}
             obj = fb.get("dropped") or fb.get("slipped")
             if obj:
-                self.grip_boost[obj] = self.grip_boost.get(obj, 1.0) * GRIP_BOOST
+                self.grip_boost[obj] = self.grip_boost.get(obj, 1.0) * slip_boost(obj, fb, ctx)
         if self.method.structured_state and self._recover(exc, ctx):
             return  # a way round it (ways.WAYS), or a stop with why
         self.queue.clear()
