@@ -80,3 +80,34 @@ def condition_facts(code: str, bench: dict[str, Any]) -> dict[str, Any]:
     if scope(code) != "physics":
         return {}
     return {k: bench[k] for k in ("sample_vessel_ml", "sample_ml") if bench.get(k) is not None}
+
+
+#: Lab faults of a hold that let go: the grip was too weak for that object.
+GRIP_FAULTS = ("grasp.slipped", "object.dropped")
+
+
+def grip_that_held(traj: Trajectory) -> dict[str, dict[str, Any]]:
+    """Object -> what its hold needed, for each object that slipped or dropped in ``traj``:
+    ``{"code", "step", "slipped_at_n", "held_at_n", "count"}``; ``held_at_n`` is the force of the
+    last grasp of it after the last fault that then went through the trial with no fault of it
+    (None when no grasp held it). A physics fact of that object (its outside against the pads),
+    not of one lab."""
+    out: dict[str, dict[str, Any]] = {}
+    for a in traj.actions:
+        code = a.feedback.get("fault")
+        obj = a.feedback.get("slipped") or a.feedback.get("dropped")
+        if a.ok or code not in GRIP_FAULTS or not isinstance(obj, str):
+            continue
+        rec = out.setdefault(obj, {"code": code, "step": a.step, "slipped_at_n": None, "held_at_n": None, "count": 0, "last": a.step})
+        rec["count"] += 1
+        rec["last"] = a.step
+        force = a.feedback.get("grip_force_n")
+        if isinstance(force, (int, float)):
+            rec["slipped_at_n"] = max(float(force), rec["slipped_at_n"] or 0.0)
+    for obj, rec in out.items():
+        grasps = [a for a in traj.actions if a.step > rec["last"] and a.ok and a.action.get("action") == "grasp" and (a.action.get("args") or {}).get("object") == obj]
+        force = grasps[-1].action["args"].get("force_n", grasps[-1].feedback.get("grip_force_n")) if grasps else None
+        rec["held_at_n"] = float(force) if isinstance(force, (int, float)) else None
+        rec.pop("last")
+    return out
+

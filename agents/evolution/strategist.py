@@ -41,7 +41,7 @@ from agents.evolution.titration_fit import (
     replay_titration,
     strength_rtol,
 )
-from agents.evolution.recoveries import condition_facts, recovery_after, scope
+from agents.evolution.recoveries import condition_facts, grip_that_held, recovery_after, scope
 from agents.goals import Goal
 from agents.loop.trajectory import Block, Trajectory
 from agents.safety.sanitize import action_name, block_summary, summary
@@ -247,7 +247,20 @@ class Strategist:
             seen[key] = rec
             out.append(rec)
         out += [self._veto_record(traj, veto, goal, lab_id) for veto in traj.vetoes]
+        out += [self._grip_record(traj, obj, rec, goal) for obj, rec in grip_that_held(traj).items()]
         return out
+
+    def _grip_record(self, traj: Trajectory, obj: str, rec: dict[str, Any], goal: Goal) -> Experience:
+        """A hold that let go as a safety record of physics: the object, the grip it slipped at
+        and the grip that then held it (the way round: grip harder), for any lab's next grasp."""
+        worked = rec["held_at_n"] is not None
+        payload = {"code": rec["code"], "layer": "lab", "action": "grasp", "object": obj, "grip_force_n": rec["held_at_n"], "_slipped_at_n": rec["slipped_at_n"],
+                   "rule": {"before": "grasp", "check": "grip_needed", "remedy": "grip harder"}, "recovery": {"name": "grip_harder", "worked": worked}, "_count": rec["count"]}
+        cond = {"task": goal.task, "action": "grasp", "code": rec["code"], "scope": "physics", "object": obj}
+        held = f" it held at {rec['held_at_n']:g} N." if worked else " nothing held it."
+        text = f"{obj} slipped from a {rec['slipped_at_n'] or 0:g} N grip ({rec['code']}, {rec['count']}x);{held}"
+        return Experience(kind="safety", task=goal.task, condition=cond, payload=payload, text=text, trial_id=traj.trial_id,
+                          step_first=rec["step"], step_last=rec["step"], goal_text=goal.text())
 
     def _veto_record(self, traj: Trajectory, veto: Any, goal: Goal, lab_id: str) -> Experience:
         """A person's veto as a safety record of their lab: what was refused (the action, its

@@ -108,8 +108,23 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
         mass = believed_mass_g(obj, item)
         if "force_n" not in args and gripper and mass is not None:
             force = planned_grip_force_n(mass, str(item.get("kind")), item.get("height_m"), gripper) * self.grip_boost.get(args["object"], 1.0)
+            force = max(force, self._remembered_grip(args["object"], ctx))
             args["force_n"] = round(min(force, float(gripper.get("max_force_n", 70.0))), 1)
         return {"action": "grasp", "args": args}
+
+    def _remembered_grip(self, obj: str, ctx: OperatorContext) -> float:
+        """The grip a safety record says held ``obj`` after it slipped (LabEvolver), else 0 N."""
+        if self.method is None or not self.method.experience:
+            return 0.0
+        best, used = 0.0, None
+        for e in ctx.experience or []:
+            force = e.payload.get("grip_force_n")
+            if e.kind == "safety" and e.payload.get("object") == obj and e.payload.get("code") in ("grasp.slipped", "object.dropped") \
+                    and isinstance(force, (int, float)) and not isinstance(force, bool) and force > best:
+                best, used = float(force), e.id
+        if used is not None and used not in self.safety_used:
+            self.safety_used.append(used)
+        return best
 
     def _enqueue(self, intent: str, skill: dict[str, Any], ctx: OperatorContext) -> None:
         # ReAct keeps no structured state: its expansions are the plain templates.
