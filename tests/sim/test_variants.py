@@ -65,3 +65,28 @@ def test_composed_variants_each_keep_their_change():
     assert not lab.reachable(lab.site_pos("tube_acid_grasp"))  # still out of reach, rack moved or not
     assert lab.site_pos("tube_base_grasp")[1] == pytest.approx(0.12 - 0.04, abs=1e-3)
     lab.close()
+
+
+def _tube_grasp(lab: Lab, force_n: float):
+    return lab.execute({"action": "grasp", "args": {"object": "tube_acid", "at": lab.site_pos("tube_acid_grasp").tolist(), "force_n": force_n}})
+
+
+def test_the_wet_tube_slips_from_the_usual_grip_and_a_hard_one_within_the_datasheet_holds_its_pour():
+    from sim.grasp import MAX_GRIP_FORCE_N
+
+    lab = Lab(variant_cfg("wet_tube", LabCfg(camera=False)), seed=0)
+    assert lab.model.geom("tube_acid_geom").friction[0] == pytest.approx(0.006)
+    assert lab.model.geom("tube_base_geom").friction[0] == pytest.approx(1.0)  # only the HCl tube is wet
+    r = _tube_grasp(lab, 5.0)  # what the planner closes a tube with
+    assert (r.ok, r.fault, r.feedback.get("slipped")) == (False, "grasp.slipped", "tube_acid")
+    lab.close()
+    lab = Lab(variant_cfg("wet_tube", LabCfg(camera=False)), seed=0)
+    assert 25.0 <= MAX_GRIP_FORCE_N
+    for act in ({"action": "dispense", "args": {"reagent": "HCl", "mass_g": 3.7}},
+                {"action": "pour", "args": {"target": "beaker", "mass_g": 3.7, "kp": 2.0, "kd": 0.2, "pre_stop_g": 0.0}},
+                {"action": "place", "args": {"location": "home"}}):
+        if act["action"] == "dispense":
+            assert _tube_grasp(lab, 25.0).ok
+        r = lab.execute(act)
+        assert r.ok, (act["action"], r.fault, r.message)
+    lab.close()
