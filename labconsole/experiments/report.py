@@ -398,6 +398,7 @@ VARIANT_RECOVERIES = {
     "strong_salt": "nothing blocks: the salt dose overshoots the EC (a reading shows it), the sample is diluted with water until the EC is back at its target, then the pH is corrected; LabEvolver doses with this lab's remembered strength",
     "balance_untared": "the balance reads the empty beaker's 38 g: the planner tares before the first pour (a pour into a balance that is not zeroed is blocked, phys.balance_not_zeroed)",
     "beaker_off_mark": "the pour is blocked (phys.pour_off_balance: nothing would weigh it off the balance): the empty beaker is put on the balance and tared, then poured into",
+    "wet_tube": "no gate blocks: the hand's hold watch reports the HCl tube sliding out of the usual 5 N grip (grasp.slipped, then object.dropped); the planner looks again and grips it as hard as the friction the slip shows asks (within the hand's 70 N); LabEvolver keeps that grip as a physics record of the tube and grips hard from its first grasp",
 }
 
 
