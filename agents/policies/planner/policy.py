@@ -31,8 +31,26 @@ from agents.policies.planner.react import raw_holding
 from agents.policies.planner.titration import MAX_DOSE_G, MEASURE_AFTER, MIN_DOSE_G, TitrationSteps, measure_skill
 from agents.skills.labskill import action, believed_mass_g, expand, planned_grip_force_n
 
-#: After a slip or a drop, the next grasp of that object closes this much harder.
+#: After a slip or a drop, the next grasp of that object closes at least this much harder.
 GRIP_BOOST = 1.5
+
+
+def slip_boost(obj: str, feedback: dict[str, Any], ctx: OperatorContext) -> float:
+    """How much harder to close on ``obj`` after it slipped or dropped at ``grip_force_n``.
+
+    The pads let go of a load they held by friction: the friction of that object against them
+    is at most what holding its believed weight (with a carry's acceleration) at that force
+    takes. When that bound is below the datasheet's pad friction, the grip the datasheet's sizing
+    needs scales by their ratio (a wet or oily outside); never less than ``GRIP_BOOST``.
+    """
+    gripper = ctx.limits.get("gripper") or {}
+    force = feedback.get("grip_force_n")
+    mass = believed_mass_g(ctx.state.obj(obj), ctx.inventory.get(obj, {}))
+    if not gripper.get("pad_friction") or not isinstance(force, (int, float)) or force <= 0 or mass is None:
+        return GRIP_BOOST
+    load_n = mass / 1000.0 * 9.81 * (1.0 + float(gripper.get("carry_accel_g", 0.5)))
+    bound = load_n / (2.0 * float(force))
+    return max(GRIP_BOOST, float(gripper["pad_friction"]) / bound)
 
 
 class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, RecoverySteps):
@@ -90,8 +108,23 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
         mass = believed_mass_g(obj, item)
         if "force_n" not in args and gripper and mass is not None:
             force = planned_grip_force_n(mass, str(item.get("kind")), item.get("height_m"), gripper) * self.grip_boost.get(args["object"], 1.0)
+            force = max(force, self._remembered_grip(args["object"], ctx))
             args["force_n"] = round(min(force, float(gripper.get("max_force_n", 70.0))), 1)
         return {"action": "grasp", "args": args}
+
+    def _remembered_grip(self, obj: str, ctx: OperatorContext) -> float:
+        """The grip a safety record says held ``obj`` after it slipped (LabEvolver), else 0 N."""
+        if self.method is None or not self.method.experience:
+            return 0.0
+        best, used = 0.0, None
+        for e in ctx.experience or []:
+            force = e.payload.get("grip_force_n")
+            if e.kind == "safety" and e.payload.get("object") == obj and e.payload.get("code") in ("grasp.slipped", "object.dropped") \
+                    and isinstance(force, (int, float)) and not isinstance(force, bool) and force > best:
+                best, used = float(force), e.id
+        if used is not None and used not in self.safety_used:
+            self.safety_used.append(used)
+        return best
 
     def _enqueue(self, intent: str, skill: dict[str, Any], ctx: OperatorContext) -> None:
         # ReAct keeps no structured state: its expansions are the plain templates.
@@ -154,7 +187,7 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
             fb = ctx.history[-1].get("feedback", {}) if ctx.history else {}
             obj = fb.get("dropped") or fb.get("slipped")
             if obj:
-                self.grip_boost[obj] = self.grip_boost.get(obj, 1.0) * GRIP_BOOST
+                self.grip_boost[obj] = self.grip_boost.get(obj, 1.0) * slip_boost(obj, fb, ctx)
         if self.method.structured_state and self._recover(exc, ctx):
             return  # a way round it (ways.WAYS), or a stop with why
         self.queue.clear()
