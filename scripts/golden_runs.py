@@ -46,8 +46,11 @@ def collect(evolve_trials: int) -> dict:
         for seed in (1, 2, 3):
             key = f"run/{task}/seed{seed}"
             print(key, file=sys.stderr, flush=True)
-            runs[key] = _strip(_labconsole("run", "--task", task, "--seed", str(seed),
-                                           "--headless", "--json"))
+            # A fresh bank each: the default one (the person's) would carry what earlier runs
+            # learned into these, and two golden runs at once would wait on its lock.
+            with tempfile.TemporaryDirectory() as tmp:
+                runs[key] = _strip(_labconsole("run", "--task", task, "--seed", str(seed),
+                                               "--memory", str(Path(tmp) / "bank.duckdb"), "--headless", "--json"))
     with tempfile.TemporaryDirectory() as tmp:
         print(f"evolve/{evolve_trials}", file=sys.stderr, flush=True)
         runs[f"evolve/seed1/{evolve_trials}"] = _strip(_labconsole(
