@@ -39,11 +39,29 @@ def _has_games(folder: Path) -> bool:
     return (folder / "json_2.1.1").is_dir()
 
 
+#: What the alfworld package sets ALFWORLD_DATA to, on import, when nobody set it
+#: (alfworld/info.py: "in case it wasn't").
+PACKAGE_DEFAULT = Path("~/.cache/alfworld").expanduser()
+
+
+def chosen_data() -> Path | None:
+    """The folder ALFWORLD_DATA names, when a person chose it: None when it is unset, or is the
+    alfworld package's own default without games (set by importing alfworld; taking it for a
+    choice made every command after that import refuse the games in our cache)."""
+    env = os.environ.get(ENV_DATA)
+    if not env:
+        return None
+    folder = Path(env)
+    if folder.expanduser() == PACKAGE_DEFAULT and not _has_games(folder):
+        return None
+    return folder
+
+
 def data_root() -> Path | None:
     """The folder holding ``json_2.1.1`` if the games are already there, else None."""
-    env = os.environ.get(ENV_DATA)
-    if env:
-        return Path(env) if _has_games(Path(env)) else None
+    chosen = chosen_data()
+    if chosen is not None:
+        return chosen if _has_games(chosen) else None
     cached = cache_dir()
     return cached if _has_games(cached) else None
 
@@ -75,7 +93,7 @@ def ensure_data(archive_dir: Path | None = None, target: Path | None = None) -> 
     found = data_root()
     if found is not None:
         return found
-    if os.environ.get(ENV_DATA):
+    if chosen_data() is not None:
         raise AlfworldDataError(f"{ENV_DATA}={os.environ[ENV_DATA]} holds no json_2.1.1 folder; unset it or point it at the unpacked games")
     candidates = [archive_dir] if archive_dir else shared_archive_dirs()
     source = next((d for d in candidates if d is not None and (d / ARCHIVE).is_file()), None)
