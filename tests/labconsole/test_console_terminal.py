@@ -95,7 +95,9 @@ def terminal(tmp_path):
 
 def test_approve_veto_edit_and_quit_in_a_real_terminal(terminal):
     t = terminal
-    screen = t.wait_for(r"AWAITING APPROVAL", timeout=60)
+    # The Proposal pane and the status bar are drawn in separate refreshes: wait for both (a
+    # clean clone's CI once caught the screen between the two).
+    screen = t.wait_for(r"(?s)(?=.*AWAITING APPROVAL)(?=.*WAITING FOR YOU)", timeout=60)
     for title in ("Lab state", "Proposal", "Gate", "Experience"):
         assert f"─ {title} ─" in screen
     assert "WAITING FOR YOU" in screen and "approval always" in screen
