@@ -10,8 +10,6 @@ Skipped, with the reason, where xllamacpp or the model file is not installed.
 from __future__ import annotations
 
 import json
-import threading
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 import httpx
@@ -22,42 +20,25 @@ from agents.methods import get_method
 from agents.policies.operator import OperatorContext
 from agents.policies.llm import LLMPolicy
 from agents.loop.trial import TrialConfig, TrialRunner
+from tests.loopback_endpoint import LoopbackEndpoint
 
 # A few skills keep the prompt short: ~100 prompt tokens/s on one core.
 SKILLS = ["observe", "wait", "finish"]
 
 
-class _Proxy:
+def _proxy(upstream: str, corrupt_first: bool = False) -> LoopbackEndpoint:
     """A loopback proxy in front of the real server: records requests and can corrupt the first
     reply (a duplicate key inside the model's content, as a careless model might emit)."""
+    proxy: LoopbackEndpoint
 
-    def __init__(self, upstream: str, corrupt_first: bool = False):
-        self.upstream, self.corrupt_first, self.requests = upstream, corrupt_first, []
-        proxy = self
+    def forward(body: dict[str, Any], path: str) -> dict[str, Any]:
+        up = httpx.post(f"{upstream}{path.removeprefix('/v1')}", json=body, timeout=120).json()
+        if corrupt_first and len(proxy.requests) == 1:
+            up["choices"][0]["message"] = {"role": "assistant", "content": '{"action": "wait", "action": "finish", "args": {}}'}
+        return up
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a: Any) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-                proxy.requests.append(body)
-                up = httpx.post(f"{proxy.upstream}{self.path.removeprefix('/v1')}", json=body, timeout=120).json()
-                if proxy.corrupt_first and len(proxy.requests) == 1:
-                    up["choices"][0]["message"] = {"role": "assistant", "content": '{"action": "wait", "action": "finish", "args": {}}'}
-                data = json.dumps(up).encode()
-                self.send_response(200)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self) -> None:
-        self.httpd.shutdown()
+    proxy = LoopbackEndpoint(forward)
+    return proxy
 
 
 def _policy(url: str, **kw: Any) -> LLMPolicy:
@@ -80,7 +61,7 @@ def test_a_trial_runs_end_to_end_with_every_model_action_through_the_gate(server
 
 
 def test_a_corrupted_reply_goes_back_to_the_model_with_the_parse_error(server_url, state, inventory):
-    proxy = _Proxy(server_url, corrupt_first=True)
+    proxy = _proxy(server_url, corrupt_first=True)
     try:
         pol = _policy(proxy.url, mode="json", max_retries=1)
         pol.reset(Goal(task="ph", target_ph=5.0), get_method("inner"))
@@ -96,7 +77,7 @@ def test_a_corrupted_reply_goes_back_to_the_model_with_the_parse_error(server_ur
 
 
 def test_tools_are_offered_and_a_text_answer_falls_back_to_json(server_url, state, inventory):
-    proxy = _Proxy(server_url)
+    proxy = _proxy(server_url)
     try:
         pol = _policy(proxy.url, mode="auto", max_retries=0)
         pol.reset(Goal(task="ph", target_ph=5.0), get_method("inner"))

@@ -10,14 +10,13 @@ endpoint (eval), so only that one recording costs model time. The commands run i
 from __future__ import annotations
 
 import json
-import threading
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from labconsole.cli import main
+from tests.loopback_endpoint import LoopbackEndpoint
 
 #: Nothing listens here: a replay that tried to reach an endpoint would fail.
 DEAD_URL = "http://127.0.0.1:9/v1"
@@ -95,40 +94,15 @@ def test_a_tampered_reply_makes_the_next_request_differ_and_stops_the_replay(rec
     assert "cassette track 'stream', request 2" in err and "differs from the recorded one at messages" in err
 
 
-class LookingModel:
-    """A scripted endpoint that always answers ``look`` (for the cheap eval round trip)."""
-
-    def __init__(self) -> None:
-        self.requests = 0
-        model = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a: Any) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                self.rfile.read(int(self.headers["Content-Length"]))
-                model.requests += 1
-                text = json.dumps({"thought": "see what is here", "command": "look"})
-                data = json.dumps({"choices": [{"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": text}}],
-                                   "usage": {"prompt_tokens": 500, "completion_tokens": 15}}).encode()
-                self.send_response(200)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    def close(self) -> None:
-        self.httpd.shutdown()
-        self.httpd.server_close()
+def _look(body: dict[str, Any], path: str) -> dict[str, Any]:
+    """A scripted endpoint's reply: always ``look`` (for the cheap eval round trip)."""
+    text = json.dumps({"thought": "see what is here", "command": "look"})
+    return {"choices": [{"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": text}}],
+            "usage": {"prompt_tokens": 500, "completion_tokens": 15}}
 
 
 def test_an_eval_records_and_replays_and_reports_its_costs(games_root, tmp_path, capsys):
-    model = LookingModel()
+    model = LoopbackEndpoint(_look)
     args = ["alfworld", "eval", "--split", "valid_unseen", "--games", "2", "--max-steps", "2", "--policy", "llm", "--llm-model", "looker",
             "--llm-mode", "json", "--json", "--quiet"]
     try:
@@ -136,7 +110,7 @@ def test_an_eval_records_and_replays_and_reports_its_costs(games_root, tmp_path,
     finally:
         model.close()
     assert rc == 0 and "recorded 4 model requests" in err
-    assert live["summary"]["llm"]["requests"] == model.requests == 4
+    assert live["summary"]["llm"]["requests"] == len(model.requests) == 4
     assert live["summary"]["llm"]["prompt_tokens"] == 2000 and live["summary"]["llm"]["parse_failures"] == 0
     assert [r["llm"]["completion_tokens"] for r in live["curve"]] == [30, 30]
     rc, again, err = cli(capsys, *args, "--llm-base-url", DEAD_URL, "--llm-replay", str(tmp_path / "eval.json"))

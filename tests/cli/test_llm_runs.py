@@ -8,68 +8,36 @@ The endpoint is a scripted OpenAI-compatible server on loopback (deterministic a
 from __future__ import annotations
 
 import json
-import threading
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 import pytest
 from cli_testkit import no_traceback
 
 from labconsole.llm_endpoints import EndpointError, load_endpoints, pick
+from tests.loopback_endpoint import LoopbackEndpoint
 
 
-class ScriptedModel:
-    """Answers the Operator with a measurement the gate blocks (nothing is held: a safety record
-    for the Strategist) and then ``finish``, and the Strategist with one text per record; every
-    reply carries usage."""
-
-    def __init__(self) -> None:
-        self.requests = 0
-        model = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *a: Any) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-                model.requests += 1
-                data = json.dumps(model.answer(body)).encode()
-                self.send_response(200)
-                self.send_header("Content-Type", "application/json")
-                self.send_header("Content-Length", str(len(data)))
-                self.end_headers()
-                self.wfile.write(data)
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        threading.Thread(target=self.httpd.serve_forever, daemon=True).start()
-
-    @staticmethod
-    def answer(body: dict[str, Any]) -> dict[str, Any]:
-        system, user = body["messages"][0]["content"], body["messages"][-1]["content"]
-        if "lab-notebook" in system:
-            n = len(json.loads(user)["records"])
-            text = json.dumps({"texts": [f"Scripted note {'abcdefghijklmnop'[i]}." for i in range(n)]})
-        elif '"plan"' in system:
-            text = json.dumps({"plan": [{"action": "observe", "args": {}}, {"action": "finish", "args": {"report": "scripted plan"}}]})
-        elif "refused" in user:
-            text = json.dumps({"intent": "done", "action": "finish", "args": {"report": "scripted"}})
-        else:
-            text = json.dumps({"intent": "measure", "action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}})
-        return {"choices": [{"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": text}}],
-                "usage": {"prompt_tokens": 100 + len(user) // 10, "completion_tokens": 12}}
-
-    def close(self) -> None:
-        if self.httpd is not None:
-            self.httpd.shutdown()
-            self.httpd.server_close()
-            self.httpd = None
+def scripted_answer(body: dict[str, Any], path: str) -> dict[str, Any]:
+    """The scripted endpoint's replies: the Operator gets a measurement the gate blocks (nothing is
+    held: a safety record for the Strategist) and then ``finish``, the Strategist one text per
+    record; every reply carries usage."""
+    system, user = body["messages"][0]["content"], body["messages"][-1]["content"]
+    if "lab-notebook" in system:
+        n = len(json.loads(user)["records"])
+        text = json.dumps({"texts": [f"Scripted note {'abcdefghijklmnop'[i]}." for i in range(n)]})
+    elif '"plan"' in system:
+        text = json.dumps({"plan": [{"action": "observe", "args": {}}, {"action": "finish", "args": {"report": "scripted plan"}}]})
+    elif "refused" in user:
+        text = json.dumps({"intent": "done", "action": "finish", "args": {"report": "scripted"}})
+    else:
+        text = json.dumps({"intent": "measure", "action": "measure", "args": {"target": "beaker", "quantities": ["ph"]}})
+    return {"choices": [{"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": text}}],
+            "usage": {"prompt_tokens": 100 + len(user) // 10, "completion_tokens": 12}}
 
 
 @pytest.fixture
 def scripted():
-    server = ScriptedModel()
+    server = LoopbackEndpoint(scripted_answer)
     yield server
     server.close()
 
@@ -90,7 +58,7 @@ def test_run_reports_the_models_costs_records_a_cassette_and_replays_it_with_no_
     no_traceback(live)
     summary = json.loads(live.out)
     costs = summary["llm"]
-    assert costs["requests"] == scripted.requests >= 2 and costs["completion_tokens"] == 12 * costs["requests"]
+    assert costs["requests"] == len(scripted.requests) >= 2 and costs["completion_tokens"] == 12 * costs["requests"]
     assert costs["counted_requests"] == 0 and costs["parse_failures"] == 0, "the endpoint's usage, not counted"
     assert "recorded" in live.err and (tmp_path / "t.cassette.json").exists()
     sql = labconsole("sql", "SELECT requests, tokens, parse_failures FROM model_costs", "--json", "--memory", str(tmp_path / "bank.duckdb"))
