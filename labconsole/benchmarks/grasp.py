@@ -352,11 +352,9 @@ def child_main(command: Any, argv: list[str]) -> int:
     cheaper calls than the weld's kinematic playback (the ratio would measure the harness).
     """
     import dataclasses
-    import time
 
-    import labconsole.session as session
     import sim.lab as lab_module
-    from labconsole.benchmarks.trial import _CapturedStdout, _count_motion
+    from labconsole.benchmarks.trial import _CapturedStdout, _count_motion, time_the_trial
     from sim.grasp import GripCfg
 
     mode, argv = argv[0], argv[1:]
@@ -364,17 +362,7 @@ def child_main(command: Any, argv: list[str]) -> int:
         scene_for = lab_module.scene_for
         lab_module.scene_for = lambda cfg, scenario: dataclasses.replace(scene_for(cfg, scenario), grip=GripCfg.weld_reference())
     timing: dict[str, float] = {}
-    trial = session.run_trial
-
-    def timed_trial(*a: Any, **kw: Any) -> Any:
-        t0, c0 = time.perf_counter(), time.process_time()
-        try:
-            return trial(*a, **kw)
-        finally:
-            timing["trial_wall_s"] = time.perf_counter() - t0
-            timing["trial_cpu_s"] = time.process_time() - c0
-
-    session.run_trial = timed_trial
+    time_the_trial(timing)
     stepped = _count_motion()
     captured = _CapturedStdout()
     with captured:

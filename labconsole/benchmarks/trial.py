@@ -335,22 +335,13 @@ def child_main(command: Callable[[list[str]], int], argv: list[str]) -> int:
     import labconsole.session as session
 
     runner = session.Session.runner
-    trial = session.run_trial
 
     def instrumented_runner(self: Any, *a: Any, **kw: Any) -> Any:
         _instrument(clock, refresh_ms)
         return runner(self, *a, **kw)
 
-    def timed_trial(*a: Any, **kw: Any) -> Any:
-        t0, c0 = time.perf_counter(), time.process_time()
-        try:
-            return trial(*a, **kw)
-        finally:
-            timing["trial_wall_s"] = time.perf_counter() - t0
-            timing["trial_cpu_s"] = time.process_time() - c0
-
     session.Session.runner = instrumented_runner
-    session.run_trial = timed_trial
+    time_the_trial(timing)
     motion = _count_motion()
     profile_to = os.environ.get("LABCONSOLE_BENCH_PROFILE")
     captured = _CapturedStdout()
@@ -388,6 +379,24 @@ def child_main(command: Callable[[list[str]], int], argv: list[str]) -> int:
     }
     print(_MARK + json.dumps(figures))
     return 0
+
+
+def time_the_trial(timing: dict[str, float]) -> None:
+    """``labconsole.session.run_trial`` timed from now on: its wall and CPU seconds into
+    ``timing`` (``trial_wall_s``, ``trial_cpu_s``) when it returns or raises."""
+    import labconsole.session as session
+
+    trial = session.run_trial
+
+    def timed_trial(*a: Any, **kw: Any) -> Any:
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            return trial(*a, **kw)
+        finally:
+            timing["trial_wall_s"] = time.perf_counter() - t0
+            timing["trial_cpu_s"] = time.process_time() - c0
+
+    session.run_trial = timed_trial
 
 
 def _count_motion() -> dict[str, float]:
