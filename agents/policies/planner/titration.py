@@ -96,16 +96,21 @@ class TitrationSteps:
 
     def _below_tube_minimum(self, ctx: OperatorContext, ph: float, ec: float | None, reagent: str, grams: float, why: dict[str, Any]) -> Proposal | None:
         """The model asks for less than a tube pours: the smallest pour it can deliver, if the
-        model says that lands within the tolerance, else stop where the reading is if that is
-        within the tolerance already (no deliverable dose gets closer); else None (dose the
-        minimum and re-measure)."""
+        model says that lands within the tolerance and nearer the target than the reading is;
+        else stop where the reading is if that is within the tolerance already (no deliverable
+        dose gets closer); else None (dose the minimum and re-measure).
+
+        Nearer, not only within: near pH 5 the phosphate buffer is spent and the smallest pour
+        moves the pH by ~0.35, so from 5.16 it lands at 4.82 (the model said so, and the lab
+        did): inside the tolerance, farther out, and one more dose to come back."""
         goal = self.goal
         why["below_tube_minimum_g"] = round(grams, 4)
         dosed = doses(ctx.state.additions)
         labels = self._label_molar(ctx)
         ph_after, ec_after = self.model.predict({**dosed, reagent: dosed.get(reagent, 0.0) + TUBE_MIN_DOSE_G}, labels)
-        lands = abs(ph_after - goal.target_ph) <= goal.ph_tolerance and (goal.task != "phec" or abs(ec_after - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm)
-        if lands:
+        why["minimum_dose_predicts"] = {"ph": round(ph_after, 2), "ec_us_cm": round(ec_after, 1)}
+        lands = self._off_target(ph_after, ec_after) <= 1.0
+        if lands and self._off_target(ph_after, ec_after) < self._off_target(ph, ec):
             return None
         ph_in = abs(ph - goal.target_ph) <= goal.ph_tolerance
         ec_in = goal.task != "phec" or (ec is not None and abs(ec - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm)
@@ -114,6 +119,15 @@ class TitrationSteps:
             report = f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {n_add} additions (the next dose, {grams:.3f} g {reagent}, is below what a tube pours)"
             return self._proposal("report the result", action("finish", report=report), ctx, {**why, "done": True})
         return None
+
+    def _off_target(self, ph: float, ec: float | None) -> float:
+        """How far a reading is from the goal in tolerances: the worse of pH and (phec) EC;
+        1.0 is the tolerance's edge."""
+        goal = self.goal
+        off = abs(ph - goal.target_ph) / goal.ph_tolerance
+        if goal.task == "phec":
+            off = max(off, float("inf") if ec is None else abs(ec - goal.target_ec_us_cm) / goal.ec_tolerance_us_cm)
+        return off
 
     def _titration_done(self, ctx: OperatorContext, ph: float, ec: float | None) -> Proposal | None:
         """The ``finish`` proposal when the target is reached or no more dosing helps, else None."""
