@@ -78,6 +78,13 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   touch "$stamp"
 fi
 
+# Byte-compile the project's own modules (cheap when nothing changed: it skips what is current).
+# Where PYTHONDONTWRITEBYTECODE is set (CI images, containers) Python never writes these caches
+# itself, and every labconsole process, every CLI test among them, compiled ~300 modules from
+# source: 0.3-0.4 s a process start on a 2-core machine. Python reads the caches either way and
+# recompiles in memory a module whose source changed since.
+"$venv_py" -m compileall -q -j 0 agents sim memory labconsole recordings >/dev/null || say "byte-compiling the project failed (it only costs start-up time)"
+
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 
 # --- ALFWorld games -------------------------------------------------------------------------------
