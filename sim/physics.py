@@ -36,6 +36,13 @@ REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settlin
 #: Largest step of an arm set-point within one substep, rad: a wrist servo (kp 2000 N m/rad)
 #: then asks 6 N m for it, half its 12 N m limit (``BenchPhysics._step_tick``).
 SETPOINT_RAMP_RAD = 0.003
+#: The most the hand may turn in one physics step while it holds something, rad. A held body's pose is integrated along a straight line each step while the pads move
+#: on the arcs of the arm's joints, and the difference stays in the grip (MuJoCo's friction keeps
+#: no memory of where it stuck): a 90 degree pour tilt and back at 1.2 rad/s moved a tube 1.8 mm
+#: and the filled 250 mL beaker 2.3 mm along the pads at 4 ms steps, half that at 2 ms, a
+#: quarter at 1 ms, whatever the force, friction, impratio or NoSlip. A tick that turns the hand
+#: faster is stepped finer; slow turns, carries and an empty hand keep the 4 ms step.
+HELD_STEP_MAX_RAD = 0.001
 # The model arrays the bench writes while it runs (vessel masses and inertias, fill columns, sleep
 # policies, weld poses). ``reset_data`` puts them back as compiled: a model is reused trial after
 # trial, and masses or sleep policies read off a used one grew at every scene switch.
@@ -114,6 +121,8 @@ class BenchPhysics:
         self._act = {m.actuator(i).name: i for i in range(m.nu)}
         self._arm_act = np.array([self._act[j] for j in JOINTS])
         self._arm_qadr = np.array([m.joint(j).qposadr[0] for j in JOINTS])
+        self._arm_dofadr = np.array([m.joint(j).dofadr[0] for j in JOINTS])
+        self._jacr = np.zeros((3, m.nv))
         self._ctrl_from: np.ndarray | None = None  # the arm's set-point at the last stepped tick
         self._pan_resting = False  # within ``carrying``: the pan's labware may sleep
         self._finger_qadr = np.array([m.joint(f"{f}_joint").qposadr[0] for f in FINGERS])
@@ -463,7 +472,34 @@ class BenchPhysics:
         if prev is None or self.welds:
             mujoco.mj_step(m, d, nstep=n)
             return
-        ramp = min(n, math.ceil(float(np.max(np.abs(new - prev))) / SETPOINT_RAMP_RAD))
+        turn = float(np.max(np.abs(new - prev)))
+        fine = self._held_turn_steps(new - prev) if self.hand.grip is not None and turn > n * HELD_STEP_MAX_RAD else 0
+        if fine > n:
+            # A held object turned fast: finer steps for this tick (see HELD_STEP_MAX_RAD).
+            step = m.opt.timestep
+            m.opt.timestep = self.control_dt_s / fine
+            try:
+                self._ramped_steps(prev, new, turn, fine)
+            finally:
+                m.opt.timestep = step
+            return
+        self._ramped_steps(prev, new, turn, n)
+
+    def _held_turn_steps(self, dq: np.ndarray) -> int:
+        """Steps this tick needs for the hand to turn at most ``HELD_STEP_MAX_RAD`` in each:
+        the hand's turn the set-point change ``dq`` commands, through its rotation Jacobian
+        (a carry's joints turn too, but its hand does not: it keeps the coarse step)."""
+        m, d = self.model, self.data
+        jacr = self._jacr
+        mujoco.mj_jacBody(m, d, None, jacr, self._gripper)
+        rotation = float(np.linalg.norm(jacr[:, self._arm_dofadr] @ dq))
+        return math.ceil(rotation / HELD_STEP_MAX_RAD)
+
+    def _ramped_steps(self, prev: np.ndarray, new: np.ndarray, turn: float, n: int) -> None:
+        """``n`` physics steps towards the arm's set-point ``new`` from ``prev`` (``turn``: the
+        largest joint change), ramped in over the first steps."""
+        m, d, idx = self.model, self.data, self._arm_ctrl_index
+        ramp = min(n, math.ceil(turn / SETPOINT_RAMP_RAD))
         for k in range(1, ramp):
             d.ctrl[idx] = prev + (new - prev) * (k / ramp)
             mujoco.mj_step(m, d)

@@ -108,3 +108,27 @@ def test_the_inventory_gives_tares_and_the_limits_give_the_grippers_datasheet():
     assert sheet["beaker"]["mass_g"] == 62.0 and sheet["tube_acid"]["mass_g"] == 6.0 and sheet["probe"]["mass_g"] == 40.0
     gripper = lab.robot_limits()["gripper"]
     assert gripper["max_force_n"] == 70.0 and 0 < gripper["pad_friction"] <= 1.0
+
+
+def _tilted_tube(monkeypatch: pytest.MonkeyPatch, held_step_max_rad: float | None) -> tuple[float, float]:
+    """The acid tube grasped at its planned 5 N and turned through a pour's 90 degree tilt and
+    back at the pour's fastest wrist speed (bench grasp's tilt): its largest move in the hand, mm,
+    and the physics step after it, s."""
+    import sim.physics
+    from labconsole.benchmarks.grasp import _tilt_slip_mm
+
+    if held_step_max_rad is not None:
+        monkeypatch.setattr(sim.physics, "HELD_STEP_MAX_RAD", held_step_max_rad)
+    lab = Lab(LabCfg(camera=False), seed=0, scenario="ph")
+    assert _grasp(lab, "tube_acid", 5.0).ok
+    return _tilt_slip_mm(lab, "tube_acid"), lab.model.opt.timestep
+
+
+def test_a_fast_turn_of_a_held_tube_is_stepped_finer_and_leaves_it_where_it_was_held(monkeypatch):
+    slip_mm, step_after = _tilted_tube(monkeypatch, None)
+    assert slip_mm < 1.0
+    assert step_after == pytest.approx(0.004)  # the finer steps are the turn's only
+    # Without them (every tick at the 4 ms step) the same turn leaves the tube ~1.8 mm down the
+    # pads: the integration's drift, not the grip's.
+    coarse_mm, _ = _tilted_tube(monkeypatch, float("inf"))
+    assert coarse_mm > 1.5

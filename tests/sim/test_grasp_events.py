@@ -51,7 +51,9 @@ def test_after_a_drop_the_operator_looks_before_it_grasps_again(dropped):
 
 def test_a_grip_planned_from_a_wrong_belief_fails_in_the_pour_and_the_stream_says_so():
     # The sheet says the source beaker weighs 2 g and holds 25 g: the planner closes with its
-    # least force, and the 180 g beaker turns out of the pads in the pour's tilt.
+    # least force, and the 180 g beaker turns out of the pads in the pour's tilt. (At the bench's
+    # 4 ms step; stepped at 1 ms the same 5 N grip holds it, docs/simulator.md "Held loads at the
+    # 4 ms step": what fails here is the step's creep as much as the force.)
     _, events = _trial(LabCfg(sheet_notes={"source_beaker": {"mass_g": 2.0, "liquid_g": 25.0}}))
     grasps = [e["data"]["action"]["args"] for e in events if e["type"] == "dispatch" and e["data"]["action"]["action"] == "grasp"]
     assert grasps[0]["force_n"] == 5.0  # the planner's force for what it believed, not for the truth
