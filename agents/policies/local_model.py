@@ -26,8 +26,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
-import httpx
-
 #: The address the server listens on: this machine only (the server has no key).
 LOOPBACK = "127.0.0.1"
 
@@ -141,6 +139,10 @@ def local_model_server(model: str = "smollm2", *, port: int = 0, threads: int = 
 
 
 def _wait_healthy(url: str, timeout_s: float) -> None:
+    # Imported here: every labconsole command builds its parser from this module's MODELS, and
+    # httpx costs ~0.1 s of start-up that only serving a model needs.
+    import httpx
+
     deadline = time.monotonic() + timeout_s
     while True:
         try:
