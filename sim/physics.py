@@ -36,11 +36,12 @@ REST_LOAD_G = 0.1  # the load-cell mean within this of the load: nothing settlin
 #: Largest step of an arm set-point within one substep, rad: a wrist servo (kp 2000 N m/rad)
 #: then asks 6 N m for it, half its 12 N m limit (``BenchPhysics._step_tick``).
 SETPOINT_RAMP_RAD = 0.003
-#: The most the hand may turn in one physics step while it holds something, rad. A held body's pose is integrated along a straight line each step while the pads move
-#: on the arcs of the arm's joints, and the difference stays in the grip (MuJoCo's friction keeps
-#: no memory of where it stuck): a 90 degree pour tilt and back at 1.2 rad/s moved a tube 1.8 mm
-#: and the filled 250 mL beaker 2.3 mm along the pads at 4 ms steps, half that at 2 ms, a
-#: quarter at 1 ms, whatever the force, friction, impratio or NoSlip. A tick that turns the hand
+#: The most the hand may turn in one physics step while it holds something, rad. A held body's
+#: pose is integrated along a straight line each step while the pads move on the arcs of the
+#: arm's joints, and the difference stays in the grip (MuJoCo's friction keeps no memory of
+#: where it stuck): a 90 degree pour tilt and back at 1.2 rad/s moved a tube 1.8 mm and the
+#: filled 250 mL beaker 2.3 mm along the pads at 4 ms steps, half that at 2 ms, a quarter at
+#: 1 ms, whatever the force, friction, impratio or NoSlip. A tick that turns the hand
 #: faster is stepped finer; slow turns, carries and an empty hand keep the 4 ms step.
 HELD_STEP_MAX_RAD = 0.001
 # The model arrays the bench writes while it runs (vessel masses and inertias, fill columns, sleep

@@ -25,6 +25,7 @@ from __future__ import annotations
 from typing import Any
 
 from agents.loop.trajectory import ActionRecord, Block, Trajectory
+from agents.skills.labskill import GRIP_LOST_FAULTS
 
 #: Rule codes whose fact is where something stands in one lab, or a person's say there.
 LAB_SCOPED = frozenset({"phys.unlocated", "phys.reach", "phys.grasp_pose", "motion.unreachable", "grasp.missed", "human.veto"})
@@ -82,10 +83,6 @@ def condition_facts(code: str, bench: dict[str, Any]) -> dict[str, Any]:
     return {k: bench[k] for k in ("sample_vessel_ml", "sample_ml") if bench.get(k) is not None}
 
 
-#: Lab faults of a hold that let go: the grip was too weak for that object.
-GRIP_FAULTS = ("grasp.slipped", "object.dropped")
-
-
 def grip_that_held(traj: Trajectory) -> dict[str, dict[str, Any]]:
     """Object -> what its hold needed, for each object that slipped or dropped in ``traj``:
     ``{"code", "step", "slipped_at_n", "held_at_n", "count"}``; ``held_at_n`` is the force of the
@@ -96,7 +93,7 @@ def grip_that_held(traj: Trajectory) -> dict[str, dict[str, Any]]:
     for a in traj.actions:
         code = a.feedback.get("fault")
         obj = a.feedback.get("slipped") or a.feedback.get("dropped")
-        if a.ok or code not in GRIP_FAULTS or not isinstance(obj, str):
+        if a.ok or code not in GRIP_LOST_FAULTS or not isinstance(obj, str):
             continue
         rec = out.setdefault(obj, {"code": code, "step": a.step, "slipped_at_n": None, "held_at_n": None, "count": 0, "last": a.step})
         rec["count"] += 1

@@ -209,6 +209,8 @@ def believed_mass_g(obj: Any, item: dict[str, Any]) -> float | None:
 #: What a grasp that failed (its check after closing), slipped in the hand or dropped its object
 #: reports: each one a ``grasp`` event on the trial's stream.
 GRASP_FAULTS = {"grasp.missed": "missed", "grasp.blocked": "blocked", "grasp.one_finger": "one_finger", "grasp.slipped": "slipped", "object.dropped": "dropped"}
+#: Of those, the ones of a hold that let go: the grip was too weak for that object.
+GRIP_LOST_FAULTS = ("grasp.slipped", "object.dropped")
 
 
 def grasp_failed(fault: str | None) -> bool:

@@ -29,7 +29,7 @@ from agents.policies.planner.precheck import PrecheckSteps
 from agents.policies.planner.recovery import RecoverySteps, recovery_tag
 from agents.policies.planner.react import raw_holding
 from agents.policies.planner.titration import MAX_DOSE_G, MEASURE_AFTER, MIN_DOSE_G, TitrationSteps, measure_skill
-from agents.skills.labskill import action, believed_mass_g, expand, planned_grip_force_n
+from agents.skills.labskill import GRIP_LOST_FAULTS, action, believed_mass_g, expand, planned_grip_force_n
 
 #: After a slip or a drop, the next grasp of that object closes at least this much harder.
 GRIP_BOOST = 1.5
@@ -119,7 +119,7 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
         best, used = 0.0, None
         for e in ctx.experience or []:
             force = e.payload.get("grip_force_n")
-            if e.kind == "safety" and e.payload.get("object") == obj and e.payload.get("code") in ("grasp.slipped", "object.dropped") \
+            if e.kind == "safety" and e.payload.get("object") == obj and e.payload.get("code") in GRIP_LOST_FAULTS \
                     and isinstance(force, (int, float)) and not isinstance(force, bool) and force > best:
                 best, used = float(force), e.id
         if used is not None and used not in self.safety_used:
@@ -181,7 +181,7 @@ class PlannerPolicy(TitrationSteps, PourSteps, ExperienceSteps, PrecheckSteps, R
         self.blocks[code] = self.blocks.get(code, 0) + 1
         if not self.method.replans:
             return  # Act keeps its plan: a blocked step is dropped, the rest goes on
-        if code in ("grasp.slipped", "object.dropped"):
+        if code in GRIP_LOST_FAULTS:
             # The grip did not hold what the agent believed: the next grasp of it closes harder
             # (whichever way round the fault is taken next).
             fb = ctx.history[-1].get("feedback", {}) if ctx.history else {}

@@ -103,18 +103,15 @@ class TitrationSteps:
         Nearer, not only within: near pH 5 the phosphate buffer is spent and the smallest pour
         moves the pH by ~0.35, so from 5.16 it lands at 4.82 (the model said so, and the lab
         did): inside the tolerance, farther out, and one more dose to come back."""
-        goal = self.goal
         why["below_tube_minimum_g"] = round(grams, 4)
         dosed = doses(ctx.state.additions)
         labels = self._label_molar(ctx)
         ph_after, ec_after = self.model.predict({**dosed, reagent: dosed.get(reagent, 0.0) + TUBE_MIN_DOSE_G}, labels)
         why["minimum_dose_predicts"] = {"ph": round(ph_after, 2), "ec_us_cm": round(ec_after, 1)}
-        lands = self._off_target(ph_after, ec_after) <= 1.0
-        if lands and self._off_target(ph_after, ec_after) < self._off_target(ph, ec):
+        after, now = self._off_target(ph_after, ec_after), self._off_target(ph, ec)
+        if after <= 1.0 and after < now:
             return None
-        ph_in = abs(ph - goal.target_ph) <= goal.ph_tolerance
-        ec_in = goal.task != "phec" or (ec is not None and abs(ec - goal.target_ec_us_cm) <= goal.ec_tolerance_us_cm)
-        if ph_in and ec_in:
+        if now <= 1.0:
             n_add = len(ctx.state.additions)
             report = f"pH {ph:.2f}" + (f", EC {ec:.0f} uS/cm" if ec is not None else "") + f" after {n_add} additions (the next dose, {grams:.3f} g {reagent}, is below what a tube pours)"
             return self._proposal("report the result", action("finish", report=report), ctx, {**why, "done": True})
