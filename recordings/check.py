@@ -9,9 +9,6 @@ with rerun-sdk) asks Rerun's independent Rust MCAP implementation (``rerun mcap 
 from __future__ import annotations
 
 import os
-import shutil
-import subprocess
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +17,7 @@ from mcap.records import Channel, Message, Schema
 
 from .decode import check_event, decode_body, validate
 from .errors import RecordingError
+from .rerun_reader import READER_MEMORY_BYTES, rerun_cli, run_bounded
 from .scan import ScanStats, scan_records
 from .text import printable
 from .topics import EVENT_TOPIC_PREFIX, FOXGLOVE_SCHEMA_OF_TOPIC, RGB_TOPIC, DEPTH_TOPIC
@@ -181,31 +179,21 @@ def _check_with_rerun(report: CheckReport, path: Path) -> None:
         return
     deadline = RERUN_CHECK_BASE_S + path.stat().st_size / (RERUN_CHECK_MB_PER_S * 1e6)
     try:
-        proc = subprocess.run([exe, "mcap", "check", str(path)], capture_output=True, text=True,
-                              timeout=deadline, env=quiet_rerun_env(), stdin=subprocess.DEVNULL)
-    except subprocess.TimeoutExpired:
-        report.add(f"`rerun mcap check` did not finish in {deadline:.0f} s (its reader hangs on this file: damaged framing); "
-                   "it was stopped")
-        return
+        run = run_bounded([exe, "mcap", "check", str(path)], deadline)
     except OSError as exc:
         report.notes.append(f"`rerun mcap check` could not be run ({exc.strerror}); skipped")
         return
-    if proc.returncode != 0:
-        tail = (proc.stdout + proc.stderr).strip().splitlines()[-5:]
+    if run.timed_out:
+        report.add(f"`rerun mcap check` did not finish in {deadline:.0f} s (its reader hangs on this file: damaged framing); "
+                   "it was stopped")
+    elif run.died_of() is not None:
+        report.add(f"`rerun mcap check` died ({run.died_of()}) within its {READER_MEMORY_BYTES >> 20} MB memory bound: "
+                   "its reader cannot read this file (damaged framing)")
+    elif run.returncode != 0:
+        tail = run.output.strip().splitlines()[-5:]
         report.add("`rerun mcap check` failed: " + " | ".join(tail))
     else:
         report.notes.append("`rerun mcap check` passed")
-
-
-def rerun_cli() -> str | None:
-    """The ``rerun`` executable that ships with rerun-sdk (next to this Python first)."""
-    beside = Path(sys.executable).with_name("rerun")
-    return str(beside) if beside.exists() else shutil.which("rerun")
-
-
-def quiet_rerun_env() -> dict[str, str]:
-    """Environment for rerun subprocesses: no analytics."""
-    return {**os.environ, "RERUN_ANALYTICS": "0"}
 
 
 def _decode_jpeg(cv2: Any, np: Any, b64: str) -> Any:

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from recordings import export_rerun, read_events, recover
-from recordings.check import check, rerun_cli
+from recordings.check import check
+from recordings.rerun_reader import rerun_cli
 
 JS_DIR = Path(__file__).parent / "js"
 

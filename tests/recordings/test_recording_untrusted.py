@@ -133,7 +133,9 @@ def test_a_failed_export_leaves_no_partial_file(tmp_path):
 
 def test_check_bounds_the_independent_reader_it_runs(tmp_path, monkeypatch):
     # Found by `bench fuzz`: `rerun mcap check` never returns on this 1 kB mutant (seed 0, mutant
-    # 29, a few flipped bits); `recordings check` waited 120 s, then raised TimeoutExpired.
+    # 29, a few flipped bits) and allocates without end; `recordings check` waited 120 s, then
+    # raised TimeoutExpired. Then the deadline killed only the `rerun` console script: the binary
+    # it had started ran on, orphaned, past 20 GB (the test suite's machine froze for a minute).
     import time
 
     from recordings import check as check_module
@@ -144,4 +146,19 @@ def test_check_bounds_the_independent_reader_it_runs(tmp_path, monkeypatch):
     t0 = time.monotonic()
     rc, out, err = _cli("recordings", "check", str(path))
     assert time.monotonic() - t0 < 60
-    assert rc == 1 and "did not finish" in out + err, out + err
+    assert rc == 1 and ("did not finish" in out + err or "memory bound" in out + err), out + err
+    assert _processes_reading(path) == [], "a reader of the file is still running"
+
+
+def _processes_reading(path: Path) -> list[str]:
+    """Command lines of live processes that name ``path`` (Linux /proc; elsewhere none known)."""
+    found = []
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            cmdline = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = next((line for line in (proc / "status").read_text().splitlines() if line.startswith("State:")), "")
+        except OSError:
+            continue
+        if str(path) in cmdline and "zombie" not in state:
+            found.append(cmdline)
+    return found
