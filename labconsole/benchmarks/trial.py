@@ -26,11 +26,15 @@ Each category is also given in CPU time of the trial's thread (``breakdown_cpu_s
 ``realtime_factor_cpu``): on a machine shared with others, wall time includes waiting for a
 core and CPU time does not.
 
-The limit is measured in the same run: every ``mj_step`` call of the trial (control and
-weld state) is replayed on bare MuJoCo from the state of the first one, so
-``raw_mj_step_ratio`` (the trial's ``mj_step`` wall time over the replay's) and
-``limit_realtime_factor`` (lab time over the replay's wall time) make figures from a shared or
-a different machine comparable. Benchmarks measure; they never assert.
+The limit is measured in the same run: every ``mj_step`` call of the trial is replayed on bare
+MuJoCo from the state that call started from (recorded with it, with the model options and sleep
+the lab set), each call timed alone, so ``raw_mj_step_ratio`` (the trial's ``mj_step`` wall time
+over the replay's) and ``limit_realtime_factor`` (lab time over the replay's wall time) make
+figures from a shared or a different machine comparable, and ``overhead_vs_raw_physics`` divides
+by the trial's own physics. (Until 2026-12 the controls were replayed from the first call's state
+only: with friction grasps that replay's arm, never posed where the trial's was, held nothing and
+stepped a cheaper bench; it is still printed as ``raw_replay_from_first_state_wall_s``.)
+Benchmarks measure; they never assert.
 """
 
 from __future__ import annotations
@@ -107,6 +111,7 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
     startups = [t["startup_to_first_step_s"] for t in trials if t["startup_to_first_step_s"] is not None]
     refreshes = [ms for t in trials for ms in t["observer_refresh_ms"]]
     raw = sum(t["raw_replay_wall_s"] for t in trials)
+    raw_first = sum(t.get("raw_replay_from_first_state_wall_s", 0.0) for t in trials)
     physics = breakdown["physics"]
     pose_wall = sum(t.get("kinematic_pose_wall_s", 0.0) for t in trials)
     end_to_end = wall_s + sum(startups)
@@ -148,6 +153,14 @@ def summarise(trials: list[dict[str, Any]], args: argparse.Namespace) -> dict[st
             "stepped_sim_s": round(sum(t["stepped_sim_s"] for t in trials), 2),
             "motion_lab_s": round(sum(t["motion_lab_s"] for t in trials), 2),
             "raw_replay_wall_s": round(raw, 3),
+            # The share of calls before which the replay was put back where the trial stood (after
+            # a kinematic pose, a put-down); the highest over the trials.
+            "raw_replay_reseated_share": max((t["raw_replay_reseated_share"] for t in trials if t.get("raw_replay_reseated_share") is not None), default=None),
+            # The baseline before each call's state was recorded: the controls replayed from the
+            # first state only (its arm never goes where the kinematic poses put it, so with
+            # friction grasps it holds nothing); for comparison with earlier figures.
+            "raw_replay_from_first_state_wall_s": round(raw_first, 3),
+            "overhead_vs_raw_from_first_state": round(end_to_end / raw_first, 2) if raw_first else None,
             # mj_step's share of the physics over the same calls on bare MuJoCo.
             "raw_mj_step_ratio": round((physics - pose_wall) / raw, 2) if raw else None,
             "limit_realtime_factor": round(lab_s / raw, 1) if raw else None,
@@ -207,18 +220,30 @@ class _Clock:
 
 
 class _Physics:
-    """Counts and records every mj_step call, so the same steps can be replayed on bare MuJoCo."""
+    """Counts and records every mj_step call with the state it started from, so the same steps
+    can be replayed on bare MuJoCo."""
+
+    #: What a call's start is: the integration state (positions, velocities, warm start,
+    #: controls, applied joint forces, active equalities, time, mocap) but the applied body
+    #: forces, which the lab never sets (150 of 371 numbers); then per call the model options the
+    #: lab changes between calls (the step of the finer held steps, NoSlip while a wide vessel is
+    #: held) and the trees' sleep counters and policies.
+    _CHUNK = 4096
 
     def __init__(self, clock: _Clock) -> None:
         import mujoco
+        import numpy as np
 
-        self.mujoco, self.clock = mujoco, clock
+        self.mujoco, self.np, self.clock = mujoco, np, clock
+        self.spec = int(mujoco.mjtState.mjSTATE_INTEGRATION) & ~int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
         self.first_step_unix: float | None = None
         self.first_step_cpu_s: float | None = None  # CPU time of the process until then, s
         self.calls: list[tuple[Any, Any, Any, int]] = []  # (ctrl, eq_active, qfrc_applied, nstep)
         self.start: Any = None
         self.model: Any = None
         self.stepped_sim_s = 0.0
+        self._rows: list[Any] = []  # chunks of recorded call starts (see _start_of)
+        self._n = 0
         raw_step = mujoco.mj_step
 
         def mj_step(m: Any, d: Any, nstep: int = 1) -> None:
@@ -228,7 +253,10 @@ class _Physics:
             if self.model is not m:
                 # A new scene (pour vs bench): replay what the last one stepped.
                 self.model, self.calls, self.start = m, [], self._snapshot(m, d)
+                self._rows, self._n = [], 0
+                self._width = mujoco.mj_stateSize(m, self.spec)
             self.calls.append((d.ctrl.copy(), d.eq_active.copy(), d.qfrc_applied.copy(), nstep))
+            self._record_start(m, d, nstep)
             self.stepped_sim_s += nstep * m.opt.timestep
             raw_step(m, d, nstep=nstep)
 
@@ -261,8 +289,77 @@ class _Physics:
         self.mujoco.mj_copyData(snap, m, d)
         return snap
 
-    def replay_wall_s(self) -> float:
-        """Wall time of bare mj_step over the recorded calls (same controls, same welds)."""
+    def _record_start(self, m: Any, d: Any, nstep: int) -> None:
+        """One row per call: [state | nstep, timestep, noslip iterations | tree_asleep | tree
+        sleep policy]."""
+        i = self._n % self._CHUNK
+        if i == 0:
+            self._rows.append(self.np.empty((self._CHUNK, self._width + 3 + 2 * m.ntree)))
+        row = self._rows[-1][i]
+        w = self._width
+        self.mujoco.mj_getState(m, d, row[:w], self.spec)
+        row[w : w + 3] = (nstep, m.opt.timestep, m.opt.noslip_iterations)
+        row[w + 3 : w + 3 + m.ntree] = d.tree_asleep
+        row[w + 3 + m.ntree :] = m.tree_sleep_policy
+        self._n += 1
+
+    def replay(self) -> tuple[float, float | None]:
+        """Wall time of bare mj_step over the recorded calls, with the trial's controls, steps,
+        NoSlip and sleep: the trial's own physics and nothing else. The replay runs on from each
+        call's end, and is put back at the trial's recorded state only where the trial's next
+        call did not start where the replay stands (a kinematic pose, a put-down, a reset moved
+        the bench between two calls); putting it back is not timed. Also returns the share of
+        calls that needed it."""
+        if self.model is None or not self._n:
+            return 0.0, None
+        mujoco, np, m, w, nt = self.mujoco, self.np, self.model, self._width, self.model.ntree
+        qpos, qvel = self._slice(mujoco.mjtState.mjSTATE_QPOS), self._slice(mujoco.mjtState.mjSTATE_QVEL)
+        # What the lab sets between two calls without moving the bench.
+        user = [(self._slice(bit), name) for bit, name in
+                ((mujoco.mjtState.mjSTATE_CTRL, "ctrl"), (mujoco.mjtState.mjSTATE_QFRC_APPLIED, "qfrc_applied"), (mujoco.mjtState.mjSTATE_EQ_ACTIVE, "eq_active"))]
+        d = mujoco.MjData(m)
+        step, clock = self._raw_step, time.perf_counter
+        kept = (m.opt.timestep, m.opt.noslip_iterations, m.tree_sleep_policy.copy())
+        spent, reseated = 0.0, 0
+        try:
+            for k in range(self._n):
+                row = self._rows[k // self._CHUNK][k % self._CHUNK]
+                # Where the replay stands is where the trial was, but for the last bits (the
+                # masses of the vessels are the trial's last ones): 1 um, 0.1 mm/s.
+                if k == 0 or not (np.allclose(d.qpos, row[qpos], rtol=0.0, atol=1e-6) and np.allclose(d.qvel, row[qvel], rtol=0.0, atol=1e-4)):
+                    mujoco.mj_setState(m, d, row[:w], self.spec)
+                    d.tree_asleep[:] = row[w + 3 : w + 3 + nt]
+                    reseated += 1
+                else:
+                    for part, name in user:
+                        getattr(d, name)[:] = row[part]
+                m.opt.timestep, m.opt.noslip_iterations = float(row[w + 1]), int(row[w + 2])
+                m.tree_sleep_policy[:] = row[w + 3 + nt :]
+                t0 = clock()
+                step(m, d, nstep=int(row[w]))
+                spent += clock() - t0
+        finally:
+            m.opt.timestep, m.opt.noslip_iterations = kept[0], kept[1]
+            m.tree_sleep_policy[:] = kept[2]
+        return spent, reseated / self._n
+
+    def _slice(self, bit: Any) -> slice:
+        """Where one component of the recorded state lies in a row (mjtState's bit order)."""
+        offset = 0
+        for b in range(int(self.mujoco.mjtState.mjNSTATE)):
+            one = 1 << b
+            if not self.spec & one:
+                continue
+            size = self.mujoco.mj_stateSize(self.model, one)
+            if one == int(bit):
+                return slice(offset, offset + size)
+            offset += size
+        raise ValueError(f"state component {bit} is not recorded")
+
+    def replay_from_first_state_wall_s(self) -> float:
+        """The earlier baseline: the recorded controls replayed from the first call's state only.
+        Its arm never goes where the trial's kinematic poses put it, so with friction grasps it
+        holds nothing and steps a cheaper bench: kept for comparison, not as the denominator."""
         if self.model is None:
             return 0.0
         d = self.start
@@ -363,6 +460,9 @@ def child_main(command: Callable[[list[str]], int], argv: list[str]) -> int:
     clock.total["other"] += max(0.0, wall - timed)
     clock.cpu["other"] += max(0.0, timing["trial_cpu_s"] - sum(clock.cpu.values()))
     heavy = sorted(m for m in ("textual", "rerun", "matplotlib", "ray", "scipy", "torch") if m in sys.modules)
+    # The faster of two replays: a benchmark's floor, as timeit takes the best of its repeats.
+    (replay_wall, reseated), again = physics.replay(), physics.replay()[0]
+    replay_wall = min(replay_wall, again)
     figures = {
         "seed": result.get("seed"), "success": result.get("success"), "lab_time_s": result.get("lab_time_s"),
         "trial_wall_s": round(wall, 4), "trial_cpu_s": round(timing["trial_cpu_s"], 4),
@@ -374,7 +474,8 @@ def child_main(command: Callable[[list[str]], int], argv: list[str]) -> int:
         "mj_step_calls": sum(1 for _ in physics.calls), "stepped_sim_s": round(physics.stepped_sim_s, 3),
         "kinematic_poses": physics.poses, "kinematic_pose_wall_s": round(physics.pose_wall_s, 4),
         "motion_lab_s": round(motion["physics_s"], 3),
-        "raw_replay_wall_s": round(physics.replay_wall_s(), 4),
+        "raw_replay_wall_s": round(replay_wall, 4), "raw_replay_reseated_share": None if reseated is None else round(reseated, 4),
+        "raw_replay_from_first_state_wall_s": round(physics.replay_from_first_state_wall_s(), 4),
         "heavy_modules_loaded": heavy,
     }
     print(_MARK + json.dumps(figures))

@@ -59,3 +59,32 @@ def test_bad_counts_are_refused_without_a_traceback() -> None:
     out = _bench("--trials", "0")
     assert out.returncode != 0
     assert "--trials must be at least 1" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_the_replay_steps_the_trials_own_physics() -> None:
+    # The denominator of overhead_vs_raw_physics: the trial's mj_step calls on bare MuJoCo, from
+    # where the trial stood. Replayed from the first state only, the arm never went where the
+    # kinematic poses put it: with a friction grasp it held nothing (the gripper 0.15 m from the
+    # tube, median) and stepped a cheaper bench.
+    import mujoco
+    import numpy as np
+
+    patched = ("mj_step", "mj_forward", "mj_kinematics", "mj_collision")
+    originals = {name: getattr(mujoco, name) for name in patched}
+    physics = bench_trial._Physics(bench_trial._Clock())  # wraps them module-wide: put back below
+    try:
+        from sim import Lab, LabCfg
+
+        lab = Lab(LabCfg(camera=False), seed=0)
+        grasp = lab.execute({"action": "grasp", "args": {"object": "tube_acid", "at": lab.site_pos("tube_acid_grasp").round(4).tolist()}})
+        assert grasp.ok and lab.holding == "tube_acid"
+        options = (lab.model.opt.timestep, lab.model.opt.noslip_iterations, lab.model.tree_sleep_policy.copy())
+        wall, reseated = physics.replay()
+        assert wall > 0 and reseated is not None
+        # It runs on from each call's end and is put back only where the lab moved the bench.
+        assert 0.0 < reseated < 0.9
+        assert (lab.model.opt.timestep, lab.model.opt.noslip_iterations) == options[:2]
+        assert np.array_equal(lab.model.tree_sleep_policy, options[2])
+    finally:
+        for name, fn in originals.items():
+            setattr(mujoco, name, fn)
