@@ -3,6 +3,7 @@
 #
 #   bash scripts/bootstrap.sh console [labconsole args...]   install everything, open the console
 #   bash scripts/bootstrap.sh test    [pytest args...]       install everything, run the tests
+#                                                              (on every core; -n 0: in one process)
 #
 # It creates .venv with Python >= 3.11, installs the Debian libraries MuJoCo renders with
 # headless (Mesa EGL) when they are missing and it may (root, or password-less sudo), and stops
@@ -108,4 +109,16 @@ if command -v npm >/dev/null 2>&1 && [ ! -d tests/recordings/js/node_modules ]; 
   say "installing the TypeScript MCAP reader for the independent-reader tests"
   sh tests/recordings/js/install.sh >/dev/null || say "npm install failed: those tests will skip"
 fi
-exec "$venv_py" -m pytest "$@"
+# Over the machine's cores (pytest-xdist), unless the arguments choose (-n N; -n 0 runs in this
+# process): on 2 cores the default suite took 778 s in one process and ~500 s on two workers (a
+# third worker on 2 cores gained nothing). A worker holds ~1.5 GB at its peak: at most one per
+# 3 GB of available memory, and at most 8.
+workers=()
+if ! printf '%s\n' "$@" | grep -qE '^(-n|--numprocesses|--dist|(-p)?no:xdist$)'; then
+  cores="$(nproc 2>/dev/null || echo 1)"
+  mem_gb="$(awk '/MemAvailable/ {print int($2 / 1048576)}' /proc/meminfo 2>/dev/null || echo 3)"
+  n=$(( cores < mem_gb / 3 ? cores : mem_gb / 3 ))
+  n=$(( n > 8 ? 8 : n ))
+  if [ "$n" -ge 2 ]; then workers=(-n "$n"); fi
+fi
+exec "$venv_py" -m pytest ${workers[@]+"${workers[@]}"} "$@"
