@@ -25,10 +25,33 @@ class KeyFooter(Footer):
     def __init__(self, *args, **kw) -> None:
         super().__init__(*args, **kw)
         self._width: int | None = None
+        self._drawn: tuple | None = None  # the keys the last compose drew (see bindings_changed)
 
     def compose(self) -> ComposeResult:
         if not self._bindings_ready:
             return
+        self._drawn = compact, keys, palette = self._plan()
+        self._width = self.size.width or self.app.size.width
+        self.compact = compact
+        for key, display, description, action, enabled, tooltip in keys:
+            yield FooterKey(key, display, description, action, disabled=not enabled, tooltip=tooltip).data_bind(compact=Footer.compact)
+        if palette is not None:
+            key, display, description, action, enabled, tooltip = palette
+            yield FooterKey(key, display, description, action, classes="-command-palette", disabled=not enabled, tooltip=tooltip)
+
+    def bindings_changed(self, screen) -> None:
+        """Redraw only when the keys to show changed. Textual redraws the footer whenever the
+        active bindings may have (every focus change): 16 keys mounted again and styled, ~0.14 s
+        of the ~0.2-0.26 s a Tab between panes cost on a 2-core machine, for the same keys."""
+        self._bindings_ready = True
+        if not screen.app.app_focus or not self.is_attached or screen is not self.screen:
+            return
+        if self._drawn is None or self._plan() != self._drawn:
+            self.call_after_refresh(self.recompose)
+
+    def _plan(self) -> tuple[bool, tuple, tuple | None]:
+        """What to draw: (compact, the keys, the command palette's key), each key as (key,
+        display, description, action, enabled, tooltip)."""
         active = self.screen.active_bindings
         keys, seen = [], set()
         for _node, binding, enabled, tooltip in active.values():
@@ -38,16 +61,13 @@ class KeyFooter(Footer):
         palette = active.get(self.app.COMMAND_PALETTE_BINDING) if self.show_command_palette and self.app.ENABLE_COMMAND_PALETTE else None
         width = (self.size.width or self.app.size.width) - (14 if palette else 0)
         shown = self._fitting(keys, width)
-        self._width = self.size.width or self.app.size.width
-        self.compact = len(shown) < len(keys) or self._needed(keys, compact=False) > width
-        for binding, enabled, tooltip in keys:
-            if binding.action in shown:
-                yield FooterKey(binding.key, self.app.get_key_display(binding), binding.description, binding.action,
-                                disabled=not enabled, tooltip=tooltip).data_bind(compact=Footer.compact)
+        compact = len(shown) < len(keys) or self._needed(keys, compact=False) > width
+        drawn = tuple((b.key, self.app.get_key_display(b), b.description, b.action, enabled, tooltip) for b, enabled, tooltip in keys if b.action in shown)
+        palette_key = None
         if palette is not None:
-            _node, binding, enabled, tooltip = palette
-            yield FooterKey(binding.key, self.app.get_key_display(binding), binding.description, binding.action,
-                            classes="-command-palette", disabled=not enabled, tooltip=binding.tooltip or binding.description)
+            _node, b, enabled, tooltip = palette
+            palette_key = (b.key, self.app.get_key_display(b), b.description, b.action, enabled, b.tooltip or b.description)
+        return compact, drawn, palette_key
 
     def _needed(self, keys: list, compact: bool) -> int:
         return sum(len(self.app.get_key_display(b)) + len(b.description) + (2 if compact else 3) for b, _, _ in keys)
