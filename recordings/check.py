@@ -9,6 +9,7 @@ with rerun-sdk) asks Rerun's independent Rust MCAP implementation (``rerun mcap 
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ from mcap.records import Channel, Message, Schema
 
 from .decode import check_event, decode_body, validate
 from .errors import RecordingError
-from .rerun_reader import READER_MEMORY_BYTES, rerun_cli, run_bounded
+from .rerun_reader import memory_bound, rerun_cli, run_bounded
 from .scan import ScanStats, scan_records
 from .text import printable
 from .topics import EVENT_TOPIC_PREFIX, FOXGLOVE_SCHEMA_OF_TOPIC, RGB_TOPIC, DEPTH_TOPIC
@@ -178,22 +179,36 @@ def _check_with_rerun(report: CheckReport, path: Path) -> None:
         report.notes.append("rerun CLI not found; skipped `rerun mcap check`")
         return
     deadline = RERUN_CHECK_BASE_S + path.stat().st_size / (RERUN_CHECK_MB_PER_S * 1e6)
+    bound = memory_bound(path)
     try:
-        run = run_bounded([exe, "mcap", "check", str(path)], deadline)
+        run = run_bounded([exe, "mcap", "check", str(path)], deadline, bound)
     except OSError as exc:
         report.notes.append(f"`rerun mcap check` could not be run ({exc.strerror}); skipped")
         return
     if run.timed_out:
         report.add(f"`rerun mcap check` did not finish in {deadline:.0f} s (its reader hangs on this file: damaged framing); "
                    "it was stopped")
-    elif run.died_of() is not None:
-        report.add(f"`rerun mcap check` died ({run.died_of()}) within its {READER_MEMORY_BYTES >> 20} MB memory bound: "
-                   "its reader cannot read this file (damaged framing)")
+    elif run.over_memory:
+        report.add(f"`rerun mcap check` went past its {bound >> 20} MB memory bound on this file (its reader cannot read it: "
+                   "damaged framing); it was stopped")
     elif run.returncode != 0:
-        tail = run.output.strip().splitlines()[-5:]
-        report.add("`rerun mcap check` failed: " + " | ".join(tail))
+        report.add("`rerun mcap check` failed: " + printable(_reader_error(run.output)))
     else:
         report.notes.append("`rerun mcap check` passed")
+
+
+def _reader_error(output: str) -> str:
+    """The reader's own error line (Rust's ``Error: ...``), without its styling and backtrace;
+    else its last lines."""
+    lines = [_ANSI_STYLE.sub("", line).strip() for line in output.splitlines()]
+    # Its backtrace is framed by rules of box-drawing characters ("━━┅ Backtrace ┅━━").
+    lines = [line for line in lines if line.replace("Backtrace", "").strip(_RULE_CHARS)]
+    error = next((line for line in lines if line.startswith("Error:")), None)
+    return error or " | ".join(lines[-5:]) or "no output"
+
+
+_ANSI_STYLE = re.compile(r"\x1b\[[0-9;]*m")
+_RULE_CHARS = "╺━┅╸ "
 
 
 def _decode_jpeg(cv2: Any, np: Any, b64: str) -> Any:

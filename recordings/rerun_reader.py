@@ -1,14 +1,16 @@
 """Running Rerun's own CLI on a file nobody vouches for: bounded, and nothing left behind.
 
 ``recordings check`` asks Rerun's independent Rust MCAP reader for its opinion. On some damaged
-files that reader never returns and allocates without end (a 1 kB mutant with a few flipped bits,
+files that reader never returns and allocates without end (1 kB mutants with a few flipped bits,
 found by ``bench fuzz``, grew past 20 GB in a minute and froze a 24 GB machine). So it runs:
 
 - as the binary itself, not the ``rerun`` console script beside Python, which is a Python process
   that starts the binary: killing the script at the deadline left the binary running, orphaned;
 - in its own process group, the whole group killed at the deadline;
-- under an address-space bound (``READER_MEMORY_BYTES``; Linux): past it the reader's allocation
-  fails and it dies at once, which ``check`` reports as the reader failing on the file.
+- under a resident-memory bound (Linux: the group's resident set, read from /proc every
+  ``POLL_S``): past it the group is killed, which ``check`` reports as the reader failing on the
+  file. (An address-space limit was tried first: the reader maps the file and reserves address
+  space unevenly, and a valid 200 MB recording failed under 1.4 GB while passing under 1.0 GB.)
 """
 
 from __future__ import annotations
@@ -19,31 +21,33 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
-#: The reader's address-space bound, bytes: a valid recording of hundreds of MB checks in well
-#: under 1 GB (it streams); the runaway reaches this within seconds and dies there.
+#: The reader's resident-memory bound, bytes, before the file's own share (``memory_bound``): a
+#: valid recording checks in a few hundred MB beyond its size; the runaway passes this in seconds.
 READER_MEMORY_BYTES = 2 << 30
+#: How often the reader's memory is looked at, s (the runaway grows by ~0.3 GB a second; a look at
+#: /proc costs a few ms).
+POLL_S = 0.1
 
 
 @dataclass(frozen=True)
 class ReaderRun:
     """How a bounded run of the CLI ended: its exit status (negative: the signal that ended it),
-    its output, and whether the deadline ended it."""
+    its output, and whether the deadline or the memory bound ended it."""
 
     returncode: int
     output: str
     timed_out: bool = False
+    over_memory: bool = False
 
-    def died_of(self) -> str | None:
-        """The signal's name when a signal ended it (an allocation past the bound aborts)."""
-        if self.returncode >= 0 or self.timed_out:
-            return None
-        try:
-            return signal.Signals(-self.returncode).name
-        except ValueError:
-            return f"signal {-self.returncode}"
+
+def memory_bound(path: Path) -> int:
+    """The bound for reading ``path``: the base and twice the file (the reader maps it)."""
+    return READER_MEMORY_BYTES + 2 * path.stat().st_size
 
 
 def rerun_cli() -> str | None:
@@ -64,40 +68,61 @@ def quiet_rerun_env() -> dict[str, str]:
 
 
 def run_bounded(argv: list[str], timeout_s: float, memory_bytes: int = READER_MEMORY_BYTES) -> ReaderRun:
-    """Run ``argv`` (the CLI and its arguments) with ``memory_bytes`` of address space at most
-    and ``timeout_s`` to finish; at the deadline its whole process group is killed. ``OSError``
-    when it cannot be started."""
+    """Run ``argv`` (the CLI and its arguments) with ``timeout_s`` to finish and
+    ``memory_bytes`` of resident memory at most (its process group's, where /proc tells); at
+    either limit the whole group is killed. ``OSError`` when it cannot be started."""
     posix = os.name == "posix"
-    proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            errors="replace", env=quiet_rerun_env(), start_new_session=posix)
-    _bound_memory(proc.pid, memory_bytes)
+    with tempfile.TemporaryFile() as out:  # a file, not a pipe: nothing to drain while polling
+        proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, env=quiet_rerun_env(),
+                                start_new_session=posix)
+        deadline = time.monotonic() + timeout_s
+        timed_out = over = False
+        try:
+            while proc.poll() is None:
+                if time.monotonic() > deadline:
+                    timed_out = True
+                elif _group_rss(proc.pid) > memory_bytes:
+                    over = True
+                if timed_out or over:
+                    _kill_group(proc)
+                    proc.wait()
+                    break
+                time.sleep(POLL_S)
+        except BaseException:
+            _kill_group(proc)  # interrupted (ctrl+c): the reader goes with us
+            proc.wait()
+            raise
+        out.seek(0)
+        text = out.read().decode(errors="replace")
+    return ReaderRun(proc.returncode, text, timed_out=timed_out, over_memory=over)
+
+
+def _group_rss(pgid: int) -> int:
+    """Resident bytes of the processes in process group ``pgid`` (0 where /proc is absent)."""
+    page = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+    total = 0
     try:
-        out, _ = proc.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        _kill_group(proc)
-        out, _ = proc.communicate()
-        return ReaderRun(proc.returncode, out or "", timed_out=True)
-    except BaseException:
-        _kill_group(proc)  # interrupted (ctrl+c): the reader goes with us
-        proc.wait()
-        raise
-    return ReaderRun(proc.returncode, out or "")
+        entries = os.listdir("/proc")
+    except OSError:
+        return 0
+    for name in entries:
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat", "rb") as f:
+                stat = f.read()
+            # The fields after the command (which may hold spaces) start after its last ')'.
+            fields = stat[stat.rindex(b")") + 2 :].split()
+            if int(fields[2]) != pgid:  # state, ppid, pgrp
+                continue
+            with open(f"/proc/{name}/statm", "rb") as f:
+                total += int(f.read().split()[1]) * page
+        except (OSError, ValueError, IndexError):
+            continue  # it exited meanwhile
+    return total
 
 
-def _bound_memory(pid: int, limit: int) -> None:
-    # prlimit on the started child rather than a preexec_fn (unsafe in a threaded caller, and the
-    # console is one); the runaway takes seconds to grow, the bound is set microseconds after start.
-    if not sys.platform.startswith("linux"):
-        return  # elsewhere only the deadline bounds it
-    import resource
-
-    try:
-        resource.prlimit(pid, resource.RLIMIT_AS, (limit, limit))
-    except (OSError, ValueError):
-        pass  # it has already exited, or the bound is above the hard limit: the deadline still holds
-
-
-def _kill_group(proc: subprocess.Popen[str]) -> None:
+def _kill_group(proc: subprocess.Popen[bytes]) -> None:
     try:
         if os.name == "posix":
             os.killpg(proc.pid, signal.SIGKILL)

@@ -41,11 +41,37 @@ def test_the_deadline_kills_what_the_command_started_too(tmp_path):
 
 @linux
 def test_the_memory_bound_ends_a_runaway_and_spares_a_modest_run():
-    bound = 1 << 30
-    runaway = run_bounded([sys.executable, "-c", "x = bytearray(3 << 30)"], timeout_s=30.0, memory_bytes=bound)
-    assert not runaway.timed_out and runaway.returncode != 0 and "MemoryError" in runaway.output
-    modest = run_bounded([sys.executable, "-c", "x = bytearray(100 << 20); print('ok')"], timeout_s=30.0, memory_bytes=bound)
-    assert modest.returncode == 0 and modest.output.strip() == "ok"
+    bound = 256 << 20
+    grow = "import time\nheld = []\nfor _ in range(64):\n    held.append(b'x' * (16 << 20))\n    time.sleep(0.02)\nprint('grew')"
+    runaway = run_bounded([sys.executable, "-c", grow], timeout_s=60.0, memory_bytes=bound)
+    assert runaway.over_memory and not runaway.timed_out and "grew" not in runaway.output
+    modest = run_bounded([sys.executable, "-c", "x = b'x' * (100 << 20); print('ok')"], timeout_s=60.0, memory_bytes=bound)
+    assert modest.returncode == 0 and not modest.over_memory and modest.output.strip() == "ok"
+
+
+def test_a_valid_recording_larger_than_the_base_bound_is_checked_whole(tmp_path, monkeypatch):
+    # The reader maps the file: its bound grows with it. (Under an address-space limit, tried
+    # first, a valid 200 MB file failed with "Cannot allocate memory".)
+    import os
+
+    from mcap.writer import Writer
+
+    from recordings import rerun_reader
+
+    if rerun_cli() is None:
+        pytest.skip("rerun-sdk not installed")
+    path = tmp_path / "large.mcap"
+    with path.open("wb") as f:
+        writer = Writer(f)
+        writer.start()
+        channel = writer.register_channel(topic="/blob", message_encoding="raw", schema_id=writer.register_schema(name="raw", encoding="", data=b""))
+        blob = os.urandom(1 << 20)
+        for i in range(96):
+            writer.add_message(channel, log_time=i, publish_time=i, data=blob)
+        writer.finish()
+    monkeypatch.setattr(rerun_reader, "READER_MEMORY_BYTES", 64 << 20)  # below the file's size
+    run = run_bounded([rerun_cli(), "mcap", "check", str(path)], timeout_s=60.0, memory_bytes=rerun_reader.memory_bound(path))
+    assert run.returncode == 0 and not run.over_memory, run.output
 
 
 def test_the_reader_is_the_binary_not_the_console_script():
@@ -54,3 +80,14 @@ def test_the_reader_is_the_binary_not_the_console_script():
         pytest.skip("rerun-sdk not installed")
     head = Path(exe).read_bytes()[:2]
     assert head != b"#!", f"{exe} is a script: killing it would leave the binary it starts running"
+
+
+def test_a_failed_check_reports_the_readers_own_error_line_in_plain_text():
+    from recordings.check import _reader_error
+
+    styled = ("Error: MCAP summary is missing or corrupt; try reopening it with recovery enabled.\n"
+              " ╺━━━━━━━━┅ Backtrace ┅━━━━━━━━╸\n\n 0: \x1b[1mError: not enough bytes in reader\x1b[22m\n"
+              "     at src/records.rs:151\n ╺━━━━━━━━━━━━━━━━╸\n")
+    assert _reader_error(styled) == "Error: MCAP summary is missing or corrupt; try reopening it with recovery enabled."
+    assert _reader_error("thread panicked\n\x1b[1mbad header\x1b[22m\n") == "thread panicked | bad header"
+    assert _reader_error("") == "no output"
