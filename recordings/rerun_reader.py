@@ -26,9 +26,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-#: The reader's resident-memory bound, bytes, before the file's own share (``memory_bound``): a
-#: valid recording checks in a few hundred MB beyond its size; the runaway passes this in seconds.
-READER_MEMORY_BYTES = 2 << 30
+#: The reader's resident-memory bound, bytes, before the file's own share (``memory_bound``): it
+#: checks a valid recording in ~25 MB beyond the file's size (31 MB for a 7 MB trial, 124 MB for
+#: 96 MB); the runaway passes this in under 2 s.
+READER_MEMORY_BYTES = 512 << 20
 #: How often the reader's memory is looked at, s (the runaway grows by ~0.3 GB a second; a look at
 #: /proc costs a few ms).
 POLL_S = 0.1
