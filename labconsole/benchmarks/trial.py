@@ -223,27 +223,24 @@ class _Physics:
     """Counts and records every mj_step call with the state it started from, so the same steps
     can be replayed on bare MuJoCo."""
 
-    #: What a call's start is: the integration state (positions, velocities, warm start,
-    #: controls, applied joint forces, active equalities, time, mocap) but the applied body
-    #: forces, which the lab never sets (150 of 371 numbers); then per call the model options the
-    #: lab changes between calls (the step of the finer held steps, NoSlip while a wide vessel is
-    #: held) and the trees' sleep counters and policies.
-    _CHUNK = 4096
+    _CHUNK = 4096  # recorded calls per array
 
     def __init__(self, clock: _Clock) -> None:
         import mujoco
         import numpy as np
 
         self.mujoco, self.np, self.clock = mujoco, np, clock
+        # What a call's start is: the integration state (positions, velocities, warm start,
+        # controls, applied joint forces, active equalities, time, mocap) but the applied body
+        # forces, which the lab never sets (150 of 371 numbers).
         self.spec = int(mujoco.mjtState.mjSTATE_INTEGRATION) & ~int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
         self.first_step_unix: float | None = None
         self.first_step_cpu_s: float | None = None  # CPU time of the process until then, s
-        self.calls: list[tuple[Any, Any, Any, int]] = []  # (ctrl, eq_active, qfrc_applied, nstep)
-        self.start: Any = None
+        self.start: Any = None  # the bench's data at the first call, whole
         self.model: Any = None
         self.stepped_sim_s = 0.0
-        self._rows: list[Any] = []  # chunks of recorded call starts (see _start_of)
-        self._n = 0
+        self._rows: list[Any] = []  # chunks of recorded call starts (see _record_start)
+        self.n_calls = 0  # recorded calls
         raw_step = mujoco.mj_step
 
         def mj_step(m: Any, d: Any, nstep: int = 1) -> None:
@@ -252,10 +249,9 @@ class _Physics:
                 self.first_step_cpu_s = time.process_time()
             if self.model is not m:
                 # A new scene (pour vs bench): replay what the last one stepped.
-                self.model, self.calls, self.start = m, [], self._snapshot(m, d)
-                self._rows, self._n = [], 0
+                self.model, self.start = m, self._snapshot(m, d)
+                self._rows, self.n_calls = [], 0
                 self._width = mujoco.mj_stateSize(m, self.spec)
-            self.calls.append((d.ctrl.copy(), d.eq_active.copy(), d.qfrc_applied.copy(), nstep))
             self._record_start(m, d, nstep)
             self.stepped_sim_s += nstep * m.opt.timestep
             raw_step(m, d, nstep=nstep)
@@ -291,8 +287,9 @@ class _Physics:
 
     def _record_start(self, m: Any, d: Any, nstep: int) -> None:
         """One row per call: [state | nstep, timestep, noslip iterations | tree_asleep | tree
-        sleep policy]."""
-        i = self._n % self._CHUNK
+        sleep policy] (the model options the lab changes between calls: the step of the finer
+        held steps, NoSlip while a wide vessel is held; and the trees' sleep)."""
+        i = self.n_calls % self._CHUNK
         if i == 0:
             self._rows.append(self.np.empty((self._CHUNK, self._width + 3 + 2 * m.ntree)))
         row = self._rows[-1][i]
@@ -301,7 +298,7 @@ class _Physics:
         row[w : w + 3] = (nstep, m.opt.timestep, m.opt.noslip_iterations)
         row[w + 3 : w + 3 + m.ntree] = d.tree_asleep
         row[w + 3 + m.ntree :] = m.tree_sleep_policy
-        self._n += 1
+        self.n_calls += 1
 
     def replay(self) -> tuple[float, float | None]:
         """Wall time of bare mj_step over the recorded calls, with the trial's controls, steps,
@@ -310,20 +307,17 @@ class _Physics:
         call did not start where the replay stands (a kinematic pose, a put-down, a reset moved
         the bench between two calls); putting it back is not timed. Also returns the share of
         calls that needed it."""
-        if self.model is None or not self._n:
+        if self.model is None or not self.n_calls:
             return 0.0, None
         mujoco, np, m, w, nt = self.mujoco, self.np, self.model, self._width, self.model.ntree
         qpos, qvel = self._slice(mujoco.mjtState.mjSTATE_QPOS), self._slice(mujoco.mjtState.mjSTATE_QVEL)
-        # What the lab sets between two calls without moving the bench.
-        user = [(self._slice(bit), name) for bit, name in
-                ((mujoco.mjtState.mjSTATE_CTRL, "ctrl"), (mujoco.mjtState.mjSTATE_QFRC_APPLIED, "qfrc_applied"), (mujoco.mjtState.mjSTATE_EQ_ACTIVE, "eq_active"))]
+        user = self._user_parts()
         d = mujoco.MjData(m)
         step, clock = self._raw_step, time.perf_counter
         kept = (m.opt.timestep, m.opt.noslip_iterations, m.tree_sleep_policy.copy())
         spent, reseated = 0.0, 0
         try:
-            for k in range(self._n):
-                row = self._rows[k // self._CHUNK][k % self._CHUNK]
+            for k, row in enumerate(self._recorded()):
                 # Where the replay stands is where the trial was, but for the last bits (the
                 # masses of the vessels are the trial's last ones): 1 um, 0.1 mm/s.
                 if k == 0 or not (np.allclose(d.qpos, row[qpos], rtol=0.0, atol=1e-6) and np.allclose(d.qvel, row[qvel], rtol=0.0, atol=1e-4)):
@@ -341,7 +335,18 @@ class _Physics:
         finally:
             m.opt.timestep, m.opt.noslip_iterations = kept[0], kept[1]
             m.tree_sleep_policy[:] = kept[2]
-        return spent, reseated / self._n
+        return spent, reseated / self.n_calls
+
+    def _recorded(self) -> Any:
+        """The recorded rows, one per call, in order."""
+        for k in range(self.n_calls):
+            yield self._rows[k // self._CHUNK][k % self._CHUNK]
+
+    def _user_parts(self) -> list[tuple[slice, str]]:
+        """What the lab sets between two calls without moving the bench: (where in a row, the
+        mjData field)."""
+        bits = self.mujoco.mjtState
+        return [(self._slice(bit), name) for bit, name in ((bits.mjSTATE_CTRL, "ctrl"), (bits.mjSTATE_QFRC_APPLIED, "qfrc_applied"), (bits.mjSTATE_EQ_ACTIVE, "eq_active"))]
 
     def _slice(self, bit: Any) -> slice:
         """Where one component of the recorded state lies in a row (mjtState's bit order)."""
@@ -362,14 +367,13 @@ class _Physics:
         holds nothing and steps a cheaper bench: kept for comparison, not as the denominator."""
         if self.model is None:
             return 0.0
-        d = self.start
-        step = self._raw_step
+        d, m, w = self.start, self.model, self._width
+        step, user = self._raw_step, self._user_parts()
         t0 = time.perf_counter()
-        for ctrl, eq, qfrc, nstep in self.calls:
-            d.ctrl[:] = ctrl
-            d.eq_active[:] = eq
-            d.qfrc_applied[:] = qfrc
-            step(self.model, d, nstep=nstep)
+        for row in self._recorded():
+            for part, name in user:
+                getattr(d, name)[:] = row[part]
+            step(m, d, nstep=int(row[w]))
         return time.perf_counter() - t0
 
 
@@ -471,7 +475,7 @@ def child_main(command: Callable[[list[str]], int], argv: list[str]) -> int:
         "breakdown_cpu_s": {c: round(v, 4) for c, v in clock.cpu.items()},
         "observer_refresh_ms": [round(ms, 1) for ms, _ in refresh_ms],
         "observer_refresh_cpu_ms": [round(ms, 1) for _, ms in refresh_ms],
-        "mj_step_calls": sum(1 for _ in physics.calls), "stepped_sim_s": round(physics.stepped_sim_s, 3),
+        "mj_step_calls": physics.n_calls, "stepped_sim_s": round(physics.stepped_sim_s, 3),
         "kinematic_poses": physics.poses, "kinematic_pose_wall_s": round(physics.pose_wall_s, 4),
         "motion_lab_s": round(motion["physics_s"], 3),
         "raw_replay_wall_s": round(replay_wall, 4), "raw_replay_reseated_share": None if reseated is None else round(reseated, 4),
