@@ -7,6 +7,7 @@ session: the lab's LLM-policy tests and the ALFWorld LLM tests both talk to it.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 
 import pytest
@@ -16,7 +17,10 @@ from agents.policies.local_model import LocalModelUnavailable, gguf_path, local_
 
 @pytest.fixture(scope="session")
 def server_url():
-    pytest.importorskip("xllamacpp", reason="xllamacpp (prebuilt llama.cpp server wheel) is not installed")
+    # Looked up, not imported: the wheel's OpenMP takes its wait policy when it first loads, and
+    # local_model_server sets it just before (see import_server_library).
+    if importlib.util.find_spec("xllamacpp") is None:
+        pytest.skip("xllamacpp (prebuilt llama.cpp server wheel) is not installed")
     try:
         gguf_path()
     except LocalModelUnavailable as e:

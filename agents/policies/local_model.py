@@ -20,6 +20,7 @@ installs it.
 from __future__ import annotations
 
 import importlib.util
+import os
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -112,10 +113,7 @@ def local_model_server(model: str = "smollm2", *, port: int = 0, threads: int = 
             or the server did not answer its health check within ``ready_timeout_s``.
     """
     spec = local_model(model)
-    try:
-        import xllamacpp as xlc
-    except ImportError:
-        raise LocalModelUnavailable("xllamacpp (the prebuilt llama.cpp server wheel) is not installed: pip install 'xllamacpp>=0.2'") from None
+    xlc = import_server_library()
     params = xlc.CommonParams()
     params.model.path = str(spec.locate())
     params.model_alias = {spec.name}
@@ -136,6 +134,28 @@ def local_model_server(model: str = "smollm2", *, port: int = 0, threads: int = 
         yield f"{url}/v1"
     finally:
         del server  # the wheel stops its server when the object goes
+
+
+def import_server_library():
+    """The ``xllamacpp`` module, its OpenMP threads set to sleep when they wait.
+
+    The wheel's llama.cpp runs its threads on OpenMP, whose waiting threads spin by default. The
+    server shares the CPU with the lab (in-process ``--llm-local``) or with other servers (one per
+    test worker), and a spinning thread holds a core that the thread it waits for needs: two
+    servers of two threads on two cores took 108 s for a 3.8k-token prompt, against 45 s with
+    sleeping waits and 24 s for one server alone (where sleeping costs ~1 s of 24). OpenMP reads
+    the policy once, when the wheel's library loads, so it is set here, before the first import;
+    ``OMP_WAIT_POLICY=active`` in the environment keeps spinning.
+
+    Raises:
+        LocalModelUnavailable: the wheel is not installed.
+    """
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    try:
+        import xllamacpp
+    except ImportError:
+        raise LocalModelUnavailable("xllamacpp (the prebuilt llama.cpp server wheel) is not installed: pip install 'xllamacpp>=0.2'") from None
+    return xllamacpp
 
 
 def _wait_healthy(url: str, timeout_s: float) -> None:

@@ -9,6 +9,7 @@ Skipped, with the reason, where xllamacpp or the model file is not installed.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from typing import Any
 
@@ -139,7 +140,8 @@ def test_llm_serve_prints_its_loopback_url_serves_and_stops_on_sigterm(model):
     from agents.policies.llm_client import ChatClient
     from agents.policies.local_model import LocalModelUnavailable, gguf_path
 
-    pytest.importorskip("xllamacpp", reason="xllamacpp (prebuilt llama.cpp server wheel) is not installed")
+    if importlib.util.find_spec("xllamacpp") is None:  # not imported: the server is another process
+        pytest.skip("xllamacpp (prebuilt llama.cpp server wheel) is not installed")
     try:
         gguf_path(model)
     except LocalModelUnavailable as e:
@@ -161,3 +163,28 @@ def test_llm_serve_prints_its_loopback_url_serves_and_stops_on_sigterm(model):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+_WAIT_POLICY_PROBE = """
+import os, sys
+import labconsole.cli
+labconsole.cli.build_parser()
+assert "xllamacpp" not in sys.modules, "the wheel was loaded before its wait policy could be set"
+from agents.policies.local_model import import_server_library
+import_server_library()
+print(os.environ["OMP_WAIT_POLICY"])
+"""
+
+
+@pytest.mark.parametrize("given, policy", [(None, "PASSIVE"), ("active", "active")])
+def test_the_servers_openmp_threads_sleep_while_waiting_unless_the_user_says_otherwise(given, policy):
+    import os
+    import subprocess
+    import sys
+
+    if importlib.util.find_spec("xllamacpp") is None:
+        pytest.skip("xllamacpp (prebuilt llama.cpp server wheel) is not installed")
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"} | ({"OMP_WAIT_POLICY": given} if given else {})
+    r = subprocess.run([sys.executable, "-c", _WAIT_POLICY_PROBE], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == policy
