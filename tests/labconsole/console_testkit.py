@@ -41,6 +41,16 @@ class Posted:
         return next(i for i, m in enumerate(self.messages) if m is message)
 
 
+async def settle(pilot: Any) -> None:
+    """Let the app finish what it was asked: every message its screen was sent handled, its
+    workers done, and the process idle again (Textual's ``pilot.pause()`` with no delay waits
+    for the screen's queues and then for the CPU to go quiet). A condition, not a fixed sleep:
+    on a loaded machine a fixed 0.4 s can be too short, and on a quiet one it is mostly idle."""
+    await pilot.pause()
+    await pilot.app.workers.wait_for_complete()
+    await pilot.pause()
+
+
 async def wait_until(pilot: Any, predicate: Callable[[], Any], timeout: float = 20.0, what: str = "condition") -> Any:
     """Let the app run until ``predicate()`` is truthy; fail after ``timeout`` seconds."""
     deadline = time.monotonic() + timeout

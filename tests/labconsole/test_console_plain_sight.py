@@ -8,6 +8,7 @@ import json
 from typing import Any
 
 from console_snapshot_apps import run_screen_app
+from console_testkit import settle, wait_until
 
 from labconsole.event_text import outcome_text, summarise
 from labconsole.app.widgets.event_log import EventLog
@@ -26,16 +27,10 @@ def _end(events: list[dict[str, Any]], success: bool, ph: float) -> list[dict[st
     return [*events, end]
 
 
-async def _settle(pilot) -> None:
-    await pilot.pause(0.3)
-    await pilot.app.workers.wait_for_complete()
-    await pilot.pause(0.1)
-
-
 async def test_the_status_bar_shows_success_with_the_final_ph_and_additions(scripted_events):
     app = run_screen_app(_end(scripted_events, True, 5.04), pending=False)
     async with app.run_test(size=(160, 45)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         shown = app.screen.query_one(StatusBar).shown
         assert shown.startswith(" SUCCESS pH 5.04 in 4 additions "), shown
 
@@ -43,7 +38,7 @@ async def test_the_status_bar_shows_success_with_the_final_ph_and_additions(scri
 async def test_the_status_bar_says_why_a_trial_failed(scripted_events):
     app = run_screen_app(_end(scripted_events, False, 6.21), pending=False)
     async with app.run_test(size=(160, 45)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         shown = app.screen.query_one(StatusBar).shown
         assert shown.startswith(" FAILED: pH 6.21, wanted pH 5.00 +- 0.20 after 41 steps "), shown
 
@@ -67,7 +62,7 @@ async def test_after_an_edit_the_proposal_pane_shows_what_was_dispatched(scripte
                 "data": {"kind": "edit", "by": "human", "action": edited, "action_hash": "x", "reason": ""}}
     app = run_screen_app([*scripted_events, decision], pending=False)
     async with app.run_test(size=(160, 45)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         body = str(app.screen.query_one("#proposal-body").render())
         assert "EDITED by human: this is what was sent" in body
         assert "mass_g = 12.0  (proposed 0.469)" in body, body
@@ -76,7 +71,7 @@ async def test_after_an_edit_the_proposal_pane_shows_what_was_dispatched(scripte
 async def test_at_100x30_status_bar_and_footer_are_whole_words(scripted_events):
     app = run_screen_app(scripted_events)
     async with app.run_test(size=COMPACT) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         assert app.screen.has_class("-compact")
         shown = app.screen.query_one(StatusBar).shown
         assert len(shown) <= COMPACT[0] - 2 and "approval risky" in shown and "…" not in shown, shown
@@ -91,7 +86,7 @@ async def test_at_100x30_status_bar_and_footer_are_whole_words(scripted_events):
 async def test_event_lines_rewrap_to_the_pane_width(scripted_events):
     app = run_screen_app(scripted_events)
     async with app.run_test(size=COMPACT) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         log = app.screen.query_one(EventLog)
         texts = ["".join(seg.text for seg in line._segments) for line in log.lines]
         assert any(t.rstrip().endswith("dispatch grasp tube_acid -> ok: holding tube_acid (4.8 s)") for t in texts), texts[-4:]
@@ -110,30 +105,33 @@ def test_the_new_trial_dialog_refuses_goal_values_like_the_cli():
 
 class TestCompactLayout:
     def test_run_screen_at_100x30(self, snap_compare, scripted_events):
-        assert snap_compare(run_screen_app(scripted_events), terminal_size=COMPACT, run_before=_settle)
+        assert snap_compare(run_screen_app(scripted_events), terminal_size=COMPACT, run_before=settle)
 
     def test_help_at_100x30(self, snap_compare, scripted_events):
-        assert snap_compare(run_screen_app(scripted_events, pending=False), press=["f1"], terminal_size=COMPACT, run_before=_settle)
+        assert snap_compare(run_screen_app(scripted_events, pending=False), press=["f1"], terminal_size=COMPACT, run_before=settle)
 
     def test_help_at_200x50(self, snap_compare, scripted_events):
-        assert snap_compare(run_screen_app(scripted_events, pending=False), press=["f1"], terminal_size=(200, 50), run_before=_settle)
+        assert snap_compare(run_screen_app(scripted_events, pending=False), press=["f1"], terminal_size=(200, 50), run_before=settle)
 
     def test_run_screen_at_80x24(self, snap_compare, scripted_events):
-        assert snap_compare(run_screen_app(scripted_events), terminal_size=(80, 24), run_before=_settle)
+        assert snap_compare(run_screen_app(scripted_events), terminal_size=(80, 24), run_before=settle)
 
     def test_new_trial_with_an_error_at_80x24(self, snap_compare, scripted_events):
         async def before(pilot):
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("n")
-            await _settle(pilot)
+            await settle(pilot)
             pilot.app.screen.query_one("#nt-target").value = "15"
             await pilot.press("ctrl+s")
-            await _settle(pilot)
+            # The plan is worked out after the form has been still for a moment (a timer).
+            await wait_until(pilot, lambda: "no plan until the form is right" in str(pilot.app.screen.query_one("#nt-plan-body").render()),
+                             what="the plan pane's verdict on the form")
+            await settle(pilot)
 
         assert snap_compare(run_screen_app(scripted_events, pending=False), terminal_size=(80, 24), run_before=before)
 
     def test_a_finished_trial_at_100x30(self, snap_compare, scripted_events):
-        assert snap_compare(run_screen_app(_end(scripted_events, True, 5.04), pending=False), terminal_size=COMPACT, run_before=_settle)
+        assert snap_compare(run_screen_app(_end(scripted_events, True, 5.04), pending=False), terminal_size=COMPACT, run_before=settle)
 
 
 def test_a_sql_syntax_error_is_reported_as_a_syntax_error():
@@ -160,10 +158,10 @@ async def test_the_memory_screen_shows_a_syntax_error_as_one(memory_bank):
     app = memory_app(memory_bank)
     async with app.run_test(size=(160, 45)) as pilot:
         await pilot.press("f2")
-        await pilot.pause(0.5)
-        app.screen.query_one(TextArea).text = "SELECT * FRM experiences"
+        screen = await wait_until(pilot, lambda: getattr(app.screen, "last", None) is not None and app.screen, what="the first query")
+        screen.query_one(TextArea).text = "SELECT * FRM experiences"
         await pilot.press("ctrl+r")
-        await pilot.pause(0.5)
+        await settle(pilot)  # refused before it runs, or run in a worker: either way settled
         status = str(app.screen.query_one("#memory-status").render())
         assert "syntax error at or near" in status and "only reads" not in status, status
 
@@ -175,21 +173,21 @@ async def test_screenshot_says_where_it_saved_when_downloads_is_missing(scripted
     monkeypatch.chdir(tmp_path)
     app = run_screen_app(scripted_events, pending=False)
     async with app.run_test(size=(120, 40)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         path = take_screenshot(app)
-        await pilot.pause(0.1)
+        await pilot.pause()
         assert path is not None and path.parent == tmp_path and path.read_text().startswith("<svg")
         notes = app.notices
         assert any(f"saved {path}" in m and "there is no" in m and "Downloads folder" in m for m in notes), notes
         assert take_screenshot(app, tmp_path / "nodir") is None
-        await pilot.pause(0.1)
+        await pilot.pause()
         assert any("could not save the screenshot" in m for m in app.notices)
 
 
 async def test_the_palette_screenshot_is_ours(scripted_events):
     app = run_screen_app(scripted_events, pending=False)
     async with app.run_test(size=(120, 40)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         shots = [c for c in app.get_system_commands(app.screen) if c.title == "Screenshot"]
         assert len(shots) == 1 and "say where" in shots[0].help
 
@@ -215,22 +213,22 @@ async def test_the_edit_dialog_flags_a_far_edit_before_it_is_sent(scripted_event
 
     app = run_screen_app(scripted_events)
     async with app.run_test(size=(160, 45)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         await pilot.press("e")
-        await pilot.pause(0.2)
+        await pilot.pause()
         modal = app.screen
         assert isinstance(modal, EditModal)
         modal.query_one(TextArea).text = '{"action": "dispense", "args": {"reagent": "HCl", "mass_g": 12.0}}'
-        await pilot.pause(0.3)
+        await pilot.pause()
         assert "far beyond what the agent's chemistry model expects" in str(modal.query_one("#edit-check").render())
         await pilot.press("ctrl+s")
-        await pilot.pause(0.2)
+        await pilot.pause()
         assert app.screen is modal and "ctrl+s again sends it anyway" in str(modal.query_one("#edit-error").render())
         await pilot.press("f5")  # a scripted trial has no lab to copy
-        await pilot.pause(0.2)
+        await settle(pilot)
         assert "preview needs the live lab" in str(modal.query_one("#edit-preview").render())
         await pilot.press("ctrl+s")
-        await pilot.pause(0.3)
+        await pilot.pause()
         assert not isinstance(app.screen, EditModal)
 
 
@@ -248,13 +246,13 @@ async def test_preview_works_on_an_edited_action(lab_session):
     async with app.run_test(size=(160, 45), message_hook=posted) as pilot:
         await wait_until(pilot, lambda: posted.of(ApprovalRequested), what="an approval request")
         await pilot.press("e")
-        await pilot.pause(0.2)
+        await pilot.pause()
         edited = {"action": "wait", "args": {"duration_s": 2}}
         app.screen.query_one(TextArea).text = json.dumps(edited)
         await pilot.press("f5")
         ready = (await wait_until(pilot, lambda: posted.of(PreviewReady), what="the preview"))[0]
         assert ready.action_hash == action_hash(edited) and ready.prediction.action == edited
-        await pilot.pause(0.2)
+        await pilot.pause()
         assert isinstance(app.screen, EditModal)
         assert "predicted on a copy of the lab" in str(app.screen.query_one("#edit-preview").render())
         await pilot.press("escape")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 from console_snapshot_apps import run_screen_app
-from console_testkit import Posted, fully_on_screen, ph_spec, screen_text, wait_until
+from console_testkit import Posted, fully_on_screen, ph_spec, screen_text, settle, wait_until
 from textual.widgets import Input
 
 from labconsole.app.app import LabConsoleApp
@@ -19,12 +19,6 @@ from labconsole.app.screens.veto import VetoModal
 from labconsole.app.settings import ConsoleSettings
 
 SIZES = [(80, 24), (100, 30), (160, 45)]
-
-
-async def _settle(pilot) -> None:
-    await pilot.pause(0.3)
-    await pilot.app.workers.wait_for_complete()
-    await pilot.pause(0.1)
 
 
 def _records(bank) -> list[tuple]:
@@ -37,24 +31,23 @@ async def test_a_veto_without_a_real_reason_is_refused_where_the_person_types(si
     posted = Posted()
     app = run_screen_app(scripted_events)
     async with app.run_test(size=size, message_hook=posted) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         await pilot.press("v")
-        await pilot.pause(0.2)
+        await pilot.pause()
         dialog = app.screen
         assert isinstance(dialog, VetoModal)
         for typed, says in (("", "say why"), ("no", "says too little")):
             dialog.query_one(Input).value = typed
             await pilot.press("enter")
-            await pilot.pause(0.2)
+            await pilot.pause()
             assert app.screen is dialog, f"{typed!r} was taken as a reason"
             error = dialog.query_one("#veto-error")
             assert says in str(error.render()) and fully_on_screen(app, error), screen_text(app)
         assert not posted.of(ApprovalResolved)
         dialog.query_one(Input).value = "dose too large for a weak buffer"
         await pilot.press("enter")
-        await pilot.pause(0.3)
-        resolved = posted.of(ApprovalResolved)
-        assert resolved and resolved[0].kind == "veto" and resolved[0].reason == "dose too large for a weak buffer"
+        resolved = await wait_until(pilot, lambda: posted.of(ApprovalResolved), what="the veto")
+        assert resolved[0].kind == "veto" and resolved[0].reason == "dose too large for a weak buffer"
 
 
 async def test_undo_puts_back_what_the_last_trial_changed_in_the_bank(memory_bank):
@@ -115,7 +108,7 @@ async def test_a_scratch_bank_keeps_the_session_out_of_the_bank_until_merged(mem
         for button in confirm.query("Button"):
             assert fully_on_screen(app, button), screen_text(app)
         await pilot.click("#confirm-merge")
-        await pilot.pause(0.5)
+        await pilot.pause()
     assert app.scratch_decision == "merge"
     said = settle_scratch(scratch, app.scratch_decision)
     assert said.startswith("merged"), said

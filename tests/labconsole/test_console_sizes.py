@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 from console_snapshot_apps import pending_of, replay_app, run_screen_app
-from console_testkit import fully_on_screen, screen_text
+from console_testkit import fully_on_screen, screen_text, settle, wait_until
 from textual.widgets import Input, Select
 
 from agents.safety.approval import action_hash
@@ -20,12 +20,6 @@ from labconsole.runtime.protocol import Prediction
 #: Small terminals a researcher really has (a laptop split, an ssh window) and the snapshot size.
 SIZES = [(80, 24), (100, 30), (160, 45)]
 sizes = pytest.mark.parametrize("size", SIZES, ids=[f"{w}x{h}" for w, h in SIZES])
-
-
-async def _settle(pilot) -> None:
-    await pilot.pause(0.3)
-    await pilot.app.workers.wait_for_complete()
-    await pilot.pause(0.1)
 
 
 def _dialog(app):
@@ -43,14 +37,14 @@ class TestNewTrialDialog:
     async def test_a_bad_target_is_shown_beside_start_and_cancel_and_the_field_is_focused(self, size, scripted_events):
         app = run_screen_app(scripted_events, pending=False)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("n")
-            await pilot.pause(0.3)
+            await pilot.pause()
             dialog = app.screen
             assert isinstance(dialog, NewTrialScreen)
             dialog.query_one("#nt-target", Input).value = "15"
             await pilot.press("ctrl+s")
-            await pilot.pause(0.3)
+            await pilot.pause()
             assert app.screen is dialog, "a bad goal must not start a trial"
             error = dialog.query_one("#nt-error")
             assert "15" in str(error.render()) and fully_on_screen(app, error), screen_text(app)
@@ -65,24 +59,22 @@ class TestNewTrialDialog:
     async def test_every_field_comes_into_view_when_focused(self, size, scripted_events):
         app = run_screen_app(scripted_events, pending=False)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("n")
-            await pilot.pause(0.3)
+            await pilot.pause()
             fields = [w for w in app.screen.query("Input, Select") if w.display and w.parent.display]
             assert any(w.id == "nt-speed" for w in fields)
             for w in fields:
                 w.focus()
-                await pilot.pause(0.1)
+                await pilot.pause()
                 assert fully_on_screen(app, w), f"{w.id} not in view:\n{screen_text(app)}"
                 assert fully_on_screen(app, app.screen.query_one("#nt-start"))
 
 
     async def test_the_plan_pane_shows_the_bench_the_steps_and_follows_the_form(self, scripted_events):
-        from console_testkit import wait_until
-
         app = run_screen_app(scripted_events, pending=False)
         async with app.run_test(size=(160, 45)) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("n")
             dialog = app.screen
             await wait_until(pilot, lambda: dialog.plan_lines, what="the plan", timeout=90)
@@ -100,12 +92,12 @@ class TestPreview:
     async def test_the_preview_is_in_view_when_it_arrives(self, size, scripted_events):
         app = run_screen_app(scripted_events)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             action, _ = pending_of(scripted_events)
             prediction = Prediction(action, True, None, "ok", 9.0, {"balance_g": 0.02, "ph": 7.32, "ec_us_cm": 227.0, "holding": "tube_acid"},
                                     {"balance_g": 0.49, "ph": 7.32, "ec_us_cm": 227.0, "holding": "tube_acid"}, {"dispensed_g": 0.47})
             app.screen.post_message(PreviewReady(action_hash(action), prediction))
-            await pilot.pause(0.3)
+            await pilot.pause()
             preview = app.screen.query_one("#proposal-preview")
             shown = " ".join(str(preview.render()).split())
             assert "predicted on a copy of the lab: ok after 9.0 s" in shown and "dispensed_g: 0.470" in shown, shown
@@ -119,7 +111,7 @@ class TestSmallTerminals:
     async def test_plots_events_and_proposal_are_on_screen(self, size, scripted_events):
         app = run_screen_app(scripted_events)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             for wid in ("#proposal", "#plot-ph", "#plot-ec-us-cm", "#plot-balance-g", "#event-log", "#status"):
                 widget = app.screen.query_one(wid)
                 assert fully_on_screen(app, widget), f"{wid} not whole on screen:\n{screen_text(app)}"
@@ -135,18 +127,18 @@ class TestSmallTerminals:
         time (``w`` cycles); no tree line wider than its pane, no gate line cut inside a word."""
         app = run_screen_app(scripted_events)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             seen = set()
             for _ in range(4):
                 for wid in ("#lab-state", "#gate", "#experience"):
                     if fully_on_screen(app, app.screen.query_one(wid)):
                         seen.add(wid)
                 await pilot.press("w")
-                await pilot.pause(0.2)
+                await pilot.pause()
             assert seen == {"#lab-state", "#gate", "#experience"}, seen
             while not fully_on_screen(app, app.screen.query_one("#lab-state")):
                 await pilot.press("w")
-                await pilot.pause(0.2)
+                await pilot.pause()
             tree = app.screen.query_one("#lab-state")
             width = tree.scrollable_content_region.width
             too_wide = [str(line.node.label) for line in tree._tree_lines
@@ -154,7 +146,7 @@ class TestSmallTerminals:
             assert not too_wide, (width, too_wide)
             while not fully_on_screen(app, app.screen.query_one("#gate")):
                 await pilot.press("w")
-                await pilot.pause(0.2)
+                await pilot.pause()
             log = app.screen.query_one("#gate-log")
             lines = [line.text.rstrip() for line in log.lines]
             assert all(len(line) <= log.scrollable_content_region.width for line in lines), lines
@@ -165,15 +157,15 @@ class TestSmallTerminals:
     async def test_approve_like_this_fits_with_its_buttons(self, size, scripted_events):
         app = run_screen_app(scripted_events)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("l")
-            await pilot.pause(0.3)
+            await pilot.pause()
             assert _inside_screen(app, _dialog(app)), (_dialog(app).region, app.screen.region)
             for wid in ("#rule-save", "#rule-cancel", "#rule-error"):
                 assert fully_on_screen(app, app.screen.query_one(wid)), screen_text(app)
             for w in app.screen.query("Input, Select"):
                 w.focus()
-                await pilot.pause(0.1)
+                await pilot.pause()
                 assert fully_on_screen(app, w), f"{w.id}:\n{screen_text(app)}"
 
     @sizes
@@ -181,9 +173,9 @@ class TestSmallTerminals:
     async def test_every_dialog_fits_the_terminal(self, size, key, scripted_events):
         app = run_screen_app(scripted_events)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press(key)
-            await pilot.pause(0.3)
+            await pilot.pause()
             dialog = _dialog(app)
             assert _inside_screen(app, dialog), (key, dialog.region, screen_text(app))
             for button in app.screen.query("Button"):
@@ -193,9 +185,9 @@ class TestSmallTerminals:
     async def test_help_shows_every_column_whole(self, size, scripted_events):
         app = run_screen_app(scripted_events, pending=False)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("f1")
-            await pilot.pause(0.3)
+            await pilot.pause()
             table = app.screen.query_one("#help-keys")
             used = sum(col.get_render_width(table) for col in table.columns.values())
             assert used <= table.scrollable_content_region.width, (used, table.scrollable_content_region.width)
@@ -209,17 +201,17 @@ class TestNotices:
     async def test_an_acknowledgement_covers_neither_the_status_bar_nor_a_dialog(self, size, scripted_events):
         app = run_screen_app(scripted_events)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("m")
-            await pilot.pause(0.3)
+            await pilot.pause()
             assert "approval mode: never" in screen_text(app)
             status = app.screen.query_one("#status")
             toasts = list(app.screen.query("Toast"))
             assert not any(t.region.overlaps(status.region) for t in toasts), [t.region for t in toasts]
             await pilot.press("n")
-            await pilot.pause(0.3)
+            await pilot.pause()
             app.notify("something happened")
-            await pilot.pause(0.3)
+            await pilot.pause()
             assert "something happened" in screen_text(app), "a notice during a dialog shows in the dialog's foot"
             covered = [b.id for b in app.screen.query("Button, Input, Select, .dialog-error") for t in app.screen.query("Toast") if t.region.overlaps(b.region)]
             assert not covered, covered
@@ -230,9 +222,9 @@ class TestPolish:
     async def test_pause_while_an_action_waits_says_so_in_the_status_bar(self, size, scripted_events):
         app = run_screen_app(scripted_events)
         async with app.run_test(size=size) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             await pilot.press("z")
-            await pilot.pause(0.3)
+            await pilot.pause()
             shown = app.screen.query_one("#status").shown
             assert "WAITING FOR YOU, THEN PAUSING" in shown, shown
 
@@ -242,7 +234,7 @@ class TestPolish:
         prop["data"] = {**prop["data"], "action": {"action": "dispense", "args": {"reagent": "HCl", "mass_g": 6.925000000000001}}}
         app = run_screen_app(events, pending=False)
         async with app.run_test(size=(100, 30)) as pilot:
-            await _settle(pilot)
+            await settle(pilot)
             body = str(app.screen.query_one("#proposal-body").render())
             assert "6.925000000000001" not in body and "mass_g = 6.925" in body, body
 
@@ -251,8 +243,8 @@ class TestPolish:
         path, _ = recording
         app = replay_app(path)
         async with app.run_test(size=size) as pilot:
-            await pilot.pause(1.0)
-            footer = app.screen.query_one("KeyFooter")
+            await settle(pilot)
+            footer = await wait_until(pilot, lambda: app.screen.query("KeyFooter FooterKey") and app.screen.query_one("KeyFooter"), what="the replay's footer")
             bottom = screen_text(app).splitlines()[-1]
             for key in footer.query("FooterKey"):
                 assert key.region.right <= size[0], (key.description, key.region)
@@ -264,13 +256,10 @@ class TestMemoryScreen:
     the terminal's width, 2 M rows fetched whole with no total shown."""
 
     async def _open(self, pilot):
-        from console_testkit import wait_until
-
         await pilot.press("f2")
         await wait_until(pilot, lambda: getattr(pilot.app.screen, "last", None) is not None, what="the first query")
 
     async def _run(self, pilot, sql: str):
-        from console_testkit import wait_until
         from textual.widgets import TextArea
 
         screen = pilot.app.screen
@@ -278,7 +267,7 @@ class TestMemoryScreen:
         screen.query_one(TextArea).text = sql
         await pilot.press("ctrl+r")
         await wait_until(pilot, lambda: screen.last is not before, what="the query", timeout=60)
-        await pilot.pause(0.2)
+        await pilot.pause()
 
     @sizes
     async def test_select_all_and_clear_the_editor(self, size, memory_bank):
@@ -292,7 +281,7 @@ class TestMemoryScreen:
             await pilot.press("f7")
             assert editor.selected_text == editor.text and editor.text
             await pilot.press("ctrl+l")
-            await pilot.pause(0.1)
+            await pilot.pause()
             assert editor.text == "" and app.focused is editor
 
     @sizes

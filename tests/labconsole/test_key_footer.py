@@ -5,28 +5,22 @@ panes cost (~0.14 of ~0.2-0.26 s of CPU on a 2-core machine)."""
 from __future__ import annotations
 
 from console_snapshot_apps import run_screen_app
-from console_testkit import wait_until
+from console_testkit import settle, wait_until
 from textual.widgets._footer import FooterKey
 
 from labconsole.app.widgets.key_footer import KeyFooter
 
 
-async def _settle(pilot) -> None:
-    await pilot.pause(0.3)
-    await pilot.app.workers.wait_for_complete()
-    await pilot.pause(0.1)
-
-
 async def test_a_focus_change_that_keeps_the_keys_keeps_the_footer(scripted_events):
     app = run_screen_app(scripted_events)
     async with app.run_test(size=(160, 45)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         footer = app.screen.query_one(KeyFooter)
         drawn = list(footer.query(FooterKey))
         assert {k.action.split(".")[-1] for k in drawn} >= {"approve", "veto", "edit"}
         for pane in ("#proposal", "#gate-log", "#lab-state", "#event-log"):
             app.screen.query_one(pane).focus()
-            await pilot.pause(0.2)
+            await pilot.pause()
             now = list(footer.query(FooterKey))
             assert len(now) == len(drawn) and all(a is b for a, b in zip(now, drawn)), pane
 
@@ -34,7 +28,7 @@ async def test_a_focus_change_that_keeps_the_keys_keeps_the_footer(scripted_even
 async def test_the_footer_redraws_when_the_keys_change(scripted_events):
     app = run_screen_app(scripted_events)  # an action waits: approve, veto and edit are offered
     async with app.run_test(size=(160, 45)) as pilot:
-        await _settle(pilot)
+        await settle(pilot)
         footer = app.screen.query_one(KeyFooter)
 
         def actions() -> set[str]:
