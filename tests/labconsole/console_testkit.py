@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import time
 from typing import Any, Callable
 
@@ -41,6 +42,10 @@ class Posted:
         return next(i for i, m in enumerate(self.messages) if m is message)
 
 
+#: How often the waits below look at the app, s.
+POLL_S = 0.05
+
+
 async def settle(pilot: Any) -> None:
     """Let the app finish what it was asked: every message its screen was sent handled, its
     workers done, and the process idle again (Textual's ``pilot.pause()`` with no delay waits
@@ -57,8 +62,11 @@ async def wait_until(pilot: Any, predicate: Callable[[], Any], timeout: float = 
     while time.monotonic() < deadline:
         value = predicate()
         if value:
+            await pilot.pause(0)  # messages handled and the screen drawn before the test looks (no idle wait: a lab thread may be busy)
             return value
-        await pilot.pause(0.05)
+        # A plain sleep lets the app run at its own pace; pilot.pause(0.05) would also force a
+        # repaint of the whole screen 20 times a second, CPU (and the lock) the lab thread needs.
+        await asyncio.sleep(POLL_S)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
@@ -72,7 +80,7 @@ async def approve_until(pilot: Any, app: Any, predicate: Callable[[], Any], time
         run = app.run_screen
         if app.screen is run and run.pending is not None:
             await pilot.press("a")
-        await pilot.pause(0.05)
+        await asyncio.sleep(POLL_S)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 

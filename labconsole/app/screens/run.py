@@ -87,6 +87,7 @@ class RunScreen(AfterTrialActions, Screen):
         self.plot_refresh_s = 0.0 if self.trials.inline else plot_refresh_s
         self.view_refresh_s = 0.0 if self.trials.inline else view_refresh_s
         self._changed: set[str] = set()
+        self._flush_queued = False  # a draw of the folded events waits in the queue
         self.camera_visible = camera
         self.live: TrialHandle | None = None
         self.model = TrialModel()
@@ -183,8 +184,15 @@ class RunScreen(AfterTrialActions, Screen):
         if e["type"] == "memory":
             op = str(e["data"].get("op"))
             self.memory_ops[op] = self.memory_ops.get(op, 0) + 1
-        if self.view_refresh_s <= 0:
-            self._flush_view()
+        if self.view_refresh_s <= 0 and not self._flush_queued:
+            # Drawn once the events already queued behind this one are folded in: a script
+            # posts all its events at once, and a draw after each cost a layout pass per event.
+            self._flush_queued = True
+            self.call_later(self._flush_queued_view)
+
+    def _flush_queued_view(self) -> None:
+        self._flush_queued = False
+        self._flush_view()
 
     def _flush_view(self) -> None:
         """Draw what changed since the last flush.
