@@ -112,13 +112,14 @@ fi
 # Over the machine's cores (pytest-xdist), unless the arguments choose (-n N; -n 0 runs in this
 # process): on 2 cores the default suite took 778 s in one process and ~500 s on two workers (a
 # third worker on 2 cores gained nothing). A worker holds ~1.5 GB at its peak: at most one per
-# 3 GB of available memory, and at most 8.
+# 3 GB of available memory, and at most 8. --dist loadgroup keeps the tests that share the model
+# server or the Ray cluster on one worker, so each starts once (tests/conftest.py).
 workers=()
 if ! printf '%s\n' "$@" | grep -qE '^(-n|--numprocesses|--dist|(-p)?no:xdist$)'; then
   cores="$(nproc 2>/dev/null || echo 1)"
   mem_gb="$(awk '/MemAvailable/ {print int($2 / 1048576)}' /proc/meminfo 2>/dev/null || echo 3)"
   n=$(( cores < mem_gb / 3 ? cores : mem_gb / 3 ))
   n=$(( n > 8 ? 8 : n ))
-  if [ "$n" -ge 2 ]; then workers=(-n "$n"); fi
+  if [ "$n" -ge 2 ]; then workers=(-n "$n" --dist loadgroup); fi
 fi
 exec "$venv_py" -m pytest ${workers[@]+"${workers[@]}"} "$@"

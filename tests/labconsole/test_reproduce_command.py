@@ -2,15 +2,29 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+from pathlib import Path
+
+import pytest
 
 from labconsole.cli import main
 
 
-def test_reproduce_writes_the_report_its_plots_and_the_rows(tmp_path, capsys):
-    out = tmp_path / "results"
-    rc = main(["reproduce", "--out", str(out), "--quick", "--max-trials", "1", "--only", "pour"])
-    assert rc == 0
+@pytest.fixture(scope="module")
+def pour_run(tmp_path_factory) -> tuple[Path, str]:
+    """One real one-trial pour reproduction: (its out folder, what it wrote on stderr). The
+    report's test and the merge's test both read it (a run costs three trials)."""
+    out, err = tmp_path_factory.mktemp("reproduce") / "results", io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(["reproduce", "--out", str(out), "--quick", "--max-trials", "1", "--only", "pour"])
+    assert rc == 0, err.getvalue()[-2000:]
+    return out, err.getvalue()
+
+
+def test_reproduce_writes_the_report_its_plots_and_the_rows(pour_run):
+    out, err = pour_run
     doc = json.loads((out / "results.json").read_text())
     rows = doc["rows"]
     assert {r["method"] for r in rows} == {"inner", "adaptive_pd", "labevolver"} and all(r["experiment"] == "pour" for r in rows)
@@ -19,7 +33,7 @@ def test_reproduce_writes_the_report_its_plots_and_the_rows(tmp_path, capsys):
     assert doc["commit"] in report and "labconsole reproduce --out" in report
     assert "| pour | fixed PD 0.500 g / 21.0 s" in report  # the paper's figure beside ours
     assert (out / "pour_traces.png").stat().st_size > 5000
-    assert "wrote" in capsys.readouterr().err
+    assert "wrote" in err
 
 
 def test_reproduce_refuses_an_unknown_experiment(tmp_path, capsys):
@@ -51,11 +65,10 @@ def test_the_ph_stream_runs_only_the_experiments_asked_for(tmp_path, monkeypatch
     assert set(experiments(("ph",))) == {"ph"}
 
 
-def test_merge_folds_runs_done_apart_into_one_report(tmp_path, capsys):
+def test_merge_folds_runs_done_apart_into_one_report(pour_run, tmp_path, capsys):
     # Two real one-trial runs of different experiments, merged: one report with both, each
     # part's command and commit named, and a file that is not a results.json refused.
-    a, b, out = tmp_path / "a", tmp_path / "b", tmp_path / "merged"
-    assert main(["reproduce", "--out", str(a), "--max-trials", "1", "--only", "pour"]) == 0
+    (a, _), b, out = pour_run, tmp_path / "b", tmp_path / "merged"
     assert main(["reproduce", "--out", str(b), "--max-trials", "1", "--only", "memory"]) == 0
     assert main(["reproduce", "--out", str(out), "--merge", str(a / "results.json"), str(b / "results.json")]) == 0
     doc = json.loads((out / "results.json").read_text())
