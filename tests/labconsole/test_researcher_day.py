@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 import pytest
@@ -79,12 +80,25 @@ def test_a_trial_interrupted_with_ctrl_c_is_marked_interrupted_in_the_recording_
     proc = subprocess.Popen([sys.executable, "-m", "labconsole.cli", "run", "--task", "ph", "--seed", "1", "--memory", str(bank),
                              "--record", str(rec), "--headless"], cwd=tmp_path, env=_env(tmp_path), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not list(rec.glob("*.mcap")):
-        time.sleep(0.2)
-    time.sleep(2.0)  # a few steps in
+    # Interrupted once its progress shows step 3 (of ~40): a fixed sleep after the recording
+    # appeared let a fast machine finish the trial first (exit 0, not 130).
+    lines: list[str] = []
+    midway = threading.Event()
+
+    def read_progress() -> None:
+        for line in proc.stderr:
+            lines.append(line)
+            if re.search(r"\bstep\s+3\b", line):
+                midway.set()
+        midway.set()  # the stream ended: the assertion below says why
+
+    reader = threading.Thread(target=read_progress, daemon=True)
+    reader.start()
+    assert midway.wait(timeout=120), "no progress from the trial within 120 s"
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    proc.wait(timeout=60)
+    reader.join(timeout=10)
+    err = "".join(lines)
     assert proc.returncode == 130, err
     (path,) = rec.glob("*.mcap")
     info = _cli(tmp_path, "recordings", "info", str(path))
