@@ -163,7 +163,9 @@ def test_a_small_terminal_shows_the_preview_the_dialogs_error_and_keeps_the_tria
            "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "TERM": "xterm-256color", "PYTHONPATH": str(REPO), "XDG_DATA_HOME": str(data)}
     t = Terminal(f"{LABCONSOLE} run --seed 1 --approval always --max-steps 20", env, width=size[0], height=size[1])
     try:
-        screen = t.wait_for(r"AWAITING APPROVAL", timeout=90)
+        # The Proposal pane and the status bar are redrawn apart: a frame can show the one
+        # before the other (CI once caught "AWAITING APPROVAL" beside a status bar at step 0).
+        screen = t.wait_for(r"(?s)(?=.*AWAITING APPROVAL)(?=.*(?:WAITING FOR YOU|rec ))", timeout=90)
         assert "rec " in screen.splitlines()[-2] or "WAITING FOR YOU" in screen
         t.keys("p")
         t.wait_for(r"predicted on a copy of the lab", timeout=60)
