@@ -6,8 +6,7 @@ session: the lab's LLM-policy tests and the ALFWorld LLM tests both talk to it.
 
 Under pytest-xdist with ``--dist loadgroup`` (what ``scripts/bootstrap.sh test`` runs), the tests
 that share a session fixture which starts a server or a cluster run on one worker, so that it
-starts once: the model server (whose prompt cache the lab tests' shared system prompt then hits)
-and the two-node Ray cluster (~8 s to start).
+starts once: the model server and the two-node Ray cluster (~8 s to start).
 """
 
 from __future__ import annotations
